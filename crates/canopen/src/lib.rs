@@ -1,0 +1,26 @@
+//! Sans-IO CANopen: CiA 301 services and the CiA 402 drive profile as pure state machines.
+//!
+//! Nothing in this crate opens a socket, spawns a thread or reads a clock. Each service is a
+//! state machine with the same four kinds of methods (after quinn-proto's `Connection`):
+//!
+//! - **inputs** `handle_frame(now, &Frame)` and `handle_timeout(now)`;
+//! - **mutators** (requests such as "start an SDO upload", "send NMT start");
+//! - **outputs**, polled in this order after every input: `poll_transmit()` (frames to send),
+//!   then `poll_timeout()` (the next deadline, for the shell to arm one timer), then
+//!   `poll_event()` (what happened);
+//! - **getters**.
+//!
+//! The same code runs over SocketCAN, the in-memory bus, a lockstep simulation and an MCAP
+//! replay, because the shell owns every clock and every socket.
+
+pub mod abort;
+pub mod access;
+pub mod frame;
+pub mod node;
+pub mod time;
+
+pub use abort::AbortCode;
+pub use access::ObjectAccess;
+pub use frame::{CanId, Frame, FrameError};
+pub use node::NodeId;
+pub use time::{Duration, Instant};

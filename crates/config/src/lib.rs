@@ -1,0 +1,1 @@
+//! The hilgate TOML configuration: schema, defaults, range validation.

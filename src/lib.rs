@@ -1,0 +1,1 @@
+//! hilgate gateway library.
