@@ -1,1 +1,4 @@
-//! hilgate gateway library.
+//! hilgate: a hardware-in-the-loop gateway for a redundantly actuated 3-DOF parallel
+//! mechanism over CANopen (see README.md and docs/).
+
+pub mod cli;

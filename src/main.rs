@@ -1,1 +1,5 @@
-fn main() {}
+//! The `hilgate` command line.
+
+fn main() -> std::process::ExitCode {
+    hilgate::cli::main()
+}

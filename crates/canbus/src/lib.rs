@@ -1,1 +1,38 @@
 //! CAN bus shells for the sans-IO CANopen core: SocketCAN, in-memory, fault injection, candump logs.
+//!
+//! Everything here moves the core's [`Frame`](canopen::Frame) with a stamp on the core's
+//! [`Instant`](canopen::Instant) clock, behind one trait, [`Bus`]:
+//!
+//! | shell | for |
+//! | --- | --- |
+//! | [`SocketCanBus`] | the gateway's real-time thread on Linux SocketCAN (blocking, no allocation) |
+//! | [`TokioCanBus`] | the tokio side (async methods) |
+//! | [`MemoryBus`] / [`MemoryEndpoint`] | simulation: vcan-like broadcast between endpoints, lockstep on a [`VirtualClock`] or paced in threads on a [`MonotonicClock`] |
+//! | [`FaultBus`] | seeded fault injection around any bus: drop, delay, duplicate, corrupt, reorder, bus-off windows |
+//! | [`ReplayBus`] | plays a candump log back, optionally asserting the frames sent against it |
+//! | [`Recorder`] | tees the frames of any bus into a candump log |
+//!
+//! Kernel-style acceptance [`Filter`]s are shared by the SocketCAN and in-memory shells; bus
+//! state (error passive, bus-off, restarted, link down/up) comes out as [`BusEvent`]s from
+//! [`Bus::poll_event`]. The [`candump`] module reads and writes `candump -L` logs.
+
+pub mod bus;
+pub mod candump;
+pub mod clock;
+pub mod event;
+pub mod fault;
+pub mod filter;
+pub mod kernel;
+pub mod memory;
+pub mod record;
+pub mod replay;
+
+pub use bus::{Bus, BusError, BusStats, IfaceName, Received};
+pub use clock::{Clock, MonotonicClock, VirtualClock};
+pub use event::{BusEvent, BusEventKind, BusState, ErrorCounters, ErrorFrame};
+pub use fault::{FaultBus, FaultConfig, FaultSpec, FaultStats};
+pub use filter::Filter;
+pub use kernel::{ReopenPolicy, SocketCanBus, SocketCanConfig, TokioCanBus, TxRetry};
+pub use memory::{Advance, MemoryBus, MemoryEndpoint};
+pub use record::Recorder;
+pub use replay::{ReplayBus, ReplayConfig};

@@ -15,9 +15,19 @@
 
 pub mod abort;
 pub mod access;
+pub mod cia402;
+pub mod emcy;
 pub mod frame;
+pub mod heartbeat;
+pub mod nmt;
 pub mod node;
+pub mod od;
+pub mod pdo;
+pub mod sdo;
+pub mod sync;
 pub mod time;
+mod timer;
+pub mod wire;
 
 pub use abort::AbortCode;
 pub use access::ObjectAccess;

@@ -1,1 +1,19 @@
-//! The hilgate TOML configuration: schema, defaults, range validation.
+//! The hilgate configuration: one TOML file for the gateway and the simulator.
+//!
+//! - [`schema`]: the serde types, `deny_unknown_fields`, units in every key name;
+//! - [`validate`]: range checks whose messages name the key and the allowed range;
+//! - [`load`]: read, parse and validate, collecting every error at once.
+//!
+//! The default configuration `config/default.toml` is embedded ([`DEFAULT_TOML`]) so the
+//! gateway's main job runs on a fresh clone with no arguments.
+
+mod error;
+mod load;
+pub mod pdo;
+pub mod schema;
+mod validate;
+
+pub use error::{ConfigError, Issue};
+pub use load::{DEFAULT_TOML, from_toml_str, load_default, load_file};
+pub use pdo::{BusLoad, MapEntry, PdoConfig, PdoLayout, PdoSet};
+pub use schema::*;

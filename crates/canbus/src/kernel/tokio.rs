@@ -1,0 +1,208 @@
+//! The tokio SocketCAN shell, for everything that is not the real-time thread (tools, the
+//! supervisor, bus monitors).
+
+use canopen::{Frame, Instant};
+
+use super::{Core, ErrClass, Rx, SocketCanConfig, check_up, classify, configure, open_error};
+use super::{from_socketcan, to_socketcan};
+use crate::bus::{BusError, BusStats, Received};
+use crate::event::{BusEvent, BusState};
+
+type AsyncSocket = socketcan::tokio::CanSocket;
+
+/// A raw SocketCAN socket driven by tokio's reactor.
+///
+/// Same configuration, filters, stamps, backpressure and reopen behaviour as
+/// [`SocketCanBus`](super::SocketCanBus) (see the [module docs](crate::kernel)), with `async`
+/// methods instead of the [`Bus`](crate::Bus) trait: `recv().await` replaces `recv(timeout)`
+/// (wrap it in `tokio::time::timeout`), and backpressure and backoff pauses are
+/// `tokio::time::sleep`s, so the runtime needs the time driver.
+///
+/// Cancel safety: dropping a `recv` or `send` future before it completes loses no frame (a
+/// frame is only taken from the socket when the read completes) but may cut a backoff or
+/// retry pause short.
+#[derive(Debug)]
+pub struct TokioCanBus {
+    sock: Option<AsyncSocket>,
+    core: Core,
+}
+
+fn open_socket(core: &Core) -> Result<AsyncSocket, BusError> {
+    let iface = core.iface;
+    let sock =
+        AsyncSocket::open(iface.as_str()).map_err(|e| open_error(iface, "open CAN socket", e))?;
+    configure(&sock, &core.cfg).map_err(|e| open_error(iface, "configure CAN socket", e))?;
+    check_up(iface)?;
+    Ok(sock)
+}
+
+fn sleep_for(d: canopen::Duration) -> tokio::time::Sleep {
+    tokio::time::sleep(std::time::Duration::from_micros(d.as_micros()))
+}
+
+impl TokioCanBus {
+    /// Opens and configures the socket; must run inside a tokio runtime with I/O enabled.
+    pub fn open(cfg: SocketCanConfig) -> Result<Self, BusError> {
+        let mut core = Core::new(cfg)?;
+        let sock = open_socket(&core)?;
+        core.last_at = core.now();
+        Ok(Self { sock: Some(sock), core })
+    }
+
+    /// Like [`open`](Self::open) but starts disconnected if the interface is missing or down
+    /// (see [`SocketCanBus::open_lazy`](super::SocketCanBus::open_lazy)).
+    pub fn open_lazy(cfg: SocketCanConfig) -> Result<Self, BusError> {
+        let mut core = Core::new(cfg)?;
+        match open_socket(&core) {
+            Ok(sock) => Ok(Self { sock: Some(sock), core }),
+            Err(e) if e.is_link_error() => {
+                core.start_down(&e);
+                Ok(Self { sock: None, core })
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    /// Closes and reopens the socket now, whatever the backoff says.
+    pub fn reopen(&mut self) -> Result<(), BusError> {
+        self.sock = None;
+        match open_socket(&self.core) {
+            Ok(sock) => {
+                self.sock = Some(sock);
+                self.core.reopened();
+                Ok(())
+            }
+            Err(e) => {
+                if let Some(d) = self.core.down.as_mut() {
+                    d.gave_up = false;
+                    d.attempts = 0;
+                }
+                Err(self.core.reopen_failed(e))
+            }
+        }
+    }
+
+    fn maybe_reopen(&mut self) {
+        if self.sock.is_none() && self.core.reopen_due(self.core.now()) {
+            match open_socket(&self.core) {
+                Ok(sock) => {
+                    self.sock = Some(sock);
+                    self.core.reopened();
+                }
+                Err(e) => {
+                    self.core.reopen_failed(e);
+                }
+            }
+        }
+    }
+
+    fn lose_link(&mut self, class: ErrClass) -> BusError {
+        self.sock = None;
+        match class {
+            ErrClass::Link(reason) => self.core.go_down(reason),
+            _ => self.core.down_error(),
+        }
+    }
+
+    /// Sends one frame; `ENOBUFS` is retried per [`TxRetry`](super::TxRetry) with async
+    /// pauses. While the link is down this fails at once (after a due reopen attempt).
+    pub async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        let cf = to_socketcan(frame)?;
+        self.maybe_reopen();
+        let mut retries = 0u32;
+        loop {
+            let Some(sock) = self.sock.as_ref() else {
+                return Err(self.core.down_error());
+            };
+            let err = match sock.write_frame(cf).await {
+                Ok(()) => {
+                    self.core.stats.tx += 1;
+                    return Ok(());
+                }
+                Err(e) => e,
+            };
+            match classify(&err) {
+                ErrClass::QueueFull | ErrClass::WouldBlock => {
+                    if retries >= self.core.cfg.tx_retry.retries {
+                        self.core.stats.drops += 1;
+                        return Err(BusError::TxQueueFull { retries });
+                    }
+                    retries += 1;
+                    self.core.stats.enobufs_retries += 1;
+                    sleep_for(self.core.cfg.tx_retry.pause).await;
+                }
+                ErrClass::Interrupted => {}
+                class @ ErrClass::Link(_) => return Err(self.lose_link(class)),
+                ErrClass::Other => return Err(BusError::Io { op: "write CAN frame", source: err }),
+            }
+        }
+    }
+
+    /// Waits for the next frame. `Ok(None)`: an error frame arrived and was queued as an event
+    /// (drain [`poll_event`](Self::poll_event)). While the link is down, waits for the next
+    /// reopen attempt and fails with the link error if it does not succeed.
+    pub async fn recv(&mut self) -> Result<Option<Received>, BusError> {
+        loop {
+            let Some(sock) = self.sock.as_ref() else {
+                let Some(at) = self.core.next_attempt() else {
+                    return Err(self.core.down_error());
+                };
+                let wait = at.saturating_duration_since(self.core.now());
+                sleep_for(wait).await;
+                self.maybe_reopen();
+                if self.sock.is_none() {
+                    return Err(self.core.down_error());
+                }
+                continue;
+            };
+            let err = match sock.read_frame_with_timestamps().await {
+                Ok((cf, ts)) => {
+                    let at = self.core.stamp(ts.socket);
+                    let rx = from_socketcan(&cf);
+                    let is_error = matches!(rx, Rx::Error(_));
+                    if let Some(r) = self.core.accept(rx, at) {
+                        return Ok(Some(r));
+                    }
+                    if is_error {
+                        return Ok(None);
+                    }
+                    continue;
+                }
+                Err(e) => e,
+            };
+            match classify(&err) {
+                ErrClass::WouldBlock | ErrClass::Interrupted => {}
+                class @ ErrClass::Link(_) => return Err(self.lose_link(class)),
+                ErrClass::QueueFull | ErrClass::Other => {
+                    return Err(BusError::Io { op: "recvmsg CAN frame", source: err });
+                }
+            }
+        }
+    }
+
+    /// The next queued bus-state event.
+    pub fn poll_event(&mut self) -> Option<BusEvent> {
+        self.core.events.pop_front()
+    }
+
+    /// The bus's clock (the configured [`MonotonicClock`](crate::MonotonicClock)).
+    pub fn now(&self) -> Instant {
+        self.core.now()
+    }
+
+    pub fn stats(&self) -> BusStats {
+        self.core.stats
+    }
+
+    pub fn is_up(&self) -> bool {
+        self.sock.is_some()
+    }
+
+    pub fn bus_state(&self) -> BusState {
+        self.core.state
+    }
+
+    pub fn iface(&self) -> &str {
+        self.core.iface.as_str()
+    }
+}

@@ -1,0 +1,233 @@
+//! The configuration schema. Every key carries its unit in its name; every struct denies
+//! unknown keys, so a typo is an error, not a silently ignored default.
+
+use serde::{Deserialize, Serialize};
+
+/// The whole configuration file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub geometry: GeometryConfig,
+    pub masses: MassConfig,
+    pub motor: MotorConfig,
+    pub controller: ControllerConfig,
+    pub canopen: CanopenConfig,
+    pub simulation: SimulationConfig,
+}
+
+/// Mechanism dimensions (paper Fig. 2), in mm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(non_snake_case)]
+pub struct GeometryConfig {
+    pub R_mm: f64,
+    pub r_mm: f64,
+    pub R3_mm: f64,
+    pub r3_mm: f64,
+    pub L1_mm: f64,
+    pub L2_mm: f64,
+    pub L3_mm: f64,
+    pub pitch_mm: f64,
+    pub screw_efficiency: f64,
+}
+
+/// Masses and inertias of the rigid bodies of eq. 11.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MassConfig {
+    pub platform_kg: f64,
+    pub platform_inertia_kg_m2: f64,
+    pub leg_kg: f64,
+    pub slider_kg: f64,
+    pub slider4_kg: f64,
+    pub carriage_kg: f64,
+    pub gravity_m_s2: f64,
+}
+
+/// The servo drive and motor of eq. 14.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotorConfig {
+    pub k_pre: f64,
+    pub k_v: f64,
+    pub k_a: f64,
+    pub k_i: f64,
+    pub k_tp_nm_per_a: f64,
+    pub r_p_ohm: f64,
+    pub l_p_h: f64,
+    pub j_kg_m2: f64,
+    pub rated_torque_mnm: u32,
+    pub current_loop_bandwidth_rad_s: f64,
+}
+
+/// Which control law runs the non-redundant chains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ControllerKind {
+    /// Backstepping adaptive SMC with the shunting (bio-inspired) term: the default.
+    Bio,
+    /// The same with sgn(s): the conventional baseline.
+    Smc,
+    /// The law exactly as printed (eq. 35/40), for comparison only.
+    Paper,
+    /// A PD baseline.
+    Pd,
+}
+
+impl ControllerKind {
+    pub const ALL: [ControllerKind; 4] =
+        [ControllerKind::Bio, ControllerKind::Smc, ControllerKind::Paper, ControllerKind::Pd];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::Bio => "bio",
+            ControllerKind::Smc => "smc",
+            ControllerKind::Paper => "paper",
+            ControllerKind::Pd => "pd",
+        }
+    }
+}
+
+impl std::str::FromStr for ControllerKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        ControllerKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| format!("unknown controller `{s}`: use one of bio, smc, paper, pd"))
+    }
+}
+
+/// Controller gains (paper section 3, with c2 chosen: docs/control.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerConfig {
+    pub kind: ControllerKind,
+    pub c1: f64,
+    pub c2: f64,
+    pub k1: f64,
+    pub k2: f64,
+    pub h: f64,
+    pub beta: f64,
+    pub gamma: f64,
+    pub shunting_a: f64,
+    pub shunting_b: f64,
+    pub shunting_d: f64,
+    pub pd_kp_per_s: f64,
+    pub pd_kd: f64,
+}
+
+/// Operation mode of a drive in the cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DriveMode {
+    /// Cyclic synchronous velocity (CiA 402 mode 9).
+    Csv,
+    /// Cyclic synchronous torque (CiA 402 mode 10).
+    Cst,
+}
+
+/// One drive on the bus.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveConfig {
+    /// Kinematic chain 1..4 (4 is the redundant one).
+    pub chain: u8,
+    pub node_id: u8,
+    pub mode: DriveMode,
+    /// Expected identity (0x1018:01 and :02), checked at start-up.
+    pub vendor_id: u32,
+    pub product_code: u32,
+}
+
+/// The vision node.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VisionConfig {
+    pub node_id: u8,
+    pub vendor_id: u32,
+    pub product_code: u32,
+}
+
+/// The bus and the CANopen network.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CanopenConfig {
+    pub bitrate_bps: u32,
+    pub cycle_us: u32,
+    pub bus_load_budget_pct: f64,
+    pub heartbeat_producer_ms: u16,
+    pub heartbeat_consumer_timeout_ms: u16,
+    pub boot_timeout_ms: u32,
+    pub sdo_timeout_ms: u32,
+    pub sdo_retries: u8,
+    pub enable_timeout_ms: u32,
+    pub drive: Vec<DriveConfig>,
+    pub vision: VisionConfig,
+    /// The PDO mappings the gateway configures by SDO at start-up.
+    pub pdo: crate::pdo::PdoLayout,
+}
+
+/// The simulated plant (hil-sim) and the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationConfig {
+    pub seed: u64,
+    pub disturbance_amplitude: f64,
+    pub disturbance_hold_us: u32,
+    pub sub_step_us: u32,
+}
+
+impl Config {
+    /// The drive of a chain (1..4). Validation guarantees each chain has exactly one.
+    pub fn drive(&self, chain: u8) -> Option<&DriveConfig> {
+        self.canopen.drive.iter().find(|d| d.chain == chain)
+    }
+
+    /// The mechanism geometry in SI units.
+    pub fn geometry_si(&self) -> mechanism::Geometry {
+        let g = &self.geometry;
+        mechanism::Geometry {
+            big_r: g.R_mm * 1e-3,
+            r: g.r_mm * 1e-3,
+            big_r3: g.R3_mm * 1e-3,
+            r3: g.r3_mm * 1e-3,
+            l1: g.L1_mm * 1e-3,
+            l2: g.L2_mm * 1e-3,
+            l3: g.L3_mm * 1e-3,
+            pitch: g.pitch_mm * 1e-3,
+        }
+    }
+
+    /// Masses and inertias for the dynamics of eq. 11.
+    pub fn mass_properties(&self) -> mechanism::MassProperties {
+        let m = &self.masses;
+        mechanism::MassProperties {
+            platform_mass: m.platform_kg,
+            platform_inertia: m.platform_inertia_kg_m2,
+            leg_mass: [m.leg_kg; 3],
+            slider_mass: [m.slider_kg, m.slider_kg, m.slider_kg, m.slider4_kg],
+            carriage_mass: m.carriage_kg,
+        }
+    }
+
+    /// The motor of eq. 14 (the same model for every chain).
+    pub fn motor_params(&self) -> mechanism::MotorParams {
+        let m = &self.motor;
+        mechanism::MotorParams {
+            k_pre: m.k_pre,
+            k_v: m.k_v,
+            k_a: m.k_a,
+            k_i: m.k_i,
+            k_tp: m.k_tp_nm_per_a,
+            r_p: m.r_p_ohm,
+            l_p: m.l_p_h,
+            j: m.j_kg_m2,
+        }
+    }
+
+    /// The ball screw of every chain.
+    pub fn screw(&self) -> mechanism::Screw {
+        mechanism::Screw { pitch: self.geometry.pitch_mm * 1e-3, efficiency: self.geometry.screw_efficiency }
+    }
+}

@@ -1,0 +1,104 @@
+//! The embedded default loads; bad configurations give errors that name the key.
+
+use hilgate_config::{ConfigError, DEFAULT_TOML, from_toml_str, load_default};
+
+fn with(replace: &str, by: &str) -> String {
+    assert!(DEFAULT_TOML.contains(replace), "default.toml has no `{replace}`");
+    DEFAULT_TOML.replacen(replace, by, 1)
+}
+
+fn issues(text: &str) -> Vec<String> {
+    match from_toml_str(text, "test.toml") {
+        Err(ConfigError::Invalid { issues, .. }) => issues.iter().map(|i| i.to_string()).collect(),
+        other => panic!("expected validation issues, got {other:?}"),
+    }
+}
+
+#[test]
+fn default_config_is_valid() {
+    let c = load_default().expect("the embedded default must be valid");
+    assert_eq!(c.canopen.drive.len(), 4);
+    assert_eq!(c.drive(4).unwrap().node_id, 4);
+    assert_eq!(c.controller.c2, 5.0);
+    assert_eq!(c.geometry_si().pitch, 0.004);
+}
+
+#[test]
+fn unknown_key_is_named_with_its_line() {
+    let text = with("pitch_mm = 4.0", "pitch_mm = 4.0\npich_mm = 4.0");
+    let err = from_toml_str(&text, "test.toml").unwrap_err();
+    let msg = err.to_string();
+    assert!(matches!(err, ConfigError::Parse { .. }));
+    assert!(msg.contains("pich_mm"), "{msg}");
+    assert!(msg.contains("unknown field"), "{msg}");
+    assert!(msg.contains("line "), "{msg}");
+}
+
+#[test]
+fn negative_length_names_the_key_and_range() {
+    let found = issues(&with("L2_mm = 300.0", "L2_mm = -300.0"));
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(found[0].starts_with("geometry.L2_mm: -300 mm must be a length greater than 0"));
+}
+
+#[test]
+fn leg_too_short_for_its_offset() {
+    let found = issues(&with("L3_mm = 300.0", "L3_mm = 120.0"));
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(found[0].contains("geometry.L3_mm: leg 3 is too short for its offset"), "{found:?}");
+    assert!(found[0].contains("150 mm"), "{found:?}");
+}
+
+#[test]
+fn every_issue_is_reported_at_once() {
+    let text = with("cycle_us = 2000", "cycle_us = 10")
+        .replacen("node_id = 2", "node_id = 1", 1)
+        .replacen("mode = \"cst\"", "mode = \"csv\"", 1)
+        .replacen("k_pre = 11.0", "k_pre = 0.0", 1);
+    let found = issues(&text);
+    let keys: Vec<&str> = found.iter().map(|s| s.split(':').next().unwrap()).collect();
+    for key in [
+        "canopen.cycle_us",
+        "canopen.drive[1].node_id",
+        "canopen.drive[3].mode",
+        "motor.k_pre",
+    ] {
+        assert!(keys.contains(&key), "missing {key} in {found:?}");
+    }
+}
+
+#[test]
+fn wrong_type_is_a_parse_error() {
+    let err = from_toml_str(&with("seed = 1", "seed = \"one\""), "t.toml").unwrap_err();
+    assert!(err.to_string().contains("seed"), "{err}");
+}
+
+#[test]
+fn default_bus_load_is_within_budget_and_counted_worst_case() {
+    let c = load_default().unwrap();
+    let load = hilgate_config::BusLoad::of(&c);
+    // SYNC 55 + 3 x 115 (6-byte RPDO) + 95 (4-byte RPDO) + 8 x 115 (6-byte TPDOs)
+    // + vision (135 + 115) / 10 + 6 heartbeats x 65 bits x 2/100.
+    let expected = 55.0 + 3.0 * 115.0 + 95.0 + 8.0 * 115.0 + (135.0 + 115.0) / 10.0 + 6.0 * 65.0 * 0.02;
+    assert!((load.bits_per_cycle - expected).abs() < 1e-9, "{load:?}");
+    assert!((load.load_pct - expected / 2000.0 * 100.0).abs() < 1e-9);
+    assert!(load.load_pct < c.canopen.bus_load_budget_pct);
+}
+
+#[test]
+fn a_cycle_the_bus_cannot_carry_is_refused() {
+    let found = issues(&with("cycle_us = 2000", "cycle_us = 1000"));
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(found[0].starts_with("canopen.bus_load_budget_pct: the cyclic traffic needs 14"), "{found:?}");
+}
+
+#[test]
+fn bad_mapping_entries_name_the_key() {
+    let err = from_toml_str(&with("\"0x60FF:0x00:32\"", "\"0x60FF:0x00\""), "t.toml").unwrap_err();
+    assert!(err.to_string().contains("INDEX:SUB:BITS"), "{err}");
+    let found = issues(&with(
+        "map = [\"0x6040:0x00:16\", \"0x60FF:0x00:32\"]",
+        "map = [\"0x6040:0x00:16\", \"0x60FF:0x00:32\", \"0x6064:0x00:32\"]",
+    ));
+    assert!(found.iter().any(|f| f.starts_with("canopen.pdo.csv.rpdo[0].map")), "{found:?}");
+}

@@ -1,0 +1,56 @@
+//! The command line: argument parsing, dispatch, and the error-to-exit-status policy.
+//!
+//! Exit status: 0 success, 1 a failure at run time (bus, drive, I/O), 2 bad input (arguments,
+//! configuration, files). Errors print as one line on stderr (plus indented detail lines for
+//! configuration errors, one per key), never as a panic.
+
+mod config_cmd;
+mod error;
+mod kinematics;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+pub use error::CliError;
+
+/// hilgate: CANopen HIL gateway for a redundantly actuated 3-DOF parallel mechanism.
+#[derive(Debug, Parser)]
+#[command(name = "hilgate", version, about, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Check a configuration file.
+    #[command(subcommand)]
+    Config(config_cmd::ConfigCmd),
+    /// Inverse and forward kinematics, for checking a calibration on site.
+    #[command(subcommand)]
+    Kinematics(kinematics::KinematicsCmd),
+}
+
+/// Parse the arguments, run the command, map the outcome to an exit status.
+pub fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            // clap prints help/version to stdout (exit 0) and usage errors to stderr (exit 2).
+            let _ = e.print();
+            return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
+        }
+    };
+    let result = match cli.command {
+        Command::Config(cmd) => config_cmd::run(cmd),
+        Command::Kinematics(cmd) => kinematics::run(cmd),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("hilgate: {e}");
+            ExitCode::from(e.exit_status())
+        }
+    }
+}
