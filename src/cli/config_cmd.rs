@@ -25,7 +25,14 @@ pub(crate) fn run(cmd: ConfigCmd) -> Result<(), CliError> {
             let origin = file
                 .map(|f| f.display().to_string())
                 .unwrap_or_else(|| "embedded config/default.toml".to_string());
-            println!("# {origin}: valid\n{text}");
+            let load = hilgate_config::BusLoad::of(&config);
+            println!(
+                "# {origin}: valid\n# cyclic bus load {:.1} % of {} bit/s at {} us (worst case, budget {} %)\n{text}",
+                load.load_pct,
+                config.canopen.bitrate_bps,
+                config.canopen.cycle_us,
+                config.canopen.bus_load_budget_pct
+            );
             Ok(())
         }
     }

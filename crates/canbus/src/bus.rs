@@ -151,7 +151,10 @@ impl IfaceName {
         }
         let mut buf = [0u8; 15];
         buf[..bytes.len()].copy_from_slice(bytes);
-        Some(Self { len: bytes.len() as u8, buf })
+        Some(Self {
+            len: bytes.len() as u8,
+            buf,
+        })
     }
 
     pub fn as_str(&self) -> &str {
@@ -196,12 +199,13 @@ pub enum BusError {
     /// 0x7FF or a `CanId::Extended` above 0x1FFF_FFFF built directly from the enum variant).
     #[error("frame {frame:?} has an identifier out of range for its format")]
     InvalidId { frame: Frame },
-    /// The bus, or its other end, is gone (an in-memory hub whose endpoint was closed).
-    #[error("the bus is closed")]
-    Closed,
     /// Replay with expected transmissions: the frame sent is not the one the log expects next.
     #[error("replay: log line {line} expects {expected:?} but {sent:?} was sent")]
-    ReplayMismatch { line: usize, expected: Frame, sent: Frame },
+    ReplayMismatch {
+        line: usize,
+        expected: Frame,
+        sent: Frame,
+    },
     /// Replay with expected transmissions: a frame was sent after the log's last expected one.
     #[error("replay: {sent:?} sent but the log expects no further transmissions")]
     ReplayUnexpected { sent: Frame },
@@ -218,6 +222,9 @@ impl BusError {
     /// True for errors after which the bus itself is unusable until reopened (`NetDown`,
     /// `NoDevice`, `ReopenGaveUp`).
     pub fn is_link_error(&self) -> bool {
-        matches!(self, Self::NetDown { .. } | Self::NoDevice { .. } | Self::ReopenGaveUp { .. })
+        matches!(
+            self,
+            Self::NetDown { .. } | Self::NoDevice { .. } | Self::ReopenGaveUp { .. }
+        )
     }
 }

@@ -116,13 +116,17 @@ fn hex_digit(c: u8) -> Option<u8> {
 }
 
 fn parse_hex_u32(s: &str) -> Option<u32> {
-    s.bytes().try_fold(0u32, |acc, c| Some(acc << 4 | u32::from(hex_digit(c)?)))
+    s.bytes()
+        .try_fold(0u32, |acc, c| Some(acc << 4 | u32::from(hex_digit(c)?)))
 }
 
 /// Parses the `(seconds.fraction)` timestamp into microseconds (fraction digits past six are
 /// truncated).
 fn parse_timestamp(s: &str) -> Result<Instant, ParseError> {
-    let inner = s.strip_prefix('(').and_then(|s| s.strip_suffix(')')).ok_or(ParseError::Timestamp)?;
+    let inner = s
+        .strip_prefix('(')
+        .and_then(|s| s.strip_suffix(')'))
+        .ok_or(ParseError::Timestamp)?;
     let (secs, frac) = inner.split_once('.').unwrap_or((inner, ""));
     if secs.is_empty() || !secs.bytes().all(|c| c.is_ascii_digit()) {
         return Err(ParseError::Timestamp);
@@ -180,7 +184,8 @@ pub fn parse_frame(s: &str) -> Result<LogFrame, ParseError> {
         if len == 8 {
             return Err(ParseError::Data);
         }
-        data[len] = hex_digit(hi).ok_or(ParseError::Data)? << 4 | hex_digit(lo).ok_or(ParseError::Data)?;
+        data[len] =
+            hex_digit(hi).ok_or(ParseError::Data)? << 4 | hex_digit(lo).ok_or(ParseError::Data)?;
         len += 1;
     }
     if error {
@@ -209,7 +214,12 @@ pub fn parse_line(line: &str) -> Result<Option<LogEntry>, ParseError> {
     if let Some(extra) = fields.next() {
         return Err(ParseError::Trailing(extra.to_owned()));
     }
-    Ok(Some(LogEntry { at, iface: iface.to_owned(), frame, direction }))
+    Ok(Some(LogEntry {
+        at,
+        iface: iface.to_owned(),
+        frame,
+        direction,
+    }))
 }
 
 impl fmt::Display for LogFrame {
@@ -282,7 +292,11 @@ pub struct LogReader<R> {
 
 impl<R: BufRead> LogReader<R> {
     pub fn new(input: R) -> Self {
-        Self { input, line: 0, buf: String::new() }
+        Self {
+            input,
+            line: 0,
+            buf: String::new(),
+        }
     }
 
     /// The number of the last line read (1-based).
@@ -301,12 +315,22 @@ impl<R: BufRead> Iterator for LogReader<R> {
             match self.input.read_line(&mut self.buf) {
                 Ok(0) => return None,
                 Ok(_) => {}
-                Err(source) => return Some(Err(LogError::Io { line: self.line, source })),
+                Err(source) => {
+                    return Some(Err(LogError::Io {
+                        line: self.line,
+                        source,
+                    }));
+                }
             }
             match parse_line(&self.buf) {
                 Ok(Some(entry)) => return Some(Ok(entry)),
                 Ok(None) => continue,
-                Err(kind) => return Some(Err(LogError::Parse { line: self.line, kind })),
+                Err(kind) => {
+                    return Some(Err(LogError::Parse {
+                        line: self.line,
+                        kind,
+                    }));
+                }
             }
         }
     }

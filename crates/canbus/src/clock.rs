@@ -58,7 +58,9 @@ impl MonotonicClock {
 
     /// A clock whose epoch ([`Instant::ZERO`]) is this moment.
     pub fn new() -> Self {
-        Self { epoch: std::time::Instant::now() }
+        Self {
+            epoch: std::time::Instant::now(),
+        }
     }
 
     /// A clock with the given epoch, to share an epoch captured elsewhere.
@@ -117,7 +119,9 @@ pub struct VirtualClock {
 impl VirtualClock {
     /// A clock starting at `start`.
     pub fn new(start: Instant) -> Self {
-        Self { micros: Arc::new(AtomicU64::new(start.as_micros())) }
+        Self {
+            micros: Arc::new(AtomicU64::new(start.as_micros())),
+        }
     }
 
     /// The current virtual time.
@@ -136,7 +140,10 @@ impl VirtualClock {
         let mut cur = self.micros.load(Ordering::Acquire);
         loop {
             let next = cur.saturating_add(d.as_micros());
-            match self.micros.compare_exchange_weak(cur, next, Ordering::AcqRel, Ordering::Acquire) {
+            match self
+                .micros
+                .compare_exchange_weak(cur, next, Ordering::AcqRel, Ordering::Acquire)
+            {
                 Ok(_) => return Instant::from_micros(next),
                 Err(actual) => cur = actual,
             }
@@ -160,7 +167,11 @@ mod tests {
         let b = a.clone();
         assert_eq!(b.advance(Duration::from_micros(500)).as_micros(), 1500);
         assert_eq!(a.now().as_micros(), 1500);
-        assert_eq!(a.set(Instant::from_millis(1)).as_micros(), 1500, "never backwards");
+        assert_eq!(
+            a.set(Instant::from_millis(1)).as_micros(),
+            1500,
+            "never backwards"
+        );
         assert_eq!(a.set(Instant::from_millis(3)).as_micros(), 3000);
     }
 
@@ -177,6 +188,9 @@ mod tests {
         // 2 ms old, give or take scheduling noise.
         assert!((1_500..50_000).contains(&age), "age {age} us");
         let future = SystemTime::now() + std::time::Duration::from_secs(10);
-        assert!(clock.from_system_time(future) >= now, "future stamps clamp to now");
+        assert!(
+            clock.from_system_time(future) >= now,
+            "future stamps clamp to now"
+        );
     }
 }

@@ -70,7 +70,10 @@ pub struct ErrorFrame {
 impl ErrorFrame {
     /// An error frame; `class` is masked to the 29 id bits (any `CAN_ERR_FLAG` dropped).
     pub const fn new(class: u32, data: [u8; 8]) -> Self {
-        Self { class: class & ALL_ERROR_CLASSES, data }
+        Self {
+            class: class & ALL_ERROR_CLASSES,
+            data,
+        }
     }
 
     /// The error class bits (`CAN_ERR_*`).
@@ -86,7 +89,10 @@ impl ErrorFrame {
     /// `data[6..8]` as older drivers send without the class bit).
     pub const fn counters(&self) -> Option<ErrorCounters> {
         if self.class & CAN_ERR_CNT != 0 || self.data[6] != 0 || self.data[7] != 0 {
-            Some(ErrorCounters { tx: self.data[6], rx: self.data[7] })
+            Some(ErrorCounters {
+                tx: self.data[6],
+                rx: self.data[7],
+            })
         } else {
             None
         }
@@ -133,11 +139,29 @@ impl ErrorFrame {
             BusState::BusOff => Self::new(CAN_ERR_BUSOFF, [0; 8]),
             BusState::ErrorPassive => Self::new(
                 CAN_ERR_CRTL,
-                [0, CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE, 0, 0, 0, 0, 0, 0],
+                [
+                    0,
+                    CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                ],
             ),
             BusState::ErrorWarning => Self::new(
                 CAN_ERR_CRTL,
-                [0, CAN_ERR_CRTL_RX_WARNING | CAN_ERR_CRTL_TX_WARNING, 0, 0, 0, 0, 0, 0],
+                [
+                    0,
+                    CAN_ERR_CRTL_RX_WARNING | CAN_ERR_CRTL_TX_WARNING,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                ],
             ),
             BusState::ErrorActive => {
                 Self::new(CAN_ERR_CRTL, [0, CAN_ERR_CRTL_ACTIVE, 0, 0, 0, 0, 0, 0])
@@ -219,12 +243,22 @@ pub struct BusEvent {
 impl BusEvent {
     /// The event an error frame received at `at` reports.
     pub const fn from_error_frame(at: Instant, frame: ErrorFrame) -> Self {
-        BusEvent { at, kind: frame.kind(), counters: frame.counters(), error_frame: Some(frame) }
+        BusEvent {
+            at,
+            kind: frame.kind(),
+            counters: frame.counters(),
+            error_frame: Some(frame),
+        }
     }
 
     /// An event without an error frame (link down/up).
     pub const fn new(at: Instant, kind: BusEventKind) -> Self {
-        BusEvent { at, kind, counters: None, error_frame: None }
+        BusEvent {
+            at,
+            kind,
+            counters: None,
+            error_frame: None,
+        }
     }
 
     /// The fault-confinement state this event puts the controller in, if it changes it.
@@ -272,15 +306,28 @@ mod tests {
         assert_eq!(ErrorFrame::restarted().kind(), BusEventKind::Restarted);
         assert_eq!(
             ErrorFrame::new(CAN_ERR_CRTL, [0, 0x01, 0, 0, 0, 0, 0, 0]).kind(),
-            BusEventKind::Overflow { rx: true, tx: false }
+            BusEventKind::Overflow {
+                rx: true,
+                tx: false
+            }
         );
         assert_eq!(
             ErrorFrame::new(CAN_ERR_ACK, [0; 8]).kind(),
-            BusEventKind::BusError { classes: CAN_ERR_ACK }
+            BusEventKind::BusError {
+                classes: CAN_ERR_ACK
+            }
         );
-        for s in [BusState::ErrorActive, BusState::ErrorWarning, BusState::ErrorPassive, BusState::BusOff] {
+        for s in [
+            BusState::ErrorActive,
+            BusState::ErrorWarning,
+            BusState::ErrorPassive,
+            BusState::BusOff,
+        ] {
             assert_eq!(ErrorFrame::for_state(s).kind(), BusEventKind::State(s));
         }
-        assert_eq!(format!("{:?}", ErrorFrame::restarted()), "20000100#0000000000000000");
+        assert_eq!(
+            format!("{:?}", ErrorFrame::restarted()),
+            "20000100#0000000000000000"
+        );
     }
 }

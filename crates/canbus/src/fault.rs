@@ -53,15 +53,24 @@ pub struct FaultSpec {
 impl FaultSpec {
     /// Never applies.
     pub const fn never() -> Self {
-        Self { probability: 0.0, only: None }
+        Self {
+            probability: 0.0,
+            only: None,
+        }
     }
     /// Applies to every eligible frame.
     pub const fn always() -> Self {
-        Self { probability: 1.0, only: None }
+        Self {
+            probability: 1.0,
+            only: None,
+        }
     }
     /// Applies with probability `p`.
     pub const fn with_probability(p: f64) -> Self {
-        Self { probability: p, only: None }
+        Self {
+            probability: p,
+            only: None,
+        }
     }
     /// Restricts the fault to frames these filters pass.
     pub fn only(mut self, filters: impl Into<Vec<Filter>>) -> Self {
@@ -333,7 +342,15 @@ impl<B: Bus> FaultBus<B> {
 
     fn push_rx(&mut self, frame: Frame, at: Instant, release: Instant) {
         let seq = self.next_seq();
-        insert_sorted(&mut self.rx_out, Pending { release, seq, frame, at });
+        insert_sorted(
+            &mut self.rx_out,
+            Pending {
+                release,
+                seq,
+                frame,
+                at,
+            },
+        );
     }
 
     /// Enters or leaves bus-off windows as time says, queuing the controller's events.
@@ -359,7 +376,8 @@ impl<B: Bus> FaultBus<B> {
             self.tx_out.clear();
             self.tx_held = None;
         } else {
-            self.events.push_back(BusEvent::from_error_frame(now, ErrorFrame::restarted()));
+            self.events
+                .push_back(BusEvent::from_error_frame(now, ErrorFrame::restarted()));
         }
     }
 
@@ -393,8 +411,12 @@ impl<B: Bus> FaultBus<B> {
         let reorder = self.rx_held.is_none() && faults.reorder.roll(&mut self.rng, &frame);
         if reorder {
             self.stats.rx.reordered += 1;
-            // A duplicate of a reordered frame still comes right after it.
-            self.rx_held = Some(Held { since: now, frame, at });
+            // Duplicated and reordered: one copy goes on now, the other swaps with the next.
+            self.rx_held = Some(Held {
+                since: now,
+                frame,
+                at,
+            });
             if copies == 2 {
                 self.push_rx(frame, at, at);
             }
@@ -472,7 +494,11 @@ impl<B: Bus> Bus for FaultBus<B> {
             self.stats.tx.corrupted += 1;
         }
         let delay = faults.delay.roll(&mut self.rng, &frame);
-        let copies = if faults.duplicate.roll(&mut self.rng, &frame) { 2 } else { 1 };
+        let copies = if faults.duplicate.roll(&mut self.rng, &frame) {
+            2
+        } else {
+            1
+        };
         if copies == 2 {
             self.stats.tx.duplicated += 1;
         }
@@ -481,13 +507,25 @@ impl<B: Bus> Bus for FaultBus<B> {
             let release = now + faults.delay_by;
             for _ in 0..copies {
                 let seq = self.next_seq();
-                insert_sorted(&mut self.tx_out, Pending { release, seq, frame, at: now });
+                insert_sorted(
+                    &mut self.tx_out,
+                    Pending {
+                        release,
+                        seq,
+                        frame,
+                        at: now,
+                    },
+                );
             }
             return Ok(());
         }
         if self.tx_held.is_none() && faults.reorder.roll(&mut self.rng, &frame) {
             self.stats.tx.reordered += 1;
-            self.tx_held = Some(Held { since: now, frame, at: now });
+            self.tx_held = Some(Held {
+                since: now,
+                frame,
+                at: now,
+            });
             if copies == 2 {
                 self.inner.send(&frame)?;
             }
@@ -514,7 +552,13 @@ impl<B: Bus> Bus for FaultBus<B> {
             if self.in_bus_off {
                 // Nothing is received while bus-off: drain and discard until the window or
                 // the caller's wait ends.
-                let end = self.cfg.bus_off.iter().filter(|w| w.contains(now)).map(|w| w.end()).max();
+                let end = self
+                    .cfg
+                    .bus_off
+                    .iter()
+                    .filter(|w| w.contains(now))
+                    .map(|w| w.end())
+                    .max();
                 let wait = earliest(deadline, end).map(|t| t.saturating_duration_since(now));
                 match self.inner.recv(wait)? {
                     Some(_) => self.stats.bus_off_discarded += 1,
@@ -526,9 +570,13 @@ impl<B: Bus> Bus for FaultBus<B> {
             if self.rx_out.first().is_some_and(|p| p.release <= now) {
                 let p = self.rx_out.remove(0);
                 self.delivered += 1;
-                return Ok(Some(Received { at: p.at, frame: p.frame }));
+                return Ok(Some(Received {
+                    at: p.at,
+                    frame: p.frame,
+                }));
             }
-            let wait = earliest(deadline, self.next_wakeup()).map(|t| t.saturating_duration_since(now));
+            let wait =
+                earliest(deadline, self.next_wakeup()).map(|t| t.saturating_duration_since(now));
             match self.inner.recv(wait)? {
                 // A frame that arrived during a bus-off window (read only now) never existed.
                 Some(r) if self.cfg.bus_off.iter().any(|w| w.contains(r.at)) => {

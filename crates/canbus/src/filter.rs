@@ -63,7 +63,10 @@ impl Filter {
             CanId::Standard(raw) => (raw as u32, SFF_MASK),
             CanId::Extended(raw) => (raw | EFF_FLAG, EFF_MASK),
         };
-        Filter { id: word, mask: bits | EFF_FLAG }
+        Filter {
+            id: word,
+            mask: bits | EFF_FLAG,
+        }
     }
 
     /// Passes identifiers that equal `id` in the bits set in `id_mask` (same format only).
@@ -73,7 +76,10 @@ impl Filter {
             CanId::Standard(raw) => (raw as u32, SFF_MASK),
             CanId::Extended(raw) => (raw | EFF_FLAG, EFF_MASK),
         };
-        Filter { id: word, mask: (id_mask & bits) | EFF_FLAG }
+        Filter {
+            id: word,
+            mask: (id_mask & bits) | EFF_FLAG,
+        }
     }
 
     /// Every standard COB-ID of one CANopen node in the predefined connection set: the low
@@ -86,12 +92,18 @@ impl Filter {
 
     /// The same filter with its sense inverted (passes what it used to block).
     pub const fn inverted(self) -> Filter {
-        Filter { id: self.id ^ INV_FLAG, mask: self.mask }
+        Filter {
+            id: self.id ^ INV_FLAG,
+            mask: self.mask,
+        }
     }
 
     /// Only data frames: additionally requires the `RTR` flag to be clear.
     pub const fn data_only(self) -> Filter {
-        Filter { id: self.id & !RTR_FLAG, mask: self.mask | RTR_FLAG }
+        Filter {
+            id: self.id & !RTR_FLAG,
+            mask: self.mask | RTR_FLAG,
+        }
     }
 
     /// The raw identifier word handed to the kernel (with [`INV_FLAG`] if inverted).
@@ -152,7 +164,10 @@ mod tests {
         assert!(f.matches(&data(CanId::std(0x181))));
         assert!(f.matches(&Frame::remote(CanId::std(0x181), 0)));
         assert!(!f.matches(&data(CanId::std(0x182))));
-        assert!(!f.matches(&data(CanId::Extended(0x181))), "format is part of the match");
+        assert!(
+            !f.matches(&data(CanId::Extended(0x181))),
+            "format is part of the match"
+        );
         assert!(!f.data_only().matches(&Frame::remote(CanId::std(0x181), 0)));
 
         let node5 = Filter::canopen_node(NodeId::new(5).unwrap());

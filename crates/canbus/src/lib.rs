@@ -36,3 +36,27 @@ pub use kernel::{ReopenPolicy, SocketCanBus, SocketCanConfig, TokioCanBus, TxRet
 pub use memory::{Advance, MemoryBus, MemoryEndpoint};
 pub use record::Recorder;
 pub use replay::{ReplayBus, ReplayConfig};
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn assert_send<T: Send>() {}
+    fn assert_send_sync<T: Send + Sync>() {}
+
+    #[test]
+    fn shells_can_move_to_their_threads() {
+        // The RT thread owns its SocketCAN bus; simulator threads own memory endpoints.
+        assert_send::<SocketCanBus>();
+        assert_send::<TokioCanBus>();
+        assert_send::<MemoryEndpoint>();
+        assert_send_sync::<MemoryBus>();
+        assert_send::<FaultBus<MemoryEndpoint>>();
+        assert_send::<ReplayBus>();
+        assert_send::<Recorder<MemoryEndpoint, Vec<u8>>>();
+        assert_send::<Box<dyn Bus + Send>>();
+        let hub = MemoryBus::lockstep(VirtualClock::default());
+        let mut boxed: Box<dyn Bus + Send> = Box::new(hub.endpoint());
+        assert_eq!(boxed.try_recv().unwrap(), None);
+    }
+}

@@ -23,6 +23,27 @@
 //! allocated up front ([`MemoryBus::with_queue_capacity`]); a full queue drops the new frame and
 //! counts it in the receiver's [`BusStats::drops`], as the kernel does when a socket's receive
 //! buffer is full.
+//!
+//! # Example: one lockstep step
+//!
+//! ```
+//! use canbus::{Bus, MemoryBus, VirtualClock};
+//! use canopen::{CanId, Duration, Frame, Instant};
+//!
+//! let clock = VirtualClock::default();
+//! let bus = MemoryBus::lockstep(clock.clone());
+//! let mut gateway = bus.endpoint();
+//! let mut drive = bus.endpoint();
+//!
+//! gateway.send(&Frame::from_array(CanId::std(0x080), []))?; // SYNC at t = 0
+//! clock.advance(Duration::from_micros(100)); // the harness moves time
+//! let sync = drive.try_recv()?.expect("delivered at once");
+//! assert_eq!(sync.at, Instant::ZERO);
+//! drive.send(&Frame::from_array(CanId::std(0x181), [0x27, 0x06]))?; // TPDO at t = 100 us
+//! assert_eq!(gateway.try_recv()?.map(|r| r.at), Some(Instant::from_micros(100)));
+//! assert_eq!(gateway.try_recv()?, None, "lockstep recv never blocks");
+//! # Ok::<(), canbus::BusError>(())
+//! ```
 
 use std::collections::VecDeque;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -143,7 +164,13 @@ impl MemoryBus {
             slots: Vec::new(),
             trace: None,
         };
-        Self { shared: Arc::new(Shared { time, hub: Mutex::new(hub), cond: Condvar::new() }) }
+        Self {
+            shared: Arc::new(Shared {
+                time,
+                hub: Mutex::new(hub),
+                cond: Condvar::new(),
+            }),
+        }
     }
 
     /// A lockstep bus on `clock` (the harness moves it; see the [module docs](self)).
@@ -196,7 +223,10 @@ impl MemoryBus {
         };
         hub.slots.push(slot);
         let index = hub.slots.len() - 1;
-        MemoryEndpoint { shared: Arc::clone(&self.shared), index }
+        MemoryEndpoint {
+            shared: Arc::clone(&self.shared),
+            index,
+        }
     }
 
     /// The bus's time (the virtual clock, or the monotonic clock).
@@ -292,7 +322,9 @@ impl MemoryEndpoint {
 
     /// The hub this endpoint is on.
     pub fn hub(&self) -> MemoryBus {
-        MemoryBus { shared: Arc::clone(&self.shared) }
+        MemoryBus {
+            shared: Arc::clone(&self.shared),
+        }
     }
 }
 
@@ -341,7 +373,12 @@ impl Bus for MemoryEndpoint {
                 trace.pop_front();
             }
             if *cap > 0 {
-                trace.push_back(TraceEntry { seq, at, from: self.index, frame: *frame });
+                trace.push_back(TraceEntry {
+                    seq,
+                    at,
+                    from: self.index,
+                    frame: *frame,
+                });
             }
         }
         drop(hub);
@@ -368,13 +405,21 @@ impl Bus for MemoryEndpoint {
                 return Ok(None);
             }
             hub = match deadline {
-                None => self.shared.cond.wait(hub).unwrap_or_else(|e| e.into_inner()),
+                None => self
+                    .shared
+                    .cond
+                    .wait(hub)
+                    .unwrap_or_else(|e| e.into_inner()),
                 Some(d) => {
                     let left = d.saturating_duration_since(std::time::Instant::now());
                     if left.is_zero() {
                         return Ok(None);
                     }
-                    self.shared.cond.wait_timeout(hub, left).unwrap_or_else(|e| e.into_inner()).0
+                    self.shared
+                        .cond
+                        .wait_timeout(hub, left)
+                        .unwrap_or_else(|e| e.into_inner())
+                        .0
                 }
             };
         }
@@ -401,8 +446,14 @@ mod tests {
     #[test]
     fn wire_time_advance() {
         let f = Frame::from_array(CanId::std(0x181), [0; 8]);
-        assert_eq!(Advance::WireTime { bitrate: 1_000_000 }.for_frame(&f), Duration::from_micros(135));
-        assert_eq!(Advance::WireTime { bitrate: 500_000 }.for_frame(&f), Duration::from_micros(270));
+        assert_eq!(
+            Advance::WireTime { bitrate: 1_000_000 }.for_frame(&f),
+            Duration::from_micros(135)
+        );
+        assert_eq!(
+            Advance::WireTime { bitrate: 500_000 }.for_frame(&f),
+            Duration::from_micros(270)
+        );
         assert_eq!(Advance::None.for_frame(&f), Duration::ZERO);
     }
 }

@@ -101,7 +101,14 @@ impl ReplayBus {
 
     /// From entries already read; line numbers are their positions (1-based).
     pub fn from_entries(entries: Vec<LogEntry>, cfg: ReplayConfig) -> Self {
-        Self::build(entries.into_iter().enumerate().map(|(i, e)| (i + 1, e)).collect(), cfg)
+        Self::build(
+            entries
+                .into_iter()
+                .enumerate()
+                .map(|(i, e)| (i + 1, e))
+                .collect(),
+            cfg,
+        )
     }
 
     fn build(lines: Vec<(usize, LogEntry)>, cfg: ReplayConfig) -> Self {
@@ -109,8 +116,10 @@ impl ReplayBus {
             Pacing::Virtual => cfg.start_at,
             Pacing::RealTime(clock) => clock.now(),
         };
-        let lines: Vec<_> =
-            lines.into_iter().filter(|(_, e)| cfg.iface.as_ref().is_none_or(|i| *i == e.iface)).collect();
+        let lines: Vec<_> = lines
+            .into_iter()
+            .filter(|(_, e)| cfg.iface.as_ref().is_none_or(|i| *i == e.iface))
+            .collect();
         let first = lines.first().map_or(Instant::ZERO, |(_, e)| e.at);
         let items: Vec<Item> = lines
             .into_iter()
@@ -120,7 +129,12 @@ impl ReplayBus {
                     (Expect::MarkedTx, _) => e.direction == Some(Direction::Tx),
                     (Expect::Matching(filters), LogFrame::Frame(f)) => matches_any(filters, &f),
                 };
-                Item { line, at: start + (e.at - first), frame: e.frame, ours }
+                Item {
+                    line,
+                    at: start + (e.at - first),
+                    frame: e.frame,
+                    ours,
+                }
             })
             .collect();
         let tx_next = items.iter().position(|i| i.ours);
@@ -145,7 +159,8 @@ impl ReplayBus {
 
     /// Expected transmissions not yet made.
     pub fn remaining_expected(&self) -> usize {
-        self.tx_next.map_or(0, |t| self.items[t..].iter().filter(|i| i.ours).count())
+        self.tx_next
+            .map_or(0, |t| self.items[t..].iter().filter(|i| i.ours).count())
     }
 
     /// The log line of the next expected transmission and its frame.
@@ -207,7 +222,11 @@ impl Bus for ReplayBus {
             return Err(BusError::ReplayUnexpected { sent: *frame });
         };
         if expected != *frame {
-            return Err(BusError::ReplayMismatch { line: item.line, expected, sent: *frame });
+            return Err(BusError::ReplayMismatch {
+                line: item.line,
+                expected,
+                sent: *frame,
+            });
         }
         self.tx_next = (t + 1..self.items.len()).find(|&i| self.items[i].ours);
         self.stats.tx += 1;
@@ -244,7 +263,8 @@ impl Bus for ReplayBus {
             LogFrame::Error(ef) => {
                 // Returned as an event: `Ok(None)` tells the caller to drain it.
                 self.stats.error_frames += 1;
-                self.events.push_back(BusEvent::from_error_frame(item.at, ef));
+                self.events
+                    .push_back(BusEvent::from_error_frame(item.at, ef));
                 Ok(None)
             }
         }

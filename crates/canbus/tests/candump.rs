@@ -42,14 +42,37 @@ fn golden_lines_parse_to_the_right_frames() {
         }
     );
     assert_eq!(log[1].frame, std_frame(0x000, &[0x81, 0x05]));
-    assert_eq!(log[2].frame, LogFrame::Frame(Frame::from_array(CanId::Extended(0x1234_5678), [0])));
-    assert_eq!(log[3].frame, LogFrame::Frame(Frame::from_array(CanId::Extended(0x1FFF_FFFF), [1, 2, 3, 4, 5, 6, 7, 8])));
-    assert_eq!(log[4].frame, LogFrame::Frame(Frame::remote(CanId::std(0x701), 0)));
-    assert_eq!(log[5].frame, LogFrame::Frame(Frame::remote(CanId::std(0x701), 1)));
-    assert_eq!(log[6].frame, LogFrame::Frame(Frame::remote(CanId::Extended(0xABCD), 8)));
+    assert_eq!(
+        log[2].frame,
+        LogFrame::Frame(Frame::from_array(CanId::Extended(0x1234_5678), [0]))
+    );
+    assert_eq!(
+        log[3].frame,
+        LogFrame::Frame(Frame::from_array(
+            CanId::Extended(0x1FFF_FFFF),
+            [1, 2, 3, 4, 5, 6, 7, 8]
+        ))
+    );
+    assert_eq!(
+        log[4].frame,
+        LogFrame::Frame(Frame::remote(CanId::std(0x701), 0))
+    );
+    assert_eq!(
+        log[5].frame,
+        LogFrame::Frame(Frame::remote(CanId::std(0x701), 1))
+    );
+    assert_eq!(
+        log[6].frame,
+        LogFrame::Frame(Frame::remote(CanId::Extended(0xABCD), 8))
+    );
     assert_eq!(log[7].frame, std_frame(0x080, &[]));
-    let LogFrame::Error(ef) = log[8].frame else { panic!("{:?}", log[8]) };
-    assert_eq!(ef, ErrorFrame::new(CAN_ERR_CRTL | CAN_ERR_CNT, [0, 0x30, 0, 0, 0, 0, 0x88, 5]));
+    let LogFrame::Error(ef) = log[8].frame else {
+        panic!("{:?}", log[8])
+    };
+    assert_eq!(
+        ef,
+        ErrorFrame::new(CAN_ERR_CRTL | CAN_ERR_CNT, [0, 0x30, 0, 0, 0, 0, 0x88, 5])
+    );
     assert_eq!(ef.kind(), BusEventKind::State(BusState::ErrorPassive));
     assert_eq!(log[9].direction, Some(Direction::Tx));
     assert_eq!(log[10].direction, Some(Direction::Rx));
@@ -84,7 +107,10 @@ fn formatting_follows_candump() {
     assert_eq!(e.to_string(), "(0000000000.000042) vcan0 00A#AB01");
     let ext = LogFrame::Frame(Frame::from_array(CanId::Extended(0x1A), []));
     assert_eq!(ext.to_string(), "0000001A#");
-    assert_eq!(LogFrame::Error(ErrorFrame::restarted()).to_string(), "20000100#0000000000000000");
+    assert_eq!(
+        LogFrame::Error(ErrorFrame::restarted()).to_string(),
+        "20000100#0000000000000000"
+    );
 }
 
 #[test]
@@ -94,14 +120,23 @@ fn lenient_input_is_accepted() {
     let e = parse_line("(1.5)   can0 1a2#de.ad.be.ef").unwrap().unwrap();
     assert_eq!(e.at, Instant::from_micros(1_500_000));
     assert_eq!(e.frame, std_frame(0x1A2, &[0xDE, 0xAD, 0xBE, 0xEF]));
-    assert_eq!(parse_frame("123#r3").unwrap(), LogFrame::Frame(Frame::remote(CanId::std(0x123), 3)));
-    assert_eq!(parse_frame("123#1122334455667788_9").unwrap(), std_frame(0x123, &[0x11, 0x22, 0x33, 0x44, 0x55, 0x66, 0x77, 0x88]));
+    assert_eq!(
+        parse_frame("123#r3").unwrap(),
+        LogFrame::Frame(Frame::remote(CanId::std(0x123), 3))
+    );
+    assert_eq!(
+        parse_frame("123#1122334455667788_9").unwrap(),
+        std_frame(0x123, &[0x11, 0x22, 0x33, 0x44, 0x55, 0x66, 0x77, 0x88])
+    );
     assert_eq!(parse_line("").unwrap(), None);
     assert_eq!(
         parse_line("DROPCOUNT: dropped 3 CAN frames on 'can0' socket (total drops 3)").unwrap(),
         None
     );
-    assert_eq!(parse_line("(1.123456789) can0 001#").unwrap().unwrap().at, Instant::from_micros(1_123_456));
+    assert_eq!(
+        parse_line("(1.123456789) can0 001#").unwrap().unwrap().at,
+        Instant::from_micros(1_123_456)
+    );
 }
 
 #[test]
@@ -134,7 +169,16 @@ fn reader_reports_line_numbers() {
     assert!(r.next().unwrap().is_ok());
     let err = r.next().unwrap().unwrap_err();
     assert_eq!(err.line(), 3, "blank line 2 is skipped but counted");
-    assert!(matches!(err, LogError::Parse { line: 3, kind: ParseError::Id }));
-    assert_eq!(err.to_string(), "candump log line 3: id must be 3 (standard) or 8 (extended/error) hex digits");
+    assert!(matches!(
+        err,
+        LogError::Parse {
+            line: 3,
+            kind: ParseError::Id
+        }
+    ));
+    assert_eq!(
+        err.to_string(),
+        "candump log line 3: id must be 3 (standard) or 8 (extended/error) hex digits"
+    );
     assert!(r.next().is_none());
 }

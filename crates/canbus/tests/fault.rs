@@ -46,7 +46,8 @@ fn mixed_run(seed: u64) -> (Vec<Received>, canbus::FaultStats) {
     let (clock, mut sim, mut gw) = rig(cfg);
     let mut got = vec![];
     for i in 0..1000u32 {
-        sim.send(&f(0x180 + (i % 4) as u16, &i.to_le_bytes())).unwrap();
+        sim.send(&f(0x180 + (i % 4) as u16, &i.to_le_bytes()))
+            .unwrap();
         got.extend(drain(&mut gw));
         clock.advance(Duration::from_micros(100));
     }
@@ -116,7 +117,9 @@ fn corrupt_flips_exactly_one_payload_bit() {
     let mut cfg = FaultConfig::new(9);
     cfg.rx.corrupt = FaultSpec::always();
     let (_, mut sim, mut gw) = rig(cfg);
-    let sent: Vec<Frame> = (0..50u8).map(|i| f(0x281, &[i, 0xFF, 0x00, i ^ 0x5A])).collect();
+    let sent: Vec<Frame> = (0..50u8)
+        .map(|i| f(0x281, &[i, 0xFF, 0x00, i ^ 0x5A]))
+        .collect();
     for fr in &sent {
         sim.send(fr).unwrap();
     }
@@ -125,12 +128,20 @@ fn corrupt_flips_exactly_one_payload_bit() {
     let got = frames(&drain(&mut gw));
     assert_eq!(got.len(), 52);
     for (s, g) in sent.iter().zip(&got) {
-        let flipped: u32 =
-            s.data().iter().zip(g.data()).map(|(a, b)| (a ^ b).count_ones()).sum();
+        let flipped: u32 = s
+            .data()
+            .iter()
+            .zip(g.data())
+            .map(|(a, b)| (a ^ b).count_ones())
+            .sum();
         assert_eq!(flipped, 1, "{s} -> {g}");
         assert_eq!((s.id(), s.dlc()), (g.id(), g.dlc()));
     }
-    assert_eq!(got[50], Frame::remote(CanId::std(0x701), 1), "remote frames untouched");
+    assert_eq!(
+        got[50],
+        Frame::remote(CanId::std(0x701), 1),
+        "remote frames untouched"
+    );
     assert_eq!(got[51], f(0x080, &[]), "empty frames untouched");
     assert_eq!(gw.fault_stats().rx.corrupted, 50);
 }
@@ -149,7 +160,13 @@ fn delay_holds_a_frame_and_lets_others_overtake() {
     assert_eq!(drain(&mut gw), []);
     clock.set(Instant::from_millis(1));
     let late = drain(&mut gw);
-    assert_eq!(late, [Received { at: Instant::from_millis(1), frame: f(0x181, &[1]) }]);
+    assert_eq!(
+        late,
+        [Received {
+            at: Instant::from_millis(1),
+            frame: f(0x181, &[1])
+        }]
+    );
     assert_eq!(gw.fault_stats().rx.delayed, 1);
     assert_eq!(gw.next_wakeup(), None);
 }
@@ -163,7 +180,12 @@ fn duplicate_delivers_twice() {
     sim.send(&f(0x182, &[2])).unwrap();
     assert_eq!(
         frames(&drain(&mut gw)),
-        [f(0x181, &[1]), f(0x181, &[1]), f(0x182, &[2]), f(0x182, &[2])]
+        [
+            f(0x181, &[1]),
+            f(0x181, &[1]),
+            f(0x182, &[2]),
+            f(0x182, &[2])
+        ]
     );
     assert_eq!(gw.fault_stats().rx.duplicated, 2);
 }
@@ -179,7 +201,11 @@ fn reorder_swaps_with_the_next_frame_or_gives_up_after_the_hold() {
     sim.send(&f(0x182, &[2])).unwrap();
     let got = drain(&mut gw);
     assert_eq!(frames(&got), [f(0x182, &[2]), f(0x181, &[1])]);
-    assert_eq!(got[1].at, Instant::from_micros(100), "stamped no earlier than its successor");
+    assert_eq!(
+        got[1].at,
+        Instant::from_micros(100),
+        "stamped no earlier than its successor"
+    );
 
     // Alone, it waits for the hold time.
     sim.send(&f(0x181, &[3])).unwrap();
@@ -207,22 +233,42 @@ fn bus_off_window_refuses_sends_hides_frames_and_reports_events() {
     assert_eq!(ev.kind, BusEventKind::State(BusState::BusOff));
     assert_eq!(ev.at, Instant::from_micros(1500));
     assert_eq!(gw.poll_event(), None);
-    assert_eq!(sim.try_recv().unwrap(), None, "the refused frame never reached the bus");
+    assert_eq!(
+        sim.try_recv().unwrap(),
+        None,
+        "the refused frame never reached the bus"
+    );
 
     clock.set(Instant::from_millis(3));
     sim.send(&f(0x181, &[2])).unwrap();
-    assert_eq!(gw.try_recv().unwrap(), None, "recv returns once for the restart event");
-    assert_eq!(gw.poll_event().map(|e| e.kind), Some(BusEventKind::Restarted));
+    assert_eq!(
+        gw.try_recv().unwrap(),
+        None,
+        "recv returns once for the restart event"
+    );
+    assert_eq!(
+        gw.poll_event().map(|e| e.kind),
+        Some(BusEventKind::Restarted)
+    );
     assert_eq!(frames(&drain(&mut gw)), [f(0x181, &[2])]);
     gw.send(&f(0x201, &[2])).unwrap();
-    assert_eq!(sim.try_recv().unwrap().map(|r| r.frame), Some(f(0x201, &[2])));
+    assert_eq!(
+        sim.try_recv().unwrap().map(|r| r.frame),
+        Some(f(0x201, &[2]))
+    );
 
     let s = gw.fault_stats();
-    assert_eq!((s.bus_off_windows, s.bus_off_rejected, s.bus_off_discarded), (1, 1, 1));
+    assert_eq!(
+        (s.bus_off_windows, s.bus_off_rejected, s.bus_off_discarded),
+        (1, 1, 1)
+    );
 
     gw.bus_off_for(Duration::from_millis(1));
     assert!(gw.is_bus_off());
-    assert_eq!(gw.poll_event().map(|e| e.kind), Some(BusEventKind::State(BusState::BusOff)));
+    assert_eq!(
+        gw.poll_event().map(|e| e.kind),
+        Some(BusEventKind::State(BusState::BusOff))
+    );
 }
 
 #[test]
@@ -249,5 +295,8 @@ fn tx_faults_apply_to_sent_frames() {
     assert_eq!(gw.try_recv().unwrap(), None);
     assert_eq!(frames(&drain(&mut sim)), [f(0x201, &[7])]);
     let s = gw.fault_stats().tx;
-    assert_eq!((s.seen, s.dropped, s.duplicated, s.delayed, s.corrupted), (4, 1, 1, 1, 1));
+    assert_eq!(
+        (s.seen, s.dropped, s.duplicated, s.delayed, s.corrupted),
+        (4, 1, 1, 1, 1)
+    );
 }

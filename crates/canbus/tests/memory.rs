@@ -35,7 +35,11 @@ fn broadcast_reaches_every_other_endpoint_but_not_the_sender() {
 
     let mut own = hub.endpoint_with(vec![Filter::ALL], true);
     own.send(&f(0x701, &[5])).unwrap();
-    assert_eq!(drain(&mut own), vec![f(0x701, &[5])], "recv_own delivers to the sender too");
+    assert_eq!(
+        drain(&mut own),
+        vec![f(0x701, &[5])],
+        "recv_own delivers to the sender too"
+    );
     assert_eq!(drain(&mut a), vec![f(0x701, &[5])]);
 }
 
@@ -46,21 +50,47 @@ fn every_endpoint_sees_the_single_global_order() {
     let mut b = hub.endpoint();
     let mut obs1 = hub.endpoint();
     let mut obs2 = hub.endpoint();
-    let sends = [(0usize, 0x080u16), (1, 0x181), (0, 0x201), (1, 0x182), (1, 0x183), (0, 0x000)];
+    let sends = [
+        (0usize, 0x080u16),
+        (1, 0x181),
+        (0, 0x201),
+        (1, 0x182),
+        (1, 0x183),
+        (0, 0x000),
+    ];
     for (who, id) in sends {
         let frame = f(id, &[id as u8]);
-        if who == 0 { a.send(&frame) } else { b.send(&frame) }.unwrap();
+        if who == 0 {
+            a.send(&frame)
+        } else {
+            b.send(&frame)
+        }
+        .unwrap();
     }
     let expected: Vec<Frame> = sends.iter().map(|&(_, id)| f(id, &[id as u8])).collect();
     assert_eq!(drain(&mut obs1), expected);
     assert_eq!(drain(&mut obs2), expected);
     // a sees b's frames and b sees a's, each in that same order.
-    assert_eq!(drain(&mut a), vec![f(0x181, &[0x81]), f(0x182, &[0x82]), f(0x183, &[0x83])]);
-    assert_eq!(drain(&mut b), vec![f(0x080, &[0x80]), f(0x201, &[0x01]), f(0x000, &[0x00])]);
+    assert_eq!(
+        drain(&mut a),
+        vec![f(0x181, &[0x81]), f(0x182, &[0x82]), f(0x183, &[0x83])]
+    );
+    assert_eq!(
+        drain(&mut b),
+        vec![f(0x080, &[0x80]), f(0x201, &[0x01]), f(0x000, &[0x00])]
+    );
     let trace = hub.take_trace();
     let seqs: Vec<u64> = trace.iter().map(|t| t.seq).collect();
     assert_eq!(seqs, [1, 2, 3, 4, 5, 6]);
-    assert_eq!(trace[1], TraceEntry { seq: 2, at: Instant::ZERO, from: 1, frame: expected[1] });
+    assert_eq!(
+        trace[1],
+        TraceEntry {
+            seq: 2,
+            at: Instant::ZERO,
+            from: 1,
+            frame: expected[1]
+        }
+    );
     assert_eq!(hub.sequence(), 6);
 }
 
@@ -75,14 +105,25 @@ fn per_endpoint_filters_behave_like_the_kernel() {
     for id in [0x000, 0x080, 0x205, 0x206, 0x605, 0x705] {
         master.send(&f(id, &[0])).unwrap();
     }
-    master.send(&Frame::from_array(CanId::Extended(0x605), [0])).unwrap();
+    master
+        .send(&Frame::from_array(CanId::Extended(0x605), [0]))
+        .unwrap();
     let ids = |v: Vec<Frame>| v.iter().map(|f| f.id()).collect::<Vec<_>>();
     assert_eq!(
         ids(drain(&mut drive5)),
-        [CanId::std(0x000), CanId::std(0x205), CanId::std(0x605), CanId::std(0x705)],
+        [
+            CanId::std(0x000),
+            CanId::std(0x205),
+            CanId::std(0x605),
+            CanId::std(0x705)
+        ],
         "extended 0x605 is another identifier"
     );
-    assert_eq!(drain(&mut deaf), vec![], "an empty filter list receives nothing");
+    assert_eq!(
+        drain(&mut deaf),
+        vec![],
+        "an empty filter list receives nothing"
+    );
     assert_eq!(ids(drain(&mut not_sync)).len(), 6, "everything but SYNC");
     drive5.set_filters(vec![Filter::ALL]);
     master.send(&f(0x123, &[])).unwrap();
@@ -111,13 +152,15 @@ fn lockstep_stamps_come_from_the_virtual_clock() {
 #[test]
 fn wire_time_advance_serialises_frames() {
     let clock = VirtualClock::default();
-    let hub = MemoryBus::lockstep(clock.clone()).with_advance(Advance::WireTime { bitrate: 1_000_000 });
+    let hub =
+        MemoryBus::lockstep(clock.clone()).with_advance(Advance::WireTime { bitrate: 1_000_000 });
     let mut a = hub.endpoint();
     let mut b = hub.endpoint();
     a.send(&f(0x080, &[])).unwrap(); // 55 bits
     a.send(&f(0x201, &[0; 8])).unwrap(); // 135 bits
-    let stamps: Vec<u64> =
-        std::iter::from_fn(|| b.try_recv().unwrap()).map(|r| r.at.as_micros()).collect();
+    let stamps: Vec<u64> = std::iter::from_fn(|| b.try_recv().unwrap())
+        .map(|r| r.at.as_micros())
+        .collect();
     assert_eq!(stamps, [55, 190]);
     assert_eq!(clock.now(), Instant::from_micros(190));
 }

@@ -37,13 +37,31 @@ fn playback_delivers_lines_at_their_rebased_time() {
     assert_eq!(bus.recv(Some(Duration::from_micros(600))).unwrap(), None);
     assert_eq!(bus.now(), Instant::from_micros(100_600));
     let r = bus.recv(Some(Duration::from_micros(400))).unwrap().unwrap();
-    assert_eq!((r.at, r.frame), (Instant::from_millis(101), f(0x601, &[0x40, 0x41, 0x60, 0, 0, 0, 0, 0])));
-    assert_eq!(bus.recv(None).unwrap().unwrap().frame.id(), CanId::std(0x581));
+    assert_eq!(
+        (r.at, r.frame),
+        (
+            Instant::from_millis(101),
+            f(0x601, &[0x40, 0x41, 0x60, 0, 0, 0, 0, 0])
+        )
+    );
+    assert_eq!(
+        bus.recv(None).unwrap().unwrap().frame.id(),
+        CanId::std(0x581)
+    );
     // can1's line is skipped; the error frame becomes an event.
     assert_eq!(bus.recv(None).unwrap(), None);
     let ev = bus.poll_event().unwrap();
-    assert_eq!((ev.at, ev.kind), (Instant::from_millis(105), BusEventKind::State(BusState::BusOff)));
-    assert_eq!(bus.recv(None).unwrap().unwrap().at, Instant::from_millis(110));
+    assert_eq!(
+        (ev.at, ev.kind),
+        (
+            Instant::from_millis(105),
+            BusEventKind::State(BusState::BusOff)
+        )
+    );
+    assert_eq!(
+        bus.recv(None).unwrap().unwrap().at,
+        Instant::from_millis(110)
+    );
     assert!(bus.is_finished());
     assert_eq!(bus.recv(Some(Duration::from_millis(1))).unwrap(), None);
     // Without expectations, whatever is sent is accepted and kept.
@@ -55,7 +73,11 @@ fn playback_delivers_lines_at_their_rebased_time() {
 
 #[test]
 fn expected_transmissions_gate_the_replies() {
-    let cfg = ReplayConfig { iface: Some("can0".into()), expect: Expect::MarkedTx, ..Default::default() };
+    let cfg = ReplayConfig {
+        iface: Some("can0".into()),
+        expect: Expect::MarkedTx,
+        ..Default::default()
+    };
     let mut bus = ReplayBus::from_reader(SDO_LOG.as_bytes(), cfg).unwrap();
     assert_eq!(bus.remaining_expected(), 1);
     assert_eq!(bus.recv(None).unwrap().unwrap().frame, f(0x701, &[5]));
@@ -63,18 +85,29 @@ fn expected_transmissions_gate_the_replies() {
     assert_eq!(bus.recv(Some(Duration::from_millis(50))).unwrap(), None);
     let wrong = f(0x601, &[0x40, 0x42, 0x60, 0, 0, 0, 0, 0]);
     match bus.send(&wrong) {
-        Err(BusError::ReplayMismatch { line, expected, sent }) => {
+        Err(BusError::ReplayMismatch {
+            line,
+            expected,
+            sent,
+        }) => {
             assert_eq!(line, 2);
             assert_eq!(expected, f(0x601, &[0x40, 0x41, 0x60, 0, 0, 0, 0, 0]));
             assert_eq!(sent, wrong);
         }
         other => panic!("{other:?}"),
     }
-    bus.send(&f(0x601, &[0x40, 0x41, 0x60, 0, 0, 0, 0, 0])).unwrap();
+    bus.send(&f(0x601, &[0x40, 0x41, 0x60, 0, 0, 0, 0, 0]))
+        .unwrap();
     assert_eq!(bus.remaining_expected(), 0);
     let reply = bus.recv(None).unwrap().unwrap();
-    assert_eq!(reply.frame, f(0x581, &[0x4B, 0x41, 0x60, 0, 0x37, 0x02, 0, 0]));
-    assert!(matches!(bus.send(&f(0x000, &[1, 0])), Err(BusError::ReplayUnexpected { .. })));
+    assert_eq!(
+        reply.frame,
+        f(0x581, &[0x4B, 0x41, 0x60, 0, 0x37, 0x02, 0, 0])
+    );
+    assert!(matches!(
+        bus.send(&f(0x000, &[1, 0])),
+        Err(BusError::ReplayUnexpected { .. })
+    ));
 }
 
 #[test]
@@ -86,14 +119,20 @@ fn expectations_by_filter() {
         ..Default::default()
     };
     let bus = ReplayBus::from_reader(SDO_LOG.as_bytes(), cfg).unwrap();
-    assert_eq!(bus.next_expected(), Some((2, f(0x601, &[0x40, 0x41, 0x60, 0, 0, 0, 0, 0]))));
+    assert_eq!(
+        bus.next_expected(),
+        Some((2, f(0x601, &[0x40, 0x41, 0x60, 0, 0, 0, 0, 0])))
+    );
 }
 
 #[test]
 fn real_time_pacing_sleeps_until_each_line() {
     let log = "(5.000000) can0 080#\n(5.020000) can0 080#\n";
     let clock = MonotonicClock::new();
-    let cfg = ReplayConfig { pacing: Pacing::RealTime(clock), ..Default::default() };
+    let cfg = ReplayConfig {
+        pacing: Pacing::RealTime(clock),
+        ..Default::default()
+    };
     let mut bus = ReplayBus::from_reader(log.as_bytes(), cfg).unwrap();
     let a = bus.recv(None).unwrap().unwrap();
     let b = bus.recv(None).unwrap().unwrap();
@@ -136,7 +175,11 @@ fn a_recorded_session_replays_with_its_transmissions_checked() {
 
     // ...and replay it against the same master behaviour: every SYNC must be sent, in order,
     // before the drive's reply is handed back.
-    let cfg = ReplayConfig { expect: Expect::MarkedTx, start_at: Instant::from_millis(1), ..Default::default() };
+    let cfg = ReplayConfig {
+        expect: Expect::MarkedTx,
+        start_at: Instant::from_millis(1),
+        ..Default::default()
+    };
     let mut bus = ReplayBus::from_reader(text.as_bytes(), cfg).unwrap();
     for cycle in 0..3u8 {
         bus.send(&f(0x080, &[])).unwrap();
@@ -145,6 +188,9 @@ fn a_recorded_session_replays_with_its_transmissions_checked() {
         assert_eq!(r.at, Instant::from_millis(1 + 2 * u64::from(cycle)));
     }
     assert_eq!(bus.recv(Some(Duration::from_millis(2))).unwrap(), None);
-    assert_eq!(bus.poll_event().unwrap().kind, BusEventKind::State(BusState::ErrorWarning));
+    assert_eq!(
+        bus.poll_event().unwrap().kind,
+        BusEventKind::State(BusState::ErrorWarning)
+    );
     assert!(bus.is_finished());
 }

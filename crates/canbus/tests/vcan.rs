@@ -36,6 +36,14 @@ fn ip(args: &[&str]) {
     assert!(status.success(), "ip {} failed: {status}", args.join(" "));
 }
 
+/// `ip` whose failure does not matter (cleanup of what may not exist).
+fn quiet_ip(args: &[&str]) {
+    let _ = Command::new("ip")
+        .args(args)
+        .stderr(std::process::Stdio::null())
+        .status();
+}
+
 fn f(id: u16, data: &[u8]) -> Frame {
     Frame::new(CanId::std(id), data).unwrap()
 }
@@ -70,7 +78,7 @@ struct Up<'a>(&'a str);
 
 impl Drop for Up<'_> {
     fn drop(&mut self) {
-        let _ = Command::new("ip").args(["link", "set", self.0, "up"]).status();
+        quiet_ip(&["link", "set", self.0, "up"]);
     }
 }
 
@@ -79,7 +87,7 @@ struct Scratch(&'static str);
 
 impl Drop for Scratch {
     fn drop(&mut self) {
-        let _ = Command::new("ip").args(["link", "del", "dev", self.0]).status();
+        quiet_ip(&["link", "del", "dev", self.0]);
     }
 }
 
@@ -101,7 +109,11 @@ fn vcan_frames_pass_between_two_sockets_in_order() {
     }
     let got: Vec<Frame> = recv_n(&mut b, sent.len()).iter().map(|r| r.frame).collect();
     assert_eq!(got, sent);
-    assert_eq!(a.recv(Some(Duration::from_millis(50))).unwrap(), None, "own frames not looped back");
+    assert_eq!(
+        a.recv(Some(Duration::from_millis(50))).unwrap(),
+        None,
+        "own frames not looped back"
+    );
     assert_eq!(a.stats().tx, 4);
     assert_eq!(b.stats().rx, 4);
     assert_eq!(b.stats().drops, 0);
@@ -127,10 +139,19 @@ fn vcan_kernel_filters_block_foreign_ids() {
     for id in [0x181, 0x185, 0x123, 0x705, 0x606] {
         master.send(&f(id, &[id as u8])).unwrap();
     }
-    master.send(&Frame::from_array(CanId::Extended(0x185), [0])).unwrap();
-    let got: Vec<CanId> = recv_n(&mut drive5, 3).iter().map(|r| r.frame.id()).collect();
+    master
+        .send(&Frame::from_array(CanId::Extended(0x185), [0]))
+        .unwrap();
+    let got: Vec<CanId> = recv_n(&mut drive5, 3)
+        .iter()
+        .map(|r| r.frame.id())
+        .collect();
     assert_eq!(got, [CanId::std(0x185), CanId::std(0x705)]);
-    assert_eq!(drive5.stats().drops, 0, "blocked in the kernel, not by the shell");
+    assert_eq!(
+        drive5.stats().drops,
+        0,
+        "blocked in the kernel, not by the shell"
+    );
     assert_eq!(deaf.recv(Some(Duration::from_millis(50))).unwrap(), None);
 }
 
@@ -152,7 +173,12 @@ fn vcan_timestamps_are_monotonic_and_near_now() {
         assert!(r.at <= after, "not in the future: {:?} > {:?}", r.at, after);
         // The kernel stamped it between our send and our read, give or take clock mapping
         // noise; 100 ms is generous for an emulated guest.
-        assert!(r.at + Duration::from_millis(100) >= before, "{:?} long before {:?}", r.at, before);
+        assert!(
+            r.at + Duration::from_millis(100) >= before,
+            "{:?} long before {:?}",
+            r.at,
+            before
+        );
         last = r.at;
     }
 }
@@ -177,7 +203,10 @@ fn vcan_interface_down_gives_enetdown_then_reopens() {
     ip(&["link", "set", &name, "up"]);
     let start = std::time::Instant::now();
     while !a.is_up() {
-        assert!(start.elapsed() < std::time::Duration::from_secs(5), "no reopen within 5 s");
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(5),
+            "no reopen within 5 s"
+        );
         match a.recv(Some(Duration::from_millis(20))) {
             Ok(_) | Err(BusError::NetDown { .. }) => {}
             Err(e) => panic!("{e}"),
@@ -198,7 +227,7 @@ fn vcan_interface_down_gives_enetdown_then_reopens() {
 fn vcan_removed_interface_gives_enodev_then_reopens_when_it_returns() {
     let _g = serial();
     const NAME: &str = "hgscratch0";
-    let _ = Command::new("ip").args(["link", "del", "dev", NAME]).status();
+    quiet_ip(&["link", "del", "dev", NAME]);
     ip(&["link", "add", "dev", NAME, "type", "vcan"]);
     let _cleanup = Scratch(NAME);
     ip(&["link", "set", NAME, "up"]);
@@ -206,7 +235,10 @@ fn vcan_removed_interface_gives_enodev_then_reopens_when_it_returns() {
 
     ip(&["link", "del", "dev", NAME]);
     let err = a.send(&f(0x080, &[])).unwrap_err();
-    assert!(matches!(err, BusError::NoDevice { .. } | BusError::NetDown { .. }), "{err}");
+    assert!(
+        matches!(err, BusError::NoDevice { .. } | BusError::NetDown { .. }),
+        "{err}"
+    );
     // Reopen attempts now fail in if_nametoindex: ENODEV.
     std::thread::sleep(std::time::Duration::from_millis(20));
     let err = a.send(&f(0x080, &[])).unwrap_err();
@@ -216,7 +248,10 @@ fn vcan_removed_interface_gives_enodev_then_reopens_when_it_returns() {
     ip(&["link", "set", NAME, "up"]);
     let start = std::time::Instant::now();
     while !a.is_up() {
-        assert!(start.elapsed() < std::time::Duration::from_secs(5), "no reopen within 5 s");
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(5),
+            "no reopen within 5 s"
+        );
         let _ = a.recv(Some(Duration::from_millis(20)));
     }
     let mut b = open(SocketCanConfig::new(NAME));
@@ -226,25 +261,17 @@ fn vcan_removed_interface_gives_enodev_then_reopens_when_it_returns() {
 
 #[test]
 #[ignore = "needs vcan0: run in the vcan guest (scripts/test-all)"]
-fn vcan_lazy_open_waits_for_a_missing_interface() {
-    let _g = serial();
-    let cfg = SocketCanConfig::new("hgmissing0").with_reopen(fast_reopen());
-    let mut a = SocketCanBus::open_lazy(cfg).expect("lazy open tolerates a missing interface");
-    assert!(!a.is_up());
-    let err = a.send(&f(0x080, &[])).unwrap_err();
-    assert!(matches!(err, BusError::NoDevice { .. }), "{err}");
-    assert!(matches!(SocketCanBus::open(SocketCanConfig::new("hgmissing0")), Err(BusError::NoDevice { .. })));
-}
-
-#[test]
-#[ignore = "needs vcan0: run in the vcan guest (scripts/test-all)"]
 fn vcan_tokio_socket_sends_and_receives() {
     let _g = serial();
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
     rt.block_on(async {
         let mut a = TokioCanBus::open(SocketCanConfig::new(&iface())).unwrap();
         let filters = vec![Filter::id(CanId::std(0x581))];
-        let mut b = TokioCanBus::open(SocketCanConfig::new(&iface()).with_filters(filters)).unwrap();
+        let mut b =
+            TokioCanBus::open(SocketCanConfig::new(&iface()).with_filters(filters)).unwrap();
         a.send(&f(0x123, &[0])).await.unwrap();
         a.send(&f(0x581, &[0x4B, 0x41, 0x60])).await.unwrap();
         let r = tokio::time::timeout(std::time::Duration::from_secs(2), b.recv())
@@ -257,4 +284,134 @@ fn vcan_tokio_socket_sends_and_receives() {
         assert_eq!(a.stats().tx, 2);
         assert_eq!(b.stats().rx, 1);
     });
+}
+
+#[test]
+#[ignore = "needs vcan0: run in the vcan guest (scripts/test-all)"]
+fn vcan_error_frames_become_bus_state_events() {
+    use canbus::event::{CAN_ERR_BUSOFF, CAN_ERR_RESTARTED};
+    use canbus::{BusState, ErrorFrame};
+    use socketcan::{CanErrorFrame, CanFrame, Frame as _, Socket};
+    let _g = serial();
+    // A controller's error frames, forged by a raw socket: vcan delivers them like a driver's.
+    let raw = socketcan::CanSocket::open(&iface()).unwrap();
+    let mut watcher = open(SocketCanConfig::new(&iface()));
+    let mut blind = open(SocketCanConfig::new(&iface()).with_error_mask(0));
+    let busoff = CanErrorFrame::new_error(CAN_ERR_BUSOFF, &[]).unwrap();
+    raw.write_frame(&CanFrame::Error(busoff)).unwrap();
+    assert_eq!(
+        watcher.recv(WAIT).unwrap(),
+        None,
+        "recv returns for the event"
+    );
+    let ev = watcher.poll_event().expect("bus-off event");
+    assert_eq!(ev.kind, BusEventKind::State(BusState::BusOff));
+    assert_eq!(
+        ev.error_frame,
+        Some(ErrorFrame::new(CAN_ERR_BUSOFF, [0; 8]))
+    );
+    assert_eq!(watcher.bus_state(), BusState::BusOff);
+    let restarted = CanErrorFrame::new_error(CAN_ERR_RESTARTED, &[]).unwrap();
+    raw.write_frame(&CanFrame::Error(restarted)).unwrap();
+    assert_eq!(watcher.recv(WAIT).unwrap(), None);
+    assert_eq!(
+        watcher.poll_event().map(|e| e.kind),
+        Some(BusEventKind::Restarted)
+    );
+    assert_eq!(watcher.bus_state(), BusState::ErrorActive);
+    assert_eq!(watcher.stats().error_frames, 2);
+    // Data frames still flow, and a socket with an empty error mask never saw the errors.
+    raw.write_frame(&CanFrame::from_raw_id(0x181, &[1]).unwrap())
+        .unwrap();
+    assert_eq!(
+        watcher.recv(WAIT).unwrap().map(|r| r.frame),
+        Some(f(0x181, &[1]))
+    );
+    assert_eq!(
+        blind.recv(WAIT).unwrap().map(|r| r.frame),
+        Some(f(0x181, &[1]))
+    );
+    assert_eq!(blind.poll_event(), None);
+    assert_eq!(blind.stats().error_frames, 0);
+}
+
+#[test]
+#[ignore = "needs vcan0: run in the vcan guest (scripts/test-all)"]
+fn vcan_tokio_recv_wakes_when_the_interface_goes_down() {
+    let _g = serial();
+    const NAME: &str = "hgscratch1";
+    quiet_ip(&["link", "del", "dev", NAME]);
+    ip(&["link", "add", "dev", NAME, "type", "vcan"]);
+    let _cleanup = Scratch(NAME);
+    ip(&["link", "set", NAME, "up"]);
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let cfg = SocketCanConfig::new(NAME).with_reopen(fast_reopen());
+        let mut a = TokioCanBus::open(cfg).unwrap();
+        let down = tokio::task::spawn_blocking(|| {
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            ip(&["link", "set", NAME, "down"]);
+        });
+        // Only EPOLLERR signals the pending ENETDOWN: recv must wake for it.
+        let res = tokio::time::timeout(std::time::Duration::from_secs(3), a.recv())
+            .await
+            .expect("recv woke up for ENETDOWN");
+        assert!(matches!(res, Err(BusError::NetDown { .. })), "{res:?}");
+        down.await.unwrap();
+        ip(&["link", "set", NAME, "up"]);
+        let start = std::time::Instant::now();
+        while !a.is_up() {
+            assert!(
+                start.elapsed() < std::time::Duration::from_secs(5),
+                "no reopen"
+            );
+            let _ = tokio::time::timeout(std::time::Duration::from_millis(50), a.recv()).await;
+        }
+        assert!(a.stats().reopens >= 1);
+    });
+}
+
+// These two need no CAN support: they check the errors a missing or non-CAN interface gives.
+
+#[test]
+fn lazy_open_waits_for_a_missing_interface() {
+    let cfg = SocketCanConfig::new("hgmissing0").with_reopen(fast_reopen());
+    let mut a = SocketCanBus::open_lazy(cfg).expect("lazy open tolerates a missing interface");
+    assert!(!a.is_up());
+    // The first attempt is due at once and fails in if_nametoindex: ENODEV.
+    let err = a.send(&f(0x080, &[])).unwrap_err();
+    assert!(matches!(err, BusError::NoDevice { .. }), "{err}");
+    let err = a.recv(Some(Duration::from_millis(1))).unwrap_err();
+    assert!(matches!(err, BusError::NoDevice { .. }), "{err}");
+    assert_eq!(a.stats().reopens, 0);
+    let strict = SocketCanBus::open(SocketCanConfig::new("hgmissing0"));
+    assert!(
+        matches!(strict, Err(BusError::NoDevice { .. })),
+        "{strict:?}"
+    );
+}
+
+#[test]
+fn opening_a_non_can_interface_is_a_typed_error() {
+    // Without kernel CAN support socket(AF_CAN) fails (EAFNOSUPPORT, an I/O error); with it,
+    // binding a CAN socket to a non-CAN interface fails with ENODEV.
+    match SocketCanBus::open(SocketCanConfig::new("lo")) {
+        Err(BusError::Io { source, .. }) => assert!(source.raw_os_error().is_some(), "{source}"),
+        Err(BusError::NoDevice { .. }) => {}
+        other => panic!("{other:?}"),
+    }
+    let long = SocketCanBus::open(SocketCanConfig::new("a-name-over-15-bytes"));
+    assert!(
+        matches!(
+            long,
+            Err(BusError::Io {
+                op: "interface name",
+                ..
+            })
+        ),
+        "{long:?}"
+    );
 }

@@ -215,7 +215,8 @@ pub enum SyncConsumerEvent {
     /// A SYNC with (`actual` = 1) or without (`actual` = 0) a counter where the configuration
     /// says otherwise; a device reports EMCY 0x8240 (unexpected SYNC data length).
     UnexpectedLength { expected: u8, actual: u8 },
-    /// A frame on the SYNC COB-ID that is no valid SYNC.
+    /// A frame on the SYNC COB-ID that is no valid SYNC (dropped), or a counter above the
+    /// configured overflow (`CounterOutOfRange`; that SYNC is still processed).
     Invalid { error: ParseError },
 }
 

@@ -68,7 +68,10 @@ fn config() -> DeviceConfig {
 
 #[test]
 fn power_on_reaches_switch_on_disabled() {
-    let mut d = Device::new(DeviceConfig { init_time: Duration::from_millis(50), ..config() });
+    let mut d = Device::new(DeviceConfig {
+        init_time: Duration::from_millis(50),
+        ..config()
+    });
     assert_eq!(d.state(), State::NotReadyToSwitchOn);
     assert_eq!(d.statusword(), Statusword(0x0200)); // only remote
     d.power_on(ms(0));
@@ -155,7 +158,11 @@ fn automatic_transitions_12_13_14_and_16() {
         assert_eq!(
             ev[1..],
             [
-                DeviceEvent::Transition { from: start, to: State::FaultReactionActive, number: 13 },
+                DeviceEvent::Transition {
+                    from: start,
+                    to: State::FaultReactionActive,
+                    number: 13
+                },
                 DeviceEvent::Transition {
                     from: State::FaultReactionActive,
                     to: State::Fault,
@@ -166,7 +173,10 @@ fn automatic_transitions_12_13_14_and_16() {
         assert_eq!(d.statusword().state(), Some(State::Fault));
     }
     // 16: option 6 stays in quick stop active; enable operation after the stop resumes.
-    let cfg = DeviceConfig { quick_stop_option: QuickStopOption::QuickStopRampStay, ..config() };
+    let cfg = DeviceConfig {
+        quick_stop_option: QuickStopOption::QuickStopRampStay,
+        ..config()
+    };
     let mut d = device_in(State::QuickStopActive, cfg);
     cw(&mut d, 0x0F);
     assert_eq!(
@@ -190,7 +200,10 @@ fn automatic_transitions_12_13_14_and_16() {
 
 #[test]
 fn quick_stop_option_0_disables_the_drive_at_once() {
-    let cfg = DeviceConfig { quick_stop_option: QuickStopOption::DisableDrive, ..config() };
+    let cfg = DeviceConfig {
+        quick_stop_option: QuickStopOption::DisableDrive,
+        ..config()
+    };
     let mut d = device_in(State::OperationEnabled, cfg);
     cw(&mut d, 0x02);
     assert_eq!(d.state(), State::SwitchOnDisabled);
@@ -226,7 +239,11 @@ fn illegal_commands_are_refused_and_the_drive_stays() {
         assert_eq!(d.state(), start, "{start} + {value:#04X}");
         assert_eq!(
             events(&mut d),
-            [DeviceEvent::Refused { state: start, controlword: Controlword(value), reason }],
+            [DeviceEvent::Refused {
+                state: start,
+                controlword: Controlword(value),
+                reason
+            }],
             "{start} + {value:#04X}"
         );
         // Repeating the same controlword every cycle reports it once.
@@ -290,7 +307,10 @@ fn switch_on_needs_mains_and_remote_control_is_required() {
     assert_eq!(d.state(), State::ReadyToSwitchOn);
     assert!(matches!(
         events(&mut d)[..],
-        [DeviceEvent::Refused { reason: Refusal::NoMainsVoltage, .. }]
+        [DeviceEvent::Refused {
+            reason: Refusal::NoMainsVoltage,
+            ..
+        }]
     ));
     d.set_mains(true);
     d.set_remote(false);
@@ -299,30 +319,44 @@ fn switch_on_needs_mains_and_remote_control_is_required() {
     assert_eq!(d.state(), State::ReadyToSwitchOn);
     assert!(matches!(
         events(&mut d)[..],
-        [DeviceEvent::Refused { reason: Refusal::LocalControl, .. }]
+        [DeviceEvent::Refused {
+            reason: Refusal::LocalControl,
+            ..
+        }]
     ));
 }
 
 #[test]
 fn modes_are_checked_against_0x6502() {
-    let cfg = DeviceConfig { mode_switch_time: Duration::from_millis(4), ..config() };
+    let cfg = DeviceConfig {
+        mode_switch_time: Duration::from_millis(4),
+        ..config()
+    };
     let mut d = device_in(State::SwitchedOn, cfg);
     assert_eq!(d.mode_display(), Mode::Unknown(0));
-    for mode in [Mode::ProfilePosition, Mode::Homing, Mode::InterpolatedPosition, Mode::Unknown(-3)]
-    {
+    for mode in [
+        Mode::ProfilePosition,
+        Mode::Homing,
+        Mode::InterpolatedPosition,
+        Mode::Unknown(-3),
+    ] {
         let err = d.request_mode(ms(0), mode).unwrap_err();
         assert_eq!(err, ModeError::Unsupported { mode });
         assert_eq!(err.abort_code(), AbortCode::ValueRange);
         assert_eq!(err.abort_code().code(), 0x0609_0030);
     }
     assert_eq!(d.requested_mode(), Mode::Unknown(0));
-    d.request_mode(ms(0), Mode::CyclicSynchronousTorque).unwrap();
+    d.request_mode(ms(0), Mode::CyclicSynchronousTorque)
+        .unwrap();
     assert_eq!(d.mode_display(), Mode::Unknown(0));
     d.handle_timeout(ms(4));
     assert_eq!(d.mode_display(), Mode::CyclicSynchronousTorque);
     assert_eq!(
         events(&mut d),
-        [DeviceEvent::ModeChanged { from: Mode::Unknown(0), to: Mode::CyclicSynchronousTorque }]
+        [DeviceEvent::ModeChanged {
+            from: Mode::Unknown(0),
+            to: Mode::CyclicSynchronousTorque
+        }]
     );
     for mode in [
         Mode::CyclicSynchronousPosition,
@@ -332,14 +366,20 @@ fn modes_are_checked_against_0x6502() {
     ] {
         assert!(d.request_mode(ms(10), mode).is_ok());
     }
-    assert_eq!(d.set_quick_stop_option(9).unwrap_err().abort_code(), AbortCode::ValueRange);
+    assert_eq!(
+        d.set_quick_stop_option(9).unwrap_err().abort_code(),
+        AbortCode::ValueRange
+    );
     d.set_quick_stop_option(5).unwrap();
     assert_eq!(d.quick_stop_option(), QuickStopOption::SlowDownRampStay);
 }
 
 #[test]
 fn statusword_bits() {
-    let cfg = DeviceConfig { initial_mode: Mode::CyclicSynchronousVelocity, ..config() };
+    let cfg = DeviceConfig {
+        initial_mode: Mode::CyclicSynchronousVelocity,
+        ..config()
+    };
     let mut d = device_in(State::OperationEnabled, cfg);
     assert_eq!(d.statusword(), Statusword(0x1237));
     assert!(d.follows_command());
@@ -353,7 +393,10 @@ fn statusword_bits() {
     d.set_following_error(true);
     assert_eq!(d.statusword(), Statusword(0x3EB7));
     // Profile velocity is no cyclic mode: no bit 12.
-    let cfg = DeviceConfig { initial_mode: Mode::ProfileVelocity, ..config() };
+    let cfg = DeviceConfig {
+        initial_mode: Mode::ProfileVelocity,
+        ..config()
+    };
     let d = device_in(State::OperationEnabled, cfg);
     assert_eq!(d.statusword(), Statusword(0x0237));
     assert!(d.power_stage_on());
@@ -367,7 +410,11 @@ fn statusword_bits() {
         (State::Fault, 0x0218),
     ];
     for (state, raw) in expect {
-        assert_eq!(device_in(state, config()).statusword(), Statusword(raw), "{state}");
+        assert_eq!(
+            device_in(state, config()).statusword(),
+            Statusword(raw),
+            "{state}"
+        );
     }
 }
 

@@ -89,11 +89,17 @@ fn drive_in(state: State, config: DeviceConfig) -> Device {
 
 #[test]
 fn enable_from_every_starting_state() {
-    let base = DeviceConfig { initial_mode: CST, ..DeviceConfig::default() };
+    let base = DeviceConfig {
+        initial_mode: CST,
+        ..DeviceConfig::default()
+    };
     let cases: &[(State, DeviceConfig, &[u16])] = &[
         (
             State::NotReadyToSwitchOn,
-            DeviceConfig { init_time: Duration::from_millis(5), ..base },
+            DeviceConfig {
+                init_time: Duration::from_millis(5),
+                ..base
+            },
             &[0x00, 0x06, 0x07, 0x0F],
         ),
         (State::SwitchOnDisabled, base, &[0x06, 0x07, 0x0F]),
@@ -105,11 +111,18 @@ fn enable_from_every_starting_state() {
         // Quick stop active (option 6, still ramping): disable voltage, then up again.
         (
             State::QuickStopActive,
-            DeviceConfig { quick_stop_option: QuickStopOption::QuickStopRampStay, ..base },
+            DeviceConfig {
+                quick_stop_option: QuickStopOption::QuickStopRampStay,
+                ..base
+            },
             &[0x00, 0x06, 0x07, 0x0F],
         ),
         // Fault reaction: wait with bit 7 low, then the fault reset edge.
-        (State::FaultReactionActive, base, &[0x00, 0x80, 0x06, 0x07, 0x0F]),
+        (
+            State::FaultReactionActive,
+            base,
+            &[0x00, 0x80, 0x06, 0x07, 0x0F],
+        ),
         // Fault, with bit 7 still high from before: low first, then high, then low again.
         (State::Fault, base, &[0x00, 0x80, 0x06, 0x07, 0x0F]),
     ];
@@ -122,15 +135,26 @@ fn enable_from_every_starting_state() {
         }
         s.enable(now, CSV);
         let sent = run(&mut s, &mut d, &mut now, 100);
-        assert_eq!(s.status(), SequencerStatus::Enabled { mode: CSV }, "from {start}");
+        assert_eq!(
+            s.status(),
+            SequencerStatus::Enabled { mode: CSV },
+            "from {start}"
+        );
         assert_eq!(d.state(), State::OperationEnabled, "from {start}");
         assert_eq!(d.mode_display(), CSV, "from {start}");
         assert_eq!(dedup(&sent), expected, "from {start}: {sent:02X?}");
         let ev = seq_events(&mut s);
-        assert_eq!(ev.last(), Some(&SequencerEvent::Enabled { mode: CSV }), "from {start}");
+        assert_eq!(
+            ev.last(),
+            Some(&SequencerEvent::Enabled { mode: CSV }),
+            "from {start}"
+        );
         // Holding: keeps sending enable operation with the mode.
         let a = s.update(now, d.statusword(), d.mode_display());
-        assert_eq!((a.controlword, a.mode), (Controlword::ENABLE_OPERATION, Some(CSV)));
+        assert_eq!(
+            (a.controlword, a.mode),
+            (Controlword::ENABLE_OPERATION, Some(CSV))
+        );
     }
 }
 
@@ -139,28 +163,39 @@ fn fault_reset_is_a_clean_rising_edge() {
     let mut s = Sequencer::new(SequencerConfig::default());
     let fault = Statusword(0x0218);
     s.enable(ms(0), CSV);
-    let a: Vec<u16> =
-        (0..3).map(|i| s.update(ms(i), fault, CSV).controlword.raw()).collect();
+    let a: Vec<u16> = (0..3)
+        .map(|i| s.update(ms(i), fault, CSV).controlword.raw())
+        .collect();
     assert_eq!(a, [0x00, 0x80, 0x80]);
     // The drive leaves fault: the next command has bit 7 low again.
-    assert_eq!(s.update(ms(3), Statusword(0x0250), CSV).controlword, Controlword::SHUTDOWN);
+    assert_eq!(
+        s.update(ms(3), Statusword(0x0250), CSV).controlword,
+        Controlword::SHUTDOWN
+    );
     // A drive that ignores the edge gets another pulse after fault_reset_retry.
     let mut s = Sequencer::new(SequencerConfig {
         fault_reset_retry: Duration::from_millis(10),
         ..Default::default()
     });
     s.enable(ms(0), CSV);
-    let a: Vec<u16> =
-        (0..16).map(|i| s.update(ms(i * 2), fault, CSV).controlword.raw()).collect();
+    let a: Vec<u16> = (0..16)
+        .map(|i| s.update(ms(i * 2), fault, CSV).controlword.raw())
+        .collect();
     assert_eq!(
         a,
-        [0x00, 0x80, 0x80, 0x80, 0x80, 0x80, 0x00, 0x80, 0x80, 0x80, 0x80, 0x80, 0x00, 0x80, 0x80, 0x80]
+        [
+            0x00, 0x80, 0x80, 0x80, 0x80, 0x80, 0x00, 0x80, 0x80, 0x80, 0x80, 0x80, 0x00, 0x80,
+            0x80, 0x80
+        ]
     );
 }
 
 #[test]
 fn a_stuck_drive_times_out_naming_its_state() {
-    let config = SequencerConfig { attempt_timeout: Duration::from_millis(100), ..Default::default() };
+    let config = SequencerConfig {
+        attempt_timeout: Duration::from_millis(100),
+        ..Default::default()
+    };
     for (raw, state) in [
         (0x0000, State::NotReadyToSwitchOn),
         (0x0250, State::SwitchOnDisabled),
@@ -182,7 +217,10 @@ fn a_stuck_drive_times_out_naming_its_state() {
             waited: Duration::from_millis(100),
         };
         assert_eq!(s.status(), SequencerStatus::Failed(expected));
-        assert_eq!(seq_events(&mut s).last(), Some(&SequencerEvent::Failed(expected)));
+        assert_eq!(
+            seq_events(&mut s).last(),
+            Some(&SequencerEvent::Failed(expected))
+        );
         assert_eq!(a.controlword, Controlword::QUICK_STOP);
         assert_eq!(
             expected.to_string(),
@@ -193,7 +231,10 @@ fn a_stuck_drive_times_out_naming_its_state() {
 
 #[test]
 fn the_attempt_clock_restarts_with_each_state_change() {
-    let config = SequencerConfig { attempt_timeout: Duration::from_millis(100), ..Default::default() };
+    let config = SequencerConfig {
+        attempt_timeout: Duration::from_millis(100),
+        ..Default::default()
+    };
     let mut s = Sequencer::new(config);
     s.enable(ms(0), CSV);
     s.update(ms(0), Statusword(0x0250), CSV);
@@ -205,14 +246,20 @@ fn the_attempt_clock_restarts_with_each_state_change() {
     s.handle_timeout(ms(190));
     assert!(matches!(
         s.status(),
-        SequencerStatus::Failed(SequencerError::Stuck { state: State::ReadyToSwitchOn, .. })
+        SequencerStatus::Failed(SequencerError::Stuck {
+            state: State::ReadyToSwitchOn,
+            ..
+        })
     ));
     assert_eq!(s.action().controlword, Controlword::QUICK_STOP);
 }
 
 #[test]
 fn undecodable_and_missing_statuswords_time_out() {
-    let config = SequencerConfig { attempt_timeout: Duration::from_millis(50), ..Default::default() };
+    let config = SequencerConfig {
+        attempt_timeout: Duration::from_millis(50),
+        ..Default::default()
+    };
     let mut s = Sequencer::new(config);
     s.enable(ms(0), CSV);
     s.handle_timeout(ms(50));
@@ -226,18 +273,27 @@ fn undecodable_and_missing_statuswords_time_out() {
     s.update(ms(50), Statusword(0x0001), CSV);
     assert!(matches!(
         s.status(),
-        SequencerStatus::Failed(SequencerError::NoState { statusword: 0x0001, .. })
+        SequencerStatus::Failed(SequencerError::NoState {
+            statusword: 0x0001,
+            ..
+        })
     ));
 }
 
 #[test]
 fn mode_must_be_displayed_before_enabling() {
-    let config = SequencerConfig { mode_timeout: Duration::from_millis(20), ..Default::default() };
+    let config = SequencerConfig {
+        mode_timeout: Duration::from_millis(20),
+        ..Default::default()
+    };
     let mut s = Sequencer::new(config);
     s.enable(ms(0), CST);
     let switched_on = Statusword(0x0233);
     let a = s.update(ms(0), switched_on, CSV);
-    assert_eq!((a.controlword, a.mode), (Controlword::SWITCH_ON_CMD, Some(CST)));
+    assert_eq!(
+        (a.controlword, a.mode),
+        (Controlword::SWITCH_ON_CMD, Some(CST))
+    );
     assert_eq!(s.poll_timeout(), Some(ms(20)));
     let a = s.update(ms(10), switched_on, CSV);
     assert_eq!(a.controlword, Controlword::SWITCH_ON_CMD);
@@ -255,7 +311,10 @@ fn mode_must_be_displayed_before_enabling() {
     // In the loop: a drive that takes 10 ms to switch modes is enabled once it shows CST.
     let mut d = drive_in(
         State::SwitchedOn,
-        DeviceConfig { mode_switch_time: Duration::from_millis(10), ..DeviceConfig::default() },
+        DeviceConfig {
+            mode_switch_time: Duration::from_millis(10),
+            ..DeviceConfig::default()
+        },
     );
     let mut s = Sequencer::new(SequencerConfig::default());
     let mut now = Instant::ZERO;
@@ -284,19 +343,37 @@ fn shutdown_sequences_reach_a_safe_state() {
     s.shutdown(now, ShutdownKind::QuickStop);
     let sent = run(&mut s, &mut d, &mut now, 100);
     assert_eq!(dedup(&sent), [0x02, 0x00]);
-    assert!(sent.iter().filter(|&&c| c == 0x02).count() >= 10, "waited for the ramp");
+    assert!(
+        sent.iter().filter(|&&c| c == 0x02).count() >= 10,
+        "waited for the ramp"
+    );
     assert_eq!(d.state(), State::SwitchOnDisabled);
-    assert_eq!(s.status(), SequencerStatus::Safe { state: State::SwitchOnDisabled });
-    assert!(seq_events(&mut s).contains(&SequencerEvent::SafeState { state: State::SwitchOnDisabled }));
+    assert_eq!(
+        s.status(),
+        SequencerStatus::Safe {
+            state: State::SwitchOnDisabled
+        }
+    );
+    assert!(seq_events(&mut s).contains(&SequencerEvent::SafeState {
+        state: State::SwitchOnDisabled
+    }));
 
     // Quick stop, option 2: the drive goes to switch on disabled by itself.
-    let cfg = DeviceConfig { quick_stop_time: Duration::from_millis(20), ..DeviceConfig::default() };
+    let cfg = DeviceConfig {
+        quick_stop_time: Duration::from_millis(20),
+        ..DeviceConfig::default()
+    };
     let mut d = drive_in(State::OperationEnabled, cfg);
     let mut s = Sequencer::new(SequencerConfig::default());
     s.shutdown(now, ShutdownKind::QuickStop);
     let sent = run(&mut s, &mut d, &mut now, 100);
     assert_eq!(dedup(&sent), [0x02, 0x00]);
-    assert_eq!(s.status(), SequencerStatus::Safe { state: State::SwitchOnDisabled });
+    assert_eq!(
+        s.status(),
+        SequencerStatus::Safe {
+            state: State::SwitchOnDisabled
+        }
+    );
 
     // Controlled: disable operation, shutdown, disable voltage.
     let mut d = drive_in(State::OperationEnabled, DeviceConfig::default());
@@ -307,7 +384,11 @@ fn shutdown_sequences_reach_a_safe_state() {
     assert_eq!(d.state(), State::SwitchOnDisabled);
 
     // Safe states need nothing; a drive in fault is safe.
-    for start in [State::SwitchOnDisabled, State::Fault, State::NotReadyToSwitchOn] {
+    for start in [
+        State::SwitchOnDisabled,
+        State::Fault,
+        State::NotReadyToSwitchOn,
+    ] {
         let mut d = drive_in(start, DeviceConfig::default());
         let mut s = Sequencer::new(SequencerConfig::default());
         s.shutdown(now, ShutdownKind::QuickStop);
@@ -329,7 +410,9 @@ fn a_lost_drive_is_never_re_enabled_without_a_request() {
     let cw = cycle(&mut s, &mut d, now);
     assert_eq!(cw, Controlword::QUICK_STOP);
     assert_eq!(s.status(), SequencerStatus::Idle);
-    assert!(seq_events(&mut s).contains(&SequencerEvent::Lost { state: Some(State::FaultReactionActive) }));
+    assert!(seq_events(&mut s).contains(&SequencerEvent::Lost {
+        state: Some(State::FaultReactionActive)
+    }));
     for _ in 0..100 {
         now += CYCLE;
         cycle(&mut s, &mut d, now);

@@ -35,11 +35,17 @@ fn the_common_codes_have_the_standard_texts() {
     ];
     for (raw, text) in table {
         let code = ErrorCode::from_raw(raw);
-        assert!(!matches!(code, ErrorCode::Unknown(_)), "{raw:#06X} has a name");
+        assert!(
+            !matches!(code, ErrorCode::Unknown(_)),
+            "{raw:#06X} has a name"
+        );
         assert_eq!(code.description(), text, "{raw:#06X}");
         assert_eq!(code.raw(), raw);
     }
-    assert_eq!(ErrorCode::ContinuousOverCurrent.to_string(), "0x2310 (continuous over-current)");
+    assert_eq!(
+        ErrorCode::ContinuousOverCurrent.to_string(),
+        "0x2310 (continuous over-current)"
+    );
 }
 
 #[test]
@@ -79,22 +85,34 @@ fn consumer_decodes_and_tracks_active_errors() {
     let t = Instant::from_millis(7);
     let overcurrent = Frame::from_array(CanId::Standard(0x082), [0x10, 0x23, 0x03, 1, 2, 3, 4, 5]);
     c.handle_frame(t, &overcurrent);
-    let Some(EmcyEvent::Emergency { at, emcy }) = c.poll_event() else { panic!("no emergency") };
+    let Some(EmcyEvent::Emergency { at, emcy }) = c.poll_event() else {
+        panic!("no emergency")
+    };
     assert_eq!(at, t);
     assert_eq!(emcy.node, node(2));
     assert_eq!(emcy.code, ErrorCode::ContinuousOverCurrent);
-    assert!(emcy.register.contains(ErrorRegister::CURRENT | ErrorRegister::GENERIC));
+    assert!(
+        emcy.register
+            .contains(ErrorRegister::CURRENT | ErrorRegister::GENERIC)
+    );
     assert_eq!(emcy.manufacturer, [1, 2, 3, 4, 5]);
     assert_eq!(
         emcy.to_string(),
         "EMCY from node 2: 0x2310 (continuous over-current) register 0x03 data 01 02 03 04 05"
     );
-    assert_eq!(c.active(node(2)), Some((ErrorCode::ContinuousOverCurrent, ErrorRegister(3))));
+    assert_eq!(
+        c.active(node(2)),
+        Some((ErrorCode::ContinuousOverCurrent, ErrorRegister(3)))
+    );
 
     c.handle_frame(t, &Frame::from_array(CanId::Standard(0x082), [0; 8]));
     assert_eq!(
         c.poll_event(),
-        Some(EmcyEvent::ErrorReset { at: t, node: node(2), register: ErrorRegister::NONE })
+        Some(EmcyEvent::ErrorReset {
+            at: t,
+            node: node(2),
+            register: ErrorRegister::NONE
+        })
     );
     assert_eq!(c.active(node(2)), None);
 
@@ -103,7 +121,10 @@ fn consumer_decodes_and_tracks_active_errors() {
         c.poll_event(),
         Some(EmcyEvent::Malformed {
             id: CanId::Standard(0x082),
-            error: ParseError::Length { expected: 8, actual: 2 }
+            error: ParseError::Length {
+                expected: 8,
+                actual: 2
+            }
         })
     );
     // SYNC (0x080) and other services are not EMCY.
@@ -118,9 +139,24 @@ fn producer_respects_the_inhibit_time() {
     p.set_inhibit_100us(100); // 10 ms
     assert_eq!(p.inhibit(), Duration::from_millis(10));
     let ms = Instant::from_millis;
-    p.signal(ms(0), ErrorCode::DcLinkOverVoltage, ErrorRegister(0x05), [0; 5]).unwrap();
-    assert_eq!(p.poll_transmit().unwrap().to_string(), "089#1032050000000000");
-    p.signal(ms(1), ErrorCode::DriveTemperature, ErrorRegister(0x09), [0xAA, 0, 0, 0, 0]).unwrap();
+    p.signal(
+        ms(0),
+        ErrorCode::DcLinkOverVoltage,
+        ErrorRegister(0x05),
+        [0; 5],
+    )
+    .unwrap();
+    assert_eq!(
+        p.poll_transmit().unwrap().to_string(),
+        "089#1032050000000000"
+    );
+    p.signal(
+        ms(1),
+        ErrorCode::DriveTemperature,
+        ErrorRegister(0x09),
+        [0xAA, 0, 0, 0, 0],
+    )
+    .unwrap();
     p.reset(ms(2), ErrorRegister::NONE).unwrap();
     assert_eq!(p.poll_transmit(), None);
     assert_eq!(p.pending(), 2);
@@ -128,7 +164,10 @@ fn producer_respects_the_inhibit_time() {
     p.handle_timeout(ms(9));
     assert_eq!(p.poll_transmit(), None);
     p.handle_timeout(ms(10));
-    assert_eq!(p.poll_transmit().unwrap().to_string(), "089#104309AA00000000");
+    assert_eq!(
+        p.poll_transmit().unwrap().to_string(),
+        "089#104309AA00000000"
+    );
     assert_eq!(p.poll_timeout(), Some(ms(20)));
     p.handle_timeout(ms(25));
     let reset = EmcyRepr::parse(&p.poll_transmit().unwrap()).unwrap();
@@ -140,12 +179,18 @@ fn producer_respects_the_inhibit_time() {
 fn producer_queue_is_bounded() {
     let mut p = EmcyProducer::<2>::new(node(1), Duration::from_millis(5));
     let t = Instant::ZERO;
-    p.signal(t, ErrorCode::Generic, ErrorRegister(1), [0; 5]).unwrap();
-    p.signal(t, ErrorCode::Generic, ErrorRegister(1), [0; 5]).unwrap();
-    p.signal(t, ErrorCode::Generic, ErrorRegister(1), [0; 5]).unwrap();
+    p.signal(t, ErrorCode::Generic, ErrorRegister(1), [0; 5])
+        .unwrap();
+    p.signal(t, ErrorCode::Generic, ErrorRegister(1), [0; 5])
+        .unwrap();
+    p.signal(t, ErrorCode::Generic, ErrorRegister(1), [0; 5])
+        .unwrap();
     assert_eq!(
         p.signal(t, ErrorCode::Sensor, ErrorRegister(1), [0; 5]),
-        Err(EmcyError::QueueFull { code: ErrorCode::Sensor, pending: 2 })
+        Err(EmcyError::QueueFull {
+            code: ErrorCode::Sensor,
+            pending: 2
+        })
     );
 }
 

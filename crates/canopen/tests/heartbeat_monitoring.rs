@@ -45,7 +45,11 @@ fn producer_sends_boot_up_first_then_every_period() {
     }
     assert_eq!(
         sent,
-        [(100, "703#7F".to_string()), (200, "703#05".to_string()), (300, "703#05".to_string())]
+        [
+            (100, "703#7F".to_string()),
+            (200, "703#05".to_string()),
+            (300, "703#05".to_string())
+        ]
     );
 }
 
@@ -79,7 +83,10 @@ fn monitoring_starts_with_the_first_heartbeat() {
     c.handle_frame(ms(10_000), &hb(2, 0x7F));
     assert_eq!(
         events(&mut c),
-        [HeartbeatEvent::Started { node: node(2), state: HeartbeatState::PreOperational }]
+        [HeartbeatEvent::Started {
+            node: node(2),
+            state: HeartbeatState::PreOperational
+        }]
     );
     assert_eq!(c.poll_timeout(), Some(ms(10_150)));
 }
@@ -112,7 +119,10 @@ fn timeout_is_detected_within_the_consumer_time_once_then_resumes() {
     c.handle_frame(ms(1_200), &hb(2, 0x7F));
     assert_eq!(
         events(&mut c),
-        [HeartbeatEvent::Resumed { node: node(2), state: HeartbeatState::PreOperational }]
+        [HeartbeatEvent::Resumed {
+            node: node(2),
+            state: HeartbeatState::PreOperational
+        }]
     );
     assert_eq!(c.status(node(2)), Some(MonitorStatus::Alive));
     assert_eq!(c.poll_timeout(), Some(ms(1_350)));
@@ -123,8 +133,10 @@ fn boot_timeout_names_the_silent_node() {
     let mut c = HeartbeatConsumer::<4>::new();
     c.monitor(node(2), Duration::from_millis(150)).unwrap();
     c.monitor(node(4), Duration::from_millis(150)).unwrap();
-    c.expect_boot(ms(0), node(2), Duration::from_secs(2)).unwrap();
-    c.expect_boot(ms(0), node(4), Duration::from_secs(2)).unwrap();
+    c.expect_boot(ms(0), node(2), Duration::from_secs(2))
+        .unwrap();
+    c.expect_boot(ms(0), node(4), Duration::from_secs(2))
+        .unwrap();
     assert_eq!(
         c.expect_boot(ms(0), node(9), Duration::from_secs(2)),
         Err(HeartbeatConfigError::NotMonitored { node: node(9) })
@@ -137,7 +149,10 @@ fn boot_timeout_names_the_silent_node() {
     c.handle_timeout(ms(2_000));
     assert_eq!(
         events(&mut c),
-        [HeartbeatEvent::BootTimeout { node: node(2), waited: Duration::from_secs(2) }]
+        [HeartbeatEvent::BootTimeout {
+            node: node(2),
+            waited: Duration::from_secs(2)
+        }]
     );
     c.handle_timeout(ms(5_000));
     assert!(events(&mut c).is_empty());
@@ -157,7 +172,10 @@ fn a_boot_up_suspends_monitoring_until_the_next_heartbeat() {
     c.handle_frame(ms(1_100), &hb(2, 0x7F));
     assert_eq!(
         events(&mut c),
-        [HeartbeatEvent::Started { node: node(2), state: HeartbeatState::PreOperational }]
+        [HeartbeatEvent::Started {
+            node: node(2),
+            state: HeartbeatState::PreOperational
+        }]
     );
 }
 
@@ -209,7 +227,10 @@ fn producer_and_consumer_over_a_lossy_link() {
     };
     let summary: Vec<(u64, &str)> = seen.iter().map(|(at, e)| (*at, t(e))).collect();
     // Last heartbeat before the gap at 400 ms: timeout at 650 ms; back at 1000 ms.
-    assert_eq!(summary, [(100, "started"), (650, "timeout"), (1_000, "resumed")]);
+    assert_eq!(
+        summary,
+        [(100, "started"), (650, "timeout"), (1_000, "resumed")]
+    );
 }
 
 proptest! {

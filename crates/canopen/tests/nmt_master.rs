@@ -3,8 +3,7 @@
 
 use canopen::frame::{CanId, Frame};
 use canopen::nmt::{
-    Command, NmtCommandError, NmtMaster, NmtMasterError, NmtMasterEvent, NmtSlave, NmtState,
-    Target,
+    Command, NmtCommandError, NmtMaster, NmtMasterError, NmtMasterEvent, NmtSlave, NmtState, Target,
 };
 use canopen::{Duration, Instant, NodeId};
 use proptest::prelude::*;
@@ -29,9 +28,17 @@ fn every_command_has_its_golden_frame() {
     m.enter_pre_operational(Target::All).unwrap();
     m.reset_node(Target::Node(node(127))).unwrap();
     m.reset_communication(Target::All).unwrap();
-    m.command(Command::Unknown(0x42), Target::Node(node(3))).unwrap();
-    let sent: Vec<String> = std::iter::from_fn(|| m.poll_transmit()).map(|f| f.to_string()).collect();
-    assert_eq!(sent, ["000#0101", "000#0202", "000#8000", "000#817F", "000#8200", "000#4203"]);
+    m.command(Command::Unknown(0x42), Target::Node(node(3)))
+        .unwrap();
+    let sent: Vec<String> = std::iter::from_fn(|| m.poll_transmit())
+        .map(|f| f.to_string())
+        .collect();
+    assert_eq!(
+        sent,
+        [
+            "000#0101", "000#0202", "000#8000", "000#817F", "000#8200", "000#4203"
+        ]
+    );
 }
 
 #[test]
@@ -40,7 +47,10 @@ fn the_command_queue_is_bounded() {
     for _ in 0..8 {
         m.start(Target::All).unwrap();
     }
-    assert_eq!(m.start(Target::All), Err(NmtCommandError::QueueFull { pending: 8 }));
+    assert_eq!(
+        m.start(Target::All),
+        Err(NmtCommandError::QueueFull { pending: 8 })
+    );
     assert!(m.poll_transmit().is_some());
     assert!(m.start(Target::All).is_ok());
 }
@@ -59,7 +69,11 @@ fn tracks_states_from_heartbeats() {
     assert_eq!(
         events(&mut m),
         [
-            NmtMasterEvent::StateChanged { node: node(1), from: None, to: NmtState::PreOperational },
+            NmtMasterEvent::StateChanged {
+                node: node(1),
+                from: None,
+                to: NmtState::PreOperational
+            },
             NmtMasterEvent::StateChanged {
                 node: node(1),
                 from: Some(NmtState::PreOperational),
@@ -70,7 +84,10 @@ fn tracks_states_from_heartbeats() {
                 from: Some(NmtState::Operational),
                 to: NmtState::Stopped
             },
-            NmtMasterEvent::InvalidState { node: node(1), raw: 0x33 },
+            NmtMasterEvent::InvalidState {
+                node: node(1),
+                raw: 0x33
+            },
         ]
     );
     assert_eq!(m.state(node(1)), Some(NmtState::Stopped));
@@ -85,7 +102,13 @@ fn boot_up_detection() {
     let t = Instant::ZERO;
     // First boot.
     m.handle_frame(t, &hb(2, 0x00));
-    assert_eq!(events(&mut m), [NmtMasterEvent::BootUp { node: node(2), previous: None }]);
+    assert_eq!(
+        events(&mut m),
+        [NmtMasterEvent::BootUp {
+            node: node(2),
+            previous: None
+        }]
+    );
     assert_eq!(m.state(node(2)), Some(NmtState::PreOperational));
     // Operational, then a boot-up nobody asked for: rebooted.
     m.handle_frame(t, &hb(2, 0x05));
@@ -101,7 +124,10 @@ fn boot_up_detection() {
     m.handle_frame(t, &hb(2, 0x00));
     assert_eq!(
         events(&mut m),
-        [NmtMasterEvent::BootUp { node: node(2), previous: Some(NmtState::Initialising) }]
+        [NmtMasterEvent::BootUp {
+            node: node(2),
+            previous: Some(NmtState::Initialising)
+        }]
     );
     // A restart from stopped is a boot-up with its previous state.
     m.handle_frame(t, &hb(2, 0x04));
@@ -109,7 +135,10 @@ fn boot_up_detection() {
     m.handle_frame(t, &hb(2, 0x00));
     assert_eq!(
         events(&mut m),
-        [NmtMasterEvent::BootUp { node: node(2), previous: Some(NmtState::Stopped) }]
+        [NmtMasterEvent::BootUp {
+            node: node(2),
+            previous: Some(NmtState::Stopped)
+        }]
     );
 }
 
@@ -121,7 +150,10 @@ fn untracked_nodes_and_other_frames_are_ignored() {
     assert_eq!(m.track(node(2)), Err(NmtMasterError::Full { capacity: 1 }));
     m.handle_frame(Instant::ZERO, &hb(9, 0x00));
     m.handle_frame(Instant::ZERO, &Frame::remote(CanId::Standard(0x701), 1));
-    m.handle_frame(Instant::ZERO, &Frame::from_array(CanId::Standard(0x701), [5, 5]));
+    m.handle_frame(
+        Instant::ZERO,
+        &Frame::from_array(CanId::Standard(0x701), [5, 5]),
+    );
     assert!(events(&mut m).is_empty());
     assert_eq!(m.nodes().collect::<Vec<_>>(), [(node(1), None)]);
 }

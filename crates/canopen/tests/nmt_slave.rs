@@ -18,7 +18,9 @@ fn events(slave: &mut NmtSlave) -> Vec<NmtSlaveEvent> {
 }
 
 fn frames(slave: &mut NmtSlave) -> Vec<String> {
-    std::iter::from_fn(|| slave.poll_transmit()).map(|f| f.to_string()).collect()
+    std::iter::from_fn(|| slave.poll_transmit())
+        .map(|f| f.to_string())
+        .collect()
 }
 
 /// A booted slave (node 5, heartbeat 100 ms) moved to `state`, outputs drained.
@@ -48,14 +50,19 @@ fn boot_sends_boot_up_first_then_enters_pre_operational() {
     assert_eq!(s.state(), NmtState::PreOperational);
     assert_eq!(
         events(&mut s),
-        [NmtSlaveEvent::StateChanged { from: NmtState::Initialising, to: NmtState::PreOperational }]
+        [NmtSlaveEvent::StateChanged {
+            from: NmtState::Initialising,
+            to: NmtState::PreOperational
+        }]
     );
     assert_eq!(s.poll_timeout(), Some(Instant::from_millis(103)));
     s.handle_timeout(Instant::from_millis(103));
     assert_eq!(frames(&mut s), ["705#7F"]);
     assert_eq!(
         s.boot(Instant::from_millis(104)),
-        Err(BootError::NotInitialising { state: NmtState::PreOperational })
+        Err(BootError::NotInitialising {
+            state: NmtState::PreOperational
+        })
     );
 }
 
@@ -67,18 +74,43 @@ fn every_command_from_every_state() {
         (PreOperational, 0x01, Operational, None),
         (PreOperational, 0x02, Stopped, None),
         (PreOperational, 0x80, PreOperational, None),
-        (PreOperational, 0x81, Initialising, Some(NmtSlaveEvent::ResetNode)),
-        (PreOperational, 0x82, Initialising, Some(NmtSlaveEvent::ResetCommunication)),
+        (
+            PreOperational,
+            0x81,
+            Initialising,
+            Some(NmtSlaveEvent::ResetNode),
+        ),
+        (
+            PreOperational,
+            0x82,
+            Initialising,
+            Some(NmtSlaveEvent::ResetCommunication),
+        ),
         (Operational, 0x01, Operational, None),
         (Operational, 0x02, Stopped, None),
         (Operational, 0x80, PreOperational, None),
-        (Operational, 0x81, Initialising, Some(NmtSlaveEvent::ResetNode)),
-        (Operational, 0x82, Initialising, Some(NmtSlaveEvent::ResetCommunication)),
+        (
+            Operational,
+            0x81,
+            Initialising,
+            Some(NmtSlaveEvent::ResetNode),
+        ),
+        (
+            Operational,
+            0x82,
+            Initialising,
+            Some(NmtSlaveEvent::ResetCommunication),
+        ),
         (Stopped, 0x01, Operational, None),
         (Stopped, 0x02, Stopped, None),
         (Stopped, 0x80, PreOperational, None),
         (Stopped, 0x81, Initialising, Some(NmtSlaveEvent::ResetNode)),
-        (Stopped, 0x82, Initialising, Some(NmtSlaveEvent::ResetCommunication)),
+        (
+            Stopped,
+            0x82,
+            Initialising,
+            Some(NmtSlaveEvent::ResetCommunication),
+        ),
     ];
     for (from, cs, to, reset) in table {
         for target in [5u8, 0] {
@@ -101,8 +133,14 @@ fn commands_for_other_nodes_and_unknown_commands_are_ignored() {
     s.handle_frame(Instant::ZERO, &nmt(0x01, 6));
     s.handle_frame(Instant::ZERO, &nmt(0x42, 5));
     s.handle_frame(Instant::ZERO, &nmt(0x01, 0x85));
-    s.handle_frame(Instant::ZERO, &Frame::from_array(CanId::Standard(0x000), [0x01]));
-    s.handle_frame(Instant::ZERO, &Frame::from_array(CanId::Standard(0x001), [0x01, 5]));
+    s.handle_frame(
+        Instant::ZERO,
+        &Frame::from_array(CanId::Standard(0x000), [0x01]),
+    );
+    s.handle_frame(
+        Instant::ZERO,
+        &Frame::from_array(CanId::Standard(0x001), [0x01, 5]),
+    );
     assert_eq!(s.state(), NmtState::PreOperational);
     assert!(events(&mut s).is_empty());
 }
@@ -125,7 +163,10 @@ fn reset_stops_the_heartbeat_until_the_application_boots_again() {
     assert_eq!(
         events(&mut s),
         [
-            NmtSlaveEvent::StateChanged { from: NmtState::Operational, to: NmtState::Initialising },
+            NmtSlaveEvent::StateChanged {
+                from: NmtState::Operational,
+                to: NmtState::Initialising
+            },
             NmtSlaveEvent::ResetNode,
         ]
     );
@@ -142,7 +183,14 @@ fn reset_stops_the_heartbeat_until_the_application_boots_again() {
 fn heartbeats_report_the_current_state() {
     let mut s = slave_in(NmtState::PreOperational);
     let t = |ms| Instant::from_millis(ms);
-    s.handle_frame(t(10), &NmtRepr { command: Command::Start, target: Target::All }.emit());
+    s.handle_frame(
+        t(10),
+        &NmtRepr {
+            command: Command::Start,
+            target: Target::All,
+        }
+        .emit(),
+    );
     s.handle_timeout(t(100));
     assert_eq!(frames(&mut s), ["705#05"]);
     s.handle_frame(t(110), &nmt(0x02, 5));

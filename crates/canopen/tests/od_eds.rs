@@ -39,8 +39,14 @@ fn drive_eds_loads_with_key_objects() {
     assert_eq!(od.get_i8(0x60C2, 2), Ok(-3));
     assert_eq!(od.get_u32(0x6076, 0), Ok(3000));
     let tw = od.entry(0x6071, 0).unwrap();
-    assert_eq!((tw.data_type(), tw.access(), tw.pdo_mappable()), (DataType::Integer16, AccessType::ReadWriteWrite, true));
-    assert_eq!(od.entry(0x1A00, 0).unwrap().high_limit(), Some(Value::U8(8)));
+    assert_eq!(
+        (tw.data_type(), tw.access(), tw.pdo_mappable()),
+        (DataType::Integer16, AccessType::ReadWriteWrite, true)
+    );
+    assert_eq!(
+        od.entry(0x1A00, 0).unwrap().high_limit(),
+        Some(Value::U8(8))
+    );
     // TPDO3 comm: inhibit :03, event timer :05, SYNC start :06.
     assert_eq!(od.get_u16(0x1802, 3), Ok(100));
     assert_eq!(od.get_u16(0x1802, 5), Ok(1000));
@@ -50,7 +56,10 @@ fn drive_eds_loads_with_key_objects() {
     let t1 = CompiledMapping::read(&od, PdoId::tpdo(1)).unwrap();
     assert_eq!(
         t1.entries().collect::<Vec<_>>(),
-        vec![MappingEntry::new(0x6041, 0, 16), MappingEntry::new(0x6064, 0, 32)]
+        vec![
+            MappingEntry::new(0x6041, 0, 16),
+            MappingEntry::new(0x6064, 0, 32)
+        ]
     );
     let r1 = CompiledMapping::read(&od, PdoId::rpdo(1)).unwrap();
     assert_eq!(r1.byte_len(), 6);
@@ -120,7 +129,11 @@ fn syntax_error_names_the_line() {
     assert_eq!(e.line, line_of(&text, "this is not a key"));
     assert!(matches!(e.kind, EdsErrorKind::Syntax { .. }));
     assert_eq!(e.section.as_deref(), Some("OptionalObjects"));
-    assert!(e.to_string().starts_with(&format!("line {}, [OptionalObjects]", e.line)), "{e}");
+    assert!(
+        e.to_string()
+            .starts_with(&format!("line {}, [OptionalObjects]", e.line)),
+        "{e}"
+    );
 }
 
 #[test]
@@ -131,7 +144,10 @@ fn duplicate_key_and_section() {
     assert_eq!(e.key.as_deref(), Some("SupportedObjects"));
     let text = minimal("[DeviceInfo]\nVendorNumber=2\n");
     let e = err(&text);
-    assert!(matches!(e.kind, EdsErrorKind::DuplicateSection { first_line: 4 }), "{e}");
+    assert!(
+        matches!(e.kind, EdsErrorKind::DuplicateSection { first_line: 4 }),
+        "{e}"
+    );
 }
 
 #[test]
@@ -143,7 +159,10 @@ fn missing_key_names_section_and_key() {
     assert_eq!(e.section.as_deref(), Some("1017"));
     assert_eq!(e.key.as_deref(), Some("DataType"));
     assert_eq!(e.line, line_of(&text, "[1017]"));
-    assert!(matches!(e.kind, EdsErrorKind::MissingKey { key: "DataType" }));
+    assert!(matches!(
+        e.kind,
+        EdsErrorKind::MissingKey { key: "DataType" }
+    ));
     assert!(e.to_string().contains("add `DataType=...`"), "{e}");
 }
 
@@ -166,7 +185,14 @@ fn invalid_number_names_the_key_line() {
 
 #[test]
 fn value_forms() {
-    for (text, want) in [("100", 100u16), ("0x64", 100), ("0144", 100), ("$NODEID+0x10", 0x15), ("0x10+$NODEID", 0x15), ("", 0)] {
+    for (text, want) in [
+        ("100", 100u16),
+        ("0x64", 100),
+        ("0144", 100),
+        ("$NODEID+0x10", 0x15),
+        ("0x10+$NODEID", 0x15),
+        ("", 0),
+    ] {
         let od = ObjectDictionary::from_eds_str(&with_1017(text, ""), node(5)).unwrap();
         assert_eq!(od.get_u16(0x1017, 0), Ok(want), "{text:?}");
     }
@@ -187,8 +213,13 @@ fn limits_are_checked_against_the_default() {
     let e = err(&text);
     assert_eq!(e.section.as_deref(), Some("1017"));
     assert!(matches!(e.kind, EdsErrorKind::Build { .. }), "{e}");
-    let od = ObjectDictionary::from_eds_str(&with_1017("15", "LowLimit=10\nHighLimit=20\n"), node(1)).unwrap();
-    assert_eq!(od.entry(0x1017, 0).unwrap().low_limit(), Some(Value::U16(10)));
+    let od =
+        ObjectDictionary::from_eds_str(&with_1017("15", "LowLimit=10\nHighLimit=20\n"), node(1))
+            .unwrap();
+    assert_eq!(
+        od.entry(0x1017, 0).unwrap().low_limit(),
+        Some(Value::U16(10))
+    );
 }
 
 #[test]
@@ -198,7 +229,12 @@ fn bad_access_and_data_type() {
     assert_eq!(e.key.as_deref(), Some("AccessType"));
     let e = err(&with_1017("0", "").replace("DataType=0x0006", "DataType=0x0010"));
     assert!(
-        matches!(e.kind, EdsErrorKind::UnsupportedDataType { data_type: DataType::Unknown(0x10) }),
+        matches!(
+            e.kind,
+            EdsErrorKind::UnsupportedDataType {
+                data_type: DataType::Unknown(0x10)
+            }
+        ),
         "{e}"
     );
     let e = err(&with_1017("0", "ObjectType=0x5\n"));
@@ -207,20 +243,50 @@ fn bad_access_and_data_type() {
 
 #[test]
 fn object_lists_must_match_sections() {
-    let e = err(&minimal("[1017]\nParameterName=Heartbeat\nDataType=0x0006\nAccessType=rw\n"));
-    assert!(matches!(e.kind, EdsErrorKind::NotListed { index: 0x1017 }), "{e}");
+    let e = err(&minimal(
+        "[1017]\nParameterName=Heartbeat\nDataType=0x0006\nAccessType=rw\n",
+    ));
+    assert!(
+        matches!(e.kind, EdsErrorKind::NotListed { index: 0x1017 }),
+        "{e}"
+    );
     assert!(e.to_string().contains("[OptionalObjects]"), "{e}");
-    let e = err(&minimal("[OptionalObjects]\nSupportedObjects=1\n1=0x1017\n"));
-    assert!(matches!(e.kind, EdsErrorKind::ListedWithoutSection { index: 0x1017 }), "{e}");
-    let e = err(&minimal("[OptionalObjects]\nSupportedObjects=2\n1=0x1017\n"));
-    assert!(matches!(e.kind, EdsErrorKind::SupportedObjects { declared: 2, found: 1 }), "{e}");
+    let e = err(&minimal(
+        "[OptionalObjects]\nSupportedObjects=1\n1=0x1017\n",
+    ));
+    assert!(
+        matches!(e.kind, EdsErrorKind::ListedWithoutSection { index: 0x1017 }),
+        "{e}"
+    );
+    let e = err(&minimal(
+        "[OptionalObjects]\nSupportedObjects=2\n1=0x1017\n",
+    ));
+    assert!(
+        matches!(
+            e.kind,
+            EdsErrorKind::SupportedObjects {
+                declared: 2,
+                found: 1
+            }
+        ),
+        "{e}"
+    );
 }
 
 #[test]
 fn sub_number_must_match() {
     let text = minimal("").replace("SubNumber=2", "SubNumber=3");
     let e = err(&text);
-    assert!(matches!(e.kind, EdsErrorKind::SubNumber { declared: 3, found: 2 }), "{e}");
+    assert!(
+        matches!(
+            e.kind,
+            EdsErrorKind::SubNumber {
+                declared: 3,
+                found: 2
+            }
+        ),
+        "{e}"
+    );
     assert_eq!(e.line, line_of(&text, "SubNumber=3"));
     assert_eq!(e.section.as_deref(), Some("1018"));
 }
@@ -229,9 +295,17 @@ fn sub_number_must_match() {
 fn missing_sub0_and_orphans() {
     let text = minimal("").replace("[1018sub0]", "[1018sub2]");
     let e = err(&text);
-    assert!(matches!(e.kind, EdsErrorKind::MissingSub0 { index: 0x1018 }), "{e}");
-    let e = err(&minimal("[1019sub1]\nParameterName=x\nDataType=0x0005\nAccessType=rw\n"));
-    assert!(matches!(e.kind, EdsErrorKind::OrphanSub { index: 0x1019 }), "{e}");
+    assert!(
+        matches!(e.kind, EdsErrorKind::MissingSub0 { index: 0x1018 }),
+        "{e}"
+    );
+    let e = err(&minimal(
+        "[1019sub1]\nParameterName=x\nDataType=0x0005\nAccessType=rw\n",
+    ));
+    assert!(
+        matches!(e.kind, EdsErrorKind::OrphanSub { index: 0x1019 }),
+        "{e}"
+    );
     assert_eq!(e.section.as_deref(), Some("1019sub1"));
 }
 
@@ -244,9 +318,15 @@ fn mandatory_objects_required() {
             "",
         );
     let e = err(&text);
-    assert!(matches!(e.kind, EdsErrorKind::MandatoryObject { index: 0x1001 }), "{e}");
+    assert!(
+        matches!(e.kind, EdsErrorKind::MandatoryObject { index: 0x1001 }),
+        "{e}"
+    );
     let e = err("[DeviceInfo]\n");
-    assert!(matches!(e.kind, EdsErrorKind::MissingSection { name: "FileInfo" }), "{e}");
+    assert!(
+        matches!(e.kind, EdsErrorKind::MissingSection { name: "FileInfo" }),
+        "{e}"
+    );
 }
 
 #[test]
@@ -276,25 +356,54 @@ fn default_pdo_mapping_is_checked() {
         ))
     };
     let od = ObjectDictionary::from_eds_str(&mapping("0x10010008"), node(1)).unwrap();
-    assert_eq!(CompiledMapping::read(&od, PdoId::tpdo(1)).unwrap().bits(), 8);
+    assert_eq!(
+        CompiledMapping::read(&od, PdoId::tpdo(1)).unwrap().bits(),
+        8
+    );
     let text = mapping("0x10000020");
     let e = err(&text);
     assert_eq!(e.section.as_deref(), Some("1A00sub1"));
     assert_eq!(
         e.kind,
-        EdsErrorKind::Mapping { error: MappingError::CannotMap { index: 0x1000, sub: 0 } }
+        EdsErrorKind::Mapping {
+            error: MappingError::CannotMap {
+                index: 0x1000,
+                sub: 0
+            }
+        }
     );
     let e = err(&mapping("0x10010010"));
-    assert!(matches!(e.kind, EdsErrorKind::Mapping { error: MappingError::Length { .. } }), "{e}");
+    assert!(
+        matches!(
+            e.kind,
+            EdsErrorKind::Mapping {
+                error: MappingError::Length { .. }
+            }
+        ),
+        "{e}"
+    );
     let e = err(&mapping("0x10020008"));
-    assert!(matches!(e.kind, EdsErrorKind::Mapping { error: MappingError::NoObject { .. } }), "{e}");
+    assert!(
+        matches!(
+            e.kind,
+            EdsErrorKind::Mapping {
+                error: MappingError::NoObject { .. }
+            }
+        ),
+        "{e}"
+    );
     let e = err(&mapping("0x10010008").replace("DefaultValue=254", "DefaultValue=245"));
-    assert!(matches!(e.kind, EdsErrorKind::TransmissionType { tt: 245 }), "{e}");
+    assert!(
+        matches!(e.kind, EdsErrorKind::TransmissionType { tt: 245 }),
+        "{e}"
+    );
     assert_eq!(e.section.as_deref(), Some("1800sub2"));
 }
 
 #[test]
 fn crlf_comments_and_case_are_tolerated() {
-    let text = minimal("; trailing comment\n").replace('\n', "\r\n").replace("ParameterName", "parametername");
+    let text = minimal("; trailing comment\n")
+        .replace('\n', "\r\n")
+        .replace("ParameterName", "parametername");
     assert!(ObjectDictionary::from_eds_str(&text, node(1)).is_ok());
 }

@@ -18,7 +18,9 @@ const CAP: usize = 2048;
 const OBJ: (u16, u8) = (0x2000, 1);
 
 fn od_with(value: &[u8]) -> MapOd {
-    MapOd::default().with(OBJ.0, OBJ.1, Access::Rw, value).with(0x2001, 0, Access::Ro, &[1, 2, 3])
+    MapOd::default()
+        .with(OBJ.0, OBJ.1, Access::Rw, value)
+        .with(0x2001, 0, Access::Ro, &[1, 2, 3])
 }
 
 fn options(block: bool) -> RequestOptions {
@@ -28,9 +30,13 @@ fn options(block: bool) -> RequestOptions {
 /// Upload or download `value` over `pair`; the final event.
 fn transfer(pair: &mut Pair<CAP>, upload: bool, block: bool, value: &[u8]) -> ClientEvent<CAP> {
     let id = if upload {
-        pair.client.upload_with(pair.now, OBJ.0, OBJ.1, options(block)).unwrap()
+        pair.client
+            .upload_with(pair.now, OBJ.0, OBJ.1, options(block))
+            .unwrap()
     } else {
-        pair.client.download_with(pair.now, OBJ.0, OBJ.1, value, options(block)).unwrap()
+        pair.client
+            .download_with(pair.now, OBJ.0, OBJ.1, value, options(block))
+            .unwrap()
     };
     pair.drive();
     assert!(pair.client.is_idle(), "{:?}", pair.client);
@@ -43,21 +49,32 @@ fn transfer(pair: &mut Pair<CAP>, upload: bool, block: bool, value: &[u8]) -> Cl
 
 #[test]
 fn every_protocol_and_size_round_trips() {
-    let sizes = [0, 1, 2, 3, 4, 5, 6, 7, 8, 13, 14, 15, 100, 888, 889, 890, 1024, 2000, CAP];
+    let sizes = [
+        0, 1, 2, 3, 4, 5, 6, 7, 8, 13, 14, 15, 100, 888, 889, 890, 1024, 2000, CAP,
+    ];
     for &len in &sizes {
         for block in [false, true] {
             let value = pattern(len, len as u8);
             let mut up = Pair::<CAP>::new(od_with(&value));
             match transfer(&mut up, true, block, &value) {
-                ClientEvent::Uploaded { data, .. } => assert_eq!(&data[..], &value[..], "{len} {block}"),
+                ClientEvent::Uploaded { data, .. } => {
+                    assert_eq!(&data[..], &value[..], "{len} {block}")
+                }
                 other => panic!("upload {len} block {block}: {other:?}"),
             }
             let mut down = Pair::<CAP>::new(od_with(&[]));
             assert!(
-                matches!(transfer(&mut down, false, block, &value), ClientEvent::Downloaded { .. }),
+                matches!(
+                    transfer(&mut down, false, block, &value),
+                    ClientEvent::Downloaded { .. }
+                ),
                 "download {len} block {block}"
             );
-            assert_eq!(down.od.value(OBJ.0, OBJ.1), &value[..], "download {len} block {block}");
+            assert_eq!(
+                down.od.value(OBJ.0, OBJ.1),
+                &value[..],
+                "download {len} block {block}"
+            );
             assert_eq!(down.od.writes, 1);
         }
     }
@@ -86,18 +103,37 @@ fn queued_requests_complete_in_order() {
     let mut pair = Pair::<CAP>::new(od_with(&pattern(30, 1)));
     let now = pair.now;
     let a = pair.client.upload(now, OBJ.0, OBJ.1).unwrap();
-    let b = pair.client.download_with(now, OBJ.0, OBJ.1, &pattern(100, 2), RequestOptions::block()).unwrap();
-    let c = pair.client.upload_with(now, OBJ.0, OBJ.1, RequestOptions::block()).unwrap();
+    let b = pair
+        .client
+        .download_with(now, OBJ.0, OBJ.1, &pattern(100, 2), RequestOptions::block())
+        .unwrap();
+    let c = pair
+        .client
+        .upload_with(now, OBJ.0, OBJ.1, RequestOptions::block())
+        .unwrap();
     let d = pair.client.download(now, 0x2001, 0, &[9]).unwrap();
     pair.drive();
     let ids: Vec<RequestId> = pair.client_events.iter().map(|e| e.id()).collect();
     assert_eq!(ids, vec![a, b, c, d]);
-    assert!(matches!(&pair.client_events[0], ClientEvent::Uploaded { data, .. } if data[..] == pattern(30, 1)[..]));
-    assert!(matches!(pair.client_events[1], ClientEvent::Downloaded { .. }));
-    assert!(matches!(&pair.client_events[2], ClientEvent::Uploaded { data, .. } if data[..] == pattern(100, 2)[..]));
+    assert!(
+        matches!(&pair.client_events[0], ClientEvent::Uploaded { data, .. } if data[..] == pattern(30, 1)[..])
+    );
+    assert!(matches!(
+        pair.client_events[1],
+        ClientEvent::Downloaded { .. }
+    ));
+    assert!(
+        matches!(&pair.client_events[2], ClientEvent::Uploaded { data, .. } if data[..] == pattern(100, 2)[..])
+    );
     assert!(matches!(
         pair.client_events[3],
-        ClientEvent::Failed { error: SdoError::RemoteAbort { code: AbortCode::ReadOnly, .. }, .. }
+        ClientEvent::Failed {
+            error: SdoError::RemoteAbort {
+                code: AbortCode::ReadOnly,
+                ..
+            },
+            ..
+        }
     ));
 }
 
@@ -115,13 +151,21 @@ fn check_lossy_outcome(event: &ClientEvent<CAP>, upload: bool, value: &[u8], od:
             assert_eq!(od.value(OBJ.0, OBJ.1), value);
             true
         }
-        ClientEvent::Failed { error: SdoError::Timeout { attempts, .. }, .. } => {
+        ClientEvent::Failed {
+            error: SdoError::Timeout { attempts, .. },
+            ..
+        } => {
             assert_eq!(*attempts, 3);
             false
         }
         // The server timed out on the last attempt (a lost frame left it waiting).
         ClientEvent::Failed {
-            error: SdoError::RemoteAbort { code: AbortCode::Timeout, .. }, ..
+            error:
+                SdoError::RemoteAbort {
+                    code: AbortCode::Timeout,
+                    ..
+                },
+            ..
         } => false,
         other => panic!("unexpected outcome over a lossy link: {other:?}"),
     }
@@ -134,22 +178,29 @@ fn retries_recover_from_occasional_losses() {
     for seed in 0..200u64 {
         let upload = seed % 2 == 0;
         let block = seed % 4 < 2;
-        let od = if upload { od_with(&value) } else { od_with(&[]) };
+        let od = if upload {
+            od_with(&value)
+        } else {
+            od_with(&[])
+        };
         let mut pair = Pair::<CAP>::new(od).lossy(3, seed);
         let event = transfer(&mut pair, upload, block, &value);
         if check_lossy_outcome(&event, upload, &value, &pair.od) {
             ok += 1;
-            if pair.log.iter().any(|l| l.3 == false) {
+            if pair.log.iter().any(|l| !l.3) {
                 retried_ok += 1;
             }
         }
     }
     assert!(ok >= 190, "only {ok} of 200 transfers recovered");
-    assert!(retried_ok >= 20, "only {retried_ok} transfers lost frames and recovered");
+    assert!(
+        retried_ok >= 20,
+        "only {retried_ok} transfers lost frames and recovered"
+    );
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 192, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: cases(192), ..ProptestConfig::default() })]
 
     /// Any value round-trips over a link that drops frames at random, or the request ends in
     /// a timeout; never a wrong value, never a hang, both ends idle afterwards.
@@ -176,23 +227,40 @@ proptest! {
 
 /// Command bytes of every SDO command and block segment, so random frames often parse.
 const COMMANDS: &[u8] = &[
-    0x00, 0x01, 0x02, 0x0F, 0x10, 0x19, 0x20, 0x21, 0x22, 0x23, 0x2B, 0x2F, 0x30, 0x40, 0x41,
-    0x42, 0x43, 0x4B, 0x4F, 0x60, 0x70, 0x7F, 0x80, 0x81, 0x82, 0x83, 0xA0, 0xA1, 0xA2, 0xA3,
-    0xA4, 0xC0, 0xC1, 0xC2, 0xC5, 0xC6, 0xD9, 0xE0, 0xFF,
+    0x00, 0x01, 0x02, 0x0F, 0x10, 0x19, 0x20, 0x21, 0x22, 0x23, 0x2B, 0x2F, 0x30, 0x40, 0x41, 0x42,
+    0x43, 0x4B, 0x4F, 0x60, 0x70, 0x7F, 0x80, 0x81, 0x82, 0x83, 0xA0, 0xA1, 0xA2, 0xA3, 0xA4, 0xC0,
+    0xC1, 0xC2, 0xC5, 0xC6, 0xD9, 0xE0, 0xFF,
 ];
 
 fn frame_data() -> impl Strategy<Value = Vec<u8>> {
     prop_oneof![
         // A known command byte, the test object's multiplexer, random payload.
-        (prop::sample::select(COMMANDS), prop::array::uniform4(any::<u8>())).prop_map(|(c, p)| {
-            vec![c, OBJ.0 as u8, (OBJ.0 >> 8) as u8, OBJ.1, p[0], p[1], p[2], p[3]]
-        }),
+        (
+            prop::sample::select(COMMANDS),
+            prop::array::uniform4(any::<u8>())
+        )
+            .prop_map(|(c, p)| {
+                vec![
+                    c,
+                    OBJ.0 as u8,
+                    (OBJ.0 >> 8) as u8,
+                    OBJ.1,
+                    p[0],
+                    p[1],
+                    p[2],
+                    p[3],
+                ]
+            }),
         // A known command byte, anything after it.
-        (prop::sample::select(COMMANDS), prop::array::uniform7(any::<u8>())).prop_map(|(c, r)| {
-            let mut v = vec![c];
-            v.extend_from_slice(&r);
-            v
-        }),
+        (
+            prop::sample::select(COMMANDS),
+            prop::array::uniform7(any::<u8>())
+        )
+            .prop_map(|(c, r)| {
+                let mut v = vec![c];
+                v.extend_from_slice(&r);
+                v
+            }),
         // Anything, any length.
         prop::collection::vec(any::<u8>(), 0..=8),
     ]
@@ -223,7 +291,7 @@ fn check_outputs(frame: Frame, id: u16) {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: cases(256), ..ProptestConfig::default() })]
 
     /// Random frames, requests and clock jumps never panic either state machine, outputs are
     /// always well-formed SDO frames, and every accepted request ends in exactly one event.
@@ -271,7 +339,7 @@ proptest! {
                 check_outputs(f, 0x585);
             }
             if let Some(t) = client.poll_timeout() {
-                prop_assert!(t > now || t == now);
+                prop_assert!(t >= now);
             }
             while let Some(e) = client.poll_event() {
                 prop_assert!(pending.remove(&e.id()).is_some(), "event for an unknown request");

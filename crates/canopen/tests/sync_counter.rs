@@ -64,7 +64,10 @@ fn counter_runs_from_one_to_overflow_and_restarts_at_one() {
     let sent: Vec<String> = produce(&mut p, 9_000).into_iter().map(|(_, f)| f).collect();
     assert_eq!(
         sent,
-        ["080#01", "080#02", "080#03", "080#04", "080#01", "080#02", "080#03", "080#04", "080#01", "080#02"]
+        [
+            "080#01", "080#02", "080#03", "080#04", "080#01", "080#02", "080#03", "080#04",
+            "080#01", "080#02"
+        ]
     );
     // Restarting the producer restarts the counter.
     p.start(us(20_000));
@@ -97,57 +100,96 @@ fn invalid_configurations_are_refused() {
         SyncConfigError::CounterOverflow { value: 1 }
     );
     assert_eq!(
-        SyncConsumer::new(SyncConsumerConfig { overflow: 250, ..Default::default() }).unwrap_err(),
+        SyncConsumer::new(SyncConsumerConfig {
+            overflow: 250,
+            ..Default::default()
+        })
+        .unwrap_err(),
         SyncConfigError::CounterOverflow { value: 250 }
     );
     let mut p = SyncProducer::new(DEFAULT_COB_ID, Duration::from_millis(1), 0).unwrap();
-    assert_eq!(p.set_period(Instant::ZERO, Duration::ZERO), Err(SyncConfigError::ZeroPeriod));
+    assert_eq!(
+        p.set_period(Instant::ZERO, Duration::ZERO),
+        Err(SyncConfigError::ZeroPeriod)
+    );
 }
 
 #[test]
 fn consumer_tracks_the_counter_across_the_wrap() {
-    let mut c = SyncConsumer::new(SyncConsumerConfig { overflow: 3, ..Default::default() }).unwrap();
+    let mut c = SyncConsumer::new(SyncConsumerConfig {
+        overflow: 3,
+        ..Default::default()
+    })
+    .unwrap();
     for (i, counter) in [2u8, 3, 1, 2, 3, 1].into_iter().enumerate() {
         c.handle_frame(us(i as u64 * 1_000), &sync(Some(counter)));
-        assert_eq!(events(&mut c), [SyncConsumerEvent::Sync { counter: Some(counter) }]);
+        assert_eq!(
+            events(&mut c),
+            [SyncConsumerEvent::Sync {
+                counter: Some(counter)
+            }]
+        );
     }
     // Counter 2 lost: 3 arrives where 2 was expected.
     c.handle_frame(us(7_000), &sync(Some(3)));
     assert_eq!(
         events(&mut c),
         [
-            SyncConsumerEvent::CounterMismatch { expected: 2, received: 3 },
+            SyncConsumerEvent::CounterMismatch {
+                expected: 2,
+                received: 3
+            },
             SyncConsumerEvent::Sync { counter: Some(3) }
         ]
     );
     c.handle_frame(us(8_000), &sync(Some(1)));
-    assert_eq!(events(&mut c), [SyncConsumerEvent::Sync { counter: Some(1) }]);
+    assert_eq!(
+        events(&mut c),
+        [SyncConsumerEvent::Sync { counter: Some(1) }]
+    );
 }
 
 #[test]
 fn consumer_reports_unexpected_lengths() {
-    let mut c = SyncConsumer::new(SyncConsumerConfig { overflow: 3, ..Default::default() }).unwrap();
+    let mut c = SyncConsumer::new(SyncConsumerConfig {
+        overflow: 3,
+        ..Default::default()
+    })
+    .unwrap();
     c.handle_frame(us(0), &sync(None));
     assert_eq!(
         events(&mut c),
         [
-            SyncConsumerEvent::UnexpectedLength { expected: 1, actual: 0 },
+            SyncConsumerEvent::UnexpectedLength {
+                expected: 1,
+                actual: 0
+            },
             SyncConsumerEvent::Sync { counter: None }
         ]
     );
     c.handle_frame(us(1), &Frame::from_array(DEFAULT_COB_ID, [1, 2]));
-    assert_eq!(events(&mut c), [SyncConsumerEvent::UnexpectedLength { expected: 1, actual: 2 }]);
+    assert_eq!(
+        events(&mut c),
+        [SyncConsumerEvent::UnexpectedLength {
+            expected: 1,
+            actual: 2
+        }]
+    );
     c.handle_frame(us(2), &sync(Some(0)));
     assert_eq!(
         events(&mut c),
-        [SyncConsumerEvent::Invalid { error: ParseError::CounterOutOfRange { counter: 0 } }]
+        [SyncConsumerEvent::Invalid {
+            error: ParseError::CounterOutOfRange { counter: 0 }
+        }]
     );
     // A counter above the configured overflow is no valid counter either.
     c.handle_frame(us(3), &sync(Some(7)));
     assert_eq!(
         events(&mut c),
         [
-            SyncConsumerEvent::Invalid { error: ParseError::CounterOutOfRange { counter: 7 } },
+            SyncConsumerEvent::Invalid {
+                error: ParseError::CounterOutOfRange { counter: 7 }
+            },
             SyncConsumerEvent::Sync { counter: Some(7) }
         ]
     );
@@ -158,7 +200,10 @@ fn consumer_reports_unexpected_lengths() {
 
 #[test]
 fn missed_sync_is_detected_against_period_and_half_period_tolerance() {
-    let cfg = SyncConsumerConfig { period: Some(Duration::from_micros(2_000)), ..Default::default() };
+    let cfg = SyncConsumerConfig {
+        period: Some(Duration::from_micros(2_000)),
+        ..Default::default()
+    };
     let mut c = SyncConsumer::new(cfg).unwrap();
     assert_eq!(c.poll_timeout(), None);
     c.handle_frame(us(0), &sync(None));
@@ -167,10 +212,16 @@ fn missed_sync_is_detected_against_period_and_half_period_tolerance() {
     c.handle_timeout(us(2_999));
     assert!(events(&mut c).is_empty());
     c.handle_timeout(us(3_000));
-    assert_eq!(events(&mut c), [SyncConsumerEvent::Missed { consecutive: 1 }]);
+    assert_eq!(
+        events(&mut c),
+        [SyncConsumerEvent::Missed { consecutive: 1 }]
+    );
     assert_eq!(c.poll_timeout(), Some(us(5_000)));
     c.handle_timeout(us(5_000));
-    assert_eq!(events(&mut c), [SyncConsumerEvent::Missed { consecutive: 2 }]);
+    assert_eq!(
+        events(&mut c),
+        [SyncConsumerEvent::Missed { consecutive: 2 }]
+    );
     c.handle_frame(us(5_500), &sync(None));
     assert_eq!(events(&mut c), [SyncConsumerEvent::Sync { counter: None }]);
     assert_eq!(c.poll_timeout(), Some(us(8_500)));
@@ -195,7 +246,10 @@ fn the_window_sets_tolerance_and_closes() {
     // Missed deadline: period + window.
     assert_eq!(c.poll_timeout(), Some(us(3_400)));
     c.handle_timeout(us(3_400));
-    assert_eq!(events(&mut c), [SyncConsumerEvent::Missed { consecutive: 1 }]);
+    assert_eq!(
+        events(&mut c),
+        [SyncConsumerEvent::Missed { consecutive: 1 }]
+    );
 }
 
 #[test]

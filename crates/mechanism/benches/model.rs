@@ -46,7 +46,7 @@ fn bench(c: &mut Criterion) {
     });
 
     let j = g.jacobian(&pose).expect("in workspace");
-    c.bench_function("condition (SVD)", |b| {
+    c.bench_function("condition (closed form)", |b| {
         b.iter(|| condition(black_box(&j), g.characteristic_length()));
     });
 }

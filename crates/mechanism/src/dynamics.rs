@@ -444,6 +444,19 @@ impl DynamicsTerms {
         self.forward_dynamics(&self.jacobian.tr_mul(f))
     }
 
+    /// Per-chain load forces (N): the slider forces that make the mechanism follow `qdd` with
+    /// chain 4 pushing `f4`, i.e. [`crate::chain4_force_mode`] of
+    /// `tau = M qdd + C qd + G`. A simulator turns them into motor load torques with
+    /// [`crate::Screw::load_torque`].
+    ///
+    /// # Errors
+    /// [`DynamicsError::NonFinite`] for a non-finite input, [`DynamicsError::Force`] when
+    /// `J_123` is singular.
+    pub fn load_forces(&self, qdd: &Vector3<f64>, f4: f64) -> Result<Vector4<f64>, DynamicsError> {
+        let tau = self.inverse_dynamics(qdd)?;
+        Ok(crate::force::chain4_force_mode(&self.jacobian, &tau, f4)?)
+    }
+
     /// Slider velocities `pdot = J qd` (m/s).
     #[must_use]
     pub fn slider_velocities(&self) -> Vector4<f64> {

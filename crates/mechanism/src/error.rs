@@ -199,6 +199,15 @@ pub enum KinematicsError {
         /// The leg's length (m).
         leg_length: f64,
     },
+    /// `J_123` (the Jacobian of the three non-redundant sliders) is (nearly) singular, so slider
+    /// rates do not determine the pose rate. `hadamard` as in [`ForceError::Singular`].
+    #[error("J_123 is singular: Hadamard ratio {hadamard:e} below {threshold:e}")]
+    Singular {
+        /// `|det J_123| / prod |column_k(J_123)|`.
+        hadamard: f64,
+        /// The threshold it fell below.
+        threshold: f64,
+    },
 }
 
 impl KinematicsError {
@@ -210,7 +219,7 @@ impl KinematicsError {
             Self::OutOfWorkspace {
                 offset, leg_length, ..
             } => Some(offset - leg_length),
-            Self::NonFinite { .. } => None,
+            Self::NonFinite { .. } | Self::Singular { .. } => None,
         }
     }
 }
@@ -322,6 +331,9 @@ pub enum DynamicsError {
     /// The pose is outside the workspace or not finite.
     #[error(transparent)]
     Kinematics(#[from] KinematicsError),
+    /// A force distribution failed.
+    #[error(transparent)]
+    Force(#[from] ForceError),
     /// An input (or a result computed from it) is NaN or infinite.
     #[error("{quantity} is not finite")]
     NonFinite {

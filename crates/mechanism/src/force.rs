@@ -23,7 +23,7 @@ pub const SINGULARITY_THRESHOLD: f64 = 1e-9;
 /// Solves `a x = b` for a 3x3 `a` by the adjugate (closed form, no pivoting needed for the
 /// well-conditioned matrices accepted by the callers). Returns `None` if `det(a) == 0`.
 #[inline]
-fn solve3(a: &Matrix3<f64>, b: &Vector3<f64>, det: f64) -> Option<Vector3<f64>> {
+pub(crate) fn solve3(a: &Matrix3<f64>, b: &Vector3<f64>, det: f64) -> Option<Vector3<f64>> {
     if det == 0.0 {
         return None;
     }
@@ -35,6 +35,14 @@ fn solve3(a: &Matrix3<f64>, b: &Vector3<f64>, det: f64) -> Option<Vector3<f64>> 
     let x1 = c0.dot(&b.cross(&c2));
     let x2 = c0.dot(&c1.cross(b));
     Some(Vector3::new(x0, x1, x2) / det)
+}
+
+/// `|det| / prod |column_k|` of a 3x3 matrix whose determinant is `det` (`0` for a zero
+/// column).
+#[inline]
+pub(crate) fn hadamard3(m: &Matrix3<f64>, det: f64) -> f64 {
+    let norms = m.column(0).norm() * m.column(1).norm() * m.column(2).norm();
+    if norms > 0.0 { det.abs() / norms } else { 0.0 }
 }
 
 fn check_inputs(j: &Matrix4x3<f64>, tau: &Vector3<f64>) -> Result<(), ForceError> {
@@ -117,8 +125,7 @@ pub fn chain4_force_mode(
     let rhs = tau - j4 * f4;
     let a = j123.transpose();
     let det = a.determinant();
-    let norms = j123.column(0).norm() * j123.column(1).norm() * j123.column(2).norm();
-    let hadamard = if norms > 0.0 { det.abs() / norms } else { 0.0 };
+    let hadamard = hadamard3(&j123, det);
     if !at_least(hadamard, SINGULARITY_THRESHOLD) {
         return Err(ForceError::Singular {
             hadamard,

@@ -9,9 +9,11 @@
 //! `z1 = z + s1`, `z2 = z + s2`, `z3 = z + r3 sin(beta) + s3`, `z4 = -y` with
 //! `s_i = sqrt(L_i^2 - d_i^2)`, `d1 = y - r + R`, `d2 = y + r - R`, `d3 = R3 - r3 cos(beta)`.
 
-use nalgebra::{Matrix4x3, Vector3, Vector4};
+use nalgebra::{Matrix3, Matrix4x3, Vector3, Vector4};
 
+use crate::checks::at_least;
 use crate::error::{KinematicsError, Quantity};
+use crate::force;
 use crate::geometry::Geometry;
 use crate::jacobian;
 use crate::pose::Pose;
@@ -182,6 +184,67 @@ impl Configuration {
             self.d[1].atan2(self.s[1]),
             self.d[2].atan2(self.s[2]),
         )
+    }
+
+    /// The pose rate `qd` (m/s, m/s, rad/s) for the rates `(z1', z2', z3')` (m/s) of the three
+    /// non-redundant sliders: solves `J_123 qd = p_123'` (eq. 10, rows 1-3). For a simulator
+    /// whose motors 1-3 drive the sliders.
+    ///
+    /// # Errors
+    /// [`KinematicsError::NonFinite`] for a non-finite input, [`KinematicsError::Singular`]
+    /// when `J_123` is (nearly) singular.
+    pub fn pose_velocity(
+        &self,
+        slider_rates: &Vector3<f64>,
+    ) -> Result<Vector3<f64>, KinematicsError> {
+        if !slider_rates.iter().all(|v| v.is_finite()) {
+            return Err(KinematicsError::NonFinite {
+                quantity: Quantity::SliderPositions,
+            });
+        }
+        self.solve_j123(slider_rates)
+    }
+
+    /// The pose acceleration `qdd` for the accelerations `(z1'', z2'', z3'')` (m/s^2) of the
+    /// three non-redundant sliders at the pose rate `qd`: solves
+    /// `J_123 qdd = p_123'' - Jdot_123 qd`.
+    ///
+    /// # Errors
+    /// As [`Configuration::pose_velocity`].
+    pub fn pose_acceleration(
+        &self,
+        slider_accelerations: &Vector3<f64>,
+        qd: &Vector3<f64>,
+    ) -> Result<Vector3<f64>, KinematicsError> {
+        if !slider_accelerations.iter().all(|v| v.is_finite()) {
+            return Err(KinematicsError::NonFinite {
+                quantity: Quantity::SliderPositions,
+            });
+        }
+        let jd = self.jacobian_dot(qd)?;
+        let rhs = slider_accelerations - jd.fixed_rows::<3>(0) * qd;
+        self.solve_j123(&rhs)
+    }
+
+    fn solve_j123(&self, rhs: &Vector3<f64>) -> Result<Vector3<f64>, KinematicsError> {
+        let j123: Matrix3<f64> = self.jacobian.fixed_rows::<3>(0).into_owned();
+        let det = j123.determinant();
+        let hadamard = force::hadamard3(&j123, det);
+        let singular = KinematicsError::Singular {
+            hadamard,
+            threshold: force::SINGULARITY_THRESHOLD,
+        };
+        if !at_least(hadamard, force::SINGULARITY_THRESHOLD) {
+            return Err(singular);
+        }
+        let x = force::solve3(&j123, rhs, det).ok_or(singular)?;
+        if x.iter().all(|v| v.is_finite()) {
+            Ok(x)
+        } else {
+            Err(KinematicsError::NonFinite {
+                quantity: Quantity::PoseVelocity,
+            })
+        }
     }
 
     /// Workspace margin (m): the smallest `L_i - |d_i|` over the three legs, i.e. how much

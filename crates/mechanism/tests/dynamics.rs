@@ -218,6 +218,15 @@ proptest! {
     }
 
     #[test]
+    fn load_forces_reproduce_the_motion(pose in pose(), qd in pose_rate(), qdd in pose_rate(), f4 in -200.0..200.0f64) {
+        let t = model().evaluate(&pose, &qd).unwrap();
+        let f = t.load_forces(&qdd, f4).unwrap();
+        prop_assert_eq!(f[3], f4);
+        let back = t.forward_dynamics_from_forces(&f).unwrap();
+        prop_assert!((back - qdd).norm() <= 1e-9 * (1.0 + qdd.norm()));
+    }
+
+    #[test]
     fn added_slider_inertia_adds_its_kinetic_energy(pose in pose(), qd in pose_rate()) {
         let d = model();
         let mut t = d.evaluate(&pose, &qd).unwrap();

@@ -139,6 +139,19 @@ proptest! {
         let num = (pp - 2.0 * p0 + pm) / (h * h);
         prop_assert!((acc - num).norm() <= 1e-5 * acc.norm().max(1e-2), "{acc} vs {num}");
     }
+
+    #[test]
+    fn pose_rates_from_slider_rates(pose in pose(), qd in pose_rate(), qdd in pose_rate()) {
+        let c = geometry().configure(&pose).unwrap();
+        let pd = c.slider_velocities(&qd);
+        let back = c.pose_velocity(&Vector3::new(pd[0], pd[1], pd[2])).unwrap();
+        prop_assert!((back - qd).norm() <= 1e-12 * (1.0 + qd.norm()));
+        let pdd = c.jacobian() * qdd + c.jacobian_dot(&qd).unwrap() * qd;
+        let back = c.pose_acceleration(&Vector3::new(pdd[0], pdd[1], pdd[2]), &qd).unwrap();
+        prop_assert!((back - qdd).norm() <= 1e-11 * (1.0 + qdd.norm() + qd.norm_squared()));
+        // Slider 4 follows: z4' = -y'.
+        prop_assert_eq!(pd[3], -qd[0]);
+    }
 }
 
 #[test]

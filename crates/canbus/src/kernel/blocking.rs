@@ -32,7 +32,10 @@ impl SocketCanBus {
         let mut core = Core::new(cfg)?;
         let sock = open_socket(&core)?;
         core.last_at = core.now();
-        Ok(Self { sock: Some(sock), core })
+        Ok(Self {
+            sock: Some(sock),
+            core,
+        })
     }
 
     /// Like [`open`](Self::open), but an interface that is missing or down is not an error:
@@ -42,7 +45,10 @@ impl SocketCanBus {
     pub fn open_lazy(cfg: SocketCanConfig) -> Result<Self, BusError> {
         let mut core = Core::new(cfg)?;
         match open_socket(&core) {
-            Ok(sock) => Ok(Self { sock: Some(sock), core }),
+            Ok(sock) => Ok(Self {
+                sock: Some(sock),
+                core,
+            }),
             Err(e) if e.is_link_error() => {
                 core.start_down(&e);
                 Ok(Self { sock: None, core })
@@ -122,9 +128,11 @@ impl SocketCanBus {
 
 fn open_socket(core: &Core) -> Result<CanSocket, BusError> {
     let iface = core.iface;
-    let sock = CanSocket::open(iface.as_str()).map_err(|e| open_error(iface, "open CAN socket", e))?;
+    let sock =
+        CanSocket::open(iface.as_str()).map_err(|e| open_error(iface, "open CAN socket", e))?;
     configure(&sock, &core.cfg).map_err(|e| open_error(iface, "configure CAN socket", e))?;
-    sock.set_nonblocking(true).map_err(|e| open_error(iface, "O_NONBLOCK", e))?;
+    sock.set_nonblocking(true)
+        .map_err(|e| open_error(iface, "O_NONBLOCK", e))?;
     check_up(iface)?;
     Ok(sock)
 }
@@ -164,14 +172,19 @@ impl Bus for SocketCanBus {
                 }
                 ErrClass::Interrupted => {}
                 class @ ErrClass::Link(_) => return Err(self.lose_link(class)),
-                ErrClass::Other => return Err(BusError::Io { op: "write CAN frame", source: err }),
+                ErrClass::Other => {
+                    return Err(BusError::Io {
+                        op: "write CAN frame",
+                        source: err,
+                    });
+                }
             }
         }
     }
 
     fn recv(&mut self, timeout: Option<Duration>) -> Result<Option<Received>, BusError> {
-        let deadline =
-            timeout.map(|d| std::time::Instant::now() + std::time::Duration::from_micros(d.as_micros()));
+        let deadline = timeout
+            .map(|d| std::time::Instant::now() + std::time::Duration::from_micros(d.as_micros()));
         loop {
             if self.sock.is_none() {
                 // Down: wait for the earlier of the caller's deadline and the next attempt.
@@ -183,7 +196,9 @@ impl Bus for SocketCanBus {
                     (None, b) => b,
                 };
                 match wake {
-                    Some(w) => std::thread::sleep(w.saturating_duration_since(std::time::Instant::now())),
+                    Some(w) => {
+                        std::thread::sleep(w.saturating_duration_since(std::time::Instant::now()))
+                    }
                     // Not due ever (auto off or given up) and no deadline: report at once.
                     None => return Err(self.core.down_error()),
                 }
@@ -191,9 +206,12 @@ impl Bus for SocketCanBus {
                 if self.sock.is_none() {
                     return Err(self.core.down_error());
                 }
-                continue;
+                // Reopened: the caller should see the `LinkUp` event (peers may have restarted).
+                return Ok(None);
             }
-            let Some(sock) = self.sock.as_ref() else { continue };
+            let Some(sock) = self.sock.as_ref() else {
+                continue;
+            };
             let err = match sock.read_frame_with_timestamps() {
                 Ok((cf, ts)) => {
                     let at = self.core.stamp(ts.socket);
@@ -221,14 +239,20 @@ impl Bus for SocketCanBus {
                         Ok(0) => return Ok(None),
                         Ok(_) | Err(Errno::EINTR) => {}
                         Err(e) => {
-                            return Err(BusError::Io { op: "ppoll CAN socket", source: e.into() });
+                            return Err(BusError::Io {
+                                op: "ppoll CAN socket",
+                                source: e.into(),
+                            });
                         }
                     }
                 }
                 ErrClass::Interrupted => {}
                 class @ ErrClass::Link(_) => return Err(self.lose_link(class)),
                 ErrClass::QueueFull | ErrClass::Other => {
-                    return Err(BusError::Io { op: "recvmsg CAN frame", source: err });
+                    return Err(BusError::Io {
+                        op: "recvmsg CAN frame",
+                        source: err,
+                    });
                 }
             }
         }

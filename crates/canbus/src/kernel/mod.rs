@@ -134,7 +134,10 @@ pub struct TxRetry {
 
 impl Default for TxRetry {
     fn default() -> Self {
-        Self { retries: 5, pause: Duration::from_micros(200) }
+        Self {
+            retries: 5,
+            pause: Duration::from_micros(200),
+        }
     }
 }
 
@@ -391,8 +394,15 @@ impl Core {
     fn down_error(&self) -> BusError {
         let iface = self.iface;
         match self.down {
-            Some(Down { gave_up: true, attempts, .. }) => BusError::ReopenGaveUp { iface, attempts },
-            Some(Down { reason: DownReason::NoDevice, .. }) => BusError::NoDevice { iface },
+            Some(Down {
+                gave_up: true,
+                attempts,
+                ..
+            }) => BusError::ReopenGaveUp { iface, attempts },
+            Some(Down {
+                reason: DownReason::NoDevice,
+                ..
+            }) => BusError::NoDevice { iface },
             _ => BusError::NetDown { iface },
         }
     }
@@ -430,6 +440,10 @@ impl Core {
             BusError::NoDevice { .. } => DownReason::NoDevice,
             _ => DownReason::NetDown,
         };
+        if self.down.is_none() {
+            // Failed while up (an explicit reopen): the link is lost from here.
+            self.push_event(BusEvent::new(now, BusEventKind::LinkDown));
+        }
         let d = self.down.get_or_insert(Down {
             reason,
             attempts: 0,
@@ -441,7 +455,10 @@ impl Core {
         d.attempts = d.attempts.saturating_add(1);
         d.next_attempt = now + d.backoff;
         d.backoff = Duration::from_micros(
-            d.backoff.as_micros().saturating_mul(2).min(policy.max_backoff.as_micros()),
+            d.backoff
+                .as_micros()
+                .saturating_mul(2)
+                .min(policy.max_backoff.as_micros()),
         );
         if policy.max_attempts.is_some_and(|max| d.attempts >= max) {
             d.gave_up = true;
@@ -521,14 +538,20 @@ mod tests {
         });
         let mut core = Core::new(cfg).unwrap();
         let iface = core.iface;
-        assert!(matches!(core.go_down(DownReason::NetDown), BusError::NetDown { .. }));
+        assert!(matches!(
+            core.go_down(DownReason::NetDown),
+            BusError::NetDown { .. }
+        ));
         assert_eq!(core.poll_link_event(), Some(BusEventKind::LinkDown));
         let mut backoffs = vec![];
         for _ in 0..3 {
             let e = core.reopen_failed(BusError::NoDevice { iface });
             backoffs.push(core.down.unwrap().backoff.as_millis());
             if core.down.unwrap().gave_up {
-                assert!(matches!(e, BusError::ReopenGaveUp { attempts: 3, .. }), "{e}");
+                assert!(
+                    matches!(e, BusError::ReopenGaveUp { attempts: 3, .. }),
+                    "{e}"
+                );
             } else {
                 assert!(matches!(e, BusError::NoDevice { .. }), "{e}");
             }

@@ -2,13 +2,16 @@
 //! supervisor, bus monitors).
 
 use canopen::{Frame, Instant};
+use socketcan::{CanSocket, Socket};
+use tokio::io::Interest;
+use tokio::io::unix::AsyncFd;
 
 use super::{Core, ErrClass, Rx, SocketCanConfig, check_up, classify, configure, open_error};
 use super::{from_socketcan, to_socketcan};
 use crate::bus::{BusError, BusStats, Received};
 use crate::event::{BusEvent, BusState};
 
-type AsyncSocket = socketcan::tokio::CanSocket;
+type AsyncSocket = AsyncFd<CanSocket>;
 
 /// A raw SocketCAN socket driven by tokio's reactor.
 ///
@@ -21,6 +24,11 @@ type AsyncSocket = socketcan::tokio::CanSocket;
 /// Cancel safety: dropping a `recv` or `send` future before it completes loses no frame (a
 /// frame is only taken from the socket when the read completes) but may cut a backoff or
 /// retry pause short.
+///
+/// The socket is `socketcan`'s [`CanSocket`] in an [`AsyncFd`] of our own rather than
+/// `socketcan::tokio::CanSocket`: that type waits for read readiness only, and when the
+/// interface goes down the kernel signals the pending `ENETDOWN` with `EPOLLERR` alone, which
+/// would leave a `recv` waiting forever. Waiting for `READABLE | ERROR` wakes it.
 #[derive(Debug)]
 pub struct TokioCanBus {
     sock: Option<AsyncSocket>,
@@ -30,10 +38,22 @@ pub struct TokioCanBus {
 fn open_socket(core: &Core) -> Result<AsyncSocket, BusError> {
     let iface = core.iface;
     let sock =
-        AsyncSocket::open(iface.as_str()).map_err(|e| open_error(iface, "open CAN socket", e))?;
+        CanSocket::open(iface.as_str()).map_err(|e| open_error(iface, "open CAN socket", e))?;
     configure(&sock, &core.cfg).map_err(|e| open_error(iface, "configure CAN socket", e))?;
+    sock.set_nonblocking(true)
+        .map_err(|e| open_error(iface, "O_NONBLOCK", e))?;
     check_up(iface)?;
-    Ok(sock)
+    register(sock).map_err(|e| open_error(iface, "register CAN socket with tokio", e))
+}
+
+/// Registers the socket with tokio's reactor (needs a runtime with I/O enabled).
+#[allow(unsafe_code)]
+fn register(sock: CanSocket) -> std::io::Result<AsyncSocket> {
+    // SAFETY: `AsyncFd::register` needs a descriptor that is open and stays the same for the
+    // `AsyncFd`'s whole life. `CanSocket` owns its descriptor (a `socket2::Socket`, closed only
+    // when dropped), `as_raw_fd` always returns that same descriptor, and the `AsyncFd` takes
+    // ownership of the `CanSocket`, so the descriptor outlives the registration.
+    unsafe { AsyncFd::register(sock) }.map_err(std::io::Error::from)
 }
 
 fn sleep_for(d: canopen::Duration) -> tokio::time::Sleep {
@@ -46,7 +66,10 @@ impl TokioCanBus {
         let mut core = Core::new(cfg)?;
         let sock = open_socket(&core)?;
         core.last_at = core.now();
-        Ok(Self { sock: Some(sock), core })
+        Ok(Self {
+            sock: Some(sock),
+            core,
+        })
     }
 
     /// Like [`open`](Self::open) but starts disconnected if the interface is missing or down
@@ -54,7 +77,10 @@ impl TokioCanBus {
     pub fn open_lazy(cfg: SocketCanConfig) -> Result<Self, BusError> {
         let mut core = Core::new(cfg)?;
         match open_socket(&core) {
-            Ok(sock) => Ok(Self { sock: Some(sock), core }),
+            Ok(sock) => Ok(Self {
+                sock: Some(sock),
+                core,
+            }),
             Err(e) if e.is_link_error() => {
                 core.start_down(&e);
                 Ok(Self { sock: None, core })
@@ -114,7 +140,10 @@ impl TokioCanBus {
             let Some(sock) = self.sock.as_ref() else {
                 return Err(self.core.down_error());
             };
-            let err = match sock.write_frame(cf).await {
+            let err = match sock
+                .async_io(Interest::WRITABLE, |s| s.write_frame(&cf))
+                .await
+            {
                 Ok(()) => {
                     self.core.stats.tx += 1;
                     return Ok(());
@@ -133,13 +162,18 @@ impl TokioCanBus {
                 }
                 ErrClass::Interrupted => {}
                 class @ ErrClass::Link(_) => return Err(self.lose_link(class)),
-                ErrClass::Other => return Err(BusError::Io { op: "write CAN frame", source: err }),
+                ErrClass::Other => {
+                    return Err(BusError::Io {
+                        op: "write CAN frame",
+                        source: err,
+                    });
+                }
             }
         }
     }
 
-    /// Waits for the next frame. `Ok(None)`: an error frame arrived and was queued as an event
-    /// (drain [`poll_event`](Self::poll_event)). While the link is down, waits for the next
+    /// Waits for the next frame. `Ok(None)`: an event was queued (an error frame arrived, or the
+    /// link was reopened); drain [`poll_event`](Self::poll_event). While the link is down, waits for the next
     /// reopen attempt and fails with the link error if it does not succeed.
     pub async fn recv(&mut self) -> Result<Option<Received>, BusError> {
         loop {
@@ -153,9 +187,19 @@ impl TokioCanBus {
                 if self.sock.is_none() {
                     return Err(self.core.down_error());
                 }
-                continue;
+                // Reopened: the caller should see the `LinkUp` event.
+                return Ok(None);
             };
-            let err = match sock.read_frame_with_timestamps().await {
+            let read = async {
+                loop {
+                    let mut ready = sock.ready(Interest::READABLE | Interest::ERROR).await?;
+                    match ready.try_io(|s| s.get_ref().read_frame_with_timestamps()) {
+                        Ok(result) => return result,
+                        Err(_would_block) => continue,
+                    }
+                }
+            };
+            let err = match read.await {
                 Ok((cf, ts)) => {
                     let at = self.core.stamp(ts.socket);
                     let rx = from_socketcan(&cf);
@@ -174,7 +218,10 @@ impl TokioCanBus {
                 ErrClass::WouldBlock | ErrClass::Interrupted => {}
                 class @ ErrClass::Link(_) => return Err(self.lose_link(class)),
                 ErrClass::QueueFull | ErrClass::Other => {
-                    return Err(BusError::Io { op: "recvmsg CAN frame", source: err });
+                    return Err(BusError::Io {
+                        op: "recvmsg CAN frame",
+                        source: err,
+                    });
                 }
             }
         }

@@ -152,6 +152,8 @@ pub(crate) struct Entry {
     pub(crate) low: Option<Value>,
     pub(crate) high: Option<Value>,
     pub(crate) capacity: usize,
+    /// In 0x1400..=0x1BFF: writes move the PDO generation.
+    pub(crate) pdo_parameter: bool,
     pub(crate) value: Storage,
     pub(crate) default: Storage,
 }

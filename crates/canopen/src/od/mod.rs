@@ -60,6 +60,18 @@ pub enum OdError {
         len: usize,
         capacity: usize,
     },
+    #[error("0x{index:04X}:{sub} is {actual}, not a number; use `bytes`/`set_bytes`")]
+    NotNumeric {
+        index: u16,
+        sub: u8,
+        actual: DataType,
+    },
+    #[error("0x{index:04X}:{sub} is {actual}, not a string or domain; use `value`/`set_value`")]
+    NotBytes {
+        index: u16,
+        sub: u8,
+        actual: DataType,
+    },
 }
 
 impl OdError {
@@ -68,7 +80,9 @@ impl OdError {
         match self {
             OdError::NoObject { .. } => AbortCode::NoObject,
             OdError::NoSubIndex { .. } => AbortCode::NoSubIndex,
-            OdError::TypeMismatch { .. } => AbortCode::LengthMismatch,
+            OdError::TypeMismatch { .. }
+            | OdError::NotNumeric { .. }
+            | OdError::NotBytes { .. } => AbortCode::LengthMismatch,
             OdError::TooLong { .. } => AbortCode::LengthTooHigh,
         }
     }
@@ -419,11 +433,10 @@ impl ObjectDictionary {
     pub fn value(&self, index: u16, sub: u8) -> Result<Value, OdError> {
         let i = self.locate(index, sub)?;
         let e = &self.entries[i];
-        Value::from_raw(e.data_type, e.raw()).ok_or(OdError::TypeMismatch {
+        Value::from_raw(e.data_type, e.raw()).ok_or(OdError::NotNumeric {
             index,
             sub,
             actual: e.data_type,
-            requested: DataType::Unsigned64,
         })
     }
 
@@ -452,8 +465,9 @@ impl ObjectDictionary {
                 requested: value.data_type(),
             });
         }
-        self.entries[handle.0 as usize].value = Storage::Num(value.to_raw());
-        if is_pdo_parameter(self.index_of(handle)) {
+        let e = &mut self.entries[handle.0 as usize];
+        e.value = Storage::Num(value.to_raw());
+        if e.pdo_parameter {
             self.bump_pdo_generation();
         }
         Ok(())
@@ -464,11 +478,10 @@ impl ObjectDictionary {
         let i = self.locate(index, sub)?;
         match &self.entries[i].value {
             Storage::Bytes(b) => Ok(b),
-            Storage::Num(_) => Err(OdError::TypeMismatch {
+            Storage::Num(_) => Err(OdError::NotBytes {
                 index,
                 sub,
                 actual: self.entries[i].data_type,
-                requested: DataType::OctetString,
             }),
         }
     }
@@ -490,11 +503,10 @@ impl ObjectDictionary {
                 len: data.len(),
                 capacity,
             }),
-            Storage::Num(_) => Err(OdError::TypeMismatch {
+            Storage::Num(_) => Err(OdError::NotBytes {
                 index,
                 sub,
                 actual: e.data_type,
-                requested: DataType::OctetString,
             }),
         }
     }
@@ -824,6 +836,7 @@ fn build_entry(index: u16, def: &SubObjectDef) -> Result<Entry, OdBuildError> {
         low: def.low_limit,
         high: def.high_limit,
         capacity,
+        pdo_parameter: is_pdo_parameter(index),
         default: match &storage {
             Storage::Num(raw) => Storage::Num(*raw),
             Storage::Bytes(b) => Storage::Bytes(b.clone()),

@@ -61,12 +61,20 @@ pub struct RequestOptions {
 impl RequestOptions {
     /// The defaults: expedited or segmented, config timeout and retries.
     pub const fn new() -> RequestOptions {
-        RequestOptions { timeout: None, retries: None, block: false }
+        RequestOptions {
+            timeout: None,
+            retries: None,
+            block: false,
+        }
     }
 
     /// Block transfer, config timeout and retries.
     pub const fn block() -> RequestOptions {
-        RequestOptions { timeout: None, retries: None, block: true }
+        RequestOptions {
+            timeout: None,
+            retries: None,
+            block: true,
+        }
     }
 
     pub const fn with_block(mut self, block: bool) -> RequestOptions {
@@ -119,7 +127,12 @@ pub enum RequestError {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum ClientEvent<const N: usize> {
     /// An upload completed with the value `data`.
-    Uploaded { id: RequestId, index: u16, sub: u8, data: Vec<u8, N> },
+    Uploaded {
+        id: RequestId,
+        index: u16,
+        sub: u8,
+        data: Vec<u8, N>,
+    },
     /// A download completed: the server confirmed the write.
     Downloaded { id: RequestId, index: u16, sub: u8 },
     /// The request failed.
@@ -167,7 +180,12 @@ enum Phase {
     /// Sending a sub-block: `acked` segments of the value are acknowledged; this sub-block has
     /// `count` segments, of which `next - 1` are sent (the rest come out of `poll_transmit`);
     /// then expecting the acknowledge. `crc` is the negotiated CRC use.
-    BlockDownload { crc: bool, acked: usize, next: u8, count: u8 },
+    BlockDownload {
+        crc: bool,
+        acked: usize,
+        next: u8,
+        count: u8,
+    },
     /// End block download sent; expecting its response.
     BlockDownloadEnd,
     /// Initiate upload sent; expecting its response.
@@ -178,9 +196,17 @@ enum Phase {
     /// upload response).
     BlockUploadInitiate,
     /// Receiving a sub-block: `ackseq` is the last segment received in order in it.
-    BlockUpload { size: Option<u32>, crc: bool, ackseq: u8 },
+    BlockUpload {
+        size: Option<u32>,
+        crc: bool,
+        ackseq: u8,
+    },
     /// The last segment is acknowledged (kept apart in `last`); expecting the end request.
-    BlockUploadEnd { size: Option<u32>, crc: bool, last: [u8; 7] },
+    BlockUploadEnd {
+        size: Option<u32>,
+        crc: bool,
+        last: [u8; 7],
+    },
 }
 
 struct Transfer<const N: usize> {
@@ -197,12 +223,20 @@ enum Outcome {
     Ignore,
     /// The transfer goes on: send this frame, if any, and re-arm the timeout.
     Progress(Option<ClientRepr>),
+    /// Send this frame but leave the timeout: an answer that made no progress (a block
+    /// acknowledge after out-of-sequence segments only). A transfer that stops progressing
+    /// times out even while frames keep coming.
+    Reply(ClientRepr),
     /// The transfer is complete after sending this frame, if any.
     Done(Option<ClientRepr>),
     /// The server broke the protocol: abort with this code, no retry.
     Violation(AbortCode),
     /// The server aborted.
     Aborted(AbortCode),
+    /// A block download acknowledge while waiting for an initiate response: the server is still
+    /// inside a sub-block of an earlier block download (it missed that transfer's abort) and
+    /// read the initiate request as its last segment. Abort again and repeat the initiate.
+    Resync,
 }
 
 impl<const N: usize> Transfer<N> {
@@ -221,7 +255,10 @@ impl<const N: usize> Transfer<N> {
         let len = self.req.data.len();
         match (self.phase, repr) {
             (_, ServerRepr::Abort(a)) => Outcome::Aborted(a.code),
-            (Phase::DownloadInitiate { expedited }, ServerRepr::InitiateDownload { index, sub }) => {
+            (
+                Phase::DownloadInitiate { expedited },
+                ServerRepr::InitiateDownload { index, sub },
+            ) => {
                 if !self.matches(index, sub) {
                     Outcome::Ignore
                 } else if expedited {
@@ -241,17 +278,29 @@ impl<const N: usize> Transfer<N> {
             }
             (
                 Phase::BlockDownloadInitiate,
-                ServerRepr::BlockDownloadInitiate { index, sub, crc, blksize },
+                ServerRepr::BlockDownloadInitiate {
+                    index,
+                    sub,
+                    crc,
+                    blksize,
+                },
             ) => {
                 if !self.matches(index, sub) {
                     return Outcome::Ignore;
                 }
                 let count = usize::from(blksize).min(block_segments(len)) as u8;
-                self.phase = Phase::BlockDownload { crc: crc && config.crc, acked: 0, next: 1, count };
+                self.phase = Phase::BlockDownload {
+                    crc: crc && config.crc,
+                    acked: 0,
+                    next: 1,
+                    count,
+                };
                 Outcome::Progress(None)
             }
             (
-                Phase::BlockDownload { crc, acked, count, .. },
+                Phase::BlockDownload {
+                    crc, acked, count, ..
+                },
                 ServerRepr::BlockDownloadAck { ackseq, blksize },
             ) => {
                 if ackseq > count {
@@ -268,11 +317,23 @@ impl<const N: usize> Transfer<N> {
                     }))
                 } else {
                     let count = usize::from(blksize).min(total - acked) as u8;
-                    self.phase = Phase::BlockDownload { crc, acked, next: 1, count };
+                    self.phase = Phase::BlockDownload {
+                        crc,
+                        acked,
+                        next: 1,
+                        count,
+                    };
                     Outcome::Progress(None)
                 }
             }
             (Phase::BlockDownloadEnd, ServerRepr::BlockDownloadEnd) => Outcome::Done(None),
+            (
+                Phase::DownloadInitiate { .. }
+                | Phase::BlockDownloadInitiate
+                | Phase::UploadInitiate
+                | Phase::BlockUploadInitiate,
+                ServerRepr::BlockDownloadAck { .. },
+            ) => Outcome::Resync,
             (
                 Phase::UploadInitiate | Phase::BlockUploadInitiate,
                 ServerRepr::InitiateUpload { index, sub, data },
@@ -295,7 +356,10 @@ impl<const N: usize> Transfer<N> {
                         if size.is_some_and(|s| s as usize > N) {
                             return Outcome::Violation(AbortCode::OutOfMemory);
                         }
-                        self.phase = Phase::UploadSegment { size, toggle: false };
+                        self.phase = Phase::UploadSegment {
+                            size,
+                            toggle: false,
+                        };
                         Outcome::Progress(Some(ClientRepr::UploadSegment { toggle: false }))
                     }
                 }
@@ -316,13 +380,21 @@ impl<const N: usize> Transfer<N> {
                 } else if let Err(code) = check_not_above(size, got) {
                     Outcome::Violation(code)
                 } else {
-                    self.phase = Phase::UploadSegment { size, toggle: !toggle };
+                    self.phase = Phase::UploadSegment {
+                        size,
+                        toggle: !toggle,
+                    };
                     Outcome::Progress(Some(ClientRepr::UploadSegment { toggle: !toggle }))
                 }
             }
             (
                 Phase::BlockUploadInitiate,
-                ServerRepr::BlockUploadInitiate { index, sub, crc, size },
+                ServerRepr::BlockUploadInitiate {
+                    index,
+                    sub,
+                    crc,
+                    size,
+                },
             ) => {
                 if !self.matches(index, sub) {
                     return Outcome::Ignore;
@@ -330,12 +402,19 @@ impl<const N: usize> Transfer<N> {
                 if size.is_some_and(|s| s as usize > N) {
                     return Outcome::Violation(AbortCode::OutOfMemory);
                 }
-                self.phase = Phase::BlockUpload { size, crc: crc && config.crc, ackseq: 0 };
+                self.phase = Phase::BlockUpload {
+                    size,
+                    crc: crc && config.crc,
+                    ackseq: 0,
+                };
                 Outcome::Progress(Some(ClientRepr::BlockUploadStart))
             }
             (
                 Phase::BlockUploadEnd { size, crc, last },
-                ServerRepr::BlockUploadEnd { unused, crc: sent_crc },
+                ServerRepr::BlockUploadEnd {
+                    unused,
+                    crc: sent_crc,
+                },
             ) => {
                 let n = SEGMENT_LEN - usize::from(unused.min(SEGMENT_LEN as u8));
                 if self.req.data.extend_from_slice(&last[..n]).is_err() {
@@ -354,7 +433,12 @@ impl<const N: usize> Transfer<N> {
     }
 
     fn on_block_segment(&mut self, config: &ClientConfig, data: &[u8]) -> Outcome {
-        let Phase::BlockUpload { size, crc, mut ackseq } = self.phase else {
+        let Phase::BlockUpload {
+            size,
+            crc,
+            mut ackseq,
+        } = self.phase
+        else {
             return Outcome::Ignore;
         };
         let seg = match BlockSegment::parse(data) {
@@ -368,7 +452,8 @@ impl<const N: usize> Transfer<N> {
             return Outcome::Violation(AbortCode::InvalidSequence);
         }
         let mut last = None;
-        if seg.seqno == ackseq + 1 {
+        let in_sequence = seg.seqno == ackseq + 1;
+        if in_sequence {
             ackseq = seg.seqno;
             if seg.last {
                 last = Some(seg.data);
@@ -385,12 +470,23 @@ impl<const N: usize> Transfer<N> {
         if seg.seqno == blksize || seg.last {
             self.phase = match last {
                 Some(last) => Phase::BlockUploadEnd { size, crc, last },
-                None => Phase::BlockUpload { size, crc, ackseq: 0 },
+                None => Phase::BlockUpload {
+                    size,
+                    crc,
+                    ackseq: 0,
+                },
             };
-            Outcome::Progress(Some(ClientRepr::BlockUploadAck { ackseq, blksize }))
-        } else {
+            let ack = ClientRepr::BlockUploadAck { ackseq, blksize };
+            if in_sequence {
+                Outcome::Progress(Some(ack))
+            } else {
+                Outcome::Reply(ack)
+            }
+        } else if in_sequence {
             self.phase = Phase::BlockUpload { size, crc, ackseq };
             Outcome::Progress(None)
+        } else {
+            Outcome::Ignore
         }
     }
 
@@ -442,7 +538,11 @@ fn client_block_size(config: &ClientConfig) -> u8 {
 /// confirmation was lost; use `retries: 0` for objects whose write has side effects (e.g.
 /// store parameters 0x1010, or a controlword).
 ///
-/// Answers whose multiplexer does not match the request are taken as stale and ignored.
+/// Answers whose multiplexer does not match the request are taken as stale and ignored. A
+/// server that missed the abort of an earlier block download is still inside its sub-block and
+/// reads the next initiate request as a segment (every frame there is a segment); when it
+/// answers with a block acknowledge, the client sends an abort ([`AbortCode::InvalidCommand`])
+/// and the initiate request again, within the same attempt and deadline.
 /// Frames with a DLC other than 8, and remote frames, are ignored.
 pub struct SdoClient<const N: usize = 1024, const Q: usize = 4> {
     node: NodeId,
@@ -460,12 +560,17 @@ impl<const N: usize, const Q: usize> fmt::Debug for SdoClient<N, Q> {
         d.field("node", &self.node).field("capacity", &N);
         if let Some(t) = &self.active {
             d.field("active", &t.req.id)
-                .field("object", &format_args!("{:04X}:{:02X}", t.req.mux.index, t.req.mux.sub))
+                .field(
+                    "object",
+                    &format_args!("{:04X}:{:02X}", t.req.mux.index, t.req.mux.sub),
+                )
                 .field("phase", &t.phase)
                 .field("attempt", &t.attempt)
                 .field("deadline", &t.deadline);
         }
-        d.field("queued", &self.queue.len()).field("events", &self.events.len()).finish()
+        d.field("queued", &self.queue.len())
+            .field("events", &self.events.len())
+            .finish()
     }
 }
 
@@ -586,6 +691,7 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
                     self.send(repr);
                 }
             }
+            Outcome::Reply(repr) => self.send(repr),
             Outcome::Done(repr) => {
                 if let Some(repr) = repr {
                     self.send(repr);
@@ -595,7 +701,21 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
             Outcome::Violation(code) => {
                 let mux = t.req.mux;
                 self.send_abort(mux, code);
-                self.fail(now, |node| SdoError::Protocol { node, index: mux.index, sub: mux.sub, code });
+                self.fail(now, |node| SdoError::Protocol {
+                    node,
+                    index: mux.index,
+                    sub: mux.sub,
+                    code,
+                });
+            }
+            Outcome::Resync => {
+                // Neither an attempt nor progress: the attempt's deadline stays.
+                let (mux, deadline) = (t.req.mux, t.deadline);
+                self.send_abort(mux, AbortCode::InvalidCommand);
+                self.initiate(now);
+                if let Some(t) = self.active.as_mut() {
+                    t.deadline = deadline;
+                }
             }
             Outcome::Aborted(code) => {
                 if code == AbortCode::Timeout && t.attempt <= t.req.retries {
@@ -647,7 +767,9 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
         }
         let tx_id = self.tx_id();
         let t = self.active.as_mut()?;
-        if let Phase::BlockDownload { acked, next, count, .. } = &mut t.phase
+        if let Phase::BlockDownload {
+            acked, next, count, ..
+        } = &mut t.phase
             && *next <= *count
         {
             let k = *acked + usize::from(*next) - 1;
@@ -680,10 +802,15 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
         options: RequestOptions,
     ) -> Result<RequestId, RequestError> {
         if self.outstanding() >= Q {
-            return Err(RequestError::QueueFull { node: self.node, capacity: Q });
+            return Err(RequestError::QueueFull {
+                node: self.node,
+                capacity: Q,
+            });
         }
-        let data = Vec::from_slice(data)
-            .map_err(|_| RequestError::TooLarge { len: data.len(), capacity: N })?;
+        let data = Vec::from_slice(data).map_err(|_| RequestError::TooLarge {
+            len: data.len(),
+            capacity: N,
+        })?;
         let id = RequestId(self.next_id);
         self.next_id = self.next_id.wrapping_add(1);
         let req = Request {
@@ -699,14 +826,21 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
             self.start(now, req);
         } else if self.queue.push_back(req).is_err() {
             // Unreachable: the queue holds fewer than `outstanding() < Q` requests.
-            return Err(RequestError::QueueFull { node: self.node, capacity: Q });
+            return Err(RequestError::QueueFull {
+                node: self.node,
+                capacity: Q,
+            });
         }
         Ok(id)
     }
 
     fn start(&mut self, now: Instant, req: Request<N>) {
-        self.active =
-            Some(Transfer { req, attempt: 1, deadline: now, phase: Phase::UploadInitiate });
+        self.active = Some(Transfer {
+            req,
+            attempt: 1,
+            deadline: now,
+            phase: Phase::UploadInitiate,
+        });
         self.initiate(now);
     }
 
@@ -738,7 +872,9 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
             }
             (Direction::Download, false) => {
                 let expedited = InitiateData::expedited(&t.req.data);
-                t.phase = Phase::DownloadInitiate { expedited: expedited.is_some() };
+                t.phase = Phase::DownloadInitiate {
+                    expedited: expedited.is_some(),
+                };
                 let data = expedited.unwrap_or(InitiateData::Segmented {
                     size: Some(t.req.data.len() as u32),
                 });
@@ -773,7 +909,11 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
     }
 
     fn send_abort(&mut self, mux: Mux, code: AbortCode) {
-        self.send(ClientRepr::Abort(Abort { index: mux.index, sub: mux.sub, code }));
+        self.send(ClientRepr::Abort(Abort {
+            index: mux.index,
+            sub: mux.sub,
+            code,
+        }));
     }
 
     /// Report the active transfer and start the next queued one.
@@ -795,9 +935,11 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
                 sub: req.mux.sub,
                 data: req.data,
             },
-            Direction::Download => {
-                ClientEvent::Downloaded { id: req.id, index: req.mux.index, sub: req.mux.sub }
-            }
+            Direction::Download => ClientEvent::Downloaded {
+                id: req.id,
+                index: req.mux.index,
+                sub: req.mux.sub,
+            },
         });
     }
 

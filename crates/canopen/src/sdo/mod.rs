@@ -24,7 +24,7 @@ pub mod crc;
 pub mod server;
 
 pub use client::{ClientConfig, ClientEvent, RequestError, RequestId, RequestOptions, SdoClient};
-pub use server::{AbortOrigin, ServerConfig, ServerEvent, SdoServer};
+pub use server::{AbortOrigin, SdoServer, ServerConfig, ServerEvent};
 
 use crate::abort::AbortCode;
 use crate::node::NodeId;
@@ -37,17 +37,32 @@ pub enum SdoError {
     /// The server aborted the transfer with `code` (an object dictionary refusal such as
     /// [`AbortCode::NoObject`] or [`AbortCode::ReadOnly`], or a protocol error it detected).
     #[error("{node}: SDO {index:04X}:{sub:02X} aborted by the server: {code}")]
-    RemoteAbort { node: NodeId, index: u16, sub: u8, code: AbortCode },
+    RemoteAbort {
+        node: NodeId,
+        index: u16,
+        sub: u8,
+        code: AbortCode,
+    },
     /// No answer within the timeout, on each of `attempts` attempts (1 + retries). The client
     /// sent an abort with [`AbortCode::Timeout`] each time. Check that the node is powered and
     /// on the bus, and its node ID; raise the timeout for slow objects (e.g. store parameters).
     #[error("{node}: SDO {index:04X}:{sub:02X} timed out after {attempts} attempt(s)")]
-    Timeout { node: NodeId, index: u16, sub: u8, attempts: u8 },
+    Timeout {
+        node: NodeId,
+        index: u16,
+        sub: u8,
+        attempts: u8,
+    },
     /// The server broke the protocol (wrong command, toggle bit, sequence number, block size,
     /// CRC, length, or a value larger than the client's buffer); the client sent an abort with
     /// `code` and gave up on the request (no retry).
     #[error("{node}: SDO {index:04X}:{sub:02X} protocol error, aborted with {code}")]
-    Protocol { node: NodeId, index: u16, sub: u8, code: AbortCode },
+    Protocol {
+        node: NodeId,
+        index: u16,
+        sub: u8,
+        code: AbortCode,
+    },
 }
 
 impl SdoError {
@@ -78,7 +93,11 @@ pub(crate) struct Mux {
 
 /// Segments a value of `len` bytes takes in a block transfer (at least one, even when empty).
 pub(crate) const fn block_segments(len: usize) -> usize {
-    if len == 0 { 1 } else { len.div_ceil(SEGMENT_LEN) }
+    if len == 0 {
+        1
+    } else {
+        len.div_ceil(SEGMENT_LEN)
+    }
 }
 
 /// Segment `k` (0-based) of `data`: up to 7 bytes.
@@ -132,10 +151,20 @@ mod tests {
     #[test]
     fn error_display_and_fields() {
         let node = NodeId::new(5).unwrap();
-        let e = SdoError::Timeout { node, index: 0x1008, sub: 0, attempts: 3 };
+        let e = SdoError::Timeout {
+            node,
+            index: 0x1008,
+            sub: 0,
+            attempts: 3,
+        };
         assert_eq!(e.to_string(), "5: SDO 1008:00 timed out after 3 attempt(s)");
         assert_eq!(e.abort_code(), AbortCode::Timeout);
-        let e = SdoError::RemoteAbort { node, index: 0x6040, sub: 0, code: AbortCode::ReadOnly };
+        let e = SdoError::RemoteAbort {
+            node,
+            index: 0x6040,
+            sub: 0,
+            code: AbortCode::ReadOnly,
+        };
         assert_eq!(e.object(), (0x6040, 0));
         assert!(e.to_string().contains("0x06010002"));
     }

@@ -32,7 +32,11 @@ pub struct ServerConfig {
 
 impl Default for ServerConfig {
     fn default() -> Self {
-        ServerConfig { timeout: Duration::from_millis(1000), block_size: MAX_BLOCK_SIZE, crc: true }
+        ServerConfig {
+            timeout: Duration::from_millis(1000),
+            block_size: MAX_BLOCK_SIZE,
+            crc: true,
+        }
     }
 }
 
@@ -55,7 +59,12 @@ pub enum ServerEvent {
     Uploaded { index: u16, sub: u8, len: usize },
     /// A transfer ended with an abort, sent by this server or by the client. Includes refusals
     /// by the object dictionary (e.g. [`AbortCode::ReadOnly`]) and answers to stray frames.
-    Aborted { index: u16, sub: u8, code: AbortCode, origin: AbortOrigin },
+    Aborted {
+        index: u16,
+        sub: u8,
+        code: AbortCode,
+        origin: AbortOrigin,
+    },
 }
 
 /// Where the server is in a transfer.
@@ -65,22 +74,43 @@ enum State {
     Idle,
     /// Segmented download: expecting the download segment with toggle bit `toggle`; the
     /// segments so far are in the buffer.
-    Download { mux: Mux, size: Option<u32>, toggle: bool },
+    Download {
+        mux: Mux,
+        size: Option<u32>,
+        toggle: bool,
+    },
     /// Segmented upload: the value is in the buffer and `pos` bytes of it are sent; expecting
     /// the upload segment request with toggle bit `toggle`.
     Upload { mux: Mux, pos: usize, toggle: bool },
     /// Block download, inside a sub-block: `ackseq` is the last sequence number received in
     /// order in this sub-block. The final segment (`c = 1`) is kept apart in `last` until the
     /// end request says how many of its bytes are data.
-    BlockDownload { mux: Mux, size: Option<u32>, crc: bool, ackseq: u8, last: Option<[u8; 7]> },
+    BlockDownload {
+        mux: Mux,
+        size: Option<u32>,
+        crc: bool,
+        ackseq: u8,
+        last: Option<[u8; 7]>,
+    },
     /// Block download: every segment is acknowledged; expecting the end request.
-    BlockDownloadEnd { mux: Mux, size: Option<u32>, crc: bool, last: [u8; 7] },
+    BlockDownloadEnd {
+        mux: Mux,
+        size: Option<u32>,
+        crc: bool,
+        last: [u8; 7],
+    },
     /// Block upload initiated (value in the buffer); expecting the start request.
     BlockUploadStart { mux: Mux, crc: bool, blksize: u8 },
     /// Block upload, in a sub-block: `acked` segments of the value are acknowledged; this
     /// sub-block has `count` segments, of which `next - 1` are sent (the rest come out of
     /// [`SdoServer::poll_transmit`]); then expecting the client's acknowledge.
-    BlockUpload { mux: Mux, crc: bool, acked: usize, next: u8, count: u8 },
+    BlockUpload {
+        mux: Mux,
+        crc: bool,
+        acked: usize,
+        next: u8,
+        count: u8,
+    },
     /// Block upload: end request sent; expecting the client's end response.
     BlockUploadEnd { mux: Mux },
 }
@@ -128,6 +158,7 @@ impl State {
 ///   abort is a segment, so there it cannot be recognised;
 /// - inside a sub-block, a segment out of sequence (one was lost) is ignored and the block
 ///   acknowledge reports the last one received in order, so the client repeats from there;
+///   only segments received in sequence re-arm the timeout;
 ///   sequence number 0 or above the block size is aborted with
 ///   [`AbortCode::InvalidSequence`];
 /// - frames with a DLC other than 8, and remote frames, are ignored;
@@ -261,7 +292,9 @@ impl<const N: usize> SdoServer<N> {
             return Some(frame);
         }
         let tx_id = self.tx_id();
-        if let State::BlockUpload { acked, next, count, .. } = &mut self.state
+        if let State::BlockUpload {
+            acked, next, count, ..
+        } = &mut self.state
             && *next <= *count
         {
             let k = *acked + usize::from(*next) - 1;
@@ -317,7 +350,11 @@ impl<const N: usize> SdoServer<N> {
 
     /// Send an abort for `mux`, report it, and go idle.
     fn abort(&mut self, mux: Mux, code: AbortCode) {
-        self.send(ServerRepr::Abort(Abort { index: mux.index, sub: mux.sub, code }));
+        self.send(ServerRepr::Abort(Abort {
+            index: mux.index,
+            sub: mux.sub,
+            code,
+        }));
         self.event(ServerEvent::Aborted {
             index: mux.index,
             sub: mux.sub,
@@ -353,12 +390,25 @@ impl<const N: usize> SdoServer<N> {
             (_, ClientRepr::InitiateUpload { index, sub }) => {
                 self.initiate_upload(now, Mux { index, sub }, None, od)
             }
-            (_, ClientRepr::BlockDownloadInitiate { index, sub, crc, size }) => {
-                self.initiate_block_download(now, Mux { index, sub }, crc, size)
-            }
-            (_, ClientRepr::BlockUploadInitiate { index, sub, crc, blksize, pst }) => {
-                self.initiate_upload(now, Mux { index, sub }, Some((crc, blksize, pst)), od)
-            }
+            (
+                _,
+                ClientRepr::BlockDownloadInitiate {
+                    index,
+                    sub,
+                    crc,
+                    size,
+                },
+            ) => self.initiate_block_download(now, Mux { index, sub }, crc, size),
+            (
+                _,
+                ClientRepr::BlockUploadInitiate {
+                    index,
+                    sub,
+                    crc,
+                    blksize,
+                    pst,
+                },
+            ) => self.initiate_upload(now, Mux { index, sub }, Some((crc, blksize, pst)), od),
             (State::Download { mux, size, toggle }, ClientRepr::DownloadSegment(seg)) => {
                 self.download_segment(now, mux, size, toggle, seg, od)
             }
@@ -370,7 +420,13 @@ impl<const N: usize> SdoServer<N> {
             }
             (State::BlockUploadStart { mux, crc, blksize }, ClientRepr::BlockUploadStart) => {
                 let count = blksize.min(block_segments(self.buf.len()).min(127) as u8);
-                self.state = State::BlockUpload { mux, crc, acked: 0, next: 1, count };
+                self.state = State::BlockUpload {
+                    mux,
+                    crc,
+                    acked: 0,
+                    next: 1,
+                    count,
+                };
                 self.arm(now);
             }
             (State::BlockUpload { .. }, ClientRepr::BlockUploadAck { ackseq, blksize }) => {
@@ -404,7 +460,10 @@ impl<const N: usize> SdoServer<N> {
                 let value = data.expedited_value().unwrap_or_default();
                 match od.write(mux.index, mux.sub, value) {
                     Ok(()) => {
-                        self.send(ServerRepr::InitiateDownload { index: mux.index, sub: mux.sub });
+                        self.send(ServerRepr::InitiateDownload {
+                            index: mux.index,
+                            sub: mux.sub,
+                        });
                         self.done(ServerEvent::Downloaded {
                             index: mux.index,
                             sub: mux.sub,
@@ -418,8 +477,15 @@ impl<const N: usize> SdoServer<N> {
                 if size.is_some_and(|s| s as usize > N) {
                     return self.abort(mux, AbortCode::OutOfMemory);
                 }
-                self.send(ServerRepr::InitiateDownload { index: mux.index, sub: mux.sub });
-                self.state = State::Download { mux, size, toggle: false };
+                self.send(ServerRepr::InitiateDownload {
+                    index: mux.index,
+                    sub: mux.sub,
+                });
+                self.state = State::Download {
+                    mux,
+                    size,
+                    toggle: false,
+                };
                 self.arm(now);
             }
         }
@@ -445,7 +511,11 @@ impl<const N: usize> SdoServer<N> {
         }
         if !seg.last {
             self.send(ServerRepr::DownloadSegment { toggle });
-            self.state = State::Download { mux, size, toggle: !toggle };
+            self.state = State::Download {
+                mux,
+                size,
+                toggle: !toggle,
+            };
             self.arm(now);
             return;
         }
@@ -497,21 +567,39 @@ impl<const N: usize> SdoServer<N> {
                     crc: self.config.crc,
                     size: Some(len as u32),
                 });
-                self.state = State::BlockUploadStart { mux, crc: crc && self.config.crc, blksize };
+                self.state = State::BlockUploadStart {
+                    mux,
+                    crc: crc && self.config.crc,
+                    blksize,
+                };
                 self.arm(now);
             }
             // Plain upload, or a block upload switched to it (value at most `pst` bytes).
             _ => {
                 if let Some(data) = InitiateData::expedited(&self.buf) {
-                    self.send(ServerRepr::InitiateUpload { index: mux.index, sub: mux.sub, data });
-                    self.done(ServerEvent::Uploaded { index: mux.index, sub: mux.sub, len });
+                    self.send(ServerRepr::InitiateUpload {
+                        index: mux.index,
+                        sub: mux.sub,
+                        data,
+                    });
+                    self.done(ServerEvent::Uploaded {
+                        index: mux.index,
+                        sub: mux.sub,
+                        len,
+                    });
                 } else {
                     self.send(ServerRepr::InitiateUpload {
                         index: mux.index,
                         sub: mux.sub,
-                        data: InitiateData::Segmented { size: Some(len as u32) },
+                        data: InitiateData::Segmented {
+                            size: Some(len as u32),
+                        },
                     });
-                    self.state = State::Upload { mux, pos: 0, toggle: false };
+                    self.state = State::Upload {
+                        mux,
+                        pos: 0,
+                        toggle: false,
+                    };
                     self.arm(now);
                 }
             }
@@ -527,9 +615,17 @@ impl<const N: usize> SdoServer<N> {
         let seg = Segment::new(toggle, &self.buf[pos..end], last);
         self.send(ServerRepr::UploadSegment(seg));
         if last {
-            self.done(ServerEvent::Uploaded { index: mux.index, sub: mux.sub, len: self.buf.len() });
+            self.done(ServerEvent::Uploaded {
+                index: mux.index,
+                sub: mux.sub,
+                len: self.buf.len(),
+            });
         } else {
-            self.state = State::Upload { mux, pos: end, toggle: !toggle };
+            self.state = State::Upload {
+                mux,
+                pos: end,
+                toggle: !toggle,
+            };
             self.arm(now);
         }
     }
@@ -557,7 +653,14 @@ impl<const N: usize> SdoServer<N> {
     }
 
     fn on_block_segment(&mut self, now: Instant, data: &[u8]) {
-        let State::BlockDownload { mux, size, crc, mut ackseq, mut last } = self.state else {
+        let State::BlockDownload {
+            mux,
+            size,
+            crc,
+            mut ackseq,
+            mut last,
+        } = self.state
+        else {
             return;
         };
         let seg = match BlockSegment::parse(data) {
@@ -568,7 +671,8 @@ impl<const N: usize> SdoServer<N> {
         if seg.seqno > blksize {
             return self.abort(mux, AbortCode::InvalidSequence);
         }
-        if seg.seqno == ackseq + 1 {
+        let in_sequence = seg.seqno == ackseq + 1;
+        if in_sequence {
             ackseq = seg.seqno;
             if seg.last {
                 last = Some(seg.data);
@@ -586,17 +690,44 @@ impl<const N: usize> SdoServer<N> {
         if seg.seqno == blksize || seg.last {
             self.send(ServerRepr::BlockDownloadAck { ackseq, blksize });
             self.state = match last {
-                Some(last) => State::BlockDownloadEnd { mux, size, crc, last },
-                None => State::BlockDownload { mux, size, crc, ackseq: 0, last: None },
+                Some(last) => State::BlockDownloadEnd {
+                    mux,
+                    size,
+                    crc,
+                    last,
+                },
+                None => State::BlockDownload {
+                    mux,
+                    size,
+                    crc,
+                    ackseq: 0,
+                    last: None,
+                },
             };
         } else {
-            self.state = State::BlockDownload { mux, size, crc, ackseq, last };
+            self.state = State::BlockDownload {
+                mux,
+                size,
+                crc,
+                ackseq,
+                last,
+            };
         }
-        self.arm(now);
+        // Only progress re-arms the timeout, so a sub-block that never advances times out even
+        // while frames keep coming.
+        if in_sequence {
+            self.arm(now);
+        }
     }
 
     fn block_download_end(&mut self, unused: u8, sent_crc: u16, od: &mut impl ObjectAccess) {
-        let State::BlockDownloadEnd { mux, size, crc, last } = self.state else {
+        let State::BlockDownloadEnd {
+            mux,
+            size,
+            crc,
+            last,
+        } = self.state
+        else {
             return;
         };
         let n = SEGMENT_LEN - usize::from(unused.min(SEGMENT_LEN as u8));
@@ -623,7 +754,14 @@ impl<const N: usize> SdoServer<N> {
     }
 
     fn block_upload_ack(&mut self, now: Instant, ackseq: u8, blksize: u8) {
-        let State::BlockUpload { mux, crc, acked, count, .. } = self.state else {
+        let State::BlockUpload {
+            mux,
+            crc,
+            acked,
+            count,
+            ..
+        } = self.state
+        else {
             return;
         };
         if ackseq > count {
@@ -640,7 +778,13 @@ impl<const N: usize> SdoServer<N> {
             self.state = State::BlockUploadEnd { mux };
         } else {
             let count = usize::from(blksize).min(total - acked) as u8;
-            self.state = State::BlockUpload { mux, crc, acked, next: 1, count };
+            self.state = State::BlockUpload {
+                mux,
+                crc,
+                acked,
+                next: 1,
+                count,
+            };
         }
         self.arm(now);
     }
@@ -649,5 +793,8 @@ impl<const N: usize> SdoServer<N> {
 /// The multiplexer bytes of a frame, for an abort answering a frame outside any transfer.
 fn frame_mux(data: &[u8]) -> Mux {
     let p = Packet::new_unchecked(data);
-    Mux { index: p.index(), sub: p.sub_index() }
+    Mux {
+        index: p.index(),
+        sub: p.sub_index(),
+    }
 }

@@ -90,7 +90,9 @@ pub fn frame_bytes(frame: &Frame) -> Result<&[u8; FRAME_LEN], SdoWireError> {
     if frame.is_remote() {
         return Err(SdoWireError::Remote);
     }
-    frame.data().try_into().map_err(|_| SdoWireError::Length { len: frame.data().len() })
+    frame.data().try_into().map_err(|_| SdoWireError::Length {
+        len: frame.data().len(),
+    })
 }
 
 /// Whether `data` is an abort transfer frame (command byte 0x80). Checked before parsing a
@@ -147,7 +149,11 @@ impl<T: AsRef<[u8]>> Packet<T> {
     /// `Err(Length)` unless the buffer is exactly [`FRAME_LEN`] bytes.
     pub fn check_len(&self) -> Result<(), SdoWireError> {
         let len = self.buffer.as_ref().len();
-        if len == FRAME_LEN { Ok(()) } else { Err(SdoWireError::Length { len }) }
+        if len == FRAME_LEN {
+            Ok(())
+        } else {
+            Err(SdoWireError::Length { len })
+        }
     }
 
     pub fn into_inner(self) -> T {
@@ -246,7 +252,10 @@ impl InitiateData {
         }
         let mut data = [0; 4];
         data[..value.len()].copy_from_slice(value);
-        Some(InitiateData::Expedited { data, len: Some(value.len() as u8) })
+        Some(InitiateData::Expedited {
+            data,
+            len: Some(value.len() as u8),
+        })
     }
 
     /// The value bytes of an expedited transfer (all four when the size is not indicated).
@@ -263,16 +272,24 @@ impl InitiateData {
         let size = command & bits::SIZE != 0;
         if command & bits::EXPEDITED != 0 {
             let n = (command >> 2) & 0x03;
-            InitiateData::Expedited { data, len: size.then_some(4 - n) }
+            InitiateData::Expedited {
+                data,
+                len: size.then_some(4 - n),
+            }
         } else {
-            InitiateData::Segmented { size: size.then_some(u32::from_le_bytes(data)) }
+            InitiateData::Segmented {
+                size: size.then_some(u32::from_le_bytes(data)),
+            }
         }
     }
 
     /// The low five bits of the command byte, and bytes 4..8.
     fn emit(&self) -> (u8, [u8; 4]) {
         match *self {
-            InitiateData::Expedited { data, len: Some(len) } => {
+            InitiateData::Expedited {
+                data,
+                len: Some(len),
+            } => {
                 let n = 4 - len.clamp(1, 4);
                 ((n << 2) | bits::EXPEDITED | bits::SIZE, data)
             }
@@ -302,7 +319,12 @@ impl Segment {
         let len = chunk.len().min(SEGMENT_LEN);
         let mut bytes = [0; SEGMENT_LEN];
         bytes[..len].copy_from_slice(&chunk[..len]);
-        Segment { toggle, bytes, len: len as u8, last }
+        Segment {
+            toggle,
+            bytes,
+            len: len as u8,
+            last,
+        }
     }
 
     /// The data bytes.
@@ -347,11 +369,20 @@ pub struct Abort {
 
 impl Abort {
     fn parse<T: AsRef<[u8]>>(p: &Packet<T>) -> Abort {
-        Abort { index: p.index(), sub: p.sub_index(), code: AbortCode::from_code(p.data_u32()) }
+        Abort {
+            index: p.index(),
+            sub: p.sub_index(),
+            code: AbortCode::from_code(p.data_u32()),
+        }
     }
 
     fn emit(&self) -> [u8; FRAME_LEN] {
-        mux_frame(ABORT_COMMAND, self.index, self.sub, self.code.code().to_le_bytes())
+        mux_frame(
+            ABORT_COMMAND,
+            self.index,
+            self.sub,
+            self.code.code().to_le_bytes(),
+        )
     }
 }
 
@@ -359,7 +390,11 @@ impl Abort {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ClientRepr {
     /// Initiate SDO download (ccs 1): expedited, or the start of a segmented download.
-    InitiateDownload { index: u16, sub: u8, data: InitiateData },
+    InitiateDownload {
+        index: u16,
+        sub: u8,
+        data: InitiateData,
+    },
     /// Download SDO segment (ccs 0).
     DownloadSegment(Segment),
     /// Initiate SDO upload (ccs 2).
@@ -368,13 +403,24 @@ pub enum ClientRepr {
     UploadSegment { toggle: bool },
     /// Initiate block download (ccs 6, cs 0): `crc` = client supports CRC (`cc`), `size` when
     /// indicated.
-    BlockDownloadInitiate { index: u16, sub: u8, crc: bool, size: Option<u32> },
+    BlockDownloadInitiate {
+        index: u16,
+        sub: u8,
+        crc: bool,
+        size: Option<u32>,
+    },
     /// End block download (ccs 6, cs 1): `unused` bytes (`n`, 0..=7) in the last segment, and the
     /// CRC (0 when CRC is not used).
     BlockDownloadEnd { unused: u8, crc: u16 },
     /// Initiate block upload (ccs 5, cs 0): `crc` = client supports CRC, `blksize` 1..=127,
     /// protocol switch threshold `pst` (0: no switch).
-    BlockUploadInitiate { index: u16, sub: u8, crc: bool, blksize: u8, pst: u8 },
+    BlockUploadInitiate {
+        index: u16,
+        sub: u8,
+        crc: bool,
+        blksize: u8,
+        pst: u8,
+    },
     /// Start block upload (ccs 5, cs 3).
     BlockUploadStart,
     /// Block upload acknowledge (ccs 5, cs 2): last sequence number received in order
@@ -395,19 +441,33 @@ pub enum ServerRepr {
     DownloadSegment { toggle: bool },
     /// Initiate SDO upload response (scs 2): expedited value, or the start of a segmented
     /// upload.
-    InitiateUpload { index: u16, sub: u8, data: InitiateData },
+    InitiateUpload {
+        index: u16,
+        sub: u8,
+        data: InitiateData,
+    },
     /// Initiate SDO download response (scs 3).
     InitiateDownload { index: u16, sub: u8 },
     /// Initiate block download response (scs 5, ss 0): `crc` = server supports CRC (`sc`),
     /// `blksize` 1..=127.
-    BlockDownloadInitiate { index: u16, sub: u8, crc: bool, blksize: u8 },
+    BlockDownloadInitiate {
+        index: u16,
+        sub: u8,
+        crc: bool,
+        blksize: u8,
+    },
     /// Block download acknowledge (scs 5, ss 2): `ackseq` 0..=127, next `blksize` 1..=127.
     BlockDownloadAck { ackseq: u8, blksize: u8 },
     /// End block download response (scs 5, ss 1).
     BlockDownloadEnd,
     /// Initiate block upload response (scs 6, ss 0): `crc` = server supports CRC, `size` when
     /// indicated.
-    BlockUploadInitiate { index: u16, sub: u8, crc: bool, size: Option<u32> },
+    BlockUploadInitiate {
+        index: u16,
+        sub: u8,
+        crc: bool,
+        size: Option<u32>,
+    },
     /// End block upload request (scs 6, ss 1): `unused` bytes (`n`) in the last segment, CRC.
     BlockUploadEnd { unused: u8, crc: u16 },
     /// Abort SDO transfer (scs 4).
@@ -428,7 +488,11 @@ fn check_blksize(blksize: u8) -> Result<u8, SdoWireError> {
 }
 
 fn check_ackseq(ackseq: u8) -> Result<u8, SdoWireError> {
-    if ackseq <= MAX_BLOCK_SIZE { Ok(ackseq) } else { Err(SdoWireError::InvalidSequence { seqno: ackseq }) }
+    if ackseq <= MAX_BLOCK_SIZE {
+        Ok(ackseq)
+    } else {
+        Err(SdoWireError::InvalidSequence { seqno: ackseq })
+    }
 }
 
 fn ack_frame(command: u8, ackseq: u8, blksize: u8) -> [u8; FRAME_LEN] {
@@ -457,12 +521,13 @@ impl ClientRepr {
                 sub: p.sub_index(),
                 data: InitiateData::parse(c, p.data()),
             },
-            ClientSpecifier::InitiateUpload => {
-                ClientRepr::InitiateUpload { index: p.index(), sub: p.sub_index() }
-            }
-            ClientSpecifier::UploadSegment => {
-                ClientRepr::UploadSegment { toggle: c & bits::TOGGLE != 0 }
-            }
+            ClientSpecifier::InitiateUpload => ClientRepr::InitiateUpload {
+                index: p.index(),
+                sub: p.sub_index(),
+            },
+            ClientSpecifier::UploadSegment => ClientRepr::UploadSegment {
+                toggle: c & bits::TOGGLE != 0,
+            },
             ClientSpecifier::Abort => ClientRepr::Abort(Abort::parse(&p)),
             ClientSpecifier::BlockUpload => match c & 0x03 {
                 0 => ClientRepr::BlockUploadInitiate {
@@ -488,7 +553,10 @@ impl ClientRepr {
                         size: (c & bits::BLOCK_SIZE_IND != 0).then_some(p.data_u32()),
                     }
                 } else {
-                    ClientRepr::BlockDownloadEnd { unused: (c >> 2) & 0x07, crc: p.crc() }
+                    ClientRepr::BlockDownloadEnd {
+                        unused: (c >> 2) & 0x07,
+                        crc: p.crc(),
+                    }
                 }
             }
             ClientSpecifier::Unknown(_) => return Err(unknown),
@@ -513,16 +581,30 @@ impl ClientRepr {
             ClientRepr::UploadSegment { toggle } => {
                 [0x60 | flag(toggle, bits::TOGGLE), 0, 0, 0, 0, 0, 0, 0]
             }
-            ClientRepr::BlockDownloadInitiate { index, sub, crc, size } => mux_frame(
+            ClientRepr::BlockDownloadInitiate {
+                index,
+                sub,
+                crc,
+                size,
+            } => mux_frame(
                 0xC0 | flag(crc, bits::CRC) | flag(size.is_some(), bits::BLOCK_SIZE_IND),
                 index,
                 sub,
                 size.unwrap_or(0).to_le_bytes(),
             ),
             ClientRepr::BlockDownloadEnd { unused, crc } => end_frame(0xC1, unused, crc),
-            ClientRepr::BlockUploadInitiate { index, sub, crc, blksize, pst } => {
-                mux_frame(0xA0 | flag(crc, bits::CRC), index, sub, [blksize, pst, 0, 0])
-            }
+            ClientRepr::BlockUploadInitiate {
+                index,
+                sub,
+                crc,
+                blksize,
+                pst,
+            } => mux_frame(
+                0xA0 | flag(crc, bits::CRC),
+                index,
+                sub,
+                [blksize, pst, 0, 0],
+            ),
             ClientRepr::BlockUploadStart => [0xA3, 0, 0, 0, 0, 0, 0, 0],
             ClientRepr::BlockUploadAck { ackseq, blksize } => ack_frame(0xA2, ackseq, blksize),
             ClientRepr::BlockUploadEnd => [0xA1, 0, 0, 0, 0, 0, 0, 0],
@@ -544,17 +626,18 @@ impl ServerRepr {
         let unknown = SdoWireError::UnknownCommand { command: c };
         Ok(match p.server_specifier() {
             ServerSpecifier::UploadSegment => ServerRepr::UploadSegment(Segment::parse(&p)),
-            ServerSpecifier::DownloadSegment => {
-                ServerRepr::DownloadSegment { toggle: c & bits::TOGGLE != 0 }
-            }
+            ServerSpecifier::DownloadSegment => ServerRepr::DownloadSegment {
+                toggle: c & bits::TOGGLE != 0,
+            },
             ServerSpecifier::InitiateUpload => ServerRepr::InitiateUpload {
                 index: p.index(),
                 sub: p.sub_index(),
                 data: InitiateData::parse(c, p.data()),
             },
-            ServerSpecifier::InitiateDownload => {
-                ServerRepr::InitiateDownload { index: p.index(), sub: p.sub_index() }
-            }
+            ServerSpecifier::InitiateDownload => ServerRepr::InitiateDownload {
+                index: p.index(),
+                sub: p.sub_index(),
+            },
             ServerSpecifier::Abort => ServerRepr::Abort(Abort::parse(&p)),
             ServerSpecifier::BlockDownload => match c & 0x03 {
                 0 => ServerRepr::BlockDownloadInitiate {
@@ -579,7 +662,10 @@ impl ServerRepr {
                         size: (c & bits::BLOCK_SIZE_IND != 0).then_some(p.data_u32()),
                     }
                 } else {
-                    ServerRepr::BlockUploadEnd { unused: (c >> 2) & 0x07, crc: p.crc() }
+                    ServerRepr::BlockUploadEnd {
+                        unused: (c >> 2) & 0x07,
+                        crc: p.crc(),
+                    }
                 }
             }
             ServerSpecifier::Unknown(_) => return Err(unknown),
@@ -604,12 +690,20 @@ impl ServerRepr {
                 mux_frame(0x40 | low, index, sub, d)
             }
             ServerRepr::InitiateDownload { index, sub } => mux_frame(0x60, index, sub, [0; 4]),
-            ServerRepr::BlockDownloadInitiate { index, sub, crc, blksize } => {
-                mux_frame(0xA0 | flag(crc, bits::CRC), index, sub, [blksize, 0, 0, 0])
-            }
+            ServerRepr::BlockDownloadInitiate {
+                index,
+                sub,
+                crc,
+                blksize,
+            } => mux_frame(0xA0 | flag(crc, bits::CRC), index, sub, [blksize, 0, 0, 0]),
             ServerRepr::BlockDownloadAck { ackseq, blksize } => ack_frame(0xA2, ackseq, blksize),
             ServerRepr::BlockDownloadEnd => [0xA1, 0, 0, 0, 0, 0, 0, 0],
-            ServerRepr::BlockUploadInitiate { index, sub, crc, size } => mux_frame(
+            ServerRepr::BlockUploadInitiate {
+                index,
+                sub,
+                crc,
+                size,
+            } => mux_frame(
                 0xC0 | flag(crc, bits::CRC) | flag(size.is_some(), bits::BLOCK_SIZE_IND),
                 index,
                 sub,
@@ -658,7 +752,11 @@ impl BlockSegment {
         if seqno == 0 {
             return Err(SdoWireError::InvalidSequence { seqno });
         }
-        Ok(BlockSegment { seqno, last: c & bits::BLOCK_LAST != 0, data: p.segment() })
+        Ok(BlockSegment {
+            seqno,
+            last: c & bits::BLOCK_LAST != 0,
+            data: p.segment(),
+        })
     }
 
     /// Parse a block segment frame (data frame, DLC 8).
@@ -734,13 +832,21 @@ mod tests {
             ClientRepr::InitiateDownload {
                 index: 0x1017,
                 sub: 0,
-                data: InitiateData::Expedited { data: [0xE8, 0x03, 0, 0], len: None },
+                data: InitiateData::Expedited {
+                    data: [0xE8, 0x03, 0, 0],
+                    len: None,
+                },
             },
         );
         let InitiateData::Expedited { .. } = InitiateData::expedited(&[1, 2, 3]).unwrap() else {
             panic!()
         };
-        assert_eq!(InitiateData::expedited(&[1, 2, 3]).unwrap().expedited_value(), Some(&[1, 2, 3][..]));
+        assert_eq!(
+            InitiateData::expedited(&[1, 2, 3])
+                .unwrap()
+                .expedited_value(),
+            Some(&[1, 2, 3][..])
+        );
         assert_eq!(InitiateData::expedited(&[]), None);
         assert_eq!(InitiateData::expedited(&[0; 5]), None);
     }
@@ -771,7 +877,10 @@ mod tests {
     fn initiate_download_response() {
         server(
             [0x60, 0x40, 0x60, 0x00, 0, 0, 0, 0],
-            ServerRepr::InitiateDownload { index: 0x6040, sub: 0 },
+            ServerRepr::InitiateDownload {
+                index: 0x6040,
+                sub: 0,
+            },
         );
     }
 
@@ -788,15 +897,30 @@ mod tests {
             ClientRepr::DownloadSegment(Segment::new(true, &[8, 9, 10], true)),
         );
         // Zero data bytes: n=7, c=1 -> 0x0F.
-        client([0x0F, 0, 0, 0, 0, 0, 0, 0], ClientRepr::DownloadSegment(Segment::new(false, &[], true)));
-        server([0x20, 0, 0, 0, 0, 0, 0, 0], ServerRepr::DownloadSegment { toggle: false });
-        server([0x30, 0, 0, 0, 0, 0, 0, 0], ServerRepr::DownloadSegment { toggle: true });
+        client(
+            [0x0F, 0, 0, 0, 0, 0, 0, 0],
+            ClientRepr::DownloadSegment(Segment::new(false, &[], true)),
+        );
+        server(
+            [0x20, 0, 0, 0, 0, 0, 0, 0],
+            ServerRepr::DownloadSegment { toggle: false },
+        );
+        server(
+            [0x30, 0, 0, 0, 0, 0, 0, 0],
+            ServerRepr::DownloadSegment { toggle: true },
+        );
         assert_eq!(Segment::new(true, &[8, 9, 10], true).data(), &[8, 9, 10]);
     }
 
     #[test]
     fn initiate_upload_request_and_response() {
-        client([0x40, 0x08, 0x10, 0x00, 0, 0, 0, 0], ClientRepr::InitiateUpload { index: 0x1008, sub: 0 });
+        client(
+            [0x40, 0x08, 0x10, 0x00, 0, 0, 0, 0],
+            ClientRepr::InitiateUpload {
+                index: 0x1008,
+                sub: 0,
+            },
+        );
         // scs=2 expedited, 4 bytes: 0x43; 2 bytes: 0x4B; 1 byte: 0x4F.
         server(
             [0x43, 0x18, 0x10, 0x01, 0x78, 0x56, 0x34, 0x12],
@@ -843,14 +967,23 @@ mod tests {
 
     #[test]
     fn upload_segment_request_and_response() {
-        client([0x60, 0, 0, 0, 0, 0, 0, 0], ClientRepr::UploadSegment { toggle: false });
-        client([0x70, 0, 0, 0, 0, 0, 0, 0], ClientRepr::UploadSegment { toggle: true });
+        client(
+            [0x60, 0, 0, 0, 0, 0, 0, 0],
+            ClientRepr::UploadSegment { toggle: false },
+        );
+        client(
+            [0x70, 0, 0, 0, 0, 0, 0, 0],
+            ClientRepr::UploadSegment { toggle: true },
+        );
         server(
             [0x00, b'h', b'i', b'l', b'g', b'a', b't', b'e'],
             ServerRepr::UploadSegment(Segment::new(false, b"hilgate", false)),
         );
         // t=1, n=5 (2 bytes), c=1 -> 0001 1011 = 0x1B.
-        server([0x1B, b'!', b'!', 0, 0, 0, 0, 0], ServerRepr::UploadSegment(Segment::new(true, b"!!", true)));
+        server(
+            [0x1B, b'!', b'!', 0, 0, 0, 0, 0],
+            ServerRepr::UploadSegment(Segment::new(true, b"!!", true)),
+        );
     }
 
     #[test]
@@ -858,26 +991,64 @@ mod tests {
         // ccs=6, cc=1, s=1, cs=0 -> 1100 0110 = 0xC6.
         client(
             [0xC6, 0x00, 0x20, 0x01, 0x00, 0x04, 0x00, 0x00],
-            ClientRepr::BlockDownloadInitiate { index: 0x2000, sub: 1, crc: true, size: Some(1024) },
+            ClientRepr::BlockDownloadInitiate {
+                index: 0x2000,
+                sub: 1,
+                crc: true,
+                size: Some(1024),
+            },
         );
         client(
             [0xC0, 0x00, 0x20, 0x01, 0, 0, 0, 0],
-            ClientRepr::BlockDownloadInitiate { index: 0x2000, sub: 1, crc: false, size: None },
+            ClientRepr::BlockDownloadInitiate {
+                index: 0x2000,
+                sub: 1,
+                crc: false,
+                size: None,
+            },
         );
         // scs=5, sc=1, ss=0 -> 1010 0100 = 0xA4; blksize in byte 4.
         server(
             [0xA4, 0x00, 0x20, 0x01, 0x7F, 0, 0, 0],
-            ServerRepr::BlockDownloadInitiate { index: 0x2000, sub: 1, crc: true, blksize: 127 },
+            ServerRepr::BlockDownloadInitiate {
+                index: 0x2000,
+                sub: 1,
+                crc: true,
+                blksize: 127,
+            },
         );
         server(
             [0xA0, 0x00, 0x20, 0x01, 0x10, 0, 0, 0],
-            ServerRepr::BlockDownloadInitiate { index: 0x2000, sub: 1, crc: false, blksize: 16 },
+            ServerRepr::BlockDownloadInitiate {
+                index: 0x2000,
+                sub: 1,
+                crc: false,
+                blksize: 16,
+            },
         );
         // Block download response: scs=5, ss=2 -> 0xA2, ackseq, blksize.
-        server([0xA2, 0x7F, 0x7F, 0, 0, 0, 0, 0], ServerRepr::BlockDownloadAck { ackseq: 127, blksize: 127 });
-        server([0xA2, 0x00, 0x04, 0, 0, 0, 0, 0], ServerRepr::BlockDownloadAck { ackseq: 0, blksize: 4 });
+        server(
+            [0xA2, 0x7F, 0x7F, 0, 0, 0, 0, 0],
+            ServerRepr::BlockDownloadAck {
+                ackseq: 127,
+                blksize: 127,
+            },
+        );
+        server(
+            [0xA2, 0x00, 0x04, 0, 0, 0, 0, 0],
+            ServerRepr::BlockDownloadAck {
+                ackseq: 0,
+                blksize: 4,
+            },
+        );
         // End block download request: ccs=6, n=3, cs=1 -> 1100 1101 = 0xCD, CRC LE.
-        client([0xCD, 0xC3, 0x31, 0, 0, 0, 0, 0], ClientRepr::BlockDownloadEnd { unused: 3, crc: 0x31C3 });
+        client(
+            [0xCD, 0xC3, 0x31, 0, 0, 0, 0, 0],
+            ClientRepr::BlockDownloadEnd {
+                unused: 3,
+                crc: 0x31C3,
+            },
+        );
         // End block download response: scs=5, ss=1 -> 0xA1.
         server([0xA1, 0, 0, 0, 0, 0, 0, 0], ServerRepr::BlockDownloadEnd);
     }
@@ -887,27 +1058,61 @@ mod tests {
         // ccs=5, cc=1, cs=0 -> 1010 0100 = 0xA4; blksize byte 4, pst byte 5.
         client(
             [0xA4, 0x08, 0x10, 0x00, 0x7F, 0x00, 0, 0],
-            ClientRepr::BlockUploadInitiate { index: 0x1008, sub: 0, crc: true, blksize: 127, pst: 0 },
+            ClientRepr::BlockUploadInitiate {
+                index: 0x1008,
+                sub: 0,
+                crc: true,
+                blksize: 127,
+                pst: 0,
+            },
         );
         client(
             [0xA0, 0x08, 0x10, 0x00, 0x20, 0x04, 0, 0],
-            ClientRepr::BlockUploadInitiate { index: 0x1008, sub: 0, crc: false, blksize: 32, pst: 4 },
+            ClientRepr::BlockUploadInitiate {
+                index: 0x1008,
+                sub: 0,
+                crc: false,
+                blksize: 32,
+                pst: 4,
+            },
         );
         // scs=6, sc=1, s=1, ss=0 -> 1100 0110 = 0xC6; size bytes 4..8.
         server(
             [0xC6, 0x08, 0x10, 0x00, 0xE8, 0x03, 0x00, 0x00],
-            ServerRepr::BlockUploadInitiate { index: 0x1008, sub: 0, crc: true, size: Some(1000) },
+            ServerRepr::BlockUploadInitiate {
+                index: 0x1008,
+                sub: 0,
+                crc: true,
+                size: Some(1000),
+            },
         );
         server(
             [0xC0, 0x08, 0x10, 0x00, 0, 0, 0, 0],
-            ServerRepr::BlockUploadInitiate { index: 0x1008, sub: 0, crc: false, size: None },
+            ServerRepr::BlockUploadInitiate {
+                index: 0x1008,
+                sub: 0,
+                crc: false,
+                size: None,
+            },
         );
         // Start upload: ccs=5, cs=3 -> 0xA3. Ack: cs=2 -> 0xA2. End response: cs=1 -> 0xA1.
         client([0xA3, 0, 0, 0, 0, 0, 0, 0], ClientRepr::BlockUploadStart);
-        client([0xA2, 0x05, 0x7F, 0, 0, 0, 0, 0], ClientRepr::BlockUploadAck { ackseq: 5, blksize: 127 });
+        client(
+            [0xA2, 0x05, 0x7F, 0, 0, 0, 0, 0],
+            ClientRepr::BlockUploadAck {
+                ackseq: 5,
+                blksize: 127,
+            },
+        );
         client([0xA1, 0, 0, 0, 0, 0, 0, 0], ClientRepr::BlockUploadEnd);
         // End block upload request: scs=6, n=6, ss=1 -> 1101 1001 = 0xD9.
-        server([0xD9, 0x34, 0x12, 0, 0, 0, 0, 0], ServerRepr::BlockUploadEnd { unused: 6, crc: 0x1234 });
+        server(
+            [0xD9, 0x34, 0x12, 0, 0, 0, 0, 0],
+            ServerRepr::BlockUploadEnd {
+                unused: 6,
+                crc: 0x1234,
+            },
+        );
     }
 
     #[test]
@@ -933,24 +1138,45 @@ mod tests {
     #[test]
     fn abort_frames() {
         // 0x80, index LE, sub, code LE: toggle bit 0x05030000 on 0x2000:01.
-        let abort = Abort { index: 0x2000, sub: 1, code: AbortCode::ToggleBit };
-        client([0x80, 0x00, 0x20, 0x01, 0x00, 0x00, 0x03, 0x05], ClientRepr::Abort(abort));
-        server([0x80, 0x00, 0x20, 0x01, 0x00, 0x00, 0x03, 0x05], ServerRepr::Abort(abort));
+        let abort = Abort {
+            index: 0x2000,
+            sub: 1,
+            code: AbortCode::ToggleBit,
+        };
+        client(
+            [0x80, 0x00, 0x20, 0x01, 0x00, 0x00, 0x03, 0x05],
+            ClientRepr::Abort(abort),
+        );
+        server(
+            [0x80, 0x00, 0x20, 0x01, 0x00, 0x00, 0x03, 0x05],
+            ServerRepr::Abort(abort),
+        );
         // No object: 0x06020000.
         server(
             [0x80, 0x34, 0x12, 0x00, 0x00, 0x00, 0x02, 0x06],
-            ServerRepr::Abort(Abort { index: 0x1234, sub: 0, code: AbortCode::NoObject }),
+            ServerRepr::Abort(Abort {
+                index: 0x1234,
+                sub: 0,
+                code: AbortCode::NoObject,
+            }),
         );
         // Codes the standard does not list survive.
         server(
             [0x80, 0x00, 0x10, 0x00, 0x78, 0x56, 0x34, 0x12],
-            ServerRepr::Abort(Abort { index: 0x1000, sub: 0, code: AbortCode::Unknown(0x1234_5678) }),
+            ServerRepr::Abort(Abort {
+                index: 0x1000,
+                sub: 0,
+                code: AbortCode::Unknown(0x1234_5678),
+            }),
         );
     }
 
     #[test]
     fn errors() {
-        assert_eq!(ClientRepr::parse(&[0x40; 7]), Err(SdoWireError::Length { len: 7 }));
+        assert_eq!(
+            ClientRepr::parse(&[0x40; 7]),
+            Err(SdoWireError::Length { len: 7 })
+        );
         assert_eq!(
             ClientRepr::parse(&[0xE0, 0, 0, 0, 0, 0, 0, 0]),
             Err(SdoWireError::UnknownCommand { command: 0xE0 })
@@ -994,7 +1220,10 @@ mod tests {
         assert_eq!(p.index(), 0x1018);
         assert_eq!(p.sub_index(), 1);
         assert_eq!(p.data_u32(), 0x1234_5678);
-        assert_eq!(Packet::new_checked(&bytes[..4]).unwrap_err(), SdoWireError::Length { len: 4 });
+        assert_eq!(
+            Packet::new_checked(&bytes[..4]).unwrap_err(),
+            SdoWireError::Length { len: 4 }
+        );
         assert_eq!(ClientSpecifier::from(7), ClientSpecifier::Unknown(7));
         assert_eq!(u8::from(ServerSpecifier::BlockUpload), 6);
     }

@@ -38,7 +38,9 @@ pub fn abort(index: u16, sub: u8, code: AbortCode) -> [u8; 8] {
 
 /// A deterministic test value.
 pub fn pattern(len: usize, seed: u8) -> Vec<u8> {
-    (0..len).map(|i| (i as u8).wrapping_mul(31).wrapping_add(seed)).collect()
+    (0..len)
+        .map(|i| (i as u8).wrapping_mul(31).wrapping_add(seed))
+        .collect()
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -186,7 +188,8 @@ impl<const N: usize, const Q: usize> Pair<N, Q> {
         let delivered = !self.rng.chance(self.loss);
         self.log.push((self.now, dir, frame, delivered));
         if delivered {
-            self.in_flight.push_back((self.now + self.latency, dir, frame));
+            self.in_flight
+                .push_back((self.now + self.latency, dir, frame));
         }
     }
 
@@ -231,12 +234,19 @@ impl<const N: usize, const Q: usize> Pair<N, Q> {
                 return;
             }
         }
-        panic!("the pair did not settle: {:?} / {:?}", self.client, self.server);
+        panic!(
+            "the pair did not settle: {:?} / {:?}",
+            self.client, self.server
+        );
     }
 
     /// The frames delivered, in order, as (direction, bytes).
     pub fn delivered(&self) -> Vec<(Dir, Vec<u8>)> {
-        self.log.iter().filter(|l| l.3).map(|l| (l.1, l.2.data().to_vec())).collect()
+        self.log
+            .iter()
+            .filter(|l| l.3)
+            .map(|l| (l.1, l.2.data().to_vec()))
+            .collect()
     }
 }
 
@@ -246,7 +256,11 @@ pub fn ref_crc(data: &[u8]) -> u16 {
     for &b in data {
         crc ^= (b as u16) << 8;
         for _ in 0..8 {
-            crc = if crc & 0x8000 != 0 { (crc << 1) ^ 0x1021 } else { crc << 1 };
+            crc = if crc & 0x8000 != 0 {
+                (crc << 1) ^ 0x1021
+            } else {
+                crc << 1
+            };
         }
     }
     crc
@@ -274,4 +288,12 @@ pub fn seg(toggle: bool, chunk: &[u8], last: bool) -> [u8; 8] {
 pub fn mux(cmd: u8, index: u16, sub: u8, data: [u8; 4]) -> [u8; 8] {
     let i = index.to_le_bytes();
     [cmd, i[0], i[1], sub, data[0], data[1], data[2], data[3]]
+}
+
+/// Property-test case count: `default`, or `PROPTEST_CASES` from the environment.
+pub fn cases(default: u32) -> u32 {
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
 }
