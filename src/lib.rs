@@ -2,3 +2,4 @@
 //! mechanism over CANopen (see README.md and docs/).
 
 pub mod cli;
+pub mod commission;

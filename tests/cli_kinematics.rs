@@ -5,7 +5,10 @@ use std::path::PathBuf;
 use std::process::{Command, Output};
 
 fn hilgate(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_hilgate")).args(args).output().expect("run hilgate")
+    Command::new(env!("CARGO_BIN_EXE_hilgate"))
+        .args(args)
+        .output()
+        .expect("run hilgate")
 }
 
 fn stderr(o: &Output) -> String {
@@ -41,8 +44,16 @@ fn default_with(replace: &str, by: &str) -> String {
 
 #[test]
 fn ik_json_has_the_documented_shape() {
-    let v = json(&hilgate(&["kinematics", "ik", "--pose", "30,-30,0", "--json"]));
-    for key in ["R_mm", "r_mm", "R3_mm", "r3_mm", "L1_mm", "L2_mm", "L3_mm", "pitch_mm"] {
+    let v = json(&hilgate(&[
+        "kinematics",
+        "ik",
+        "--pose",
+        "30,-30,0",
+        "--json",
+    ]));
+    for key in [
+        "R_mm", "r_mm", "R3_mm", "r3_mm", "L1_mm", "L2_mm", "L3_mm", "pitch_mm",
+    ] {
         assert!(v["geometry"][key].is_f64(), "geometry.{key} missing: {v}");
     }
     assert_eq!(v["slider_mm"].as_array().unwrap().len(), 4);
@@ -59,14 +70,29 @@ fn ik_json_has_the_documented_shape() {
 
 #[test]
 fn ik_then_fk_through_the_binary_round_trips() {
-    let ik = json(&hilgate(&["kinematics", "ik", "--pose=-12.5,20,3", "--json"]));
-    let s: Vec<String> =
-        (0..3).map(|i| format!("{:.12}", ik["slider_mm"][i].as_f64().unwrap())).collect();
-    let fk = json(&hilgate(&["kinematics", "fk", "--sliders", &s.join(","), "--json"]));
+    let ik = json(&hilgate(&[
+        "kinematics",
+        "ik",
+        "--pose=-12.5,20,3",
+        "--json",
+    ]));
+    let s: Vec<String> = (0..3)
+        .map(|i| format!("{:.12}", ik["slider_mm"][i].as_f64().unwrap()))
+        .collect();
+    let fk = json(&hilgate(&[
+        "kinematics",
+        "fk",
+        "--sliders",
+        &s.join(","),
+        "--json",
+    ]));
     let pose = &fk["pose"];
     assert!((pose["y_mm"].as_f64().unwrap() + 12.5).abs() < 1e-6, "{fk}");
     assert!((pose["z_mm"].as_f64().unwrap() - 20.0).abs() < 1e-6, "{fk}");
-    assert!((pose["beta_deg"].as_f64().unwrap() - 3.0).abs() < 1e-6, "{fk}");
+    assert!(
+        (pose["beta_deg"].as_f64().unwrap() - 3.0).abs() < 1e-6,
+        "{fk}"
+    );
 }
 
 #[test]
@@ -75,7 +101,12 @@ fn human_readable_output_by_default() {
     assert!(o.status.success());
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(out.contains("condition number"), "{out}");
-    assert_eq!(out.lines().filter(|l| l.trim_start().starts_with(char::is_numeric)).count(), 4);
+    assert_eq!(
+        out.lines()
+            .filter(|l| l.trim_start().starts_with(char::is_numeric))
+            .count(),
+        4
+    );
 }
 
 #[test]
@@ -88,42 +119,76 @@ fn pose_outside_the_workspace_names_chain_and_margin() {
 
 #[test]
 fn malformed_pose_is_bad_input() {
-    assert_bad_input(&hilgate(&["kinematics", "ik", "--pose", "30,-30"]), "3 needed");
-    assert_bad_input(&hilgate(&["kinematics", "ik", "--pose", "30,x,0"]), "`x` is not a finite number");
-    assert_bad_input(&hilgate(&["kinematics", "ik", "--pose", "30,inf,0"]), "not a finite number");
+    assert_bad_input(
+        &hilgate(&["kinematics", "ik", "--pose", "30,-30"]),
+        "3 needed",
+    );
+    assert_bad_input(
+        &hilgate(&["kinematics", "ik", "--pose", "30,x,0"]),
+        "`x` is not a finite number",
+    );
+    assert_bad_input(
+        &hilgate(&["kinematics", "ik", "--pose", "30,inf,0"]),
+        "not a finite number",
+    );
     assert_bad_input(&hilgate(&["kinematics", "ik"]), "--pose");
 }
 
 #[test]
 fn unreachable_sliders_are_bad_input() {
-    assert_bad_input(&hilgate(&["kinematics", "fk", "--sliders", "0,900,0"]), "no pose");
+    assert_bad_input(
+        &hilgate(&["kinematics", "fk", "--sliders", "0,900,0"]),
+        "no pose",
+    );
 }
 
 #[test]
 fn config_with_unknown_key_is_bad_input() {
-    let path = temp_config("unknown.toml", &default_with("seed = 1", "seed = 1\nsed = 2"));
+    let path = temp_config(
+        "unknown.toml",
+        &default_with("seed = 1", "seed = 1\nsed = 2"),
+    );
     let o = hilgate(&["config", "check", path.to_str().unwrap()]);
     assert_bad_input(&o, "unknown field `sed`");
-    let o = hilgate(&["kinematics", "ik", "--pose", "0,0,0", "--config", path.to_str().unwrap()]);
+    let o = hilgate(&[
+        "kinematics",
+        "ik",
+        "--pose",
+        "0,0,0",
+        "--config",
+        path.to_str().unwrap(),
+    ]);
     assert_bad_input(&o, "sed");
 }
 
 #[test]
 fn config_with_negative_length_is_bad_input() {
-    let path = temp_config("negative.toml", &default_with("L1_mm = 300.0", "L1_mm = -5.0"));
-    assert_bad_input(&hilgate(&["config", "check", path.to_str().unwrap()]), "geometry.L1_mm");
+    let path = temp_config(
+        "negative.toml",
+        &default_with("L1_mm = 300.0", "L1_mm = -5.0"),
+    );
+    assert_bad_input(
+        &hilgate(&["config", "check", path.to_str().unwrap()]),
+        "geometry.L1_mm",
+    );
 }
 
 #[test]
 fn config_with_leg_too_short_is_bad_input() {
-    let path = temp_config("short.toml", &default_with("L2_mm = 300.0", "L2_mm = 140.0"));
+    let path = temp_config(
+        "short.toml",
+        &default_with("L2_mm = 300.0", "L2_mm = 140.0"),
+    );
     let o = hilgate(&["config", "check", path.to_str().unwrap()]);
     assert_bad_input(&o, "geometry.L2_mm: leg 2 is too short for its offset");
 }
 
 #[test]
 fn missing_config_file_is_bad_input() {
-    assert_bad_input(&hilgate(&["config", "check", "/nonexistent/hilgate.toml"]), "cannot read");
+    assert_bad_input(
+        &hilgate(&["config", "check", "/nonexistent/hilgate.toml"]),
+        "cannot read",
+    );
 }
 
 #[test]
@@ -133,7 +198,10 @@ fn config_check_prints_the_resolved_configuration() {
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(out.contains("valid"));
     let reparsed: hilgate_config::Config = toml::from_str(
-        &out.lines().filter(|l| !l.starts_with('#')).collect::<Vec<_>>().join("\n"),
+        &out.lines()
+            .filter(|l| !l.starts_with('#'))
+            .collect::<Vec<_>>()
+            .join("\n"),
     )
     .expect("the printed configuration parses again");
     assert_eq!(reparsed, hilgate_config::load_default().unwrap());

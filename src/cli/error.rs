@@ -19,12 +19,18 @@ enum Kind {
 impl CliError {
     /// Bad arguments, configuration or input files: exit status 2.
     pub fn bad_input(message: impl Into<String>) -> CliError {
-        CliError { kind: Kind::BadInput, message: message.into() }
+        CliError {
+            kind: Kind::BadInput,
+            message: message.into(),
+        }
     }
 
     /// A failure while running (bus, drives, I/O): exit status 1.
     pub fn failure(message: impl Into<String>) -> CliError {
-        CliError { kind: Kind::Failure, message: message.into() }
+        CliError {
+            kind: Kind::Failure,
+            message: message.into(),
+        }
     }
 
     pub fn exit_status(&self) -> u8 {

@@ -60,7 +60,9 @@ pub(crate) fn run(cmd: KinematicsCmd) -> Result<(), CliError> {
 /// Three comma-separated finite numbers.
 fn parse_triple(text: &str, flag: &str, shape: &str) -> Result<[f64; 3], CliError> {
     let bad = |why: String| {
-        CliError::bad_input(format!("{flag} `{text}`: {why}; expected {shape}, e.g. 30,-30,0"))
+        CliError::bad_input(format!(
+            "{flag} `{text}`: {why}; expected {shape}, e.g. 30,-30,0"
+        ))
     };
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
     if parts.len() != 3 {
@@ -81,10 +83,17 @@ fn ik(geometry: &Geometry, pose: Pose, json: bool) -> Result<(), CliError> {
         .configure(&pose)
         .map_err(|e| CliError::bad_input(format!("pose is outside the workspace: {e}")))?;
     let sliders_mm: Vec<f64> = conf.sliders().iter().map(|z| z * 1e3).collect();
-    let motor_rad: Vec<f64> = geometry.motor_angles(&conf.sliders()).iter().copied().collect();
+    let motor_rad: Vec<f64> = geometry
+        .motor_angles(&conf.sliders())
+        .map_err(|e| CliError::bad_input(format!("motor angles: {e}")))?
+        .iter()
+        .copied()
+        .collect();
     let j = conf.jacobian();
     // Rows: slider i; columns: d/dy (mm/mm), d/dz (mm/mm), d/dbeta (mm/rad).
-    let jacobian: Vec<[f64; 3]> = (0..4).map(|i| [j[(i, 0)], j[(i, 1)], j[(i, 2)] * 1e3]).collect();
+    let jacobian: Vec<[f64; 3]> = (0..4)
+        .map(|i| [j[(i, 0)], j[(i, 1)], j[(i, 2)] * 1e3])
+        .collect();
     let condition = geometry.condition(&j);
     if json {
         let out = json!({
@@ -126,7 +135,10 @@ fn fk(geometry: &Geometry, sliders: Vector3<f64>, json: bool) -> Result<(), CliE
         .map_err(|e| CliError::bad_input(format!("no pose for these sliders: {e}")))?;
     let (y, z, beta) = (pose.y * 1e3, pose.z * 1e3, pose.beta.to_degrees());
     if json {
-        println!("{}", json!({"pose": {"y_mm": y, "z_mm": z, "beta_deg": beta}}));
+        println!(
+            "{}",
+            json!({"pose": {"y_mm": y, "z_mm": z, "beta_deg": beta}})
+        );
     } else {
         println!("pose y = {y:.6} mm, z = {z:.6} mm, beta = {beta:.6} deg");
     }

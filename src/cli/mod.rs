@@ -4,6 +4,7 @@
 //! configuration, files). Errors print as one line on stderr (plus indented detail lines for
 //! configuration errors, one per key), never as a panic.
 
+mod can_cmd;
 mod config_cmd;
 mod error;
 mod kinematics;
@@ -27,6 +28,9 @@ enum Command {
     /// Check a configuration file.
     #[command(subcommand)]
     Config(config_cmd::ConfigCmd),
+    /// Commissioning over CANopen: scan, SDO, NMT, dump (`--bus IFACE`).
+    #[command(subcommand)]
+    Can(can_cmd::CanCmd),
     /// Inverse and forward kinematics, for checking a calibration on site.
     #[command(subcommand)]
     Kinematics(kinematics::KinematicsCmd),
@@ -43,6 +47,7 @@ pub fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
+        Command::Can(cmd) => can_cmd::run(cmd),
         Command::Config(cmd) => config_cmd::run(cmd),
         Command::Kinematics(cmd) => kinematics::run(cmd),
     };

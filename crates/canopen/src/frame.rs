@@ -15,7 +15,11 @@ pub enum CanId {
 impl CanId {
     /// A standard 11-bit identifier; `None` above 0x7FF.
     pub const fn standard(id: u16) -> Option<CanId> {
-        if id <= 0x7FF { Some(CanId::Standard(id)) } else { None }
+        if id <= 0x7FF {
+            Some(CanId::Standard(id))
+        } else {
+            None
+        }
     }
     /// A standard identifier built from a value the caller guarantees is at most 0x7FF
     /// (the CANopen predefined connection set: function code + node ID). Masks to 11 bits.
@@ -23,7 +27,11 @@ impl CanId {
         CanId::Standard(id & 0x7FF)
     }
     pub const fn extended(id: u32) -> Option<CanId> {
-        if id <= 0x1FFF_FFFF { Some(CanId::Extended(id)) } else { None }
+        if id <= 0x1FFF_FFFF {
+            Some(CanId::Extended(id))
+        } else {
+            None
+        }
     }
     /// The raw identifier without flags.
     pub const fn raw(self) -> u32 {
@@ -76,7 +84,12 @@ impl Frame {
         }
         let mut buf = [0u8; 8];
         buf[..data.len()].copy_from_slice(data);
-        Ok(Frame { id, len: data.len() as u8, rtr: false, data: buf })
+        Ok(Frame {
+            id,
+            len: data.len() as u8,
+            rtr: false,
+            data: buf,
+        })
     }
 
     /// A data frame from a fixed-size array (length checked at compile time).
@@ -88,13 +101,23 @@ impl Frame {
             buf[i] = data[i];
             i += 1;
         }
-        Frame { id, len: N as u8, rtr: false, data: buf }
+        Frame {
+            id,
+            len: N as u8,
+            rtr: false,
+            data: buf,
+        }
     }
 
     /// A remote-transmission-request frame with the given DLC.
     pub const fn remote(id: CanId, dlc: u8) -> Frame {
         let len = if dlc > 8 { 8 } else { dlc };
-        Frame { id, len, rtr: true, data: [0; 8] }
+        Frame {
+            id,
+            len,
+            rtr: true,
+            data: [0; 8],
+        }
     }
 
     pub const fn id(&self) -> CanId {
@@ -102,7 +125,11 @@ impl Frame {
     }
     /// The data bytes (empty for a remote frame).
     pub fn data(&self) -> &[u8] {
-        if self.rtr { &[] } else { &self.data[..self.len as usize] }
+        if self.rtr {
+            &[]
+        } else {
+            &self.data[..self.len as usize]
+        }
     }
     /// Data length code (for a remote frame, the requested length).
     pub const fn dlc(&self) -> u8 {
@@ -176,7 +203,10 @@ mod tests {
         let f = Frame::new(CanId::std(0x181), &[1, 2, 3]).unwrap();
         assert_eq!(f.data(), &[1, 2, 3]);
         assert_eq!(format!("{f}"), "181#010203");
-        assert_eq!(Frame::new(CanId::std(1), &[0; 9]), Err(FrameError::TooLong { len: 9 }));
+        assert_eq!(
+            Frame::new(CanId::std(1), &[0; 9]),
+            Err(FrameError::TooLong { len: 9 })
+        );
         assert_eq!(CanId::standard(0x800), None);
         assert_eq!(format!("{}", Frame::remote(CanId::std(0x701), 1)), "701#R1");
     }

@@ -8,7 +8,11 @@ pub struct NodeId(u8);
 
 impl NodeId {
     pub const fn new(id: u8) -> Option<NodeId> {
-        if id >= 1 && id <= 127 { Some(NodeId(id)) } else { None }
+        if id >= 1 && id <= 127 {
+            Some(NodeId(id))
+        } else {
+            None
+        }
     }
     pub const fn get(self) -> u8 {
         self.0

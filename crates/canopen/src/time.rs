@@ -29,7 +29,9 @@ impl Instant {
         Self { micros }
     }
     pub const fn from_millis(millis: u64) -> Self {
-        Self { micros: millis * 1000 }
+        Self {
+            micros: millis * 1000,
+        }
     }
     pub const fn as_micros(self) -> u64 {
         self.micros
@@ -40,7 +42,9 @@ impl Instant {
     }
     /// Time elapsed since `earlier`, zero if `earlier` is later.
     pub const fn saturating_duration_since(self, earlier: Instant) -> Duration {
-        Duration { micros: self.micros.saturating_sub(earlier.micros) }
+        Duration {
+            micros: self.micros.saturating_sub(earlier.micros),
+        }
     }
     pub const fn checked_add(self, d: Duration) -> Option<Instant> {
         match self.micros.checked_add(d.micros) {
@@ -57,10 +61,14 @@ impl Duration {
         Self { micros }
     }
     pub const fn from_millis(millis: u64) -> Self {
-        Self { micros: millis * 1000 }
+        Self {
+            micros: millis * 1000,
+        }
     }
     pub const fn from_secs(secs: u64) -> Self {
-        Self { micros: secs * 1_000_000 }
+        Self {
+            micros: secs * 1_000_000,
+        }
     }
     pub const fn as_micros(self) -> u64 {
         self.micros
@@ -80,7 +88,9 @@ impl Add<Duration> for Instant {
     type Output = Instant;
     /// Saturates at [`Instant::MAX`] ("never").
     fn add(self, d: Duration) -> Instant {
-        Instant { micros: self.micros.saturating_add(d.micros) }
+        Instant {
+            micros: self.micros.saturating_add(d.micros),
+        }
     }
 }
 
@@ -101,13 +111,20 @@ impl Sub<Instant> for Instant {
 impl Add for Duration {
     type Output = Duration;
     fn add(self, o: Duration) -> Duration {
-        Duration { micros: self.micros.saturating_add(o.micros) }
+        Duration {
+            micros: self.micros.saturating_add(o.micros),
+        }
     }
 }
 
 impl fmt::Debug for Instant {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "t={}.{:06}s", self.micros / 1_000_000, self.micros % 1_000_000)
+        write!(
+            f,
+            "t={}.{:06}s",
+            self.micros / 1_000_000,
+            self.micros % 1_000_000
+        )
     }
 }
 

@@ -407,3 +407,39 @@ fn crlf_comments_and_case_are_tolerated() {
         .replace("ParameterName", "parametername");
     assert!(ObjectDictionary::from_eds_str(&text, node(1)).is_ok());
 }
+
+mod fuzz {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+        /// Mutated EDS files (lines dropped, duplicated, or overwritten with noise) give an
+        /// error or a dictionary, never a panic.
+        #[test]
+        fn mutated_eds_never_panics(
+            edits in prop::collection::vec((0usize..2000, 0u8..3, "[ -~]{0,24}"), 1..6)
+        ) {
+            let mut lines: Vec<String> = DRIVE.lines().map(str::to_owned).collect();
+            for (at, op, noise) in edits {
+                let i = at % lines.len();
+                match op {
+                    0 => { lines.remove(i); }
+                    1 => { let l = lines[i].clone(); lines.insert(i, l); }
+                    _ => lines[i] = noise,
+                }
+            }
+            let text = lines.join("\n");
+            if let Ok(eds) = Eds::parse(&text) {
+                let _ = ObjectDictionary::from_eds(&eds, node(1));
+            }
+        }
+
+        /// Arbitrary text never panics the parser.
+        #[test]
+        fn arbitrary_text_never_panics(text in "(\\[[0-9A-Fa-fsubSUB]{0,9}\\]\n|[A-Za-z$+0-9x]{0,12}=[ -~]{0,12}\n|;[ -~]{0,10}\n){0,40}") {
+            let _ = Eds::parse(&text);
+            let _ = ObjectDictionary::from_eds_str(&text, node(1));
+        }
+    }
+}

@@ -9,7 +9,9 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use canopen::od::{ObjectDictionary, Value};
-use canopen::pdo::{MappingEntry, PdoCobId, PdoConfig, PdoEngine, PdoId, TransmissionType};
+use canopen::pdo::{
+    CompiledMapping, MappingEntry, PdoCobId, PdoConfig, PdoEngine, PdoId, TransmissionType,
+};
 use canopen::{CanId, Frame, Instant, NodeId, ObjectAccess};
 
 struct Counting;
@@ -55,7 +57,8 @@ fn cyclic_paths_do_not_allocate() {
     ])
     .unwrap();
     let master_tpdo1 = cfg.compile(&od).unwrap();
-    let h_vel = od.handle(0x606C, 0).unwrap();
+    let default_tpdo1 = CompiledMapping::read(&od, PdoId::tpdo(1)).unwrap();
+    let h_pos = od.handle(0x6064, 0).unwrap();
     let rpdo = Frame::new(CanId::std(0x201), &[0x0F, 0x00, 0x10, 0x27, 0x00, 0x00]).unwrap();
     let mut values = [Value::U8(0); 2];
     let mut buf = [0u8; 64];
@@ -63,13 +66,14 @@ fn cyclic_paths_do_not_allocate() {
     let before = allocations();
     for cycle in 0..100u64 {
         let now = Instant::from_micros(cycle * 2000);
-        od.set_at(h_vel, cycle as i32).unwrap();
+        od.set_at(h_pos, cycle as i32).unwrap();
+        od.set_i32(0x606C, 0, -(cycle as i32)).unwrap();
         od.set_u16(0x6041, 0, 0x0637).unwrap();
         engine.handle_frame(now, &rpdo, &mut od);
         engine.handle_sync(now, None, &mut od);
         while let Some(f) = engine.poll_transmit(now, &od) {
             if f.id() == CanId::std(0x181) {
-                master_tpdo1.decode(f.data(), &mut values).unwrap();
+                default_tpdo1.decode(f.data(), &mut values).unwrap();
             }
         }
         engine.handle_timeout(now, &od);
@@ -85,12 +89,14 @@ fn cyclic_paths_do_not_allocate() {
     for w in cfg.writes() {
         od.write(w.index, w.sub, w.data()).unwrap();
     }
+    assert_eq!(values[1], Value::I32(99));
     engine.handle_sync(Instant::from_millis(500), None, &mut od);
-    while engine
-        .poll_transmit(Instant::from_millis(500), &od)
-        .is_some()
-    {}
+    while let Some(f) = engine.poll_transmit(Instant::from_millis(500), &od) {
+        if f.id() == CanId::std(0x181) {
+            master_tpdo1.decode(f.data(), &mut values).unwrap();
+        }
+    }
     let after = allocations();
     assert_eq!(after - before, 0, "allocations on the cyclic path");
-    assert_eq!(values[1], Value::I32(99));
+    assert_eq!(values[1], Value::I32(-99));
 }

@@ -756,3 +756,42 @@ fn stale_answers_are_ignored() {
     ));
     assert!(d.drain().is_empty());
 }
+
+#[test]
+fn stale_block_acknowledge_resynchronises() {
+    let mut d = Dut::<4>::new();
+    let id = d.client.upload(d.now, 0x1008, 0).unwrap();
+    let initiate = [0x40, 0x08, 0x10, 0x00, 0, 0, 0, 0];
+    d.drain();
+    d.now = ms(100);
+    // A server still inside a block-download sub-block took the initiate for its last segment.
+    assert_eq!(
+        d.recv([0xA2, 20, 127, 0, 0, 0, 0, 0]),
+        vec![abort(0x1008, 0, AbortCode::InvalidCommand), initiate]
+    );
+    // Same attempt, same deadline.
+    assert_eq!(d.client.poll_timeout(), Some(ms(500)));
+    assert!(d.events().is_empty());
+    d.recv([0x4F, 0x08, 0x10, 0x00, 3, 0, 0, 0]);
+    assert_eq!(d.events(), vec![uploaded(id, 0x1008, 0, &[3])]);
+}
+
+#[test]
+fn block_acknowledges_without_progress_do_not_extend_the_timeout() {
+    let mut d = Dut::<4>::new();
+    d.client
+        .download_with(d.now, 0x2000, 1, &[1; 10], RequestOptions::block())
+        .unwrap();
+    d.drain();
+    d.now = ms(100);
+    assert_eq!(d.recv(mux(0xA4, 0x2000, 1, [127, 0, 0, 0])).len(), 2);
+    assert_eq!(d.client.poll_timeout(), Some(ms(600)));
+    // "Nothing arrived": both segments are sent again, but the deadline stays.
+    d.now = ms(300);
+    assert_eq!(d.recv([0xA2, 0, 127, 0, 0, 0, 0, 0]).len(), 2);
+    assert_eq!(d.client.poll_timeout(), Some(ms(600)));
+    // One segment acknowledged is progress.
+    d.now = ms(400);
+    assert_eq!(d.recv([0xA2, 1, 127, 0, 0, 0, 0, 0]).len(), 1);
+    assert_eq!(d.client.poll_timeout(), Some(ms(900)));
+}

@@ -137,6 +137,61 @@ fn queued_requests_complete_in_order() {
     ));
 }
 
+#[test]
+fn lost_abort_inside_a_block_download_sub_block_is_recovered() {
+    let value = pattern(20, 4);
+    let mut pair = Pair::<CAP>::new(od_with(&[]));
+    // 0 initiate, 1 response, 2..=4 segments: lose the last segment (the server never ends the
+    // sub-block) and then the client's timeout abort (5).
+    pair.drop = vec![4, 5];
+    let event = transfer(&mut pair, false, true, &value);
+    assert!(matches!(event, ClientEvent::Downloaded { .. }), "{event:?}");
+    assert_eq!(pair.od.value(OBJ.0, OBJ.1), &value[..]);
+    let frames = pair.delivered();
+    // The server read the retried initiate (6) as the sub-block's last segment and
+    // acknowledged it; the client aborted once more and repeated the initiate.
+    assert_eq!(
+        frames[4],
+        (
+            Dir::ToServer,
+            mux(0xC6, OBJ.0, OBJ.1, 20u32.to_le_bytes()).to_vec()
+        )
+    );
+    assert_eq!(
+        frames[5],
+        (Dir::ToClient, vec![0xA2, 2, 127, 0, 0, 0, 0, 0])
+    );
+    assert_eq!(
+        frames[6],
+        (
+            Dir::ToServer,
+            abort(OBJ.0, OBJ.1, AbortCode::InvalidCommand).to_vec()
+        )
+    );
+    assert_eq!(frames[7].1[0], 0xC6);
+}
+
+#[test]
+fn two_block_receivers_do_not_livelock() {
+    // Junk makes the server start a block download (0xC0) while the client receives a block
+    // upload: each side reads the other's acknowledges as out-of-sequence last segments and
+    // acknowledges them. Only progress re-arms the timeouts, so this ends.
+    let mut pair = Pair::<CAP>::new(od_with(&[]));
+    let id = pair
+        .client
+        .upload_with(pair.now, OBJ.0, OBJ.1, RequestOptions::block())
+        .unwrap();
+    for _ in 0..3 {
+        pair.step();
+    }
+    let junk = Frame::from_array(CanId::std(0x605), [0xC0, 0, 0, 0, 0, 0, 0, 0]);
+    pair.server.handle_frame(pair.now, &junk, &mut pair.od);
+    pair.drive();
+    assert_eq!(pair.client_events.len(), 1);
+    assert_eq!(pair.client_events[0].id(), id);
+    assert!(pair.now < Instant::from_millis(5000), "{:?}", pair.now);
+}
+
 /// Whether `event` is an acceptable end of a transfer of `value` over a lossy link, and
 /// whether it succeeded.
 fn check_lossy_outcome(event: &ClientEvent<CAP>, upload: bool, value: &[u8], od: &MapOd) -> bool {

@@ -741,3 +741,23 @@ fn other_frames_are_not_consumed_and_odd_frames_are_ignored() {
     assert!(d.drain().is_empty());
     assert!(d.events().is_empty());
 }
+
+#[test]
+fn block_acknowledges_without_progress_do_not_extend_the_timeout() {
+    let mut d = Dut::new(od());
+    d.send([0xA4, 0x08, 0x10, 0x00, 127, 0, 0, 0]);
+    assert_eq!(d.send([0xA3, 0, 0, 0, 0, 0, 0, 0]).len(), 3);
+    assert_eq!(d.server.poll_timeout(), Some(ms(1000)));
+    d.now = ms(200);
+    // Nothing received: the sub-block is sent again, the deadline stays.
+    assert_eq!(d.send([0xA2, 0, 127, 0, 0, 0, 0, 0]).len(), 3);
+    assert_eq!(d.server.poll_timeout(), Some(ms(1000)));
+    // Block download: an out-of-sequence segment is no progress either.
+    d.send(mux(0xC6, 0x2000, 1, 20u32.to_le_bytes()));
+    assert_eq!(d.server.poll_timeout(), Some(ms(1200)));
+    d.now = ms(300);
+    d.send(block_seg(2, false, &[0; 7]));
+    assert_eq!(d.server.poll_timeout(), Some(ms(1200)));
+    d.send(block_seg(1, false, &[0; 7]));
+    assert_eq!(d.server.poll_timeout(), Some(ms(1300)));
+}

@@ -36,7 +36,11 @@ pub enum ConfigError {
 }
 
 fn render(issues: &[Issue]) -> String {
-    issues.iter().map(|i| format!("  - {i}")).collect::<Vec<_>>().join("\n")
+    issues
+        .iter()
+        .map(|i| format!("  - {i}"))
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 impl ConfigError {

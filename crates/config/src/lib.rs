@@ -11,9 +11,13 @@ mod error;
 mod load;
 pub mod pdo;
 pub mod schema;
+mod simulation;
+mod trajectory;
 mod validate;
 
 pub use error::{ConfigError, Issue};
 pub use load::{DEFAULT_TOML, from_toml_str, load_default, load_file};
 pub use pdo::{BusLoad, MapEntry, PdoConfig, PdoLayout, PdoSet};
 pub use schema::*;
+pub use simulation::*;
+pub use trajectory::*;

@@ -16,8 +16,10 @@ pub fn load_default() -> Result<Config, ConfigError> {
 
 /// Read, parse and validate a configuration file.
 pub fn load_file(path: &Path) -> Result<Config, ConfigError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
     from_toml_str(&text, &path.display().to_string())
 }
 
@@ -31,7 +33,10 @@ pub fn from_toml_str(text: &str, origin: &str) -> Result<Config, ConfigError> {
     if issues.is_empty() {
         Ok(config)
     } else {
-        Err(ConfigError::Invalid { origin: origin.to_string(), issues })
+        Err(ConfigError::Invalid {
+            origin: origin.to_string(),
+            issues,
+        })
     }
 }
 

@@ -33,7 +33,9 @@ impl FromStr for MapEntry {
     type Err = String;
     fn from_str(s: &str) -> Result<MapEntry, String> {
         let bad = |why: &str| {
-            format!("`{s}` {why}; write a mapped object as \"INDEX:SUB:BITS\", e.g. \"0x6040:0x00:16\"")
+            format!(
+                "`{s}` {why}; write a mapped object as \"INDEX:SUB:BITS\", e.g. \"0x6040:0x00:16\""
+            )
         };
         let parts: Vec<&str> = s.split(':').collect();
         if parts.len() != 3 {
@@ -46,12 +48,20 @@ impl FromStr for MapEntry {
                 None => p.parse().ok(),
             }
         };
-        let index = num(parts[0]).filter(|v| *v <= 0xFFFF).ok_or_else(|| bad("has a bad index"))?;
-        let sub = num(parts[1]).filter(|v| *v <= 0xFF).ok_or_else(|| bad("has a bad sub-index"))?;
+        let index = num(parts[0])
+            .filter(|v| *v <= 0xFFFF)
+            .ok_or_else(|| bad("has a bad index"))?;
+        let sub = num(parts[1])
+            .filter(|v| *v <= 0xFF)
+            .ok_or_else(|| bad("has a bad sub-index"))?;
         let bits = num(parts[2])
             .filter(|v| (1..=64).contains(v))
             .ok_or_else(|| bad("has a bad bit length (1 ..= 64)"))?;
-        Ok(MapEntry { index: index as u16, sub: sub as u8, bits: bits as u8 })
+        Ok(MapEntry {
+            index: index as u16,
+            sub: sub as u8,
+            bits: bits as u8,
+        })
     }
 }
 
@@ -149,9 +159,16 @@ impl BusLoad {
         }
         let producers = co.drive.len() + 2; // drives, vision node, gateway
         let hb_per_cycle = cycle_s / (f64::from(co.heartbeat_producer_ms) * 1e-3);
-        items.push((format!("{producers} heartbeats"), producers as f64 * bits(1) * hb_per_cycle));
+        items.push((
+            format!("{producers} heartbeats"),
+            producers as f64 * bits(1) * hb_per_cycle,
+        ));
         let bits_per_cycle: f64 = items.iter().map(|(_, b)| b).sum();
         let load_pct = 100.0 * bits_per_cycle / (f64::from(co.bitrate_bps) * cycle_s);
-        BusLoad { items, bits_per_cycle, load_pct }
+        BusLoad {
+            items,
+            bits_per_cycle,
+            load_pct,
+        }
     }
 }

@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::trajectory::TrajectoryConfig;
+
 /// The whole configuration file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -13,6 +15,7 @@ pub struct Config {
     pub controller: ControllerConfig,
     pub canopen: CanopenConfig,
     pub simulation: SimulationConfig,
+    pub trajectory: TrajectoryConfig,
 }
 
 /// Mechanism dimensions (paper Fig. 2), in mm.
@@ -75,8 +78,12 @@ pub enum ControllerKind {
 }
 
 impl ControllerKind {
-    pub const ALL: [ControllerKind; 4] =
-        [ControllerKind::Bio, ControllerKind::Smc, ControllerKind::Paper, ControllerKind::Pd];
+    pub const ALL: [ControllerKind; 4] = [
+        ControllerKind::Bio,
+        ControllerKind::Smc,
+        ControllerKind::Paper,
+        ControllerKind::Pd,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -168,15 +175,8 @@ pub struct CanopenConfig {
     pub pdo: crate::pdo::PdoLayout,
 }
 
-/// The simulated plant (hil-sim) and the run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SimulationConfig {
-    pub seed: u64,
-    pub disturbance_amplitude: f64,
-    pub disturbance_hold_us: u32,
-    pub sub_step_us: u32,
-}
+/// The simulated plant (hil-sim) and the run: defined in `simulation.rs` with its sub-tables.
+pub use crate::simulation::SimulationConfig;
 
 impl Config {
     /// The drive of a chain (1..4). Validation guarantees each chain has exactly one.
@@ -228,6 +228,9 @@ impl Config {
 
     /// The ball screw of every chain.
     pub fn screw(&self) -> mechanism::Screw {
-        mechanism::Screw { pitch: self.geometry.pitch_mm * 1e-3, efficiency: self.geometry.screw_efficiency }
+        mechanism::Screw {
+            pitch: self.geometry.pitch_mm * 1e-3,
+            efficiency: self.geometry.screw_efficiency,
+        }
     }
 }

@@ -11,13 +11,19 @@ struct Checker {
 
 impl Checker {
     fn push(&mut self, key: impl Into<String>, message: impl Into<String>) {
-        self.issues.push(Issue { key: key.into(), message: message.into() });
+        self.issues.push(Issue {
+            key: key.into(),
+            message: message.into(),
+        });
     }
 
     /// `min <= v <= max` and finite.
     fn range(&mut self, key: &str, v: f64, min: f64, max: f64) {
         if !v.is_finite() || v < min || v > max {
-            self.push(key, format!("{v} is outside the allowed range {min} ..= {max}"));
+            self.push(
+                key,
+                format!("{v} is outside the allowed range {min} ..= {max}"),
+            );
         }
     }
 
@@ -30,7 +36,10 @@ impl Checker {
 
     fn int_range(&mut self, key: &str, v: u64, min: u64, max: u64) {
         if v < min || v > max {
-            self.push(key, format!("{v} is outside the allowed range {min} ..= {max}"));
+            self.push(
+                key,
+                format!("{v} is outside the allowed range {min} ..= {max}"),
+            );
         }
     }
 }
@@ -44,6 +53,7 @@ pub(crate) fn check(config: &Config) -> Vec<Issue> {
     controller(&mut c, config);
     canopen(&mut c, config);
     simulation(&mut c, config);
+    crate::trajectory::check_trajectory(config, &mut c.issues);
     c.issues
 }
 
@@ -61,7 +71,10 @@ fn geometry(c: &mut Checker, config: &Config) {
     let mut lengths_ok = true;
     for (key, v) in lengths {
         if !v.is_finite() || v <= 0.0 || v > 5000.0 {
-            c.push(key, format!("{v} mm must be a length greater than 0 and at most 5000 mm"));
+            c.push(
+                key,
+                format!("{v} mm must be a length greater than 0 and at most 5000 mm"),
+            );
             lengths_ok = false;
         }
     }
@@ -69,7 +82,10 @@ fn geometry(c: &mut Checker, config: &Config) {
     if !(g.screw_efficiency > 0.0 && g.screw_efficiency <= 1.0) {
         c.push(
             "geometry.screw_efficiency",
-            format!("{} must be greater than 0 and at most 1", g.screw_efficiency),
+            format!(
+                "{} must be greater than 0 and at most 1",
+                g.screw_efficiency
+            ),
         );
     }
     if !lengths_ok {
@@ -78,9 +94,27 @@ fn geometry(c: &mut Checker, config: &Config) {
     // Each leg must reach from its slider to its platform joint with the platform at the
     // zero pose: the horizontal offset must be shorter than the leg (eq. 7's square root).
     let legs = [
-        ("geometry.L1_mm", g.L1_mm, "R_mm - r_mm", (g.R_mm - g.r_mm).abs(), 1),
-        ("geometry.L2_mm", g.L2_mm, "R_mm - r_mm", (g.R_mm - g.r_mm).abs(), 2),
-        ("geometry.L3_mm", g.L3_mm, "R3_mm - r3_mm", (g.R3_mm - g.r3_mm).abs(), 3),
+        (
+            "geometry.L1_mm",
+            g.L1_mm,
+            "R_mm - r_mm",
+            (g.R_mm - g.r_mm).abs(),
+            1,
+        ),
+        (
+            "geometry.L2_mm",
+            g.L2_mm,
+            "R_mm - r_mm",
+            (g.R_mm - g.r_mm).abs(),
+            2,
+        ),
+        (
+            "geometry.L3_mm",
+            g.L3_mm,
+            "R3_mm - r3_mm",
+            (g.R3_mm - g.r3_mm).abs(),
+            3,
+        ),
     ];
     for (key, leg, what, offset, chain) in legs {
         if leg <= offset {
@@ -105,7 +139,11 @@ fn geometry(c: &mut Checker, config: &Config) {
 fn masses(c: &mut Checker, config: &Config) {
     let m = &config.masses;
     c.positive("masses.platform_kg", m.platform_kg, 1e4);
-    c.positive("masses.platform_inertia_kg_m2", m.platform_inertia_kg_m2, 1e4);
+    c.positive(
+        "masses.platform_inertia_kg_m2",
+        m.platform_inertia_kg_m2,
+        1e4,
+    );
     c.positive("masses.leg_kg", m.leg_kg, 1e4);
     c.positive("masses.slider_kg", m.slider_kg, 1e4);
     c.positive("masses.slider4_kg", m.slider4_kg, 1e4);
@@ -123,8 +161,18 @@ fn motor(c: &mut Checker, config: &Config) {
     c.positive("motor.r_p_ohm", m.r_p_ohm, 1e4);
     c.positive("motor.l_p_h", m.l_p_h, 10.0);
     c.positive("motor.j_kg_m2", m.j_kg_m2, 1e3);
-    c.int_range("motor.rated_torque_mnm", m.rated_torque_mnm.into(), 1, 10_000_000);
-    c.range("motor.current_loop_bandwidth_rad_s", m.current_loop_bandwidth_rad_s, 10.0, 1e5);
+    c.int_range(
+        "motor.rated_torque_mnm",
+        m.rated_torque_mnm.into(),
+        1,
+        10_000_000,
+    );
+    c.range(
+        "motor.current_loop_bandwidth_rad_s",
+        m.current_loop_bandwidth_rad_s,
+        10.0,
+        1e5,
+    );
 }
 
 fn controller(c: &mut Checker, config: &Config) {
@@ -147,20 +195,34 @@ fn controller(c: &mut Checker, config: &Config) {
     c.range("controller.pd_kd", k.pd_kd, 0.0, 1e3);
 }
 
-const BITRATES: [u32; 9] =
-    [10_000, 20_000, 50_000, 100_000, 125_000, 250_000, 500_000, 800_000, 1_000_000];
+const BITRATES: [u32; 9] = [
+    10_000, 20_000, 50_000, 100_000, 125_000, 250_000, 500_000, 800_000, 1_000_000,
+];
 
 fn canopen(c: &mut Checker, config: &Config) {
     let co = &config.canopen;
     if !BITRATES.contains(&co.bitrate_bps) {
         c.push(
             "canopen.bitrate_bps",
-            format!("{} is not a CiA 301 bit rate; use one of {BITRATES:?}", co.bitrate_bps),
+            format!(
+                "{} is not a CiA 301 bit rate; use one of {BITRATES:?}",
+                co.bitrate_bps
+            ),
         );
     }
     c.int_range("canopen.cycle_us", co.cycle_us.into(), 250, 100_000);
-    c.range("canopen.bus_load_budget_pct", co.bus_load_budget_pct, 1.0, 100.0);
-    c.int_range("canopen.heartbeat_producer_ms", co.heartbeat_producer_ms.into(), 1, 65_535);
+    c.range(
+        "canopen.bus_load_budget_pct",
+        co.bus_load_budget_pct,
+        1.0,
+        100.0,
+    );
+    c.int_range(
+        "canopen.heartbeat_producer_ms",
+        co.heartbeat_producer_ms.into(),
+        1,
+        65_535,
+    );
     if co.heartbeat_consumer_timeout_ms <= co.heartbeat_producer_ms {
         c.push(
             "canopen.heartbeat_consumer_timeout_ms",
@@ -171,18 +233,39 @@ fn canopen(c: &mut Checker, config: &Config) {
             ),
         );
     }
-    c.int_range("canopen.boot_timeout_ms", co.boot_timeout_ms.into(), 10, 600_000);
-    c.int_range("canopen.sdo_timeout_ms", co.sdo_timeout_ms.into(), 1, 60_000);
+    c.int_range(
+        "canopen.boot_timeout_ms",
+        co.boot_timeout_ms.into(),
+        10,
+        600_000,
+    );
+    c.int_range(
+        "canopen.sdo_timeout_ms",
+        co.sdo_timeout_ms.into(),
+        1,
+        60_000,
+    );
     c.int_range("canopen.sdo_retries", co.sdo_retries.into(), 0, 10);
-    c.int_range("canopen.enable_timeout_ms", co.enable_timeout_ms.into(), 1, 60_000);
+    c.int_range(
+        "canopen.enable_timeout_ms",
+        co.enable_timeout_ms.into(),
+        1,
+        60_000,
+    );
 
     let mut seen_nodes: Vec<(u8, String)> = Vec::new();
     let mut node = |c: &mut Checker, key: String, id: u8| {
         if !(1..=127).contains(&id) {
-            c.push(key.clone(), format!("{id} is not a CANopen node ID; use 1 ..= 127"));
+            c.push(
+                key.clone(),
+                format!("{id} is not a CANopen node ID; use 1 ..= 127"),
+            );
         }
         if let Some((_, other)) = seen_nodes.iter().find(|(n, _)| *n == id) {
-            c.push(key.clone(), format!("node ID {id} is already used by {other}"));
+            c.push(
+                key.clone(),
+                format!("node ID {id} is already used by {other}"),
+            );
         }
         seen_nodes.push((id, key));
     };
@@ -190,18 +273,24 @@ fn canopen(c: &mut Checker, config: &Config) {
         let key = format!("canopen.drive[{i}]");
         node(c, format!("{key}.node_id"), d.node_id);
         if !(1..=4).contains(&d.chain) {
-            c.push(format!("{key}.chain"), format!("{} is not a chain; use 1 ..= 4", d.chain));
+            c.push(
+                format!("{key}.chain"),
+                format!("{} is not a chain; use 1 ..= 4", d.chain),
+            );
             continue;
         }
-        let expected = if d.chain == 4 { DriveMode::Cst } else { DriveMode::Csv };
+        let expected = if d.chain == 4 {
+            DriveMode::Cst
+        } else {
+            DriveMode::Csv
+        };
         if d.mode != expected {
             c.push(
                 format!("{key}.mode"),
                 format!(
                     "chain {} must run in {:?} (chains 1-3 set the pose in velocity mode, chain 4 \
                      is the redundant chain in torque mode, paper section 3.1)",
-                    d.chain,
-                    expected
+                    d.chain, expected
                 ),
             );
         }
@@ -223,13 +312,20 @@ fn canopen(c: &mut Checker, config: &Config) {
 fn pdo_layout(c: &mut Checker, config: &Config) {
     let layout = &config.canopen.pdo;
     let mut shape_ok = true;
-    for (set_name, set) in [("csv", &layout.csv), ("cst", &layout.cst), ("vision", &layout.vision)] {
+    for (set_name, set) in [
+        ("csv", &layout.csv),
+        ("cst", &layout.cst),
+        ("vision", &layout.vision),
+    ] {
         for (kind, list) in [("rpdo", &set.rpdo), ("tpdo", &set.tpdo)] {
             let mut numbers = Vec::new();
             for (i, p) in list.iter().enumerate() {
                 let key = format!("canopen.pdo.{set_name}.{kind}[{i}]");
                 if !(1..=4).contains(&p.number) || numbers.contains(&p.number) {
-                    c.push(format!("{key}.number"), format!("{} must be a PDO number 1 ..= 4, used once", p.number));
+                    c.push(
+                        format!("{key}.number"),
+                        format!("{} must be a PDO number 1 ..= 4, used once", p.number),
+                    );
                     shape_ok = false;
                 }
                 numbers.push(p.number);
@@ -263,7 +359,9 @@ fn pdo_layout(c: &mut Checker, config: &Config) {
         if !list.iter().flat_map(|p| &p.map).any(|e| e.index == index) {
             c.push(
                 format!("canopen.pdo.{set_name}.{kind}"),
-                format!("the cycle needs object 0x{index:04X} in a {kind} of the {set_name} layout"),
+                format!(
+                    "the cycle needs object 0x{index:04X} in a {kind} of the {set_name} layout"
+                ),
             );
         }
     }
@@ -277,7 +375,10 @@ fn pdo_layout(c: &mut Checker, config: &Config) {
                     "the cyclic traffic needs {:.1} % of the bus at canopen.cycle_us = {} and \
                      canopen.bitrate_bps = {} (worst case {:.0} bits per cycle), above the budget \
                      of {budget} %; lengthen the cycle, raise the bit rate, or map fewer objects",
-                    load.load_pct, config.canopen.cycle_us, config.canopen.bitrate_bps, load.bits_per_cycle
+                    load.load_pct,
+                    config.canopen.cycle_us,
+                    config.canopen.bitrate_bps,
+                    load.bits_per_cycle
                 ),
             );
         }
@@ -285,9 +386,20 @@ fn pdo_layout(c: &mut Checker, config: &Config) {
 }
 
 fn simulation(c: &mut Checker, config: &Config) {
+    crate::simulation::check_simulation(config, &mut c.issues);
     let s = &config.simulation;
-    c.range("simulation.disturbance_amplitude", s.disturbance_amplitude, 0.0, 1e7);
-    c.int_range("simulation.disturbance_hold_us", s.disturbance_hold_us.into(), 1, 1_000_000);
+    c.range(
+        "simulation.disturbance_amplitude",
+        s.disturbance_amplitude,
+        0.0,
+        1e7,
+    );
+    c.int_range(
+        "simulation.disturbance_hold_us",
+        s.disturbance_hold_us.into(),
+        1,
+        1_000_000,
+    );
     c.int_range("simulation.sub_step_us", s.sub_step_us.into(), 1, 100);
     if s.sub_step_us > 0 && config.canopen.cycle_us % s.sub_step_us != 0 {
         c.push(

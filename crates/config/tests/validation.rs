@@ -3,7 +3,10 @@
 use hilgate_config::{ConfigError, DEFAULT_TOML, from_toml_str, load_default};
 
 fn with(replace: &str, by: &str) -> String {
-    assert!(DEFAULT_TOML.contains(replace), "default.toml has no `{replace}`");
+    assert!(
+        DEFAULT_TOML.contains(replace),
+        "default.toml has no `{replace}`"
+    );
     DEFAULT_TOML.replacen(replace, by, 1)
 }
 
@@ -45,7 +48,10 @@ fn negative_length_names_the_key_and_range() {
 fn leg_too_short_for_its_offset() {
     let found = issues(&with("L3_mm = 300.0", "L3_mm = 120.0"));
     assert_eq!(found.len(), 1, "{found:?}");
-    assert!(found[0].contains("geometry.L3_mm: leg 3 is too short for its offset"), "{found:?}");
+    assert!(
+        found[0].contains("geometry.L3_mm: leg 3 is too short for its offset"),
+        "{found:?}"
+    );
     assert!(found[0].contains("150 mm"), "{found:?}");
 }
 
@@ -78,8 +84,9 @@ fn default_bus_load_is_within_budget_and_counted_worst_case() {
     let c = load_default().unwrap();
     let load = hilgate_config::BusLoad::of(&c);
     // SYNC 55 + 3 x 115 (6-byte RPDO) + 95 (4-byte RPDO) + 8 x 115 (6-byte TPDOs)
-    // + vision (135 + 115) / 10 + 6 heartbeats x 65 bits x 2/100.
-    let expected = 55.0 + 3.0 * 115.0 + 95.0 + 8.0 * 115.0 + (135.0 + 115.0) / 10.0 + 6.0 * 65.0 * 0.02;
+    // + vision (135 + 125) / 10 + 6 heartbeats x 65 bits x 2/100.
+    let expected =
+        55.0 + 3.0 * 115.0 + 95.0 + 8.0 * 115.0 + (135.0 + 125.0) / 10.0 + 6.0 * 65.0 * 0.02;
     assert!((load.bits_per_cycle - expected).abs() < 1e-9, "{load:?}");
     assert!((load.load_pct - expected / 2000.0 * 100.0).abs() < 1e-9);
     assert!(load.load_pct < c.canopen.bus_load_budget_pct);
@@ -89,7 +96,10 @@ fn default_bus_load_is_within_budget_and_counted_worst_case() {
 fn a_cycle_the_bus_cannot_carry_is_refused() {
     let found = issues(&with("cycle_us = 2000", "cycle_us = 1000"));
     assert_eq!(found.len(), 1, "{found:?}");
-    assert!(found[0].starts_with("canopen.bus_load_budget_pct: the cyclic traffic needs 14"), "{found:?}");
+    assert!(
+        found[0].starts_with("canopen.bus_load_budget_pct: the cyclic traffic needs 14"),
+        "{found:?}"
+    );
 }
 
 #[test]
@@ -100,5 +110,10 @@ fn bad_mapping_entries_name_the_key() {
         "map = [\"0x6040:0x00:16\", \"0x60FF:0x00:32\"]",
         "map = [\"0x6040:0x00:16\", \"0x60FF:0x00:32\", \"0x6064:0x00:32\"]",
     ));
-    assert!(found.iter().any(|f| f.starts_with("canopen.pdo.csv.rpdo[0].map")), "{found:?}");
+    assert!(
+        found
+            .iter()
+            .any(|f| f.starts_with("canopen.pdo.csv.rpdo[0].map")),
+        "{found:?}"
+    );
 }

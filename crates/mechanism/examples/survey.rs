@@ -88,17 +88,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let m = MotorParams::paper();
     println!(
         "motor: a1 {:.3} a2 {:.2} b {:.3} poles {:?} dc gain {:.4}",
-        m.a1(),
-        m.a2(),
-        m.b(),
-        m.poles().map(|p| p.re),
-        m.dc_speed_gain()
+        m.a1()?,
+        m.a2()?,
+        m.b()?,
+        m.poles()?.map(|p| p.re),
+        m.dc_speed_gain()?
     );
     let s = Screw::default();
     println!(
         "screw 4 mm, eta 0.9: Kc {:.3e} A/N, reflected rotor mass {:.3e} kg",
-        s.kc(m.torque_constant())?,
-        s.reflected_mass(m.j)
+        s.kc(m.torque_constant()?)?,
+        s.reflected_mass(m.j)?
     );
     Ok(())
 }

@@ -310,13 +310,19 @@ impl Dynamics {
             c: cc,
             g,
         };
+        // Also the velocity products, so that bias(), slider_velocities() and
+        // kinetic_energy() of these terms cannot overflow into NaN.
+        let products = [terms.m * qd, terms.c * qd, terms.bias()];
+        let pd = [j * qd, jd * qd];
         if terms
             .m
             .iter()
             .chain(terms.c.iter())
             .chain(terms.g.iter())
+            .chain(terms.jacobian_dot.iter())
+            .chain(products.iter().flat_map(|v| v.iter()))
+            .chain(pd.iter().flat_map(|v| v.iter()))
             .all(|v| v.is_finite())
-            && terms.jacobian_dot.iter().all(|v| v.is_finite())
         {
             Ok(terms)
         } else {
@@ -395,7 +401,14 @@ impl DynamicsTerms {
                 quantity: Quantity::PoseAcceleration,
             });
         }
-        Ok(self.m * qdd + self.bias())
+        let tau = self.m * qdd + self.bias();
+        if tau.iter().all(|v| v.is_finite()) {
+            Ok(tau)
+        } else {
+            Err(DynamicsError::NonFinite {
+                quantity: Quantity::GeneralizedForce,
+            })
+        }
     }
 
     /// The velocity and gravity terms `C qd + G` (N, N, N m).
@@ -474,13 +487,21 @@ impl DynamicsTerms {
                 quantity: Quantity::PoseAcceleration,
             });
         }
-        Ok(self.jacobian * qdd + self.jacobian_dot * self.qd)
+        let pdd = self.jacobian * qdd + self.jacobian_dot * self.qd;
+        if pdd.iter().all(|v| v.is_finite()) {
+            Ok(pdd)
+        } else {
+            Err(DynamicsError::NonFinite {
+                quantity: Quantity::PoseAcceleration,
+            })
+        }
     }
 
-    /// Kinetic energy `T = 1/2 qd^T M qd` (J).
+    /// Kinetic energy `T = 1/2 qd^T M qd` (J); `f64::INFINITY` if it overflows (never NaN).
     #[must_use]
     pub fn kinetic_energy(&self) -> f64 {
-        0.5 * self.qd.dot(&(self.m * self.qd))
+        let t = 0.5 * self.qd.dot(&(self.m * self.qd));
+        if t.is_nan() { f64::INFINITY } else { t }
     }
 
     /// Adds inertia rigidly attached to the sliders along their axes, e.g. the reflected rotor

@@ -140,9 +140,23 @@ pub fn chain4_force_mode(
 }
 
 /// The generalised force `tau = J^T F` (N, N, N m) of slider forces `F` (N), eq. 11.
-#[must_use]
-pub fn generalized_force(j: &Matrix4x3<f64>, f: &Vector4<f64>) -> Vector3<f64> {
-    j.tr_mul(f)
+///
+/// # Errors
+/// [`ForceError::NonFinite`] for non-finite inputs (or result).
+pub fn generalized_force(j: &Matrix4x3<f64>, f: &Vector4<f64>) -> Result<Vector3<f64>, ForceError> {
+    if !f.iter().all(|v| v.is_finite()) {
+        return Err(ForceError::NonFinite {
+            quantity: Quantity::SliderForces,
+        });
+    }
+    let tau = j.tr_mul(f);
+    if tau.iter().all(|v| v.is_finite()) {
+        Ok(tau)
+    } else {
+        Err(ForceError::NonFinite {
+            quantity: Quantity::Jacobian,
+        })
+    }
 }
 
 /// The unit vector `n` spanning the null space of `J^T` (`J^T n = 0`): slider forces along

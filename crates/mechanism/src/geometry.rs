@@ -4,7 +4,7 @@ use core::f64::consts::PI;
 
 use nalgebra::Vector4;
 
-use crate::error::{GeometryError, GeometryParam};
+use crate::error::{GeometryError, GeometryParam, KinematicsError, Quantity};
 
 /// Geometric parameters, all in metres.
 ///
@@ -50,7 +50,7 @@ impl Geometry {
     /// `sqrt(300^2 - 150^2) = 259.8 mm` above the platform. Over `y, z` in `[-60, 60] mm` and
     /// `beta` in `[-10, 10] deg` the worst leg is 44.4 deg from the vertical (its offset
     /// 90 mm short of its length) and the scaled condition number of `J` stays between 2.28
-    /// and 2.86 (see `docs/model.md`).
+    /// and 2.85 (see `docs/model.md`).
     #[must_use]
     pub const fn default_prototype() -> Self {
         Self {
@@ -121,15 +121,43 @@ impl Geometry {
     }
 
     /// Motor angles `theta_i = 2 pi z_i / p` (rad) for slider positions `z_i` (m), eq. 9.
-    #[must_use]
-    pub fn motor_angles(&self, sliders: &Vector4<f64>) -> Vector4<f64> {
-        sliders * (2.0 * PI / self.pitch)
+    ///
+    /// # Errors
+    /// [`KinematicsError::NonFinite`] for non-finite positions or an invalid pitch.
+    pub fn motor_angles(&self, sliders: &Vector4<f64>) -> Result<Vector4<f64>, KinematicsError> {
+        self.scale(sliders, 2.0 * PI / self.pitch)
     }
 
     /// Slider positions `z_i = p theta_i / (2 pi)` (m) for motor angles `theta_i` (rad), the
     /// inverse of eq. 9.
-    #[must_use]
-    pub fn sliders_from_angles(&self, angles: &Vector4<f64>) -> Vector4<f64> {
-        angles * (self.pitch / (2.0 * PI))
+    ///
+    /// # Errors
+    /// [`KinematicsError::NonFinite`] for non-finite angles or an invalid pitch.
+    pub fn sliders_from_angles(
+        &self,
+        angles: &Vector4<f64>,
+    ) -> Result<Vector4<f64>, KinematicsError> {
+        self.scale(angles, self.pitch / (2.0 * PI))
+    }
+
+    fn scale(&self, v: &Vector4<f64>, k: f64) -> Result<Vector4<f64>, KinematicsError> {
+        if !v.iter().all(|x| x.is_finite()) {
+            return Err(KinematicsError::NonFinite {
+                quantity: Quantity::SliderPositions,
+            });
+        }
+        if !(self.pitch.is_finite() && self.pitch > 0.0) {
+            return Err(KinematicsError::NonFinite {
+                quantity: Quantity::Geometry,
+            });
+        }
+        let out = v * k;
+        if out.iter().all(|x| x.is_finite()) {
+            Ok(out)
+        } else {
+            Err(KinematicsError::NonFinite {
+                quantity: Quantity::SliderPositions,
+            })
+        }
     }
 }

@@ -158,9 +158,18 @@ impl Configuration {
     }
 
     /// Slider velocities `pdot = J qd` (m/s) for the pose rate `qd` (eq. 10).
-    #[must_use]
-    pub fn slider_velocities(&self, qd: &Vector3<f64>) -> Vector4<f64> {
-        self.jacobian * qd
+    ///
+    /// # Errors
+    /// [`KinematicsError::NonFinite`] for a non-finite `qd` (or result).
+    pub fn slider_velocities(&self, qd: &Vector3<f64>) -> Result<Vector4<f64>, KinematicsError> {
+        let pd = self.jacobian * qd;
+        if qd.iter().chain(pd.iter()).all(|v| v.is_finite()) {
+            Ok(pd)
+        } else {
+            Err(KinematicsError::NonFinite {
+                quantity: Quantity::PoseVelocity,
+            })
+        }
     }
 
     /// Horizontal offsets `|d_i|` that legs 1-3 span (m).

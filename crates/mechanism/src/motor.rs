@@ -132,6 +132,24 @@ pub struct CurrentLoop {
     pub bandwidth: f64,
 }
 
+impl CurrentLoop {
+    /// Checks that the bandwidth is positive and finite.
+    ///
+    /// # Errors
+    /// [`MotorError::InvalidParameter`] with [`MotorParam::Bandwidth`].
+    pub fn validate(&self) -> Result<(), MotorError> {
+        let bw = self.bandwidth;
+        if bw.is_finite() && bw > 0.0 {
+            Ok(())
+        } else {
+            Err(MotorError::InvalidParameter {
+                param: MotorParam::Bandwidth,
+                value: bw,
+            })
+        }
+    }
+}
+
 impl Default for CurrentLoop {
     /// 2000 rad/s (about 320 Hz), a typical servo-drive current loop.
     fn default() -> Self {
@@ -247,34 +265,66 @@ impl MotorParams {
     }
 
     /// Torque constant `Kt = 1.5 Ktp` (N m/A): torque per ampere of winding current.
-    #[must_use]
-    pub fn torque_constant(&self) -> f64 {
+    ///
+    /// # Errors
+    /// [`MotorError::InvalidParameter`] for invalid parameters (as for every accessor below:
+    /// they validate first, so no NaN can come out).
+    pub fn torque_constant(&self) -> Result<f64, MotorError> {
+        self.validate()?;
+        Ok(self.kt())
+    }
+
+    fn kt(&self) -> f64 {
         1.5 * self.k_tp
     }
 
     /// `a1 = -(Rp + Ka Ki) / Lp` (1/s), eq. 15 (the paper's `J/J` cancels).
-    #[must_use]
-    pub fn a1(&self) -> f64 {
+    ///
+    /// # Errors
+    /// [`MotorError::InvalidParameter`] for invalid parameters.
+    pub fn a1(&self) -> Result<f64, MotorError> {
+        self.validate()?;
+        Ok(self.raw_a1())
+    }
+
+    fn raw_a1(&self) -> f64 {
         -(self.r_p + self.k_a * self.k_i) / self.l_p
     }
 
     /// `a2 = -1.5 Ktp (Ktp + Ka Kv Kpre) / (Lp J)` (1/s^2), eq. 15.
-    #[must_use]
-    pub fn a2(&self) -> f64 {
+    ///
+    /// # Errors
+    /// [`MotorError::InvalidParameter`] for invalid parameters.
+    pub fn a2(&self) -> Result<f64, MotorError> {
+        self.validate()?;
+        Ok(self.raw_a2())
+    }
+
+    fn raw_a2(&self) -> f64 {
         -1.5 * self.k_tp * (self.k_tp + self.k_a * self.k_v * self.k_pre) / (self.l_p * self.j)
     }
 
     /// `b = 1.5 Ktp Ka Kpre / (Lp J)` (rad/s^3 per unit of `u`), eq. 15 (printed `a3` with a
     /// spurious minus sign in the paper).
-    #[must_use]
-    pub fn b(&self) -> f64 {
+    ///
+    /// # Errors
+    /// [`MotorError::InvalidParameter`] for invalid parameters.
+    pub fn b(&self) -> Result<f64, MotorError> {
+        self.validate()?;
+        Ok(self.raw_b())
+    }
+
+    fn raw_b(&self) -> f64 {
         1.5 * self.k_tp * self.k_a * self.k_pre / (self.l_p * self.j)
     }
 
     /// The coefficients of eq. 14.
-    #[must_use]
-    pub fn transfer_function(&self) -> TransferFunction {
-        TransferFunction {
+    ///
+    /// # Errors
+    /// [`MotorError::InvalidParameter`] for invalid parameters.
+    pub fn transfer_function(&self) -> Result<TransferFunction, MotorError> {
+        self.validate()?;
+        Ok(TransferFunction {
             numerator: 1.5 * self.k_tp * self.k_a * self.k_pre,
             denominator: [
                 self.l_p * self.j,
@@ -282,14 +332,17 @@ impl MotorParams {
                 1.5 * self.k_tp * (self.k_tp + self.k_a * self.k_v * self.k_pre),
                 0.0,
             ],
-        }
+        })
     }
 
     /// Poles of eq. 14 (rad/s): `0` and the roots of `s^2 - a1 s - a2`, the larger-magnitude
     /// real root last (computed in the cancellation-free form).
-    #[must_use]
-    pub fn poles(&self) -> [Complex<f64>; 3] {
-        let (a1, a2) = (self.a1(), self.a2());
+    ///
+    /// # Errors
+    /// [`MotorError::InvalidParameter`] for invalid parameters.
+    pub fn poles(&self) -> Result<[Complex<f64>; 3], MotorError> {
+        self.validate()?;
+        let (a1, a2) = (self.raw_a1(), self.raw_a2());
         let disc = a1 * a1 + 4.0 * a2;
         let zero = Complex::new(0.0, 0.0);
         if disc >= 0.0 {
@@ -301,28 +354,34 @@ impl MotorParams {
             } else {
                 (p2, p1)
             };
-            [zero, Complex::new(slow, 0.0), Complex::new(fast, 0.0)]
+            Ok([zero, Complex::new(slow, 0.0), Complex::new(fast, 0.0)])
         } else {
             let im = 0.5 * (-disc).sqrt();
-            [
+            Ok([
                 zero,
                 Complex::new(0.5 * a1, im),
                 Complex::new(0.5 * a1, -im),
-            ]
+            ])
         }
     }
 
     /// DC speed gain `b / (-a2)` (rad/s per unit of `u`): the speed the loop settles at for a
     /// constant `u`, about `1 / Kv`.
-    #[must_use]
-    pub fn dc_speed_gain(&self) -> f64 {
-        self.b() / -self.a2()
+    ///
+    /// # Errors
+    /// [`MotorError::InvalidParameter`] for invalid parameters.
+    pub fn dc_speed_gain(&self) -> Result<f64, MotorError> {
+        self.validate()?;
+        Ok(self.raw_b() / -self.raw_a2())
     }
 
     /// The continuous state space `xdot = A x + B (u, T_load)`, `x = (theta, w, i)`.
-    #[must_use]
-    pub fn state_space(&self) -> (Matrix3<f64>, Matrix3x2<f64>) {
-        let kt = self.torque_constant();
+    ///
+    /// # Errors
+    /// [`MotorError::InvalidParameter`] for invalid parameters.
+    pub fn state_space(&self) -> Result<(Matrix3<f64>, Matrix3x2<f64>), MotorError> {
+        self.validate()?;
+        let kt = self.kt();
         let a = Matrix3::new(
             0.0,
             1.0,
@@ -342,7 +401,7 @@ impl MotorParams {
             self.k_a * self.k_pre / self.l_p,
             0.0,
         );
-        (a, b)
+        Ok((a, b))
     }
 
     /// The state derivative of the speed-mode motor, for simulators that integrate it together
@@ -363,31 +422,45 @@ impl MotorParams {
                 quantity: Quantity::MotorState,
             });
         }
-        let (a, b) = self.state_space();
+        let (a, b) = self.state_space()?;
         let dx = a * xv + b * Vector2::new(u, t_load);
         finite3(dx).map(|v| MotorState::from_vector(&v))
     }
 
     /// The states of eq. 15, `(theta, theta', theta'')`, of a physical state under the load
     /// torque `t_load` (N m): `theta'' = (1.5 Ktp i - T_load) / J`.
-    #[must_use]
-    pub fn canonical_state(&self, x: &MotorState, t_load: f64) -> Vector3<f64> {
-        Vector3::new(
+    ///
+    /// # Errors
+    /// [`MotorError::InvalidParameter`] for invalid parameters, [`MotorError::NonFinite`] for
+    /// a non-finite state or load torque.
+    pub fn canonical_state(&self, x: &MotorState, t_load: f64) -> Result<Vector3<f64>, MotorError> {
+        self.validate()?;
+        check_inputs(0.0, Quantity::MotorState, t_load)?;
+        finite3(Vector3::new(
             x.theta,
             x.omega,
-            (self.torque_constant() * x.current - t_load) / self.j,
-        )
+            (self.kt() * x.current - t_load) / self.j,
+        ))
     }
 
     /// The physical state with the eq.-15 states `(theta, theta', theta'')` under the load
     /// torque `t_load`: `i = (J theta'' + T_load) / (1.5 Ktp)`.
-    #[must_use]
-    pub fn state_from_canonical(&self, x: &Vector3<f64>, t_load: f64) -> MotorState {
-        MotorState {
-            theta: x[0],
-            omega: x[1],
-            current: (self.j * x[2] + t_load) / self.torque_constant(),
-        }
+    ///
+    /// # Errors
+    /// As [`MotorParams::canonical_state`].
+    pub fn state_from_canonical(
+        &self,
+        x: &Vector3<f64>,
+        t_load: f64,
+    ) -> Result<MotorState, MotorError> {
+        self.validate()?;
+        check_inputs(0.0, Quantity::MotorState, t_load)?;
+        let v = finite3(Vector3::new(
+            x[0],
+            x[1],
+            (self.j * x[2] + t_load) / self.kt(),
+        ))?;
+        Ok(MotorState::from_vector(&v))
     }
 
     /// The exact zero-order-hold discretisation for the step `dt` (s), from the matrix
@@ -397,9 +470,8 @@ impl MotorParams {
     /// [`MotorError::InvalidParameter`] for invalid parameters, [`MotorError::InvalidStep`]
     /// for a non-positive or non-finite `dt`.
     pub fn discretize(&self, dt: f64) -> Result<DiscreteMotor, MotorError> {
-        self.validate()?;
         check_step(dt)?;
-        let (a, b) = self.state_space();
+        let (a, b) = self.state_space()?;
         let mut aug = SMatrix::<f64, 5, 5>::zeros();
         aug.fixed_view_mut::<3, 3>(0, 0).copy_from(&(a * dt));
         aug.fixed_view_mut::<3, 2>(0, 3).copy_from(&(b * dt));
@@ -415,23 +487,29 @@ impl MotorParams {
 
     /// The PI gains `(Kp [V/A], Kic [V/(A s)]) = (Lp wc, Rp wc)` of the torque-mode current
     /// loop.
-    #[must_use]
-    pub fn current_loop_gains(&self, current_loop: &CurrentLoop) -> (f64, f64) {
-        (
+    ///
+    /// # Errors
+    /// [`MotorError::InvalidParameter`] for invalid parameters or bandwidth.
+    pub fn current_loop_gains(&self, current_loop: &CurrentLoop) -> Result<(f64, f64), MotorError> {
+        self.validate()?;
+        current_loop.validate()?;
+        Ok((
             self.l_p * current_loop.bandwidth,
             self.r_p * current_loop.bandwidth,
-        )
+        ))
     }
 
     /// The continuous torque-mode state space `xdot = A x + B (T_ref, T_load)`,
     /// `x = (theta, w, i, xi)` (extension, see the module doc).
-    #[must_use]
+    ///
+    /// # Errors
+    /// [`MotorError::InvalidParameter`] for invalid parameters or bandwidth.
     pub fn torque_mode_state_space(
         &self,
         current_loop: &CurrentLoop,
-    ) -> (Matrix4<f64>, Matrix4x2<f64>) {
-        let kt = self.torque_constant();
-        let (kp, kic) = self.current_loop_gains(current_loop);
+    ) -> Result<(Matrix4<f64>, Matrix4x2<f64>), MotorError> {
+        let (kp, kic) = self.current_loop_gains(current_loop)?;
+        let kt = self.kt();
         let l = self.l_p;
         #[rustfmt::skip]
         let a = Matrix4::new(
@@ -447,7 +525,7 @@ impl MotorParams {
             kp / (l * kt), 0.0,
             1.0 / kt, 0.0,
         );
-        (a, b)
+        Ok((a, b))
     }
 
     /// The state derivative of the torque-mode motor for the torque reference `t_ref` and the
@@ -469,7 +547,7 @@ impl MotorParams {
                 quantity: Quantity::MotorState,
             });
         }
-        let (a, b) = self.torque_mode_state_space(current_loop);
+        let (a, b) = self.torque_mode_state_space(current_loop)?;
         let dx = a * xv + b * Vector2::new(t_ref, t_load);
         finite4(dx).map(|v| TorqueMotorState::from_vector(&v))
     }
@@ -484,16 +562,8 @@ impl MotorParams {
         current_loop: &CurrentLoop,
         dt: f64,
     ) -> Result<DiscreteTorqueMotor, MotorError> {
-        self.validate()?;
-        let bw = current_loop.bandwidth;
-        if !(bw.is_finite() && bw > 0.0) {
-            return Err(MotorError::InvalidParameter {
-                param: MotorParam::Bandwidth,
-                value: bw,
-            });
-        }
         check_step(dt)?;
-        let (a, b) = self.torque_mode_state_space(current_loop);
+        let (a, b) = self.torque_mode_state_space(current_loop)?;
         let mut aug = SMatrix::<f64, 6, 6>::zeros();
         aug.fixed_view_mut::<4, 4>(0, 0).copy_from(&(a * dt));
         aug.fixed_view_mut::<4, 2>(0, 4).copy_from(&(b * dt));

@@ -72,8 +72,10 @@ impl Screw {
     /// Motor load torque `T = F p / (2 pi eta)` (N m) for a slider force `F` (N).
     ///
     /// # Errors
-    /// [`MotorError::NonFinite`] for a non-finite force.
+    /// [`MotorError::NonFinite`] for a non-finite force, [`MotorError::InvalidParameter`] for
+    /// an invalid screw (as for every method here).
     pub fn load_torque(&self, force: f64) -> Result<f64, MotorError> {
+        self.validate()?;
         finite(
             force * self.pitch / (2.0 * PI * self.efficiency),
             force,
@@ -87,6 +89,7 @@ impl Screw {
     /// # Errors
     /// [`MotorError::NonFinite`] for a non-finite torque.
     pub fn force(&self, torque: f64) -> Result<f64, MotorError> {
+        self.validate()?;
         finite(
             torque * 2.0 * PI * self.efficiency / self.pitch,
             torque,
@@ -100,6 +103,7 @@ impl Screw {
     /// # Errors
     /// [`MotorError::InvalidParameter`] for a non-positive or non-finite `kt`.
     pub fn kc(&self, kt: f64) -> Result<f64, MotorError> {
+        self.validate()?;
         if !(kt.is_finite() && kt > 0.0) {
             return Err(MotorError::InvalidParameter {
                 param: MotorParam::TorqueConstant,
@@ -111,10 +115,20 @@ impl Screw {
 
     /// The rotor inertia `j` (kg m^2) seen at the slider as a mass `j (2 pi / p)^2` (kg,
     /// lossless). The paper's `J = 0.318 kg m^2` at 4 mm gives about 7.8e5 kg.
-    #[must_use]
-    pub fn reflected_mass(&self, j: f64) -> f64 {
+    ///
+    /// # Errors
+    /// [`MotorError::InvalidParameter`] for a negative or non-finite `j` (or an invalid
+    /// screw).
+    pub fn reflected_mass(&self, j: f64) -> Result<f64, MotorError> {
+        self.validate()?;
+        if !(j.is_finite() && j >= 0.0) {
+            return Err(MotorError::InvalidParameter {
+                param: MotorParam::J,
+                value: j,
+            });
+        }
         let k = 2.0 * PI / self.pitch;
-        j * k * k
+        finite(j * k * k, j, Quantity::ScrewTorque)
     }
 }
 

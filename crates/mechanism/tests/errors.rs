@@ -274,3 +274,52 @@ fn invalid_masses_are_named() {
         Err(DynamicsError::Geometry(_))
     ));
 }
+
+#[test]
+fn helpers_return_errors_instead_of_nan() {
+    use mechanism::{MotorError, MotorParams, Screw, generalized_force};
+    let g = geometry();
+    let nan4 = Vector4::new(0.0, f64::NAN, 0.0, 0.0);
+    assert!(g.motor_angles(&nan4).is_err());
+    assert!(g.sliders_from_angles(&nan4).is_err());
+    let zero_pitch = Geometry { pitch: 0.0, ..g };
+    assert!(zero_pitch.motor_angles(&Vector4::zeros()).is_err());
+    let c = g.configure(&Pose::ZERO).unwrap();
+    assert!(
+        c.slider_velocities(&Vector3::new(f64::NAN, 0.0, 0.0))
+            .is_err()
+    );
+    assert!(generalized_force(&c.jacobian(), &nan4).is_err());
+    // Unvalidated motor parameters: the accessors validate first.
+    let bad = MotorParams {
+        j: 0.0,
+        ..MotorParams::paper()
+    };
+    for r in [
+        bad.a1(),
+        bad.a2(),
+        bad.b(),
+        bad.dc_speed_gain(),
+        bad.torque_constant(),
+    ] {
+        assert!(matches!(r, Err(MotorError::InvalidParameter { .. })));
+    }
+    assert!(bad.poles().is_err() && bad.state_space().is_err());
+    assert!(bad.transfer_function().is_err());
+    let m = MotorParams::paper();
+    assert!(
+        m.canonical_state(&mechanism::MotorState::default(), f64::NAN)
+            .is_err()
+    );
+    assert!(
+        m.state_from_canonical(&Vector3::new(f64::NAN, 0.0, 0.0), 0.0)
+            .is_err()
+    );
+    assert!(Screw::default().reflected_mass(-1.0).is_err());
+    // Absurd but finite velocities overflow: an error, not NaN.
+    let d = Dynamics::new(g, MassProperties::default()).unwrap();
+    assert!(
+        d.evaluate(&Pose::ZERO, &Vector3::new(1e160, -1e160, 1e160))
+            .is_err()
+    );
+}

@@ -30,7 +30,7 @@ proptest! {
         let j = jacobian(&pose);
         let f = min_norm(&j, &tau).unwrap();
         let scale = tau.norm().max(1.0);
-        prop_assert!((generalized_force(&j, &f) - tau).norm() <= 1e-12 * scale);
+        prop_assert!((generalized_force(&j, &f).unwrap() - tau).norm() <= 1e-12 * scale);
         let n = internal_force_direction(&j).unwrap();
         prop_assert!((n.norm() - 1.0).abs() < 1e-14);
         prop_assert!(j.tr_mul(&n).norm() < 1e-14);
@@ -44,7 +44,7 @@ proptest! {
         let f = chain4_force_mode(&j, &tau, f4).unwrap();
         prop_assert_eq!(f[3], f4);
         let scale = tau.norm().max(f4.abs()).max(1.0);
-        prop_assert!((generalized_force(&j, &f) - tau).norm() <= 1e-12 * scale);
+        prop_assert!((generalized_force(&j, &f).unwrap() - tau).norm() <= 1e-12 * scale);
         // It differs from the minimum-norm solution by an internal force only.
         let f0 = min_norm(&j, &tau).unwrap();
         let n = internal_force_direction(&j).unwrap();

@@ -143,7 +143,7 @@ proptest! {
     #[test]
     fn pose_rates_from_slider_rates(pose in pose(), qd in pose_rate(), qdd in pose_rate()) {
         let c = geometry().configure(&pose).unwrap();
-        let pd = c.slider_velocities(&qd);
+        let pd = c.slider_velocities(&qd).unwrap();
         let back = c.pose_velocity(&Vector3::new(pd[0], pd[1], pd[2])).unwrap();
         prop_assert!((back - qd).norm() <= 1e-12 * (1.0 + qd.norm()));
         let pdd = c.jacobian() * qdd + c.jacobian_dot(&qd).unwrap() * qd;
@@ -177,10 +177,10 @@ fn zero_pose_values() {
 fn motor_angles_follow_eq_9() {
     let g = geometry();
     let p = Vector4::new(0.004, -0.002, 0.001, 0.0);
-    let th = g.motor_angles(&p);
+    let th = g.motor_angles(&p).unwrap();
     assert!((th[0] - 2.0 * PI).abs() < 1e-12);
     assert!((th[1] + PI).abs() < 1e-12);
-    assert!((g.sliders_from_angles(&th) - p).norm() < 1e-15);
+    assert!((g.sliders_from_angles(&th).unwrap() - p).norm() < 1e-15);
 }
 
 /// The paper's circle and the experiment's square (with beta up to 10 deg) stay well inside

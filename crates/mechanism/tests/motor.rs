@@ -12,22 +12,34 @@ fn paper() -> MotorParams {
 #[test]
 fn eq15_coefficients() {
     let m = paper();
-    assert!((m.a1() + 898.99).abs() < 0.005, "a1 {}", m.a1());
-    assert!((m.a2() + 18473.8).abs() < 0.05, "a2 {}", m.a2());
-    assert!((m.b() - 7023.06).abs() < 0.005, "b {}", m.b());
+    assert!(
+        (m.a1().unwrap() + 898.99).abs() < 0.005,
+        "a1 {}",
+        m.a1().unwrap()
+    );
+    assert!(
+        (m.a2().unwrap() + 18473.8).abs() < 0.05,
+        "a2 {}",
+        m.a2().unwrap()
+    );
+    assert!(
+        (m.b().unwrap() - 7023.06).abs() < 0.005,
+        "b {}",
+        m.b().unwrap()
+    );
     // Eq. 14 normalised by its leading coefficient gives s^3 - a1 s^2 - a2 s and b.
-    let tf = m.transfer_function();
+    let tf = m.transfer_function().unwrap();
     let d0 = tf.denominator[0];
-    assert!((tf.denominator[1] / d0 + m.a1()).abs() < 1e-9);
-    assert!((tf.denominator[2] / d0 + m.a2()).abs() < 1e-7);
+    assert!((tf.denominator[1] / d0 + m.a1().unwrap()).abs() < 1e-9);
+    assert!((tf.denominator[2] / d0 + m.a2().unwrap()).abs() < 1e-7);
     assert_eq!(tf.denominator[3], 0.0);
-    assert!((tf.numerator / d0 - m.b()).abs() < 1e-9);
+    assert!((tf.numerator / d0 - m.b().unwrap()).abs() < 1e-9);
 }
 
 #[test]
 fn poles_and_dc_gain_with_the_printed_parameters() {
     let m = paper();
-    let p = m.poles();
+    let p = m.poles().unwrap();
     for (got, want) in p.iter().zip([0.0, -21.04, -877.95]) {
         assert!(
             got.im == 0.0 && (got.re - want).abs() < 0.01,
@@ -35,21 +47,21 @@ fn poles_and_dc_gain_with_the_printed_parameters() {
         );
     }
     // The poles are the eigenvalues of the state-space A.
-    let (a, _) = m.state_space();
+    let (a, _) = m.state_space().unwrap();
     let mut eig: Vec<f64> = a.complex_eigenvalues().iter().map(|c| c.re).collect();
     eig.sort_by(|x, y| y.partial_cmp(x).unwrap());
     for (e, pole) in eig.iter().zip(p) {
         assert!((e - pole.re).abs() < 1e-6 * (1.0 + e.abs()));
     }
-    assert_eq!(format!("{:.3}", m.dc_speed_gain()), "0.380");
-    assert!((m.dc_speed_gain() - 1.0 / m.k_v).abs() < 0.006);
+    assert_eq!(format!("{:.3}", m.dc_speed_gain().unwrap()), "0.380");
+    assert!((m.dc_speed_gain().unwrap() - 1.0 / m.k_v).abs() < 0.006);
 }
 
 /// Analytic step response of eq. 14 (`u = 1` from rest) by partial fractions of
 /// `b / (s^2 (s - p1)(s - p2))`: returns `(theta, theta', theta'')`.
 fn analytic_step(m: &MotorParams, t: f64) -> Vector3<f64> {
-    let b = m.b();
-    let p = m.poles();
+    let b = m.b().unwrap();
+    let p = m.poles().unwrap();
     let (p1, p2) = (p[1].re, p[2].re);
     let q = p1 * p2;
     let (c1, c2) = (1.0 / (p1 * p1 * (p1 - p2)), 1.0 / (p2 * p2 * (p2 - p1)));
@@ -73,7 +85,7 @@ fn discrete_step_response_matches_eq14() {
             dm.step(&mut x, 1.0, 0.0).unwrap();
             let t = k as f64 * dt;
             let want = analytic_step(&m, t);
-            let got = m.canonical_state(&x, 0.0);
+            let got = m.canonical_state(&x, 0.0).unwrap();
             for i in 0..3 {
                 // Relative error. theta'' decays to zero like exp(-21 t), so it is compared
                 // relative to max(|theta''|, 1e-3 rad/s^2) (its peak is 7.3 rad/s^2); the
@@ -131,7 +143,7 @@ fn discrete_model_with_load_matches_fine_rk4() {
     let m = paper();
     let dt = 0.002;
     let dm = m.discretize(dt).unwrap();
-    let (a, b) = m.state_space();
+    let (a, b) = m.state_space().unwrap();
     let mut x = MotorState {
         theta: 0.3,
         omega: -2.0,
@@ -167,17 +179,17 @@ fn load_torque_decelerates_and_draws_current() {
     for _ in 0..20_000 {
         dm.step(&mut x, 10.0, 2.0).unwrap();
     }
-    assert!((x.current - 2.0 / m.torque_constant()).abs() < 1e-9);
+    assert!((x.current - 2.0 / m.torque_constant().unwrap()).abs() < 1e-9);
     let d = m.derivative(&x, 10.0, 2.0).unwrap();
     assert!(d.omega.abs() < 1e-9 && d.current.abs() < 1e-6);
-    assert!(x.omega < 10.0 * m.dc_speed_gain());
+    assert!(x.omega < 10.0 * m.dc_speed_gain().unwrap());
 }
 
 #[test]
 fn torque_mode_tracks_the_reference() {
     let m = paper();
     let cl = CurrentLoop::default();
-    let kt = m.torque_constant();
+    let kt = m.torque_constant().unwrap();
     // Loaded so that the speed settles: the integrator removes the back-EMF error exactly.
     let dm = m.discretize_torque_mode(&cl, 0.0001).unwrap();
     let mut x = TorqueMotorState::default();
@@ -202,7 +214,7 @@ fn torque_mode_tracks_the_reference() {
     }
     // Steady ramp: Kic * error = Ktp * dw/dt with dw/dt = Kt i / J.
     let ramp = kt * x.current / m.j; // rad/s^2
-    let expected_error = m.k_tp * ramp / m.current_loop_gains(&cl).1;
+    let expected_error = m.k_tp * ramp / m.current_loop_gains(&cl).unwrap().1;
     let error = t_ref / kt - x.current;
     assert!(expected_error > 0.0 && expected_error < 1e-3 * t_ref / kt);
     assert!(
@@ -217,7 +229,7 @@ fn torque_mode_discretisation_matches_fine_rk4() {
     let cl = CurrentLoop { bandwidth: 2500.0 };
     let dt = 0.002;
     let dm = m.discretize_torque_mode(&cl, dt).unwrap();
-    let (a, b) = m.torque_mode_state_space(&cl);
+    let (a, b) = m.torque_mode_state_space(&cl).unwrap();
     let mut x = TorqueMotorState::default();
     let mut xr = x.to_vector();
     // RK4 with h = 2 us: |lambda h| <= 0.006 for the current-loop poles.
@@ -252,15 +264,15 @@ fn canonical_state_round_trip() {
         omega: 2.0,
         current: 3.0,
     };
-    let c = m.canonical_state(&x, 0.7);
-    let back = m.state_from_canonical(&c, 0.7);
+    let c = m.canonical_state(&x, 0.7).unwrap();
+    let back = m.state_from_canonical(&c, 0.7).unwrap();
     assert!((back.to_vector() - x.to_vector()).norm() < 1e-12);
     // x3 = theta'' obeys eq. 15 with the T_load = 0 model: x3' = a1 x3 + a2 x2 + b u.
     let d = m.derivative(&x, 5.0, 0.0).unwrap();
-    let x3dot = m.torque_constant() * d.current / m.j;
-    let eq15 = m.a1() * c[2] + m.a2() * c[1] + m.b() * 5.0;
-    let c = m.canonical_state(&x, 0.0);
-    let eq15_unloaded = m.a1() * c[2] + m.a2() * c[1] + m.b() * 5.0;
+    let x3dot = m.torque_constant().unwrap() * d.current / m.j;
+    let eq15 = m.a1().unwrap() * c[2] + m.a2().unwrap() * c[1] + m.b().unwrap() * 5.0;
+    let c = m.canonical_state(&x, 0.0).unwrap();
+    let eq15_unloaded = m.a1().unwrap() * c[2] + m.a2().unwrap() * c[1] + m.b().unwrap() * 5.0;
     assert!((x3dot - eq15_unloaded).abs() < 1e-9 * eq15_unloaded.abs());
     assert!((eq15 - eq15_unloaded).abs() > 0.0);
 }
@@ -272,11 +284,11 @@ fn screw_relations() {
     let t = s.load_torque(1000.0).unwrap();
     assert!((t - 1000.0 * 0.004 / (2.0 * std::f64::consts::PI * 0.9)).abs() < 1e-12);
     assert!((s.force(t).unwrap() - 1000.0).abs() < 1e-9);
-    let kc = s.kc(m.torque_constant()).unwrap();
+    let kc = s.kc(m.torque_constant().unwrap()).unwrap();
     assert!((kc - 7.0e-4).abs() < 0.05e-4, "Kc {kc}");
     let ideal = Screw::new(0.004, 1.0).unwrap();
     assert!((ideal.load_torque(1.0).unwrap() - 6.366e-4).abs() < 1e-7);
-    assert!((ideal.reflected_mass(m.j) / 7.8e5 - 1.0).abs() < 0.01);
+    assert!((ideal.reflected_mass(m.j).unwrap() / 7.8e5 - 1.0).abs() < 0.01);
 }
 
 #[test]

@@ -86,7 +86,7 @@ fn per_cycle_functions_do_not_allocate() {
         let tl = screw.load_torque(f[0]).unwrap();
         speed.step(&mut m, 1.0, tl).unwrap();
         torque.step(&mut mt, 0.5, tl).unwrap();
-        let angles = geometry.motor_angles(&Vector4::from(p));
+        let angles = geometry.motor_angles(&Vector4::from(p)).unwrap();
         // Errors are Copy values, built without allocating too.
         let err = geometry.configure(&Pose::new(1.0, 0.0, 0.0)).unwrap_err();
         sink += jd[(0, 0)] + f0[0] + n[0] + qdd[0] + back.y + kappa + angles[0];

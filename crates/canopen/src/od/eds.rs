@@ -10,7 +10,11 @@
 //! - object sections `[1018]` and sub-index sections `[1018sub1]` (CiA 306 4.6.3) with
 //!   `ParameterName`, `ObjectType` (0x7 VAR, 0x8 ARRAY, 0x9 RECORD; default VAR),
 //!   `DataType`, `AccessType`, `DefaultValue`, `PDOMapping`, `LowLimit`, `HighLimit`,
-//!   `SubNumber`, `ParameterValue` (DCF).
+//!   `SubNumber`, `ParameterValue` (DCF: kept as text in [`EdsSubObject`]; the dictionary
+//!   starts from `DefaultValue`, which is also what NMT resets restore).
+//!
+//! Other sections (`[Comments]`, `[DeviceComissioning]`, ...) and unknown keys are kept in
+//! [`Eds::sections`] and otherwise ignored, as CiA 306 asks of tools.
 //!
 //! Integer values may be decimal, `0x` hexadecimal, octal with a leading `0` (CiA 306 4.5.2)
 //! or `$NODEID`, `$NODEID+n`, `n+$NODEID`. Signed types accept hexadecimal two's complement
@@ -29,7 +33,7 @@ use super::types::{AccessType, DataType, ObjectKind, Value};
 use super::{ObjectDictionary, OdBuildError};
 use crate::node::NodeId;
 use crate::pdo::mapping::{MAX_PDO_BITS, MappingEntry, MappingError, validate_entry};
-use crate::pdo::{PdoId, PdoParam, TransmissionType};
+use crate::pdo::{CommParams, PdoId, PdoParam, TransmissionType};
 
 /// An EDS error: where, and what is wrong.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -983,6 +987,15 @@ fn check_default_pdos(eds: &Eds, od: &ObjectDictionary) -> Result<(), EdsError> 
         };
         match param {
             PdoParam::Communication => {
+                if CommParams::read(od, pdo).is_err() {
+                    return Err(at(
+                        index,
+                        0,
+                        EdsErrorKind::Mapping {
+                            error: MappingError::CommRecord { index },
+                        },
+                    ));
+                }
                 if let Ok(tt) = od.get_u8(index, 2)
                     && !TransmissionType::from_u8(tt).allowed_for(pdo.kind)
                 {

@@ -19,7 +19,29 @@
 //!   [`WriteGuard`] (state-dependent refusals, write notifications).
 //! - **The device application** ([`get`](ObjectDictionary::get),
 //!   [`set`](ObjectDictionary::set) and the typed `get_u16`/`set_i32`... helpers) is
-//!   trusted: it may update read-only objects such as the statusword. Only the type is checked.
+//!   trusted: it may update read-only objects such as the statusword. Only the type is checked;
+//!   a wrong type is an [`OdError`], which maps to 0x06070010 (data type does not match).
+//!
+//! ```
+//! use canopen::od::{AccessType, DataType, ObjectDef, ObjectDictionary, SubObjectDef};
+//! use canopen::{AbortCode, ObjectAccess};
+//!
+//! let mut od = ObjectDictionary::new([
+//!     ObjectDef::var(0x1017, SubObjectDef::new(0, "Producer heartbeat time",
+//!         DataType::Unsigned16, AccessType::ReadWrite)),
+//!     ObjectDef::var(0x6041, SubObjectDef::new(0, "Statusword",
+//!         DataType::Unsigned16, AccessType::ReadOnly).mappable()),
+//! ])?;
+//! // What an SDO server answers:
+//! assert_eq!(od.write(0x1017, 0, &[100, 0]), Ok(()));
+//! assert_eq!(od.write(0x1017, 0, &[100]), Err(AbortCode::LengthTooLow));
+//! assert_eq!(od.write(0x6041, 0, &[0, 0]), Err(AbortCode::ReadOnly));
+//! assert_eq!(od.write(0x1018, 1, &[0; 4]), Err(AbortCode::NoObject));
+//! // The device application:
+//! od.set_u16(0x6041, 0, 0x0237)?;
+//! assert_eq!(od.get_u16(0x1017, 0)?, 100);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 pub mod eds;
 mod entry;

@@ -193,9 +193,9 @@ pub struct PdoEngine {
 }
 
 fn load(od: &ObjectDictionary, pdo: PdoId) -> Result<Option<Active>, MappingError> {
-    let Ok(comm) = CommParams::read(od, pdo) else {
-        return Ok(None);
-    };
+    let comm = CommParams::read(od, pdo).map_err(|_| MappingError::CommRecord {
+        index: pdo.comm_index(),
+    })?;
     if !comm.cob_id.is_valid() {
         return Ok(None);
     }

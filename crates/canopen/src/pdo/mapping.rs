@@ -73,6 +73,11 @@ pub enum MappingError {
     },
     #[error("the mapping object 0x{index:04X} is missing or malformed")]
     NoMappingObject { index: u16 },
+    #[error(
+        "the communication record 0x{index:04X} is malformed: :01 must be UNSIGNED32, :02 and \
+         :06 UNSIGNED8, :03 and :05 UNSIGNED16"
+    )]
+    CommRecord { index: u16 },
 }
 
 impl MappingError {
@@ -87,6 +92,7 @@ impl MappingError {
                 AbortCode::NoObject
             }
             MappingError::CannotMap { .. } | MappingError::Length { .. } => AbortCode::CannotMap,
+            MappingError::CommRecord { .. } => AbortCode::ParameterIncompatible,
         }
     }
 }

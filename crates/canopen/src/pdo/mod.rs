@@ -10,7 +10,28 @@
 //! - [`engine`]: the device-side TPDO producer and RPDO consumer.
 //!
 //! Master side, the gateway encodes RPDOs and decodes TPDOs with the [`CompiledMapping`] of
-//! the [`PdoConfig`] it wrote to the drive.
+//! the [`PdoConfig`] it wrote to the drive:
+//!
+//! ```
+//! use canopen::od::{DataType, Value};
+//! use canopen::pdo::{MappingEntry, PdoCobId, PdoConfig, PdoId, TransmissionType};
+//!
+//! let cfg = PdoConfig::new(PdoId::rpdo(1), PdoCobId::from_raw(0x201), TransmissionType::SyncCyclic(1))
+//!     .with_mapping(&[MappingEntry::new(0x6040, 0, 16), MappingEntry::new(0x60FF, 0, 32)])?;
+//! cfg.validate()?;
+//! let writes: Vec<_> = cfg.writes().map(|w| (w.index, w.sub)).collect();
+//! assert_eq!(writes[0], (0x1400, 1)); // destroy first ...
+//! assert_eq!(writes.last(), Some(&(0x1400, 1))); // ... create last
+//!
+//! let rpdo1 = cfg.compile_typed(|e| match e.index {
+//!     0x6040 => Some(DataType::Unsigned16),
+//!     _ => Some(DataType::Integer32),
+//! })?;
+//! let id = cfg.cob_id.can_id().unwrap();
+//! let frame = rpdo1.encode_frame(id, &[Value::U16(0x000F), Value::I32(1000)])?;
+//! assert_eq!(frame.data(), &[0x0F, 0x00, 0xE8, 0x03, 0x00, 0x00]);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 pub mod codec;
 pub mod comm;

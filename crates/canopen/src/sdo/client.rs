@@ -223,10 +223,10 @@ enum Outcome {
     Ignore,
     /// The transfer goes on: send this frame, if any, and re-arm the timeout.
     Progress(Option<ClientRepr>),
-    /// Send this frame but leave the timeout: an answer that made no progress (a block
-    /// acknowledge after out-of-sequence segments only). A transfer that stops progressing
-    /// times out even while frames keep coming.
-    Reply(ClientRepr),
+    /// Send this frame, if any, but leave the timeout: an answer that made no progress (a block
+    /// acknowledge of no segment, either way). A transfer that stops progressing times out even
+    /// while frames keep coming.
+    Reply(Option<ClientRepr>),
     /// The transfer is complete after sending this frame, if any.
     Done(Option<ClientRepr>),
     /// The server broke the protocol: abort with this code, no retry.
@@ -248,7 +248,7 @@ impl<const N: usize> Transfer<N> {
         if matches!(self.phase, Phase::BlockUpload { .. }) && !wire::is_abort(data) {
             return self.on_block_segment(config, data);
         }
-        let repr = match ServerRepr::parse(data) {
+        let repr = match ServerRepr::parse_bytes(data) {
             Ok(repr) => repr,
             Err(e) => return e.abort_code().map_or(Outcome::Ignore, Outcome::Violation),
         };
@@ -323,7 +323,11 @@ impl<const N: usize> Transfer<N> {
                         next: 1,
                         count,
                     };
-                    Outcome::Progress(None)
+                    if ackseq > 0 {
+                        Outcome::Progress(None)
+                    } else {
+                        Outcome::Reply(None)
+                    }
                 }
             }
             (Phase::BlockDownloadEnd, ServerRepr::BlockDownloadEnd) => Outcome::Done(None),
@@ -441,7 +445,7 @@ impl<const N: usize> Transfer<N> {
         else {
             return Outcome::Ignore;
         };
-        let seg = match BlockSegment::parse(data) {
+        let seg = match BlockSegment::parse_bytes(data) {
             Ok(seg) => seg,
             Err(e) => {
                 return Outcome::Violation(e.abort_code().unwrap_or(AbortCode::InvalidSequence));
@@ -480,7 +484,7 @@ impl<const N: usize> Transfer<N> {
             if in_sequence {
                 Outcome::Progress(Some(ack))
             } else {
-                Outcome::Reply(ack)
+                Outcome::Reply(Some(ack))
             }
         } else if in_sequence {
             self.phase = Phase::BlockUpload { size, crc, ackseq };
@@ -530,7 +534,8 @@ fn client_block_size(config: &ClientConfig) -> u8 {
 /// [`RequestOptions::block`] the block protocol is used (CRC when both ends support it).
 ///
 /// Timeouts and retries: the timeout runs from each frame sent (or sub-block) to the server's
-/// answer. When it passes, the client sends an abort with [`AbortCode::Timeout`] and, while
+/// answer; in block transfers only progress re-arms it (a segment received in sequence, an
+/// acknowledge of at least one segment). When it passes, the client sends an abort with [`AbortCode::Timeout`] and, while
 /// retries remain, restarts the whole transfer from the initiate request; an abort with
 /// [`AbortCode::Timeout`] from the server (it gave up waiting for a lost frame) is retried the
 /// same way. Any other abort, and any protocol violation, ends the request. **Downloads:** a
@@ -691,7 +696,11 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
                     self.send(repr);
                 }
             }
-            Outcome::Reply(repr) => self.send(repr),
+            Outcome::Reply(repr) => {
+                if let Some(repr) = repr {
+                    self.send(repr);
+                }
+            }
             Outcome::Done(repr) => {
                 if let Some(repr) = repr {
                     self.send(repr);
@@ -776,7 +785,7 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
             let last = k + 1 == block_segments(t.req.data.len());
             let seg = BlockSegment::new(*next, segment_of(&t.req.data, k), last);
             *next += 1;
-            return Some(seg.emit(tx_id));
+            return Some(seg.emit_with_cob_id(tx_id));
         }
         None
     }
@@ -901,7 +910,7 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
     }
 
     fn send(&mut self, repr: ClientRepr) {
-        let frame = repr.emit(self.tx_id());
+        let frame = repr.emit_with_cob_id(self.tx_id());
         if self.tx.is_full() {
             self.tx.pop_front();
         }

@@ -18,6 +18,50 @@
 //! `handle_timeout` in; `poll_transmit`, `poll_timeout`, `poll_event` out, polled in that order
 //! after every input until they return `None`. Neither allocates: every buffer is a const-generic
 //! capacity fixed at construction.
+//!
+//! ```
+//! use canopen::sdo::{ClientConfig, ClientEvent, SdoClient, SdoServer, ServerConfig};
+//! use canopen::{AbortCode, Instant, NodeId, ObjectAccess};
+//!
+//! /// A device with one object: 0x1017 producer heartbeat time.
+//! struct Od(u16);
+//!
+//! impl ObjectAccess for Od {
+//!     fn read(&mut self, index: u16, sub: u8, buf: &mut [u8]) -> Result<usize, AbortCode> {
+//!         if (index, sub) != (0x1017, 0) {
+//!             return Err(AbortCode::NoObject);
+//!         }
+//!         buf[..2].copy_from_slice(&self.0.to_le_bytes());
+//!         Ok(2)
+//!     }
+//!     fn write(&mut self, _: u16, _: u8, data: &[u8]) -> Result<(), AbortCode> {
+//!         self.0 = u16::from_le_bytes(data.try_into().map_err(|_| AbortCode::LengthMismatch)?);
+//!         Ok(())
+//!     }
+//! }
+//!
+//! let node = NodeId::new(5).unwrap();
+//! let mut client: SdoClient = SdoClient::new(node, ClientConfig::default());
+//! let mut server: SdoServer = SdoServer::new(node, ServerConfig::default());
+//! let mut od = Od(100);
+//! let now = Instant::ZERO;
+//!
+//! let id = client.upload(now, 0x1017, 0).unwrap();
+//! // The shell moves frames (here directly) and arms one timer from `poll_timeout`.
+//! while let Some(request) = client.poll_transmit() {
+//!     server.handle_frame(now, &request, &mut od);
+//!     while let Some(response) = server.poll_transmit() {
+//!         client.handle_frame(now, &response);
+//!     }
+//! }
+//! match client.poll_event() {
+//!     Some(ClientEvent::Uploaded { id: done, data, .. }) => {
+//!         assert_eq!(done, id);
+//!         assert_eq!(&data[..], &100u16.to_le_bytes());
+//!     }
+//!     other => panic!("{other:?}"),
+//! }
+//! ```
 
 pub mod client;
 pub mod crc;

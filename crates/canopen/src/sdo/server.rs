@@ -158,7 +158,8 @@ impl State {
 ///   abort is a segment, so there it cannot be recognised;
 /// - inside a sub-block, a segment out of sequence (one was lost) is ignored and the block
 ///   acknowledge reports the last one received in order, so the client repeats from there;
-///   only segments received in sequence re-arm the timeout;
+///   in block transfers only progress (a segment received in sequence, an acknowledge of at
+///   least one segment) re-arms the timeout, so two confused ends cannot keep each other alive;
 ///   sequence number 0 or above the block size is aborted with
 ///   [`AbortCode::InvalidSequence`];
 /// - frames with a DLC other than 8, and remote frames, are ignored;
@@ -262,7 +263,7 @@ impl<const N: usize> SdoServer<N> {
             self.on_block_segment(now, data);
             return true;
         }
-        match ClientRepr::parse(data) {
+        match ClientRepr::parse_bytes(data) {
             Ok(repr) => self.on_request(now, repr, od),
             Err(e) => {
                 let mux = self.state.mux().unwrap_or_else(|| frame_mux(data));
@@ -301,7 +302,7 @@ impl<const N: usize> SdoServer<N> {
             let last = k + 1 == block_segments(self.buf.len());
             let seg = BlockSegment::new(*next, segment_of(&self.buf, k), last);
             *next += 1;
-            return Some(seg.emit(tx_id));
+            return Some(seg.emit_with_cob_id(tx_id));
         }
         None
     }
@@ -333,7 +334,7 @@ impl<const N: usize> SdoServer<N> {
     }
 
     fn send(&mut self, repr: ServerRepr) {
-        let frame = repr.emit(self.tx_id());
+        let frame = repr.emit_with_cob_id(self.tx_id());
         if self.tx.is_full() {
             self.tx.pop_front();
         }
@@ -663,7 +664,7 @@ impl<const N: usize> SdoServer<N> {
         else {
             return;
         };
-        let seg = match BlockSegment::parse(data) {
+        let seg = match BlockSegment::parse_bytes(data) {
             Ok(seg) => seg,
             Err(e) => return self.abort(mux, e.abort_code().unwrap_or(AbortCode::InvalidSequence)),
         };
@@ -786,7 +787,10 @@ impl<const N: usize> SdoServer<N> {
                 count,
             };
         }
-        self.arm(now);
+        // An acknowledge of no segment is no progress and leaves the timeout running.
+        if ackseq > 0 {
+            self.arm(now);
+        }
     }
 }
 

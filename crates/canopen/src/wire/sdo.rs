@@ -5,7 +5,9 @@
 //!
 //! - [`Packet`] is a zero-copy view over the eight data bytes of an SDO frame, with getters for
 //!   the command byte and the multiplexer (index, sub-index);
-//! - the `Repr`s are the validated forms, each with `parse` and `emit`:
+//! - the `Repr`s are the validated forms, each with `parse(&Frame)` / `parse_bytes(&[u8])` and
+//!   `emit(node) -> Frame` (predefined connection set) / `emit_with_cob_id(CanId) -> Frame` /
+//!   `to_bytes() -> [u8; 8]`:
 //!   - [`ClientRepr`]: what an SDO client sends (COB-ID 0x600 + node, "request" in CiA 301),
 //!   - [`ServerRepr`]: what an SDO server sends (COB-ID 0x580 + node),
 //!   - [`BlockSegment`]: a segment of a block-transfer sub-block. Its first byte carries no
@@ -22,6 +24,7 @@
 
 use crate::abort::AbortCode;
 use crate::frame::{CanId, Frame};
+use crate::node::{NodeId, cob};
 
 /// Data length of every SDO frame.
 pub const FRAME_LEN: usize = 8;
@@ -510,7 +513,7 @@ fn flag(on: bool, bit: u8) -> u8 {
 
 impl ClientRepr {
     /// Parse the eight data bytes of a frame sent by a client.
-    pub fn parse(data: &[u8]) -> Result<ClientRepr, SdoWireError> {
+    pub fn parse_bytes(data: &[u8]) -> Result<ClientRepr, SdoWireError> {
         let p = Packet::new_checked(data)?;
         let c = p.command();
         let unknown = SdoWireError::UnknownCommand { command: c };
@@ -564,8 +567,8 @@ impl ClientRepr {
     }
 
     /// Parse a frame sent by a client (data frame, DLC 8).
-    pub fn parse_frame(frame: &Frame) -> Result<ClientRepr, SdoWireError> {
-        ClientRepr::parse(frame_bytes(frame)?)
+    pub fn parse(frame: &Frame) -> Result<ClientRepr, SdoWireError> {
+        ClientRepr::parse_bytes(frame_bytes(frame)?)
     }
 
     /// The eight data bytes of this command. Out-of-range fields are clamped (segment and
@@ -612,15 +615,21 @@ impl ClientRepr {
         }
     }
 
-    /// This command as a frame with identifier `id` (normally 0x600 + node).
-    pub fn emit(&self, id: CanId) -> Frame {
-        Frame::from_array(id, self.to_bytes())
+    /// This command as a frame to the server of `node`: COB-ID 0x600 + node (predefined
+    /// connection set).
+    pub fn emit(&self, node: NodeId) -> Frame {
+        self.emit_with_cob_id(CanId::std(cob::SDO_RX_BASE + node.get() as u16))
+    }
+
+    /// This command as a frame with identifier `cob_id` (a configured SDO channel).
+    pub fn emit_with_cob_id(&self, cob_id: CanId) -> Frame {
+        Frame::from_array(cob_id, self.to_bytes())
     }
 }
 
 impl ServerRepr {
     /// Parse the eight data bytes of a frame sent by a server.
-    pub fn parse(data: &[u8]) -> Result<ServerRepr, SdoWireError> {
+    pub fn parse_bytes(data: &[u8]) -> Result<ServerRepr, SdoWireError> {
         let p = Packet::new_checked(data)?;
         let c = p.command();
         let unknown = SdoWireError::UnknownCommand { command: c };
@@ -673,8 +682,8 @@ impl ServerRepr {
     }
 
     /// Parse a frame sent by a server (data frame, DLC 8).
-    pub fn parse_frame(frame: &Frame) -> Result<ServerRepr, SdoWireError> {
-        ServerRepr::parse(frame_bytes(frame)?)
+    pub fn parse(frame: &Frame) -> Result<ServerRepr, SdoWireError> {
+        ServerRepr::parse_bytes(frame_bytes(frame)?)
     }
 
     /// The eight data bytes of this command (fields clamped or masked as in
@@ -714,9 +723,15 @@ impl ServerRepr {
         }
     }
 
-    /// This command as a frame with identifier `id` (normally 0x580 + node).
-    pub fn emit(&self, id: CanId) -> Frame {
-        Frame::from_array(id, self.to_bytes())
+    /// This command as a frame from the server of `node`: COB-ID 0x580 + node (predefined
+    /// connection set).
+    pub fn emit(&self, node: NodeId) -> Frame {
+        self.emit_with_cob_id(CanId::std(cob::SDO_TX_BASE + node.get() as u16))
+    }
+
+    /// This command as a frame with identifier `cob_id` (a configured SDO channel).
+    pub fn emit_with_cob_id(&self, cob_id: CanId) -> Frame {
+        Frame::from_array(cob_id, self.to_bytes())
     }
 }
 
@@ -745,7 +760,7 @@ impl BlockSegment {
 
     /// Parse a block segment. Check [`is_abort`] first: an abort frame parses as sequence
     /// number 0, which is an error here.
-    pub fn parse(data: &[u8]) -> Result<BlockSegment, SdoWireError> {
+    pub fn parse_bytes(data: &[u8]) -> Result<BlockSegment, SdoWireError> {
         let p = Packet::new_checked(data)?;
         let c = p.command();
         let seqno = c & 0x7F;
@@ -760,8 +775,8 @@ impl BlockSegment {
     }
 
     /// Parse a block segment frame (data frame, DLC 8).
-    pub fn parse_frame(frame: &Frame) -> Result<BlockSegment, SdoWireError> {
-        BlockSegment::parse(frame_bytes(frame)?)
+    pub fn parse(frame: &Frame) -> Result<BlockSegment, SdoWireError> {
+        BlockSegment::parse_bytes(frame_bytes(frame)?)
     }
 
     /// The eight data bytes (`seqno` masked to 7 bits).
@@ -772,9 +787,10 @@ impl BlockSegment {
         out
     }
 
-    /// This segment as a frame with identifier `id`.
-    pub fn emit(&self, id: CanId) -> Frame {
-        Frame::from_array(id, self.to_bytes())
+    /// This segment as a frame with identifier `cob_id` (0x600 + node from a client,
+    /// 0x580 + node from a server).
+    pub fn emit_with_cob_id(&self, cob_id: CanId) -> Frame {
+        Frame::from_array(cob_id, self.to_bytes())
     }
 }
 
@@ -784,19 +800,35 @@ mod tests {
     use super::*;
 
     const TX: CanId = CanId::std(0x605);
+    const NODE: NodeId = match NodeId::new(5) {
+        Some(n) => n,
+        None => panic!(),
+    };
 
     fn client(bytes: [u8; 8], repr: ClientRepr) {
-        assert_eq!(ClientRepr::parse(&bytes), Ok(repr), "parse {bytes:02X?}");
+        assert_eq!(
+            ClientRepr::parse_bytes(&bytes),
+            Ok(repr),
+            "parse {bytes:02X?}"
+        );
         assert_eq!(repr.to_bytes(), bytes, "emit {repr:?}");
-        let frame = repr.emit(TX);
+        let frame = repr.emit(NODE);
+        assert_eq!(frame.id(), CanId::std(0x605));
         assert_eq!(frame.data(), &bytes);
-        assert_eq!(ClientRepr::parse_frame(&frame), Ok(repr));
+        assert_eq!(ClientRepr::parse(&frame), Ok(repr));
     }
 
     fn server(bytes: [u8; 8], repr: ServerRepr) {
-        assert_eq!(ServerRepr::parse(&bytes), Ok(repr), "parse {bytes:02X?}");
+        assert_eq!(
+            ServerRepr::parse_bytes(&bytes),
+            Ok(repr),
+            "parse {bytes:02X?}"
+        );
         assert_eq!(repr.to_bytes(), bytes, "emit {repr:?}");
-        assert_eq!(ServerRepr::parse_frame(&repr.emit(TX)), Ok(repr));
+        let frame = repr.emit(NODE);
+        assert_eq!(frame.id(), CanId::std(0x585));
+        assert_eq!(ServerRepr::parse(&frame), Ok(repr));
+        assert_eq!(ServerRepr::parse(&repr.emit_with_cob_id(TX)), Ok(repr));
     }
 
     #[test]
@@ -1119,18 +1151,18 @@ mod tests {
     fn block_segments() {
         let seg = BlockSegment::new(1, &[1, 2, 3, 4, 5, 6, 7], false);
         assert_eq!(seg.to_bytes(), [0x01, 1, 2, 3, 4, 5, 6, 7]);
-        assert_eq!(BlockSegment::parse(&seg.to_bytes()), Ok(seg));
+        assert_eq!(BlockSegment::parse_bytes(&seg.to_bytes()), Ok(seg));
         let last = BlockSegment::new(127, &[9], true);
         assert_eq!(last.to_bytes(), [0xFF, 9, 0, 0, 0, 0, 0, 0]);
-        assert_eq!(BlockSegment::parse_frame(&last.emit(TX)), Ok(last));
+        assert_eq!(BlockSegment::parse(&last.emit_with_cob_id(TX)), Ok(last));
         assert_eq!(
-            BlockSegment::parse(&[0x00, 0, 0, 0, 0, 0, 0, 0]),
+            BlockSegment::parse_bytes(&[0x00, 0, 0, 0, 0, 0, 0, 0]),
             Err(SdoWireError::InvalidSequence { seqno: 0 })
         );
         // 0x80 is an abort, never a segment.
         assert!(is_abort(&[0x80, 0, 0x20, 0, 0, 0, 4, 5]));
         assert_eq!(
-            BlockSegment::parse(&[0x80, 0, 0, 0, 0, 0, 0, 0]),
+            BlockSegment::parse_bytes(&[0x80, 0, 0, 0, 0, 0, 0, 0]),
             Err(SdoWireError::InvalidSequence { seqno: 0 })
         );
     }
@@ -1174,32 +1206,32 @@ mod tests {
     #[test]
     fn errors() {
         assert_eq!(
-            ClientRepr::parse(&[0x40; 7]),
+            ClientRepr::parse_bytes(&[0x40; 7]),
             Err(SdoWireError::Length { len: 7 })
         );
         assert_eq!(
-            ClientRepr::parse(&[0xE0, 0, 0, 0, 0, 0, 0, 0]),
+            ClientRepr::parse_bytes(&[0xE0, 0, 0, 0, 0, 0, 0, 0]),
             Err(SdoWireError::UnknownCommand { command: 0xE0 })
         );
         assert_eq!(
-            ServerRepr::parse(&[0xE0, 0, 0, 0, 0, 0, 0, 0]),
+            ServerRepr::parse_bytes(&[0xE0, 0, 0, 0, 0, 0, 0, 0]),
             Err(SdoWireError::UnknownCommand { command: 0xE0 })
         );
         // scs=5, ss=3 is not defined.
         assert_eq!(
-            ServerRepr::parse(&[0xA3, 0, 0, 0, 0, 0, 0, 0]),
+            ServerRepr::parse_bytes(&[0xA3, 0, 0, 0, 0, 0, 0, 0]),
             Err(SdoWireError::UnknownCommand { command: 0xA3 })
         );
         assert_eq!(
-            ClientRepr::parse(&[0xA4, 0, 0x10, 0, 0, 0, 0, 0]),
+            ClientRepr::parse_bytes(&[0xA4, 0, 0x10, 0, 0, 0, 0, 0]),
             Err(SdoWireError::InvalidBlockSize { blksize: 0 })
         );
         assert_eq!(
-            ServerRepr::parse(&[0xA4, 0, 0x10, 0, 0x80, 0, 0, 0]),
+            ServerRepr::parse_bytes(&[0xA4, 0, 0x10, 0, 0x80, 0, 0, 0]),
             Err(SdoWireError::InvalidBlockSize { blksize: 128 })
         );
         assert_eq!(
-            ServerRepr::parse(&[0xA2, 0x80, 0x10, 0, 0, 0, 0, 0]),
+            ServerRepr::parse_bytes(&[0xA2, 0x80, 0x10, 0, 0, 0, 0, 0]),
             Err(SdoWireError::InvalidSequence { seqno: 0x80 })
         );
         assert_eq!(
@@ -1208,7 +1240,7 @@ mod tests {
         );
         assert_eq!(SdoWireError::Length { len: 3 }.abort_code(), None);
         let rtr = Frame::remote(TX, 8);
-        assert_eq!(ClientRepr::parse_frame(&rtr), Err(SdoWireError::Remote));
+        assert_eq!(ClientRepr::parse(&rtr), Err(SdoWireError::Remote));
     }
 
     #[test]

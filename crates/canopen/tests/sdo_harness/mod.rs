@@ -139,6 +139,8 @@ pub struct Pair<const N: usize = 1024, const Q: usize = 4> {
     pub server_events: Vec<ServerEvent>,
     /// Every frame put on the link, with its fate (`true` = delivered).
     pub log: Vec<(Instant, Dir, Frame, bool)>,
+    /// Indices (into `log`) of frames to lose, for scripted losses.
+    pub drop: Vec<usize>,
 }
 
 impl<const N: usize, const Q: usize> Pair<N, Q> {
@@ -159,6 +161,7 @@ impl<const N: usize, const Q: usize> Pair<N, Q> {
             client_events: Vec::new(),
             server_events: Vec::new(),
             log: Vec::new(),
+            drop: Vec::new(),
         }
     }
 
@@ -185,7 +188,8 @@ impl<const N: usize, const Q: usize> Pair<N, Q> {
     }
 
     fn put(&mut self, dir: Dir, frame: Frame) {
-        let delivered = !self.rng.chance(self.loss);
+        let scripted = self.drop.contains(&self.log.len());
+        let delivered = !scripted && !self.rng.chance(self.loss);
         self.log.push((self.now, dir, frame, delivered));
         if delivered {
             self.in_flight

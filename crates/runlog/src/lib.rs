@@ -1,0 +1,1 @@
+//! Run logging to MCAP (work in progress).

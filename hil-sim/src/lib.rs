@@ -1,0 +1,1 @@
+//! hil-sim: the emulator that stands in for the machine.
