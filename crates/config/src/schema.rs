@@ -60,6 +60,7 @@ pub struct MotorConfig {
     pub l_p_h: f64,
     pub j_kg_m2: f64,
     pub rated_torque_mnm: u32,
+    pub encoder_increments_per_rev: u32,
     pub current_loop_bandwidth_rad_s: f64,
 }
 

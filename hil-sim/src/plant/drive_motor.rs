@@ -26,6 +26,8 @@
 use mechanism::nalgebra::{Matrix4, Matrix4x3, SMatrix, Vector3, Vector4};
 use mechanism::{CurrentLoop, MotorError, MotorParam, MotorParams, Quantity};
 
+use crate::plant::PlantError;
+
 /// What the CANopen drive emulation asks of a drive, held until changed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum DriveInput {
@@ -194,20 +196,29 @@ impl DriveMotor {
     /// A drive at rest (`theta = 0`), disabled, for sub-steps of `dt` seconds.
     ///
     /// # Errors
-    /// [`MotorError`] for invalid motor parameters, bandwidth, deceleration or `dt`.
-    pub fn new(params: &DriveMotorParams, dt: f64) -> Result<Self, MotorError> {
-        params.nominal.validate()?;
-        params.actual.validate()?;
+    /// [`PlantError::Motor`] (reported as chain 0) for invalid motor parameters, bandwidth
+    /// or `dt`, [`PlantError::InvalidParameter`] for a bad quick-stop deceleration.
+    pub fn new(params: &DriveMotorParams, dt: f64) -> Result<Self, PlantError> {
+        let motor = |source| PlantError::Motor { chain: 0, source };
+        params.nominal.validate().map_err(motor)?;
+        params.actual.validate().map_err(motor)?;
         if !(dt.is_finite() && dt > 0.0) {
-            return Err(MotorError::InvalidStep { dt });
+            return Err(motor(MotorError::InvalidStep { dt }));
         }
         let bw = params.current_loop.bandwidth;
         if !(bw.is_finite() && bw > 0.0) {
-            return Err(MotorError::InvalidParameter { param: MotorParam::Bandwidth, value: bw });
+            return Err(motor(MotorError::InvalidParameter {
+                param: MotorParam::Bandwidth,
+                value: bw,
+            }));
         }
         let decel = params.quick_stop_decel_rad_s2;
         if !(decel.is_finite() && decel > 0.0) {
-            return Err(MotorError::NonFinite { quantity: Quantity::MotorCommand });
+            return Err(PlantError::InvalidParameter {
+                key: "simulation.drive.quick_stop_decel_rad_s2",
+                value: decel,
+                reason: "must be finite and greater than 0",
+            });
         }
         let speed = speed_zoh(&params.actual, dt);
         let torque = torque_zoh(params, dt);
@@ -216,7 +227,7 @@ impl DriveMotor {
             .iter()
             .all(|z| z.ad.iter().chain(z.bd.iter()).all(|v| v.is_finite()));
         if !all_finite {
-            return Err(MotorError::InvalidStep { dt });
+            return Err(motor(MotorError::InvalidStep { dt }));
         }
         let regime = if params.brake_when_disabled {
             DriveRegime::Braked
@@ -385,6 +396,7 @@ impl DriveMotor {
         if !d.is_finite() {
             return Err(MotorError::NonFinite { quantity: Quantity::MotorCommand });
         }
+        let mut ramp = self.ramp;
         let next = match (self.regime, self.input) {
             (DriveRegime::SpeedLoop, DriveInput::Velocity { rad_s }) => {
                 self.speed.apply(&self.x, self.params.nominal.k_v * rad_s, t_load, d)
@@ -393,11 +405,9 @@ impl DriveMotor {
                 self.torque.apply(&self.x, nm, t_load, d)
             }
             (DriveRegime::QuickStop, _) => {
-                let r = self.ramp;
-                let next = self.speed.apply(&self.x, self.params.nominal.k_v * r, t_load, d);
                 let dec = self.params.quick_stop_decel_rad_s2 * self.dt;
-                self.ramp = if r.abs() <= dec { 0.0 } else { r - dec.copysign(r) };
-                next
+                ramp = if ramp.abs() <= dec { 0.0 } else { ramp - dec.copysign(ramp) };
+                self.speed.apply(&self.x, self.params.nominal.k_v * self.ramp, t_load, d)
             }
             (DriveRegime::Coasting, _) => self.coast.apply(&self.x, 0.0, t_load, 0.0),
             // Braked (or an input that does not match the regime, which set_input prevents).
@@ -405,6 +415,7 @@ impl DriveMotor {
         };
         if next.iter().all(|v| v.is_finite()) {
             self.x = next;
+            self.ramp = ramp;
             Ok(())
         } else {
             Err(MotorError::NonFinite { quantity: Quantity::MotorState })

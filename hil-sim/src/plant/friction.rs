@@ -1,0 +1,58 @@
+//! Friction of each slider on its guide, along the slider's axis:
+//!
+//! ```text
+//! F_f,i = -(Fc_i tanh(v_i / w) + b_i v_i),     v_i = z_i' = (J qd)_i
+//! ```
+//!
+//! The tanh smooths the Coulomb term over a width `w` (`simulation.friction.tanh_width_m_s`):
+//! at `|v| = w` it reaches 76 % of `Fc`, at `3 w` 99.5 %. Near zero velocity it acts as a
+//! viscous damper `Fc / w`, which the stability check of the plant includes. There is no
+//! stiction: a slider at rest feels no friction. The force enters the mechanism as `J^T F_f`.
+
+use hilgate_config::FrictionConfig;
+
+/// `|v / w|` beyond which `tanh` is exactly `+-1` in `f64` (tanh(19.07) rounds to 1).
+const SATURATED: f64 = 20.0;
+
+/// Friction parameters of the four sliders.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SliderFriction {
+    /// Coulomb friction `Fc` of each slider (N).
+    pub coulomb: [f64; 4],
+    /// Viscous friction `b` of each slider (N s/m).
+    pub viscous: [f64; 4],
+    /// Smoothing width `w` (m/s).
+    pub width: f64,
+}
+
+impl SliderFriction {
+    /// No friction.
+    pub const NONE: Self = Self { coulomb: [0.0; 4], viscous: [0.0; 4], width: 1e-3 };
+
+    /// From `[simulation.friction]`.
+    #[must_use]
+    pub fn from_config(c: &FrictionConfig) -> Self {
+        Self { coulomb: c.coulomb_n, viscous: c.viscous_n_s_per_m, width: c.tanh_width_m_s }
+    }
+
+    /// The friction force on slider index `i` moving at `v` (m/s), in N along `+z_i`.
+    #[must_use]
+    #[inline]
+    pub fn force(&self, i: usize, v: f64) -> f64 {
+        let fc = self.coulomb[i];
+        let coulomb = if fc == 0.0 {
+            0.0
+        } else {
+            let x = v / self.width;
+            fc * if x.abs() >= SATURATED { x.signum() } else { x.tanh() }
+        };
+        -(coulomb + self.viscous[i] * v)
+    }
+
+    /// The largest damping the friction adds near zero velocity, `Fc / w + b` (N s/m), of
+    /// slider index `i`.
+    #[must_use]
+    pub fn max_damping(&self, i: usize) -> f64 {
+        self.coulomb[i] / self.width + self.viscous[i]
+    }
+}
