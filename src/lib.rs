@@ -3,3 +3,7 @@
 
 pub mod cli;
 pub mod commission;
+pub mod gateway;
+pub mod harness;
+pub mod control;
+pub mod trajectory;

@@ -16,6 +16,26 @@ pub struct Config {
     pub canopen: CanopenConfig,
     pub simulation: SimulationConfig,
     pub trajectory: TrajectoryConfig,
+    pub safety: SafetyConfig,
+}
+
+/// The gateway's reactions: limits that trigger a quick stop of every drive, and the
+/// controlled stop on SIGINT/SIGTERM.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetyConfig {
+    /// Largest |theta_d - theta| of any chain, as slider travel (mm).
+    pub max_following_error_mm: f64,
+    /// Largest slider speed measured or commanded (mm/s).
+    pub max_slider_speed_mm_s: f64,
+    /// Consecutive cycles a drive's TPDO may be missing before the gateway stops.
+    pub max_missed_tpdo_cycles: u32,
+    /// Controlled stop: time to ramp the reference to rest (s).
+    pub stop_ramp_s: f64,
+    /// How long the drives may take to reach a safe state after a stop command (ms).
+    pub safe_state_timeout_ms: u32,
+    /// Largest distance between the measured pose and the trajectory's start (mm).
+    pub max_start_offset_mm: f64,
 }
 
 /// Mechanism dimensions (paper Fig. 2), in mm.
@@ -170,6 +190,8 @@ pub struct CanopenConfig {
     pub sdo_timeout_ms: u32,
     pub sdo_retries: u8,
     pub enable_timeout_ms: u32,
+    /// The gateway's own node ID: its heartbeat is what the drives consume (0x1016).
+    pub master_node_id: u8,
     pub drive: Vec<DriveConfig>,
     pub vision: VisionConfig,
     /// The PDO mappings the gateway configures by SDO at start-up.

@@ -53,6 +53,7 @@ pub(crate) fn check(config: &Config) -> Vec<Issue> {
     controller(&mut c, config);
     canopen(&mut c, config);
     simulation(&mut c, config);
+    safety(&mut c, config);
     crate::trajectory::check_trajectory(config, &mut c.issues);
     c.issues
 }
@@ -305,6 +306,7 @@ fn canopen(c: &mut Checker, config: &Config) {
         }
     }
     node(c, "canopen.vision.node_id".to_string(), co.vision.node_id);
+    node(c, "canopen.master_node_id".to_string(), co.master_node_id);
     pdo_layout(c, config);
 }
 
@@ -410,4 +412,14 @@ fn simulation(c: &mut Checker, config: &Config) {
             ),
         );
     }
+}
+
+fn safety(c: &mut Checker, config: &Config) {
+    let s = &config.safety;
+    c.positive("safety.max_following_error_mm", s.max_following_error_mm, 1000.0);
+    c.positive("safety.max_slider_speed_mm_s", s.max_slider_speed_mm_s, 10_000.0);
+    c.int_range("safety.max_missed_tpdo_cycles", s.max_missed_tpdo_cycles.into(), 1, 1000);
+    c.range("safety.stop_ramp_s", s.stop_ramp_s, 0.0, 60.0);
+    c.int_range("safety.safe_state_timeout_ms", s.safe_state_timeout_ms.into(), 1, 60_000);
+    c.positive("safety.max_start_offset_mm", s.max_start_offset_mm, 1000.0);
 }

@@ -1,1 +1,58 @@
-//! Run logging to MCAP (work in progress).
+//! Run logging to MCAP for the hilgate gateway.
+//!
+//! Every run is one MCAP file of JSON messages with a JSON Schema per topic, which Foxglove
+//! opens with no set-up (docs/mcap.md has the topic contract). Three parts:
+//!
+//! - **Records** ([`Record`]): what the real-time thread logs. Fixed size, `Copy`, no heap.
+//! - **The logger** ([`RunLogger`]): [`RunLogger::create`] writes the header, the schemas,
+//!   the channels and the run's metadata, and returns a [`LogProducer`] for the real-time
+//!   thread (a wait-free SPSC ring buffer: `push` never blocks or allocates; a full queue
+//!   drops and counts) and the handle, which owns a named writer thread. Other threads log
+//!   through a cloneable [`LogSender`]. The writer closes a chunk when it is full or at the
+//!   latest [`LogConfig::flush_interval`] after its first message, and writes each chunk in
+//!   one piece, so a killed run leaves a file readable up to its last whole chunk.
+//!   [`RunLogger::finish`] writes the summary.
+//! - **Reading back**: [`info`] (topics, counts, time range, metadata; from the summary, or
+//!   by a scan of a truncated file) and [`recover`] (rewrite a truncated file as a valid
+//!   one).
+//!
+//! ```no_run
+//! use runlog::{CycleRecord, Record, RunLogger, RunMetadata};
+//!
+//! let meta = RunMetadata { controller: "asmc".into(), ..Default::default() };
+//! let (mut producer, logger) = RunLogger::create("run.mcap", &meta)?;
+//! // On the RT thread, each cycle:
+//! producer.push(Record::Cycle(CycleRecord {
+//!     t_us: 2000,
+//!     cycle: 1,
+//!     wake_latency_ns: 3100,
+//!     compute_ns: 41_000,
+//!     sync_to_tx_ns: 95_000,
+//!     overrun: false,
+//!     queue_dropped: 0,
+//! }));
+//! // After the RT thread stopped:
+//! let stats = logger.finish()?;
+//! println!("{} records, {} dropped", stats.records, stats.dropped);
+//! # Ok::<(), runlog::LogError>(())
+//! ```
+
+mod info;
+mod metadata;
+mod record;
+mod recover;
+mod scan;
+mod sink;
+mod topics;
+mod writer;
+
+pub use info::{Info, MetadataInfo, TopicInfo, info};
+pub use metadata::{META_CONFIG, META_RUN, META_RUN_STATS, RunMetadata, TimeBase};
+pub use record::{
+    ChainRecord, CycleRecord, Direction, DriveMode, EVENT_TEXT_CAPACITY, EventRecord, EventText,
+    FrameRecord, Level, PoseRecord, PoseSource, RECORD_SIZE, Record,
+};
+pub use recover::{RecoverError, RecoverStats, recover};
+pub use scan::{ReadError, Truncation};
+pub use topics::{MESSAGE_ENCODING, SCHEMA_ENCODING, TOPICS, TopicSpec, schema};
+pub use writer::{LogConfig, LogError, LogProducer, LogSender, RunLogger, RunStats, WRITER_THREAD_NAME};

@@ -6,7 +6,7 @@
 //! in, in window order, from stream [`Stream::Disturbance`] of the chain. With an amplitude of
 //! 0 nothing is drawn.
 //!
-//! The sample is added to the motor's `theta'''` (see [`crate::plant::drive_motor`]).
+//! The sample is added to the motor's `theta'''` (see [`crate::plant::DriveMotor`]).
 
 use rand_chacha::ChaCha8Rng;
 

@@ -23,7 +23,7 @@
 //! are tuned for the *nominal* motor, the physics is that of the *actual* one: see
 //! [`DriveMotorParams`].
 
-use mechanism::nalgebra::{Matrix4, Matrix4x3, SMatrix, Vector3, Vector4};
+use mechanism::nalgebra::{Matrix3, Matrix4, Matrix4x3, SMatrix, Vector3, Vector4};
 use mechanism::{CurrentLoop, MotorError, MotorParam, MotorParams, Quantity};
 
 use crate::plant::PlantError;
@@ -114,52 +114,56 @@ impl Zoh {
     }
 }
 
-/// `exp([[A, B], [0, 0]] dt)` split into `(Ad, Bd)` for an `N`-state, 3-input system
-/// (`M = N + 3`).
-fn zoh<const N: usize, const M: usize>(
-    a: &SMatrix<f64, N, N>,
-    b: &SMatrix<f64, N, 3>,
-    dt: f64,
-) -> (SMatrix<f64, N, N>, SMatrix<f64, N, 3>) {
-    let mut aug = SMatrix::<f64, M, M>::zeros();
-    aug.fixed_view_mut::<N, N>(0, 0).copy_from(&(a * dt));
-    aug.fixed_view_mut::<N, 3>(0, N).copy_from(&(b * dt));
+/// `exp([[A, B], [0, 0]] dt)` split into `(Ad, Bd)` for a 3-state, 3-input system.
+fn zoh3(a: &Matrix3<f64>, b: &Matrix3<f64>, dt: f64) -> (Matrix3<f64>, Matrix3<f64>) {
+    let mut aug = SMatrix::<f64, 6, 6>::zeros();
+    aug.fixed_view_mut::<3, 3>(0, 0).copy_from(&(a * dt));
+    aug.fixed_view_mut::<3, 3>(0, 3).copy_from(&(b * dt));
     let e = aug.exp();
-    (e.fixed_view::<N, N>(0, 0).into_owned(), e.fixed_view::<N, 3>(0, N).into_owned())
+    (e.fixed_view::<3, 3>(0, 0).into_owned(), e.fixed_view::<3, 3>(0, 3).into_owned())
+}
+
+/// `exp([[A, B], [0, 0]] dt)` split into `(Ad, Bd)` for a 4-state, 3-input system.
+fn zoh4(a: &Matrix4<f64>, b: &Matrix4x3<f64>, dt: f64) -> (Matrix4<f64>, Matrix4x3<f64>) {
+    let mut aug = SMatrix::<f64, 7, 7>::zeros();
+    aug.fixed_view_mut::<4, 4>(0, 0).copy_from(&(a * dt));
+    aug.fixed_view_mut::<4, 3>(0, 4).copy_from(&(b * dt));
+    let e = aug.exp();
+    (e.fixed_view::<4, 4>(0, 0).into_owned(), e.fixed_view::<4, 3>(0, 4).into_owned())
 }
 
 /// Speed loop of eq. 14 with the disturbance column, from [`MotorParams::state_space`].
-fn speed_zoh(actual: &MotorParams, dt: f64) -> Zoh {
-    let (a2, b2) = actual.state_space();
-    let mut b = SMatrix::<f64, 3, 3>::zeros();
+fn speed_zoh(actual: &MotorParams, dt: f64) -> Result<Zoh, MotorError> {
+    let (a3, b2) = actual.state_space()?;
+    let mut b = Matrix3::zeros();
     b.fixed_view_mut::<3, 2>(0, 0).copy_from(&b2);
-    b[(2, 2)] = actual.j / actual.torque_constant();
-    let (ad3, bd3) = zoh::<3, 6>(&a2, &b, dt);
+    b[(2, 2)] = actual.j / actual.torque_constant()?;
+    let (ad3, bd3) = zoh3(&a3, &b, dt);
     let mut ad = Matrix4::zeros();
     ad.fixed_view_mut::<3, 3>(0, 0).copy_from(&ad3);
     let mut bd = Matrix4x3::zeros();
     bd.fixed_view_mut::<3, 3>(0, 0).copy_from(&bd3);
-    Zoh { ad, bd }
+    Ok(Zoh { ad, bd })
 }
 
 /// Torque loop from [`MotorParams::torque_mode_state_space`] of the actual motor, with the PI
 /// gains and the torque-to-current scaling of the nominal one, plus the disturbance column.
-fn torque_zoh(p: &DriveMotorParams, dt: f64) -> Zoh {
+fn torque_zoh(p: &DriveMotorParams, dt: f64) -> Result<Zoh, MotorError> {
     let act = &p.actual;
-    let (mut a, b2) = act.torque_mode_state_space(&p.current_loop);
-    let (kp, kic) = p.nominal.current_loop_gains(&p.current_loop);
-    let kt_nominal = p.nominal.torque_constant();
+    let (mut a, b2) = act.torque_mode_state_space(&p.current_loop)?;
+    let (kp, kic) = p.nominal.current_loop_gains(&p.current_loop)?;
+    let kt_nominal = p.nominal.torque_constant()?;
     let l = act.l_p;
     // The entries of the mechanism crate's matrix that hold the PI gains and 1/Kt.
     a[(2, 2)] = -(kp + act.r_p) / l;
     a[(2, 3)] = kic / l;
-    let mut b = SMatrix::<f64, 4, 3>::zeros();
+    let mut b = Matrix4x3::zeros();
     b.fixed_view_mut::<4, 2>(0, 0).copy_from(&b2);
     b[(2, 0)] = kp / (l * kt_nominal);
     b[(3, 0)] = 1.0 / kt_nominal;
-    b[(2, 2)] = act.j / act.torque_constant();
-    let (ad, bd) = zoh::<4, 7>(&a, &b, dt);
-    Zoh { ad, bd }
+    b[(2, 2)] = act.j / act.torque_constant()?;
+    let (ad, bd) = zoh4(&a, &b, dt);
+    Ok(Zoh { ad, bd })
 }
 
 /// Rotor coasting with no current: `theta' = w`, `J w' = -T_load` (exact).
@@ -179,6 +183,10 @@ fn coast_zoh(actual: &MotorParams, dt: f64) -> Zoh {
 pub struct DriveMotor {
     params: DriveMotorParams,
     dt: f64,
+    /// `1.5 Ktp` of the actual motor (N m/A).
+    kt: f64,
+    /// Integral gain of the current PI (V/(A s)).
+    kic: f64,
     speed: Zoh,
     torque: Zoh,
     coast: Zoh,
@@ -220,9 +228,11 @@ impl DriveMotor {
                 reason: "must be finite and greater than 0",
             });
         }
-        let speed = speed_zoh(&params.actual, dt);
-        let torque = torque_zoh(params, dt);
+        let speed = speed_zoh(&params.actual, dt).map_err(motor)?;
+        let torque = torque_zoh(params, dt).map_err(motor)?;
         let coast = coast_zoh(&params.actual, dt);
+        let kt = params.actual.torque_constant().map_err(motor)?;
+        let (_, kic) = params.nominal.current_loop_gains(&params.current_loop).map_err(motor)?;
         let all_finite = [&speed, &torque, &coast]
             .iter()
             .all(|z| z.ad.iter().chain(z.bd.iter()).all(|v| v.is_finite()));
@@ -237,6 +247,8 @@ impl DriveMotor {
         Ok(Self {
             params: *params,
             dt,
+            kt,
+            kic,
             speed,
             torque,
             coast,
@@ -269,6 +281,16 @@ impl DriveMotor {
     pub fn place(&mut self, theta: f64) {
         self.x = Vector4::new(theta, 0.0, 0.0, 0.0);
         self.ramp = 0.0;
+    }
+
+    /// The dynamic state and the ramp, to undo a sub-step.
+    pub(crate) fn save(&self) -> (Vector4<f64>, f64) {
+        (self.x, self.ramp)
+    }
+
+    /// Undoes to a [`DriveMotor::save`]d state.
+    pub(crate) fn restore(&mut self, saved: (Vector4<f64>, f64)) {
+        (self.x, self.ramp) = saved;
     }
 
     /// The state `(theta, w, i, xi)`.
@@ -310,7 +332,7 @@ impl DriveMotor {
     /// Motor torque `1.5 Ktp i` of the actual motor (N m).
     #[must_use]
     pub fn torque(&self) -> f64 {
-        self.params.actual.torque_constant() * self.x[2]
+        self.kt * self.x[2]
     }
 
     /// The quick-stop ramp reference (rad/s); zero outside quick stop.
@@ -365,8 +387,7 @@ impl DriveMotor {
                 }
                 DriveRegime::TorqueLoop => {
                     let act = &self.params.actual;
-                    let (_, kic) = self.params.nominal.current_loop_gains(&self.params.current_loop);
-                    self.x[3] = (act.r_p * self.x[2] + act.k_tp * self.x[1]) / kic;
+                    self.x[3] = (act.r_p * self.x[2] + act.k_tp * self.x[1]) / self.kic;
                 }
                 DriveRegime::QuickStop => self.ramp = self.x[1],
                 DriveRegime::SpeedLoop => {}

@@ -4,7 +4,7 @@
 //! F_f,i = -(Fc_i tanh(v_i / w) + b_i v_i),     v_i = z_i' = (J qd)_i
 //! ```
 //!
-//! The tanh smooths the Coulomb term over a width `w` (`simulation.friction.tanh_width_m_s`):
+//! The tanh ([`tanh`], computed from one `exp`) smooths the Coulomb term over a width `w` (`simulation.friction.tanh_width_m_s`):
 //! at `|v| = w` it reaches 76 % of `Fc`, at `3 w` 99.5 %. Near zero velocity it acts as a
 //! viscous damper `Fc / w`, which the stability check of the plant includes. There is no
 //! stiction: a slider at rest feels no friction. The force enters the mechanism as `J^T F_f`.
@@ -13,6 +13,21 @@ use hilgate_config::FrictionConfig;
 
 /// `|v / w|` beyond which `tanh` is exactly `+-1` in `f64` (tanh(19.07) rounds to 1).
 const SATURATED: f64 = 20.0;
+
+/// `tanh(x)` as `sign(x) (1 - e) / (1 + e)`, `e = exp(-2 |x|)`: about twice as fast as
+/// `f64::tanh` (one `exp`), with an absolute error below 3e-16 (so the Coulomb force errs by
+/// less than 1e-15 of `Fc`; the relative error near 0 is larger, which does not matter for a
+/// force); exactly `+-1` for `|x| >= 20`.
+#[inline]
+#[must_use]
+pub fn tanh(x: f64) -> f64 {
+    let a = x.abs();
+    if a >= SATURATED {
+        return 1.0f64.copysign(x);
+    }
+    let e = (-2.0 * a).exp();
+    ((1.0 - e) / (1.0 + e)).copysign(x)
+}
 
 /// Friction parameters of the four sliders.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,8 +58,7 @@ impl SliderFriction {
         let coulomb = if fc == 0.0 {
             0.0
         } else {
-            let x = v / self.width;
-            fc * if x.abs() >= SATURATED { x.signum() } else { x.tanh() }
+            fc * tanh(v / self.width)
         };
         -(coulomb + self.viscous[i] * v)
     }

@@ -7,7 +7,7 @@
 
 use hilgate_config::PerturbationConfig;
 use mechanism::nalgebra::Vector4;
-use mechanism::{MassProperties, MotorParams};
+use mechanism::{MassProperties, MotorError, MotorParams};
 
 /// The configured parameter variations.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -94,9 +94,11 @@ pub struct Eq15 {
 
 impl Eq15 {
     /// The coefficients of a motor.
-    #[must_use]
-    pub fn of(m: &MotorParams) -> Self {
-        Self { a1: m.a1(), a2: m.a2(), b: m.b() }
+    ///
+    /// # Errors
+    /// [`MotorError`] for invalid parameters.
+    pub fn of(m: &MotorParams) -> Result<Self, MotorError> {
+        Ok(Self { a1: m.a1()?, a2: m.a2()?, b: m.b()? })
     }
 }
 
@@ -117,15 +119,17 @@ pub struct MotorUncertainty {
 
 impl MotorUncertainty {
     /// The uncertainty of `actual` relative to `nominal`.
-    #[must_use]
-    pub fn new(nominal: &MotorParams, actual: &MotorParams) -> Self {
-        let (n, a) = (Eq15::of(nominal), Eq15::of(actual));
-        Self {
+    ///
+    /// # Errors
+    /// [`MotorError`] for invalid parameters.
+    pub fn new(nominal: &MotorParams, actual: &MotorParams) -> Result<Self, MotorError> {
+        let (n, a) = (Eq15::of(nominal)?, Eq15::of(actual)?);
+        Ok(Self {
             nominal: n,
             actual: a,
             delta_a1: a.a1 - n.a1,
             delta_a2: a.a2 - n.a2,
             delta_b: a.b - n.b,
-        }
+        })
     }
 }

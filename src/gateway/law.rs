@@ -1,0 +1,89 @@
+//! The seam between the gateway's cycle and the control law.
+//!
+//! The gateway owns the bus, the drives' state machines and the drive units; the law sees SI
+//! quantities of the motors (rad, rad/s, N m) and answers with the commands for the next
+//! interval. `control::CycleController` implements it with the paper's controllers; tests
+//! implement it with scripted laws.
+
+/// What one drive reported at this cycle's SYNC, in motor units.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct DriveSample {
+    /// Motor angle theta (rad), absolute: theta = 2 pi z / p (eq. 9).
+    pub position_rad: f64,
+    /// Motor speed (rad/s).
+    pub velocity_rad_s: f64,
+    /// Motor torque (N m).
+    pub torque_nm: f64,
+    /// False when this cycle's TPDOs did not arrive (the values are the last ones received).
+    pub fresh: bool,
+}
+
+/// The vision node's latest measurement of the platform pose.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PoseSample {
+    pub y_m: f64,
+    pub z_m: f64,
+    pub beta_rad: f64,
+    /// The frame counter of the measurement.
+    pub frame: u16,
+    /// The motion cycle in which it arrived.
+    pub cycle: u64,
+}
+
+/// The law's inputs for one cycle.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LawInput {
+    /// Motion cycle index, 0 at the first cycle with all drives enabled. The command computed
+    /// now takes effect at the next SYNC, i.e. at time (cycle + 1) * Ts.
+    pub cycle: u64,
+    /// Drives of chains 1..4.
+    pub drives: [DriveSample; 4],
+    /// The last vision measurement, if any arrived yet.
+    pub vision: Option<PoseSample>,
+}
+
+/// The law's commands for the next interval.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LawOutput {
+    /// Target velocities of chains 1..3 (rad/s of the motor).
+    pub velocity_rad_s: [f64; 3],
+    /// Target torque of chain 4 (N m of the motor).
+    pub torque_nm: f64,
+    /// theta_d - theta of every chain (rad), for the following-error limit.
+    pub following_error_rad: [f64; 4],
+}
+
+/// Why the law refused to start or to go on.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LawError {
+    /// The mechanism is not where the trajectory starts.
+    #[error(
+        "the mechanism is at y = {actual_mm:.3?} mm (y, z) / beta = {actual_beta_deg:.3} deg, but the \
+         trajectory starts {offset_mm:.3} mm away (limit {limit_mm} mm): move it to the start pose first"
+    )]
+    StartOffset { actual_mm: [f64; 2], actual_beta_deg: f64, offset_mm: f64, limit_mm: f64 },
+    /// The measured sliders give no pose (forward kinematics failed).
+    #[error("no pose for the measured slider positions: {0}")]
+    Pose(String),
+    /// The reference or the model failed (outside the workspace, singular).
+    #[error("control law failed at cycle {cycle}: {reason}")]
+    Compute { cycle: u64, reason: String },
+}
+
+/// A control law driven by the gateway's cycle.
+pub trait CycleLaw {
+    /// Called once, when all drives are enabled, with their first values. May refuse, e.g. when
+    /// the mechanism is not at the trajectory's start.
+    fn start(&mut self, input: &LawInput) -> Result<(), LawError>;
+
+    /// Computes the commands of the next interval. Called once per SYNC; must not allocate.
+    fn compute(&mut self, input: &LawInput, out: &mut LawOutput) -> Result<(), LawError>;
+
+    /// True once the trajectory is over (or a requested stop has brought the reference to
+    /// rest): the gateway then disables the drives.
+    fn finished(&self, cycle: u64) -> bool;
+
+    /// A controlled stop from motion cycle `cycle` on: bring the reference to rest within
+    /// `ramp_s` seconds (smoothly), keep controlling, then report [`finished`](Self::finished).
+    fn request_stop(&mut self, cycle: u64, ramp_s: f64);
+}

@@ -1,0 +1,145 @@
+//! Process data: the drives' and the vision node's PDOs as the gateway configured them, with
+//! the scaling between drive units and the SI units of the control law.
+
+use canopen::od::DataType;
+use canopen::od::Value;
+use canopen::pdo::{CompiledMapping, MappingEntry};
+use canopen::{CanId, Frame};
+use hilgate_config::{Config, PdoConfig};
+
+/// Objects the cycle reads and writes.
+pub(crate) mod obj {
+    pub(crate) const CONTROLWORD: u16 = 0x6040;
+    pub(crate) const STATUSWORD: u16 = 0x6041;
+    pub(crate) const POSITION_ACTUAL: u16 = 0x6064;
+    pub(crate) const VELOCITY_ACTUAL: u16 = 0x606C;
+    pub(crate) const TORQUE_ACTUAL: u16 = 0x6077;
+    pub(crate) const TARGET_VELOCITY: u16 = 0x60FF;
+    pub(crate) const TARGET_TORQUE: u16 = 0x6071;
+    pub(crate) const VISION_POSE: u16 = 0x2000;
+    pub(crate) const VISION_FRAME: u16 = 0x2002;
+}
+
+/// The data type of an object the layout may map (for sign extension and checks).
+pub(crate) fn data_type(index: u16, sub: u8) -> DataType {
+    match (index, sub) {
+        (0x6040 | 0x6041 | 0x2002, _) => DataType::Unsigned16,
+        (0x6064 | 0x606C | 0x60FF | 0x607A | 0x2000, _) => DataType::Integer32,
+        (0x6071 | 0x6077, _) => DataType::Integer16,
+        (0x6060 | 0x6061, _) => DataType::Integer8,
+        (0x2001, _) => DataType::Unsigned8,
+        _ => DataType::Unsigned32,
+    }
+}
+
+/// A PDO of the layout, compiled, with its COB-ID.
+#[derive(Debug, Clone)]
+pub(crate) struct Pdo {
+    pub(crate) cob: u16,
+    pub(crate) transmission: u8,
+    pub(crate) mapping: CompiledMapping,
+}
+
+impl Pdo {
+    pub(crate) fn compile(node: u8, p: &PdoConfig, tx: bool) -> Result<Pdo, String> {
+        let n = u16::from(p.number - 1);
+        let cob = if tx { 0x180 } else { 0x200 } + 0x100 * n + u16::from(node);
+        let entries: Vec<MappingEntry> = p
+            .map
+            .iter()
+            .map(|e| MappingEntry { index: e.index, sub: e.sub, bits: e.bits })
+            .collect();
+        let mapping = CompiledMapping::from_typed(
+            entries.iter().map(|e| (*e, data_type(e.index, e.sub))),
+        )
+        .map_err(|e| format!("node {node} PDO {}: {e}", p.number))?;
+        Ok(Pdo { cob, transmission: p.transmission, mapping })
+    }
+
+    /// Field position of `index`, if mapped.
+    pub(crate) fn field(&self, index: u16, sub: u8) -> Option<usize> {
+        self.mapping.position(index, sub)
+    }
+}
+
+/// Where an object sits in a set of PDOs: (pdo slot, field).
+pub(crate) type Slot = Option<(usize, usize)>;
+
+pub(crate) fn find(pdos: &[Pdo], index: u16, sub: u8) -> Slot {
+    pdos.iter().enumerate().find_map(|(i, p)| p.field(index, sub).map(|f| (i, f)))
+}
+
+/// Scaling between drive units and the motor's SI units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveUnits {
+    /// Encoder increments per radian.
+    pub inc_per_rad: f64,
+    /// Rated torque (N m): the unit of the per-mille torque objects.
+    pub rated_torque_nm: f64,
+}
+
+impl DriveUnits {
+    pub fn from_config(c: &Config) -> DriveUnits {
+        DriveUnits {
+            inc_per_rad: f64::from(c.motor.encoder_increments_per_rev) / std::f64::consts::TAU,
+            rated_torque_nm: f64::from(c.motor.rated_torque_mnm) * 1e-3,
+        }
+    }
+    pub fn position_rad(&self, inc: i32) -> f64 {
+        f64::from(inc) / self.inc_per_rad
+    }
+    pub fn velocity_rad_s(&self, inc_s: i32) -> f64 {
+        f64::from(inc_s) / self.inc_per_rad
+    }
+    pub fn torque_nm(&self, permille: i16) -> f64 {
+        f64::from(permille) * 1e-3 * self.rated_torque_nm
+    }
+    /// Target velocity in increments/s, saturated to i32 (`true` when it saturated).
+    pub fn velocity_inc_s(&self, rad_s: f64) -> (i32, bool) {
+        saturate_i32(rad_s * self.inc_per_rad)
+    }
+    /// Target torque in per mille of the rated torque, saturated to i16.
+    pub fn torque_permille(&self, nm: f64) -> (i16, bool) {
+        let v = (nm / self.rated_torque_nm * 1e3).round();
+        if !v.is_finite() {
+            return (0, true);
+        }
+        let c = v.clamp(f64::from(i16::MIN), f64::from(i16::MAX));
+        (c as i16, c != v)
+    }
+}
+
+fn saturate_i32(v: f64) -> (i32, bool) {
+    let r = v.round();
+    if !r.is_finite() {
+        return (0, true);
+    }
+    let c = r.clamp(f64::from(i32::MIN), f64::from(i32::MAX));
+    (c as i32, c != r)
+}
+
+/// Reads an integer field of a received PDO.
+pub(crate) fn get_i64(pdo: &Pdo, data: &[u8], field: usize) -> Option<i64> {
+    Some(match pdo.mapping.get(data, field)? {
+        Value::I8(v) => v.into(),
+        Value::I16(v) => v.into(),
+        Value::I32(v) => v.into(),
+        Value::I64(v) => v,
+        Value::U8(v) => v.into(),
+        Value::U16(v) => v.into(),
+        Value::U32(v) => v.into(),
+        Value::U64(v) => v as i64,
+        Value::Bool(b) => b.into(),
+        _ => return None,
+    })
+}
+
+/// Encodes an RPDO from (field, value) pairs; unmentioned fields are zero.
+pub(crate) fn encode(pdo: &Pdo, values: &[(usize, Value)]) -> Frame {
+    let mut buf = [0u8; 8];
+    for &(field, v) in values {
+        let _ = pdo.mapping.set(&mut buf, field, v);
+    }
+    let len = pdo.mapping.byte_len();
+    Frame::new(CanId::std(pdo.cob), &buf[..len]).unwrap_or_else(|_| Frame::from_array(CanId::std(pdo.cob), buf))
+}

@@ -1,0 +1,115 @@
+//! Lockstep: the gateway and a simulated network stepped in one thread over the in-memory
+//! bus, time jumping to the earliest deadline of either side (quinn-proto's `Pair` style).
+//!
+//! Frames go through a real [`canbus::MemoryBus`] (broadcast, filters, ordering), so a
+//! [`canbus::FaultBus`] can be slipped in; the clock is the bus's [`VirtualClock`]. Nothing
+//! here reads the wall clock: the same inputs give the same frames, in the same order, at the
+//! same instants.
+
+use canbus::{Bus, BusError, MemoryBus, VirtualClock};
+use canopen::{Frame, Instant};
+
+use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Phase};
+
+/// A simulated network the harness can step: the device side of the bus.
+pub trait SimNetwork {
+    fn handle_frame(&mut self, now: Instant, frame: &Frame);
+    fn handle_timeout(&mut self, now: Instant);
+    fn poll_transmit(&mut self) -> Option<Frame>;
+    fn poll_timeout(&self) -> Option<Instant>;
+}
+
+/// Which way a frame went, seen from the gateway.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    /// Sent by the gateway.
+    Tx,
+    /// Received by the gateway.
+    Rx,
+}
+
+/// What the harness reports to its caller as the run goes.
+pub trait Observer {
+    fn frame(&mut self, _at: Instant, _dir: Direction, _frame: &Frame) {}
+    fn event(&mut self, _event: &GatewayEvent) {}
+}
+
+/// An observer that ignores everything.
+#[derive(Debug, Default)]
+pub struct Ignore;
+impl Observer for Ignore {}
+
+/// Why a lockstep run stopped before the gateway finished.
+#[derive(Debug, thiserror::Error)]
+pub enum LockstepError {
+    #[error("in-memory bus: {0}")]
+    Bus(#[from] BusError),
+    #[error("the run stalled at {at}: neither side has anything to do and the gateway is in {phase:?}")]
+    Stalled { at: Instant, phase: Phase },
+    #[error("the run reached its time limit at {at} in phase {phase:?}")]
+    TimeLimit { at: Instant, phase: Phase },
+}
+
+/// Runs `gateway` against `sim` until the gateway is done (or `limit` is reached).
+pub fn run<L: CycleLaw, S: SimNetwork>(
+    gateway: &mut Gateway<L>,
+    sim: &mut S,
+    limit: Instant,
+    observer: &mut impl Observer,
+) -> Result<Instant, LockstepError> {
+    let clock = VirtualClock::new(Instant::ZERO);
+    let hub = MemoryBus::lockstep(clock.clone());
+    let mut gw_bus = hub.endpoint();
+    let mut sim_bus = hub.endpoint();
+    let mut now = clock.now();
+    gateway.handle_timeout(now);
+    loop {
+        // Move frames until both sides are quiet at this instant.
+        loop {
+            let mut moved = false;
+            while let Some(f) = gateway.poll_transmit() {
+                observer.frame(now, Direction::Tx, &f);
+                gw_bus.send(&f)?;
+                moved = true;
+            }
+            while let Some(r) = sim_bus.try_recv()? {
+                sim.handle_frame(r.at, &r.frame);
+                moved = true;
+            }
+            while let Some(f) = sim.poll_transmit() {
+                sim_bus.send(&f)?;
+                moved = true;
+            }
+            while let Some(r) = gw_bus.try_recv()? {
+                observer.frame(r.at, Direction::Rx, &r.frame);
+                gateway.handle_frame(r.at, &r.frame);
+                moved = true;
+            }
+            while let Some(ev) = gateway.poll_event() {
+                observer.event(&ev);
+            }
+            if !moved {
+                break;
+            }
+        }
+        if gateway.phase() == Phase::Done {
+            return Ok(now);
+        }
+        let next = canopen::time::earliest(gateway.poll_timeout(), sim.poll_timeout());
+        let Some(next) = next else {
+            return Err(LockstepError::Stalled { at: now, phase: gateway.phase() });
+        };
+        if next > limit {
+            return Err(LockstepError::TimeLimit { at: now, phase: gateway.phase() });
+        }
+        if next > now {
+            now = clock.set(next);
+        }
+        if gateway.poll_timeout().is_some_and(|t| t <= now) {
+            gateway.handle_timeout(now);
+        }
+        if sim.poll_timeout().is_some_and(|t| t <= now) {
+            sim.handle_timeout(now);
+        }
+    }
+}

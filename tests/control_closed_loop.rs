@@ -1,0 +1,373 @@
+//! Closed loops on the exact motor model (eq. 14, the mechanism crate's zero-order-hold
+//! discretisation at a 100 us sub-step) with the paper's disturbance `d(t) = 2000 rand`
+//! held per 1 ms (seeded ChaCha8), a 2 ms cycle, the one-cycle command delay of the cyclic
+//! synchronous modes and the model-based observer, tracking the paper's circle.
+//!
+//! Run with `--nocapture` to see the table of errors and chattering indices.
+
+use core::f64::consts::PI;
+
+use hilgate::control::{
+    ChainController, ChainGains, ChainObserver, ChainReference, ChainState, ControlError,
+    ControllerKind, CycleController, CycleInput, CycleSettings, ObserverSettings,
+    ReferenceWindow,
+};
+use hilgate::trajectory::{self, CircleSpec, MotionLimits, Plan, SegmentLabel, Trajectory};
+use mechanism::nalgebra::Vector3;
+use mechanism::{Dynamics, Geometry, MassProperties, MotorParams, MotorState, Screw};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const CYCLE: f64 = 2e-3;
+const SUB_STEPS: u32 = 20; // 100 us
+const HOLD_STEPS: u32 = 10; // the disturbance is re-drawn every 1 ms
+const AMPLITUDE: f64 = 2000.0;
+/// A 17-bit encoder.
+const QUANTUM: f64 = 2.0 * PI / 131_072.0;
+
+fn quantize(theta: f64) -> f64 {
+    (theta / QUANTUM).round() * QUANTUM
+}
+
+/// The exact plant of one chain: eq. 14 with `D = d(t)` entering as in eq. 16 (`b u + D`,
+/// i.e. `u + d / b` at the drive input).
+struct Plant {
+    motor: mechanism::DiscreteMotor,
+    b: f64,
+    x: MotorState,
+    rng: ChaCha8Rng,
+    d: f64,
+    sub: u32,
+}
+
+impl Plant {
+    fn new(theta0: f64, seed: u64) -> Self {
+        let params = MotorParams::paper();
+        Self {
+            motor: params
+                .discretize(CYCLE / f64::from(SUB_STEPS))
+                .expect("discretize"),
+            b: params.b().expect("b"),
+            x: MotorState {
+                theta: theta0,
+                omega: 0.0,
+                current: 0.0,
+            },
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            d: 0.0,
+            sub: 0,
+        }
+    }
+
+    /// One cycle with the command `u` held.
+    fn advance(&mut self, u: f64) {
+        for _ in 0..SUB_STEPS {
+            if self.sub % HOLD_STEPS == 0 {
+                self.d = AMPLITUDE * self.rng.random::<f64>();
+            }
+            self.sub += 1;
+            self.motor
+                .step(&mut self.x, u + self.d / self.b, 0.0)
+                .expect("plant step");
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Metrics {
+    /// Slider error of the evaluation window (m).
+    max: f64,
+    rms: f64,
+    /// Over the whole run.
+    max_all: f64,
+    /// Total variation of u per second over the window.
+    tv_u: f64,
+    /// Total variation of `u - u_ff` per second (the feed-forward's own variation removed).
+    tv_fb: f64,
+    /// Peak |u|.
+    u_peak: f64,
+}
+
+fn circle_plan() -> Plan {
+    trajectory::circle(
+        &Geometry::default_prototype(),
+        &MotionLimits::default(),
+        &CircleSpec::paper(),
+    )
+    .expect("plan")
+}
+
+/// The evaluation window: from 2 s to the end of the full-speed circle.
+fn window(plan: &Plan) -> (f64, f64) {
+    let seg = plan
+        .segments()
+        .iter()
+        .find(|s| s.label == SegmentLabel::Circle)
+        .expect("circle segment");
+    (2.0, seg.t0 + seg.duration)
+}
+
+struct Options {
+    kind: ControllerKind,
+    gains: ChainGains,
+    observer: ObserverSettings,
+    hold_compensation: bool,
+    use_velocity: bool,
+    seed: u64,
+}
+
+impl Options {
+    fn new(kind: ControllerKind) -> Self {
+        Self {
+            kind,
+            gains: ChainGains::paper(),
+            observer: ObserverSettings::default(),
+            hold_compensation: true,
+            use_velocity: false,
+            seed: 1,
+        }
+    }
+}
+
+/// Chain 1 alone on the circle (`theta_d` of slider 1 by inverse kinematics).
+fn single_chain(opts: &Options) -> Metrics {
+    let geometry = Geometry::default_prototype();
+    let motor = MotorParams::paper();
+    let plan = circle_plan();
+    let (w0, w1) = window(&plan);
+    let to_angle = 2.0 * PI / geometry.pitch;
+    let reference = |t: f64| {
+        let s = trajectory::slider_jets(&geometry, &plan.sample(t))
+            .expect("ik")
+            .slider(0);
+        ChainReference {
+            theta: s[0] * to_angle,
+            omega: s[1] * to_angle,
+            alpha: s[2] * to_angle,
+            jerk: s[3] * to_angle,
+        }
+    };
+    let mut ctl = ChainController::new(opts.kind, opts.gains, &motor, CYCLE).expect("law");
+    let mut obs = ChainObserver::new(&motor, CYCLE, &opts.observer).expect("observer");
+    let mut plant = Plant::new(reference(0.0).theta, opts.seed);
+    let mut m = Metrics::default();
+    let (mut sum2, mut n) = (0.0, 0u32);
+    let (mut u_prev, mut fb_prev): (Option<f64>, Option<f64>) = (None, None);
+    let mut applied = 0.0;
+    let cycles = (plan.duration() / CYCLE).ceil() as u32;
+    for k in 0..cycles {
+        let t = f64::from(k) * CYCLE;
+        let err = (plant.x.theta - reference(t).theta) / to_angle;
+        let est = obs.update(
+            quantize(plant.x.theta),
+            opts.use_velocity.then_some(plant.x.omega),
+            applied,
+        );
+        let r = reference(t + CYCLE);
+        let corr = if opts.hold_compensation && opts.kind != ControllerKind::Paper {
+            ctl.feedforward(&reference(t + 1.5 * CYCLE)) - ctl.feedforward(&r)
+        } else {
+            0.0
+        };
+        let state = ChainState {
+            theta: est.theta,
+            omega: est.omega,
+            alpha: est.alpha,
+        };
+        let out = ctl.update(&state, &r, corr).expect("finite");
+        assert!(out.u.is_finite());
+        m.max_all = m.max_all.max(err.abs());
+        if t >= w0 && t <= w1 {
+            m.max = m.max.max(err.abs());
+            sum2 += err * err;
+            n += 1;
+            let fb = out.u - out.u_ff - corr;
+            if let (Some(up), Some(fp)) = (u_prev, fb_prev) {
+                m.tv_u += (out.u - up).abs();
+                m.tv_fb += (fb - fp).abs();
+            }
+            u_prev = Some(out.u);
+            fb_prev = Some(fb);
+            m.u_peak = m.u_peak.max(out.u.abs());
+        }
+        // Over [t_k, t_{k+1}] the previous command is in effect; u_k takes effect at t_{k+1}.
+        plant.advance(applied);
+        applied = out.u;
+    }
+    m.rms = (sum2 / f64::from(n)).sqrt();
+    m.tv_u /= w1 - w0;
+    m.tv_fb /= w1 - w0;
+    m
+}
+
+fn show(name: &str, m: &Metrics) {
+    println!(
+        "{name:<28} max {:>10.3} um  rms {:>10.3} um  (whole run max {:>10.3} um)  \
+         TV(u) {:>9.1}/s  TV(u-u_ff) {:>9.2}/s  |u|max {:>7.1}",
+        m.max * 1e6,
+        m.rms * 1e6,
+        m.max_all * 1e6,
+        m.tv_u,
+        m.tv_fb,
+        m.u_peak
+    );
+}
+
+#[test]
+fn single_chain_all_laws() {
+    let mut results = Vec::new();
+    for kind in ControllerKind::ALL {
+        let m = single_chain(&Options::new(kind));
+        show(kind.name(), &m);
+        results.push((kind, m));
+    }
+    let get = |k| results.iter().find(|(kk, _)| *kk == k).map(|(_, m)| *m).unwrap();
+    let bio = get(ControllerKind::Bio);
+    let smc = get(ControllerKind::Smc);
+    // Micrometre tracking on the circle after 2 s.
+    assert!(bio.max < 5e-6, "bio max slider error {} um", bio.max * 1e6);
+    // Chattering: the switching part of u varies at least 30 % less with the neuron.
+    assert!(
+        bio.tv_fb <= 0.7 * smc.tv_fb,
+        "bio {} vs smc {}",
+        bio.tv_fb,
+        smc.tv_fb
+    );
+    assert!(bio.rms <= smc.rms * 1.0001, "bio rms {} vs smc {}", bio.rms, smc.rms);
+}
+
+#[test]
+fn single_chain_variants() {
+    let base = Options::new(ControllerKind::Bio);
+    show("bio (default)", &single_chain(&base));
+    show(
+        "bio, no hold compensation",
+        &single_chain(&Options {
+            hold_compensation: false,
+            ..Options::new(ControllerKind::Bio)
+        }),
+    );
+    show(
+        "bio, measured velocity",
+        &single_chain(&Options {
+            use_velocity: true,
+            ..Options::new(ControllerKind::Bio)
+        }),
+    );
+    show(
+        "bio, observer without D",
+        &single_chain(&Options {
+            observer: ObserverSettings {
+                estimate_disturbance: false,
+                ..ObserverSettings::default()
+            },
+            ..Options::new(ControllerKind::Bio)
+        }),
+    );
+    show(
+        "bio, gamma = h^2/4",
+        &single_chain(&Options {
+            gains: ChainGains {
+                gamma: 90_000.0,
+                ..ChainGains::paper()
+            },
+            ..Options::new(ControllerKind::Bio)
+        }),
+    );
+    show(
+        "smc, no hold compensation",
+        &single_chain(&Options {
+            hold_compensation: false,
+            ..Options::new(ControllerKind::Smc)
+        }),
+    );
+}
+
+/// Three chains through the [`CycleController`] (three independent exact motors, separate
+/// disturbance streams), pose error by forward kinematics of the three sliders.
+fn three_chains(kind: ControllerKind) -> (Result<(), ControlError>, Vector3<f64>, f64) {
+    let geometry = Geometry::default_prototype();
+    let motor = MotorParams::paper();
+    let dynamics = Dynamics::new(geometry, MassProperties::default()).expect("dynamics");
+    let plan = circle_plan();
+    let (w0, w1) = window(&plan);
+    let mut settings = CycleSettings::from_config(&hilgate_config::load_default().unwrap());
+    settings.kind = kind;
+    let mut ctl = CycleController::new(dynamics, motor, Screw::default(), settings).unwrap();
+    let to_angle = 2.0 * PI / geometry.pitch;
+    let th0 = trajectory::slider_jets(&geometry, &plan.sample(0.0))
+        .unwrap()
+        .motor_angles(geometry.pitch);
+    let mut plants: Vec<Plant> = (0..3)
+        .map(|i| Plant::new(th0.z[i], 10 + i as u64))
+        .collect();
+    let mut applied = [0.0; 3];
+    let mut max_pose = Vector3::zeros();
+    let mut max_slider = 0.0f64;
+    let cycles = (plan.duration() / CYCLE).ceil() as u32;
+    for k in 0..cycles {
+        let t = f64::from(k) * CYCLE;
+        let theta = [plants[0].x.theta, plants[1].x.theta, plants[2].x.theta];
+        if t >= w0 && t <= w1 {
+            let z = Vector3::new(theta[0], theta[1], theta[2]) / to_angle;
+            let pose = geometry.forward_kinematics(&z).expect("fk");
+            let err = pose.to_vector() - plan.sample(t).q;
+            for i in 0..3 {
+                max_pose[i] = f64::max(max_pose[i], err[i].abs());
+            }
+            let zd = trajectory::slider_jets(&geometry, &plan.sample(t)).unwrap();
+            for i in 0..3 {
+                max_slider = max_slider.max((z[i] - zd.z[i]).abs());
+            }
+        }
+        let input = CycleInput {
+            theta: theta.map(quantize),
+            omega: None,
+        };
+        let window = ReferenceWindow::sample(&plan, t + CYCLE, CYCLE);
+        let u = match ctl.step(&input, &window) {
+            Ok(out) => out.u,
+            Err(e) => return (Err(e), max_pose, max_slider),
+        };
+        for (p, a) in plants.iter_mut().zip(applied) {
+            p.advance(a);
+        }
+        applied = u;
+    }
+    (Ok(()), max_pose, max_slider)
+}
+
+#[test]
+fn three_chains_track_the_circle_through_the_cycle_controller() {
+    let (result, pose, slider) = three_chains(ControllerKind::Bio);
+    println!(
+        "bio, 3 chains: max pose error y {:.3} um, z {:.3} um, beta {:.2e} deg; max slider \
+         error {:.3} um",
+        pose[0] * 1e6,
+        pose[1] * 1e6,
+        pose[2].to_degrees(),
+        slider * 1e6
+    );
+    result.expect("no fault");
+    assert!(pose[0] < 0.05e-3 && pose[1] < 0.05e-3, "{pose:?}");
+    assert!(slider < 5e-6, "{slider}");
+}
+
+/// The printed law (eq. 35/40) cannot track; the cycle controller stops it with a typed
+/// following error, never with NaN.
+#[test]
+fn paper_law_is_stopped_by_the_following_error_limit() {
+    let (result, _, _) = three_chains(ControllerKind::Paper);
+    println!("paper, 3 chains: {result:?}");
+    match result {
+        Err(ControlError::FollowingError {
+            chain,
+            error_m,
+            limit_m,
+        }) => {
+            assert!((1..=3).contains(&chain));
+            assert!(error_m.abs() > limit_m && error_m.is_finite());
+        }
+        other => panic!("expected a following error, got {other:?}"),
+    }
+}
