@@ -37,11 +37,16 @@ struct Plant {
     x: MotorState,
     rng: ChaCha8Rng,
     d: f64,
+    amplitude: f64,
     sub: u32,
 }
 
 impl Plant {
     fn new(theta0: f64, seed: u64) -> Self {
+        Self::with_amplitude(theta0, seed, AMPLITUDE)
+    }
+
+    fn with_amplitude(theta0: f64, seed: u64, amplitude: f64) -> Self {
         let params = MotorParams::paper();
         Self {
             motor: params
@@ -55,6 +60,7 @@ impl Plant {
             },
             rng: ChaCha8Rng::seed_from_u64(seed),
             d: 0.0,
+            amplitude,
             sub: 0,
         }
     }
@@ -63,7 +69,7 @@ impl Plant {
     fn advance(&mut self, u: f64) {
         for _ in 0..SUB_STEPS {
             if self.sub % HOLD_STEPS == 0 {
-                self.d = AMPLITUDE * self.rng.random::<f64>();
+                self.d = self.amplitude * self.rng.random::<f64>();
             }
             self.sub += 1;
             self.motor
@@ -113,7 +119,10 @@ struct Options {
     observer: ObserverSettings,
     hold_compensation: bool,
     use_velocity: bool,
+    disturbance_feedforward: bool,
     seed: u64,
+    amplitude: f64,
+    quantize: bool,
 }
 
 impl Options {
@@ -124,7 +133,10 @@ impl Options {
             observer: ObserverSettings::default(),
             hold_compensation: true,
             use_velocity: false,
+            disturbance_feedforward: true,
             seed: 1,
+            amplitude: AMPLITUDE,
+            quantize: true,
         }
     }
 }
@@ -149,7 +161,7 @@ fn single_chain(opts: &Options) -> Metrics {
     };
     let mut ctl = ChainController::new(opts.kind, opts.gains, &motor, CYCLE).expect("law");
     let mut obs = ChainObserver::new(&motor, CYCLE, &opts.observer).expect("observer");
-    let mut plant = Plant::new(reference(0.0).theta, opts.seed);
+    let mut plant = Plant::with_amplitude(reference(0.0).theta, opts.seed, opts.amplitude);
     let mut m = Metrics::default();
     let (mut sum2, mut n) = (0.0, 0u32);
     let (mut u_prev, mut fb_prev): (Option<f64>, Option<f64>) = (None, None);
@@ -159,7 +171,7 @@ fn single_chain(opts: &Options) -> Metrics {
         let t = f64::from(k) * CYCLE;
         let err = (plant.x.theta - reference(t).theta) / to_angle;
         let est = obs.update(
-            quantize(plant.x.theta),
+            if opts.quantize { quantize(plant.x.theta) } else { plant.x.theta },
             opts.use_velocity.then_some(plant.x.omega),
             applied,
         );
@@ -173,6 +185,11 @@ fn single_chain(opts: &Options) -> Metrics {
             theta: est.theta,
             omega: est.omega,
             alpha: est.alpha,
+            disturbance: if opts.disturbance_feedforward {
+                est.disturbance
+            } else {
+                0.0
+            },
         };
         let out = ctl.update(&state, &r, corr).expect("finite");
         assert!(out.u.is_finite());
@@ -215,6 +232,7 @@ fn show(name: &str, m: &Metrics) {
 
 #[test]
 fn single_chain_all_laws() {
+    println!("chain 1 on the circle, window 2 s .. end of the full-speed revolutions, seed 1:");
     let mut results = Vec::new();
     for kind in ControllerKind::ALL {
         let m = single_chain(&Options::new(kind));
@@ -222,58 +240,59 @@ fn single_chain_all_laws() {
         results.push((kind, m));
     }
     let get = |k| results.iter().find(|(kk, _)| *kk == k).map(|(_, m)| *m).unwrap();
-    let bio = get(ControllerKind::Bio);
-    let smc = get(ControllerKind::Smc);
-    // Micrometre tracking on the circle after 2 s.
-    assert!(bio.max < 5e-6, "bio max slider error {} um", bio.max * 1e6);
-    // Chattering: the switching part of u varies at least 30 % less with the neuron.
-    assert!(
-        bio.tv_fb <= 0.7 * smc.tv_fb,
-        "bio {} vs smc {}",
-        bio.tv_fb,
-        smc.tv_fb
-    );
-    assert!(bio.rms <= smc.rms * 1.0001, "bio rms {} vs smc {}", bio.rms, smc.rms);
+    let (bio, smc) = (get(ControllerKind::Bio), get(ControllerKind::Smc));
+    // Micrometre tracking of the slider on the circle after 2 s.
+    assert!(bio.max < 2e-6, "bio max slider error {} um", bio.max * 1e6);
+    assert!(bio.rms < 1e-6, "bio rms slider error {} um", bio.rms * 1e6);
+    // The printed law cannot follow at all; PD lags by a fraction of a millimetre.
+    assert!(get(ControllerKind::Paper).max > 1e-2);
+    assert!(get(ControllerKind::Pd).max > 1e-4);
+    // Chattering and tracking, bio against smc, over several disturbance seeds.
+    for seed in 1..=3 {
+        let bio = single_chain(&Options { seed, ..Options::new(ControllerKind::Bio) });
+        let smc = single_chain(&Options { seed, ..Options::new(ControllerKind::Smc) });
+        println!(
+            "seed {seed}: chattering bio {:.2}/s vs smc {:.2}/s ({:.0} % lower); rms {:.3} vs \
+             {:.3} um; max {:.3} vs {:.3} um",
+            bio.tv_fb,
+            smc.tv_fb,
+            100.0 * (1.0 - bio.tv_fb / smc.tv_fb),
+            bio.rms * 1e6,
+            smc.rms * 1e6,
+            bio.max * 1e6,
+            smc.max * 1e6
+        );
+        assert!(bio.tv_fb <= 0.7 * smc.tv_fb, "seed {seed}: {} vs {}", bio.tv_fb, smc.tv_fb);
+        assert!(bio.rms <= smc.rms, "seed {seed}: rms {} vs {}", bio.rms, smc.rms);
+        // The peak error is the same within a few per cent (both are set by the sampling).
+        assert!(bio.max <= 1.05 * smc.max, "seed {seed}: max {} vs {}", bio.max, smc.max);
+    }
 }
 
+/// What each design choice contributes (printed; the assertions are on the default).
 #[test]
 fn single_chain_variants() {
-    let base = Options::new(ControllerKind::Bio);
-    show("bio (default)", &single_chain(&base));
-    show(
-        "bio, no hold compensation",
-        &single_chain(&Options {
-            hold_compensation: false,
-            ..Options::new(ControllerKind::Bio)
-        }),
-    );
-    show(
-        "bio, measured velocity",
-        &single_chain(&Options {
-            use_velocity: true,
-            ..Options::new(ControllerKind::Bio)
-        }),
-    );
+    let bio = |f: &dyn Fn(&mut Options)| {
+        let mut o = Options::new(ControllerKind::Bio);
+        f(&mut o);
+        single_chain(&o)
+    };
+    let base = bio(&|_| {});
+    show("bio (default)", &base);
+    let no_hold = bio(&|o| o.hold_compensation = false);
+    show("bio, no hold compensation", &no_hold);
+    show("bio, measured velocity", &bio(&|o| o.use_velocity = true));
     show(
         "bio, observer without D",
-        &single_chain(&Options {
-            observer: ObserverSettings {
-                estimate_disturbance: false,
-                ..ObserverSettings::default()
-            },
-            ..Options::new(ControllerKind::Bio)
-        }),
+        &bio(&|o| o.observer.estimate_disturbance = false),
     );
-    show(
-        "bio, gamma = h^2/4",
-        &single_chain(&Options {
-            gains: ChainGains {
-                gamma: 90_000.0,
-                ..ChainGains::paper()
-            },
-            ..Options::new(ControllerKind::Bio)
-        }),
-    );
+    show("bio, no D feed-forward", &bio(&|o| o.disturbance_feedforward = false));
+    show("bio, gamma = h^2/4", &bio(&|o| o.gains.gamma = 90_000.0));
+    let clean = bio(&|o| {
+        o.amplitude = 0.0;
+        o.quantize = false;
+    });
+    show("bio, no disturbance", &clean);
     show(
         "smc, no hold compensation",
         &single_chain(&Options {
@@ -281,6 +300,10 @@ fn single_chain_variants() {
             ..Options::new(ControllerKind::Smc)
         }),
     );
+    // The hold compensation is what brings the error from tens of micrometres to below one.
+    assert!(no_hold.rms > 10.0 * base.rms);
+    // What is left is the sampled-data error of the law, not the disturbance.
+    assert!((clean.rms - base.rms).abs() < 0.1 * base.rms);
 }
 
 /// Three chains through the [`CycleController`] (three independent exact motors, separate
@@ -339,6 +362,18 @@ fn three_chains(kind: ControllerKind) -> (Result<(), ControlError>, Vector3<f64>
 
 #[test]
 fn three_chains_track_the_circle_through_the_cycle_controller() {
+    for kind in [ControllerKind::Smc, ControllerKind::Pd] {
+        let (result, pose, slider) = three_chains(kind);
+        println!(
+            "{}, 3 chains: {result:?}, max pose error y {:.3} um, z {:.3} um, beta {:.2e} deg; \
+             max slider error {:.3} um",
+            kind.name(),
+            pose[0] * 1e6,
+            pose[1] * 1e6,
+            pose[2].to_degrees(),
+            slider * 1e6
+        );
+    }
     let (result, pose, slider) = three_chains(ControllerKind::Bio);
     println!(
         "bio, 3 chains: max pose error y {:.3} um, z {:.3} um, beta {:.2e} deg; max slider \

@@ -306,7 +306,7 @@ impl CanopenNode {
             pdo,
             emcy: EmcyProducer::new(id, Duration::ZERO),
             sync: SyncConsumer::new(SyncConsumerConfig::default())
-                .unwrap_or_else(|_| unreachable_sync()),
+                .expect("the default SYNC consumer configuration (no counter) is valid"),
             heartbeats: HeartbeatConsumer::new(),
             od,
             powered: false,
@@ -725,7 +725,6 @@ impl CanopenNode {
         while let Some(f) = self.sdo.poll_transmit() {
             self.push_tx(TxKind::Sdo, f);
         }
-        self.drain_sdo(now);
         while let Some(f) = self.emcy.poll_transmit() {
             if self.may_send_emcy() {
                 self.push_tx(TxKind::Emcy, f);
@@ -902,9 +901,4 @@ impl CanopenNode {
         }
         self.push_event(NodeEvent::Written { index, sub, source });
     }
-}
-
-/// The default SYNC consumer configuration (no counter) is always valid.
-fn unreachable_sync() -> SyncConsumer {
-    panic!("the default SYNC consumer configuration is valid")
 }

@@ -8,6 +8,7 @@ mod can_cmd;
 mod config_cmd;
 mod error;
 mod kinematics;
+mod mcap_cmd;
 
 use std::process::ExitCode;
 
@@ -34,6 +35,9 @@ enum Command {
     /// Inverse and forward kinematics, for checking a calibration on site.
     #[command(subcommand)]
     Kinematics(kinematics::KinematicsCmd),
+    /// Run logs (MCAP): info on a complete or truncated file, recovery of a truncated one.
+    #[command(subcommand)]
+    Mcap(mcap_cmd::McapCmd),
 }
 
 /// Parse the arguments, run the command, map the outcome to an exit status.
@@ -50,6 +54,7 @@ pub fn main() -> ExitCode {
         Command::Can(cmd) => can_cmd::run(cmd),
         Command::Config(cmd) => config_cmd::run(cmd),
         Command::Kinematics(cmd) => kinematics::run(cmd),
+        Command::Mcap(cmd) => mcap_cmd::run(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

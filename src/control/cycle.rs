@@ -32,6 +32,10 @@ pub struct CycleSettings {
     /// (`t_{k+1} + T/2`) instead of its start (docs/control.md, "Hold compensation"). Not
     /// applied to the `paper` law, which is kept as printed.
     pub hold_compensation: bool,
+    /// Compensate the observers' estimate of the lumped disturbance `D` in the `bio` and
+    /// `smc` laws, in addition to the adaptive `Dhat` (docs/control.md, "Disturbance
+    /// feed-forward").
+    pub disturbance_feedforward: bool,
     /// Preload added to the chain-4 force of the minimum-norm distribution (N).
     pub f4_preload_n: f64,
     /// Rated torque of the chain-4 drive (N m), the unit of its CST target.
@@ -58,6 +62,7 @@ impl CycleSettings {
             observer: ObserverSettings::default(),
             cycle_s: f64::from(config.canopen.cycle_us) * 1e-6,
             hold_compensation: true,
+            disturbance_feedforward: true,
             f4_preload_n: 0.0,
             rated_torque_nm: f64::from(config.motor.rated_torque_mnm) * 1e-3,
             max_following_error_m: limits.max_following_error_m,
@@ -344,6 +349,11 @@ impl CycleController {
                 theta: est.theta,
                 omega: est.omega,
                 alpha: est.alpha,
+                disturbance: if self.settings.disturbance_feedforward {
+                    est.disturbance
+                } else {
+                    0.0
+                },
             };
             let r = out.reference[i];
             let ctl = &mut self.chains[i];

@@ -176,6 +176,11 @@ pub struct ChainState {
     pub omega: f64,
     /// `theta''` (rad/s^2).
     pub alpha: f64,
+    /// An estimate of the lumped disturbance `D` (rad/s^3) to compensate in addition to the
+    /// adaptive `Dhat` (the observer's, see
+    /// [`crate::control::CycleSettings::disturbance_feedforward`]); 0 for none. Used by `bio`
+    /// and `smc` only.
+    pub disturbance: f64,
 }
 
 /// What one chain's law computed, for logging.
@@ -250,13 +255,16 @@ impl PaperFilter {
         for _ in 0..Self::SUB_STEPS {
             let e = u - self.u_prime;
             let (rate, target) = if e > 0.0 {
-                let rate = p.a + 2.0 * e;
-                (rate, (p.b + p.d) * e / rate)
+                // (B + D) e / (A + 2 e), written so that no intermediate overflows.
+                (p.a + 2.0 * e, (p.b + p.d) / (p.a / e + 2.0))
             } else {
                 (p.a, 0.0)
             };
             if rate > 0.0 {
-                self.u_prime = target + (self.u_prime - target) * (-rate * h).exp();
+                let next = target + (self.u_prime - target) * (-rate * h).exp();
+                if next.is_finite() {
+                    self.u_prime = next;
+                }
             }
         }
         self.u_prime
@@ -402,6 +410,7 @@ impl ChainController {
             x.theta,
             x.omega,
             x.alpha,
+            x.disturbance,
             r.theta,
             r.omega,
             r.alpha,
@@ -488,17 +497,18 @@ impl ChainController {
         let dhat_clamped = dhat.abs() > g.dhat_limit;
         dhat = dhat.clamp(-g.dhat_limit, g.dhat_limit);
 
-        let xd3 = if self.kind == ControllerKind::Paper {
-            0.0
+        let (xd3, d_ff) = if self.kind == ControllerKind::Paper {
+            (0.0, 0.0)
         } else {
-            r.jerk
+            (r.jerk, x.disturbance)
         };
         let [k_e1, k_e2, k_e3] = self.coeff;
         let bu_without_dhat = xd3 + k_e1 * e1 + k_e2 * e2 + k_e3 * e3
             - self.a1 * x.alpha
             - self.a2 * x.omega
             - g.h * s
-            - switching;
+            - switching
+            - d_ff;
         let u_ff = self.feedforward(r);
         // Bounded so that a diverging `paper` run stays finite.
         let big = 1e6 * g.u_limit;
@@ -573,6 +583,7 @@ mod tests {
             theta: 1.0,
             omega: -3.0,
             alpha: 40.0,
+            disturbance: 0.0,
         };
         // A reference with constant jerk, so xd'''' = 0.
         let r = ChainReference {

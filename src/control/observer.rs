@@ -39,7 +39,8 @@ pub struct ObserverSettings {
     /// i.e. a density of about `3.3e5 * 1e-3 = 333`.
     pub jerk_noise_density: f64,
     /// Density of the random walk of `D` ((rad/s^3)^2 / s): how fast the lumped disturbance
-    /// may drift.
+    /// may drift. The default, 1e6, treats `D` as slowly varying (the paper's Assumption 1)
+    /// and leaves its fast part to the law (docs/control.md).
     pub disturbance_density: f64,
     /// Estimate `D` (otherwise the model has three states and `D = 0`).
     pub estimate_disturbance: bool,
@@ -53,7 +54,7 @@ impl Default for ObserverSettings {
             position_noise_rad: 1.4e-5,
             velocity_noise_rad_s: 0.05,
             jerk_noise_density: 333.0,
-            disturbance_density: 1e8,
+            disturbance_density: 1e6,
             estimate_disturbance: true,
         }
     }

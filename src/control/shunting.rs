@@ -118,10 +118,14 @@ impl ShuntingNeuron {
             return self.x;
         }
         if rate > 0.0 {
-            let c = p.b * s.max(0.0) - p.d * (-s).max(0.0);
-            let x_inf = c / rate;
+            // x_inf = c(s) / (A + |s|), written so that no intermediate overflows.
+            let share = s.abs() / rate;
+            let x_inf = if s >= 0.0 { p.b * share } else { -p.d * share };
             let decay = (-rate * dt).exp();
-            self.x = x_inf + (self.x - x_inf) * decay;
+            let next = x_inf + (self.x - x_inf) * decay;
+            if next.is_finite() {
+                self.x = next;
+            }
         }
         self.x = self.x.clamp(-p.d, p.b);
         self.x

@@ -51,6 +51,31 @@ pub struct LawOutput {
     pub torque_nm: f64,
     /// theta_d - theta of every chain (rad), for the following-error limit.
     pub following_error_rad: [f64; 4],
+    /// The reference pose at the instant the command takes effect: y, z (m), beta (rad).
+    pub desired_pose: [f64; 3],
+    /// The pose from the measured sliders 1-3 (forward kinematics): y, z (m), beta (rad).
+    pub measured_pose: [f64; 3],
+    /// The controller's internals per chain, for the log.
+    pub chains: [ChainTrace; 4],
+}
+
+/// One chain's controller internals in one cycle (chain 4: force path only).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ChainTrace {
+    /// Desired motor angle at the instant the command takes effect (rad).
+    pub theta_d: f64,
+    /// Observer estimates at that instant: theta (rad), theta' (rad/s), theta'' (rad/s^2).
+    pub theta: f64,
+    pub theta_dot: f64,
+    pub theta_ddot: f64,
+    /// The control u of eq. 35 ("Kv-scaled speed"), the sliding surface s (eq. 28), the
+    /// adaptive estimate Dhat (eq. 33), the switching term (sgn(s) or the shunting output).
+    pub u: f64,
+    pub s: f64,
+    pub dhat: f64,
+    pub switching: f64,
+    /// Slider force of the force distribution (N): f1..f4 (eq. 12, chain 4 in force mode).
+    pub force_n: f64,
 }
 
 /// Why the law refused to start or to go on.

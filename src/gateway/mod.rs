@@ -40,7 +40,7 @@ mod plan;
 mod process;
 
 pub use fault::GatewayFault;
-pub use law::{CycleLaw, DriveSample, LawError, LawInput, LawOutput, PoseSample};
+pub use law::{ChainTrace, CycleLaw, DriveSample, LawError, LawInput, LawOutput, PoseSample};
 pub use process::DriveUnits;
 
 use canopen::cia402::{Mode, Sequencer, SequencerConfig, SequencerStatus, ShutdownKind, State, Statusword};

@@ -94,7 +94,7 @@ impl fmt::Display for OfChain {
 pub enum TrajectoryError {
     /// The pose at `t` is outside the workspace (inverse kinematics fails; the source names
     /// the chain).
-    #[error("segment {index} ({label}) at t = {t:.4} s: {source}")]
+    #[error("{label} (segment {index}) at t = {t:.4} s: {source}")]
     Workspace {
         /// Index of the segment.
         index: usize,
@@ -108,7 +108,7 @@ pub enum TrajectoryError {
     },
     /// A limit is exceeded at `t`.
     #[error(
-        "segment {index} ({label}) at t = {t:.4} s: {quantity}{} is {}, {} the limit {}",
+        "{label} (segment {index}) at t = {t:.4} s: {quantity}{} is {}, {} the limit {}",
         OfChain(*chain),
         Shown(*quantity, *value),
         if quantity.is_lower_bound() { "below" } else { "above" },

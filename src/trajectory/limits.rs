@@ -29,7 +29,7 @@ pub struct MotionLimits {
 
 impl Default for MotionLimits {
     /// The paper's experiment (section 5): 6 m/min, 12 deg/s, 1 g per drive; 100 m/s^3 jerk,
-    /// 6000 rpm, 30 mm workspace margin, condition 6, 1 mm following error (the defaults of
+    /// 6000 rpm, 30 mm workspace margin, condition 6, 2 mm following error (the defaults of
     /// `config/default.toml`).
     fn default() -> Self {
         Self {
@@ -40,7 +40,7 @@ impl Default for MotionLimits {
             max_motor_speed_rad_s: 6000.0 * 2.0 * PI / 60.0,
             min_workspace_margin_m: 0.030,
             max_condition: 6.0,
-            max_following_error_m: 1e-3,
+            max_following_error_m: 2e-3,
         }
     }
 }

@@ -34,6 +34,7 @@ mod limits;
 mod paths;
 mod plan;
 mod scurve;
+mod stop;
 
 pub use check::{CheckReport, check};
 pub use error::{LimitQuantity, TrajectoryError};
@@ -45,6 +46,7 @@ pub use paths::{
 };
 pub use plan::{Adjustment, Plan, Segment, SegmentLabel, Trajectory};
 pub use scurve::SCurve;
+pub use stop::Stoppable;
 
 use hilgate_config::{Config, TrajectoryKind};
 

@@ -60,8 +60,8 @@ impl fmt::Display for SegmentLabel {
             Self::RunIn => write!(f, "circle run-in"),
             Self::Circle => write!(f, "circle"),
             Self::RunOut => write!(f, "circle run-out"),
-            Self::Move { prefix, to, run } => write!(f, "move to {prefix}{to} (run {run})"),
-            Self::Dwell { prefix, at, run } => write!(f, "dwell at {prefix}{at} (run {run})"),
+            Self::Move { prefix, to, run } => write!(f, "move to {prefix}{to} in run {run}"),
+            Self::Dwell { prefix, at, run } => write!(f, "dwell at {prefix}{at} in run {run}"),
             Self::Home => write!(f, "move home"),
         }
     }
@@ -89,7 +89,7 @@ pub(crate) enum Phase {
 
 impl Phase {
     /// `[phi, phi', phi'', phi''']` at `tau` seconds into the arc.
-    fn sample(&self, tau: f64) -> [f64; 4] {
+    pub(crate) fn sample_at(&self, tau: f64) -> [f64; 4] {
         match *self {
             Self::Steady { phi0, omega } => [phi0 + omega * tau, omega, 0.0, 0.0],
             Self::RampUp {
@@ -113,8 +113,8 @@ impl Phase {
 
     /// The phase advance over `duration`.
     pub(crate) fn advance(&self, duration: f64) -> f64 {
-        let end = self.sample(duration)[0];
-        let start = self.sample(0.0)[0];
+        let end = self.sample_at(duration)[0];
+        let start = self.sample_at(0.0)[0];
         end - start
     }
 }
@@ -170,7 +170,7 @@ impl Shape {
                 beta,
                 phase,
             } => {
-                let [p, p1, p2, p3] = phase.sample(tau);
+                let [p, p1, p2, p3] = phase.sample_at(tau);
                 let (s, c) = p.sin_cos();
                 let r = radius;
                 let p1s = p1 * p1;

@@ -8,6 +8,7 @@
 //! gateway's main job runs on a fresh clone with no arguments.
 
 mod error;
+pub mod faults;
 mod load;
 pub mod pdo;
 pub mod schema;
@@ -16,6 +17,7 @@ mod trajectory;
 mod validate;
 
 pub use error::{ConfigError, Issue};
+pub use faults::{FaultClock, FaultKind, SimFault};
 pub use load::{DEFAULT_TOML, from_toml_str, load_default, load_file};
 pub use pdo::{BusLoad, MapEntry, PdoConfig, PdoLayout, PdoSet};
 pub use schema::*;

@@ -8,6 +8,7 @@
 //! | `[simulation.perturbation]` | how the true plant differs from the nominal model |
 //! | `[simulation.friction]` | friction of each slider (Coulomb, tanh-smoothed, plus viscous) |
 //! | `[simulation.vision]` | the emulated binocular vision system |
+//! | `[[simulation.fault]]` | faults injected on demand (`faults.rs`) |
 //!
 //! The model behind every key is in `docs/plant.md`; [`check_simulation`] gives the allowed
 //! ranges.
@@ -52,6 +53,9 @@ pub struct SimulationConfig {
     pub friction: FrictionConfig,
     /// The emulated vision system.
     pub vision: VisionSimConfig,
+    /// Faults hil-sim injects on demand, `[[simulation.fault]]` (`faults.rs`); none by default.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub fault: Vec<crate::faults::SimFault>,
 }
 
 /// What the emulated drives add to the motor model of eq. 14.

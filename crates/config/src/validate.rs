@@ -53,6 +53,7 @@ pub(crate) fn check(config: &Config) -> Vec<Issue> {
     controller(&mut c, config);
     canopen(&mut c, config);
     simulation(&mut c, config);
+    crate::faults::check_faults(config, &mut c.issues);
     safety(&mut c, config);
     crate::trajectory::check_trajectory(config, &mut c.issues);
     c.issues

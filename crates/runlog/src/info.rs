@@ -41,6 +41,7 @@ pub struct MetadataInfo {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct Info {
     /// The file.
+    #[serde(serialize_with = "lossy_path")]
     pub path: PathBuf,
     /// File size [bytes].
     pub file_size: u64,
@@ -70,7 +71,8 @@ pub struct Info {
 impl Info {
     /// Last minus first message log time (zero with fewer than two messages).
     pub fn duration(&self) -> Duration {
-        self.log_time_range_ns.map_or(Duration::ZERO, |(a, b)| Duration::from_nanos(b - a))
+        self.log_time_range_ns
+            .map_or(Duration::ZERO, |(a, b)| Duration::from_nanos(b - a))
     }
 
     /// A topic by name.
@@ -80,8 +82,16 @@ impl Info {
 
     /// A metadata record by name (the first with that name).
     pub fn metadata(&self, name: &str) -> Option<&BTreeMap<String, String>> {
-        self.metadata.iter().find(|m| m.name == name).map(|m| &m.entries)
+        self.metadata
+            .iter()
+            .find(|m| m.name == name)
+            .map(|m| &m.entries)
     }
+}
+
+/// A path as a string, whatever its bytes (JSON has no other way to carry it).
+fn lossy_path<S: serde::Serializer>(p: &Path, s: S) -> Result<S::Ok, S::Error> {
+    s.collect_str(&p.display())
 }
 
 /// Footer record (opcode, length, 20-byte body) plus the closing magic [bytes].
@@ -93,7 +103,10 @@ const FOOTER_TAIL: u64 = 9 + 20 + 8;
 pub fn info(path: impl AsRef<Path>) -> Result<Info, ReadError> {
     let path = path.as_ref();
     let (mut file, len) = open_mcap(path)?;
-    let io = |source| ReadError::Io { path: path.to_path_buf(), source };
+    let io = |source| ReadError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
     if let Some(info) = from_summary(path, &mut file, len).map_err(io)? {
         return Ok(info);
     }
@@ -130,9 +143,13 @@ fn from_summary(path: &Path, file: &mut File, len: u64) -> std::io::Result<Optio
     let mut attachment_count = 0u64;
     let mut rest = &summary[..];
     while !rest.is_empty() {
-        let Some((opcode, body, next)) = split_record(rest) else { return Ok(None) };
+        let Some((opcode, body, next)) = split_record(rest) else {
+            return Ok(None);
+        };
         rest = next;
-        let Ok(record) = mcap::parse_record(opcode, body) else { return Ok(None) };
+        let Ok(record) = mcap::parse_record(opcode, body) else {
+            return Ok(None);
+        };
         match record {
             Record::Schema { header, .. } => {
                 schemas.insert(header.id, (header.name, header.encoding));
@@ -154,20 +171,30 @@ fn from_summary(path: &Path, file: &mut File, len: u64) -> std::io::Result<Optio
         if read_up_to(file, &mut buf)? != buf.len() {
             return Ok(None);
         }
-        let Some((op::METADATA, body, _)) = split_record(&buf) else { return Ok(None) };
+        let Some((op::METADATA, body, _)) = split_record(&buf) else {
+            return Ok(None);
+        };
         let Ok(Record::Metadata(m)) = mcap::parse_record(op::METADATA, body) else {
             return Ok(None);
         };
-        metadata.push(MetadataInfo { name: m.name, entries: m.metadata });
+        metadata.push(MetadataInfo {
+            name: m.name,
+            entries: m.metadata,
+        });
     }
     let (library, profile) = read_header(file)?;
     let topics = channels
         .into_iter()
         .map(|c| {
-            let (schema_name, schema_encoding) = schemas.get(&c.schema_id).cloned().unwrap_or_default();
+            let (schema_name, schema_encoding) =
+                schemas.get(&c.schema_id).cloned().unwrap_or_default();
             TopicInfo {
                 channel_id: c.id,
-                message_count: stats.channel_message_counts.get(&c.id).copied().unwrap_or(0),
+                message_count: stats
+                    .channel_message_counts
+                    .get(&c.id)
+                    .copied()
+                    .unwrap_or(0),
                 topic: c.topic,
                 schema_name,
                 schema_encoding,
@@ -228,11 +255,11 @@ fn scan(path: &Path, len: u64) -> Result<Info, ReadError> {
     let mut truncated = None;
     while let Some(item) = s.next_item()? {
         match item {
-            Item::Record(r) => acc.record(r, false),
+            Item::Record(r) => acc.record(r),
             Item::Chunk { records } => {
                 acc.chunk_count += 1;
                 for r in records {
-                    acc.record(r, true);
+                    acc.record(r);
                 }
             }
             Item::DataEnd => {
@@ -292,14 +319,15 @@ struct Accumulator {
 }
 
 impl Accumulator {
-    fn record(&mut self, r: Record<'static>, _in_chunk: bool) {
+    fn record(&mut self, r: Record<'static>) {
         match r {
             Record::Header(h) => {
                 self.library = h.library;
                 self.profile = h.profile;
             }
             Record::Schema { header, .. } => {
-                self.schemas.insert(header.id, (header.name, header.encoding));
+                self.schemas
+                    .insert(header.id, (header.name, header.encoding));
             }
             Record::Channel(c) => {
                 self.channels.insert(c.id, c);
@@ -310,9 +338,10 @@ impl Accumulator {
                 self.range = Some(self.range.map_or((t, t), |(a, b)| (a.min(t), b.max(t))));
             }
             Record::Attachment { .. } => self.attachment_count += 1,
-            Record::Metadata(m) => {
-                self.metadata.push(MetadataInfo { name: m.name, entries: m.metadata })
-            }
+            Record::Metadata(m) => self.metadata.push(MetadataInfo {
+                name: m.name,
+                entries: m.metadata,
+            }),
             _ => {}
         }
     }

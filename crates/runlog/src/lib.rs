@@ -55,4 +55,6 @@ pub use record::{
 pub use recover::{RecoverError, RecoverStats, recover};
 pub use scan::{ReadError, Truncation};
 pub use topics::{MESSAGE_ENCODING, SCHEMA_ENCODING, TOPICS, TopicSpec, schema};
-pub use writer::{LogConfig, LogError, LogProducer, LogSender, RunLogger, RunStats, WRITER_THREAD_NAME};
+pub use writer::{
+    LogConfig, LogError, LogProducer, LogSender, RunLogger, RunStats, WRITER_THREAD_NAME,
+};

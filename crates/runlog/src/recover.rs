@@ -5,8 +5,8 @@ use std::collections::HashSet;
 use std::fs::{self, File};
 use std::path::{Path, PathBuf};
 
-use mcap::records::Record;
 use mcap::Attachment;
+use mcap::records::Record;
 
 use crate::scan::{Item, ReadError, Scanner, Truncation};
 use crate::sink::FileSink;
@@ -81,12 +81,16 @@ pub fn recover(
 ) -> Result<RecoverStats, RecoverError> {
     let (input, output) = (input.as_ref(), output.as_ref());
     if same_file(input, output) {
-        return Err(RecoverError::SameFile { path: output.to_path_buf() });
+        return Err(RecoverError::SameFile {
+            path: output.to_path_buf(),
+        });
     }
     // Check the input before touching the output.
     let scanner = Scanner::open(input)?;
-    let file = File::create(output)
-        .map_err(|source| RecoverError::Create { path: output.to_path_buf(), source })?;
+    let file = File::create(output).map_err(|source| RecoverError::Create {
+        path: output.to_path_buf(),
+        source,
+    })?;
     let result = copy(scanner, file, output);
     if result.is_err() {
         let _ = fs::remove_file(output);
@@ -104,7 +108,10 @@ fn same_file(a: &Path, b: &Path) -> bool {
 }
 
 fn copy(mut scanner: Scanner, file: File, output: &Path) -> Result<RecoverStats, RecoverError> {
-    let werr = |source| RecoverError::Write { path: output.to_path_buf(), source };
+    let werr = |source| RecoverError::Write {
+        path: output.to_path_buf(),
+        source,
+    };
     let mut w = mcap_options(mcap::WriteOptions::DEFAULT_CHUNK_SIZE)
         .create(FileSink::new(file, false))
         .map_err(werr)?;
@@ -145,25 +152,29 @@ impl Copier {
         r: Record<'static>,
     ) -> Result<(), mcap::McapError> {
         match r {
-            Record::Schema { header, data } => {
-                if header.id != 0 && self.schemas.insert(header.id) {
-                    w.add_schema_with_id(header.id, &header.name, &header.encoding, &data)?;
-                    self.stats.schemas += 1;
-                }
+            Record::Schema { header, data }
+                if header.id != 0 && !self.schemas.contains(&header.id) =>
+            {
+                self.schemas.insert(header.id);
+                w.add_schema_with_id(header.id, &header.name, &header.encoding, &data)?;
+                self.stats.schemas += 1;
             }
-            Record::Channel(ch) => {
-                if self.channels.insert(ch.id) {
-                    // A channel whose schema never appeared is kept without one.
-                    let schema_id = if self.schemas.contains(&ch.schema_id) { ch.schema_id } else { 0 };
-                    w.add_channel_with_id(
-                        ch.id,
-                        schema_id,
-                        &ch.topic,
-                        &ch.message_encoding,
-                        &ch.metadata,
-                    )?;
-                    self.stats.channels += 1;
-                }
+            Record::Channel(ch) if !self.channels.contains(&ch.id) => {
+                self.channels.insert(ch.id);
+                // A channel whose schema never appeared is kept without one.
+                let schema_id = if self.schemas.contains(&ch.schema_id) {
+                    ch.schema_id
+                } else {
+                    0
+                };
+                w.add_channel_with_id(
+                    ch.id,
+                    schema_id,
+                    &ch.topic,
+                    &ch.message_encoding,
+                    &ch.metadata,
+                )?;
+                self.stats.channels += 1;
             }
             Record::Message { header, data } => {
                 if !self.channels.contains(&header.channel_id) {

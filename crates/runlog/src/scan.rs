@@ -61,7 +61,7 @@ pub struct Truncation {
 pub(crate) enum Item {
     /// A record outside any chunk (never a chunk).
     Record(Record<'static>),
-    /// A whole chunk with a valid CRC, at `offset`: its records, in order.
+    /// A whole chunk with a valid CRC: its records, in order.
     Chunk { records: Vec<Record<'static>> },
     /// The Data End record: the summary section follows.
     DataEnd,
@@ -99,12 +99,18 @@ impl Scanner {
     }
 
     fn io(&self, source: io::Error) -> ReadError {
-        ReadError::Io { path: self.path.clone(), source }
+        ReadError::Io {
+            path: self.path.clone(),
+            source,
+        }
     }
 
     fn stop(&mut self, reason: String) -> Item {
         self.done = true;
-        Item::Truncated(Truncation { valid_up_to: self.pos, reason })
+        Item::Truncated(Truncation {
+            valid_up_to: self.pos,
+            reason,
+        })
     }
 
     /// The next item; `None` after [`Item::DataEnd`] or [`Item::Truncated`].
@@ -115,7 +121,9 @@ impl Scanner {
         loop {
             let left = self.len - self.pos;
             if left == 0 {
-                return Ok(Some(self.stop("the file ends with no Data End record".into())));
+                return Ok(Some(
+                    self.stop("the file ends with no Data End record".into()),
+                ));
             }
             if left < PREFIX {
                 let reason = format!("the file ends inside a record header ({left} bytes left)");
@@ -134,12 +142,16 @@ impl Scanner {
                     left - PREFIX
                 );
                 // Leave the reader where the record starts.
-                self.r.seek_relative(-(PREFIX as i64)).map_err(|e| self.io(e))?;
+                self.r
+                    .seek_relative(-(PREFIX as i64))
+                    .map_err(|e| self.io(e))?;
                 return Ok(Some(self.stop(reason)));
             }
             // Records the scan has no use for are skipped without reading them.
             if matches!(opcode, op::MESSAGE_INDEX) || opcode >= 0x80 {
-                self.r.seek_relative(body_len as i64).map_err(|e| self.io(e))?;
+                self.r
+                    .seek_relative(body_len as i64)
+                    .map_err(|e| self.io(e))?;
                 self.pos += PREFIX + body_len;
                 continue;
             }
@@ -173,27 +185,41 @@ impl Scanner {
 /// Every record of a chunk, or why the chunk is unusable (bad CRC, cut inner record,
 /// unsupported compression).
 fn read_chunk(body: &[u8]) -> Result<Vec<Record<'static>>, String> {
-    let Record::Chunk { header, data } = mcap::parse_record(op::CHUNK, body).map_err(|e| e.to_string())?
+    let Record::Chunk { header, data } =
+        mcap::parse_record(op::CHUNK, body).map_err(|e| e.to_string())?
     else {
         return Err("not a chunk".into());
     };
     let reader = mcap::read::ChunkReader::new(header, &data).map_err(|e| e.to_string())?;
-    reader.map(|r| r.map(Record::into_owned).map_err(|e| e.to_string())).collect()
+    reader
+        .map(|r| r.map(Record::into_owned).map_err(|e| e.to_string()))
+        .collect()
 }
 
 /// Opens `path`, checks the leading magic, returns the file (positioned after the magic)
 /// and its length.
 pub(crate) fn open_mcap(path: &Path) -> Result<(File, u64), ReadError> {
-    let mut file =
-        File::open(path).map_err(|source| ReadError::Open { path: path.to_path_buf(), source })?;
-    let io = |source| ReadError::Io { path: path.to_path_buf(), source };
+    let mut file = File::open(path).map_err(|source| ReadError::Open {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let io = |source| ReadError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
     let meta = file.metadata().map_err(io)?;
     if meta.is_dir() {
         let source = io::Error::new(io::ErrorKind::IsADirectory, "is a directory");
-        return Err(ReadError::Open { path: path.to_path_buf(), source });
+        return Err(ReadError::Open {
+            path: path.to_path_buf(),
+            source,
+        });
     }
     let len = meta.len();
-    let not = |why| ReadError::NotMcap { path: path.to_path_buf(), why };
+    let not = |why| ReadError::NotMcap {
+        path: path.to_path_buf(),
+        why,
+    };
     if len == 0 {
         return Err(not("empty file"));
     }

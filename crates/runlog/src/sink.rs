@@ -26,7 +26,11 @@ impl FileSink {
 
     /// Closes the file, syncing it to the disk first if so configured.
     pub(crate) fn close(self) -> io::Result<()> {
-        if self.sync { self.file.sync_all() } else { Ok(()) }
+        if self.sync {
+            self.file.sync_all()
+        } else {
+            Ok(())
+        }
     }
 }
 
@@ -51,7 +55,10 @@ impl Seek for FileSink {
         match pos {
             SeekFrom::Current(0) | SeekFrom::End(0) => Ok(self.pos),
             SeekFrom::Start(p) if p == self.pos => Ok(self.pos),
-            _ => Err(io::Error::new(io::ErrorKind::Unsupported, "the run log is append-only")),
+            _ => Err(io::Error::new(
+                io::ErrorKind::Unsupported,
+                "the run log is append-only",
+            )),
         }
     }
 

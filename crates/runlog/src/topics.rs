@@ -24,7 +24,11 @@ pub struct TopicSpec {
 }
 
 const fn spec<P: Payload>(topic: &'static str, description: &'static str) -> TopicSpec {
-    TopicSpec { topic, schema_name: P::SCHEMA_NAME, description }
+    TopicSpec {
+        topic,
+        schema_name: P::SCHEMA_NAME,
+        description,
+    }
 }
 
 /// Every topic a run log has, in channel-id order (channel id = index + 1). All channels are
@@ -33,15 +37,24 @@ const fn spec<P: Payload>(topic: &'static str, description: &'static str) -> Top
 pub const TOPICS: [TopicSpec; 11] = [
     spec::<FrameRecord>("/can/frames", "every CAN frame, both directions"),
     spec::<PoseRecord>("/pose/desired", "the reference pose"),
-    spec::<PoseRecord>("/pose/actual", "the emulator's true pose (simulated runs only)"),
+    spec::<PoseRecord>(
+        "/pose/actual",
+        "the emulator's true pose (simulated runs only)",
+    ),
     spec::<PoseRecord>("/pose/measured", "the vision node's measured pose"),
     spec::<ChainRecord>("/chain/1", "chain 1 controller state, each cycle"),
     spec::<ChainRecord>("/chain/2", "chain 2 controller state, each cycle"),
     spec::<ChainRecord>("/chain/3", "chain 3 controller state, each cycle"),
-    spec::<ChainRecord>("/chain/4", "chain 4 (redundant, force-controlled) state, each cycle"),
+    spec::<ChainRecord>(
+        "/chain/4",
+        "chain 4 (redundant, force-controlled) state, each cycle",
+    ),
     spec::<CycleRecord>("/cycle", "timing of each control cycle"),
     spec::<EventRecord>("/events", "events: level, code, text"),
-    spec::<FoxgloveLog<'static>>("/log", "the events again as foxglove.Log, for the Log panel"),
+    spec::<FoxgloveLog<'static>>(
+        "/log",
+        "the events again as foxglove.Log, for the Log panel",
+    ),
 ];
 
 /// Index into [`TOPICS`].

@@ -243,26 +243,40 @@ impl RunLogger {
         let path = path.as_ref().to_path_buf();
         validate(config)?;
         let started = Instant::now();
-        let file = File::create(&path)
-            .map_err(|source| LogError::Create { path: path.clone(), source })?;
-        let werr = |source| LogError::Write { path: path.clone(), source };
+        let file = File::create(&path).map_err(|source| LogError::Create {
+            path: path.clone(),
+            source,
+        })?;
+        let werr = |source| LogError::Write {
+            path: path.clone(),
+            source,
+        };
         let mut mcap = mcap_options(config.chunk_size)
             .create(FileSink::new(file, config.sync_on_flush))
             .map_err(werr)?;
         let channel_ids = declare_topics(&mut mcap).map_err(werr)?;
-        let unix_ms =
-            SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_millis()).unwrap_or(0);
-        for (name, map) in
-            [(META_CONFIG, metadata.config_map()), (META_RUN, metadata.run_map(unix_ms))]
-        {
-            mcap.write_metadata(&Metadata { name: name.to_owned(), metadata: map })
-                .map_err(werr)?;
+        let unix_ms = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_millis())
+            .unwrap_or(0);
+        for (name, map) in [
+            (META_CONFIG, metadata.config_map()),
+            (META_RUN, metadata.run_map(unix_ms)),
+        ] {
+            mcap.write_metadata(&Metadata {
+                name: name.to_owned(),
+                metadata: map,
+            })
+            .map_err(werr)?;
         }
         mcap.flush().map_err(werr)?;
 
         let (producer, consumer) = rtrb::RingBuffer::new(config.queue_capacity);
         let (tx, rx) = mpsc::sync_channel(config.sender_capacity);
-        let shared = Arc::new(Shared { dropped: AtomicU64::new(0), stop: AtomicBool::new(false) });
+        let shared = Arc::new(Shared {
+            dropped: AtomicU64::new(0),
+            stop: AtomicBool::new(false),
+        });
         let worker = Worker {
             mcap,
             consumer,
@@ -285,8 +299,20 @@ impl RunLogger {
             .name(WRITER_THREAD_NAME.to_owned())
             .spawn(move || worker.run())
             .map_err(LogError::Spawn)?;
-        let producer = LogProducer { producer, dropped: 0, shared: shared.clone() };
-        Ok((producer, RunLogger { thread: Some(thread), shared, sender: LogSender { tx }, path }))
+        let producer = LogProducer {
+            producer,
+            dropped: 0,
+            shared: shared.clone(),
+        };
+        Ok((
+            producer,
+            RunLogger {
+                thread: Some(thread),
+                shared,
+                sender: LogSender { tx },
+                path,
+            },
+        ))
     }
 
     /// A non-RT handle to log from other threads.
@@ -356,7 +382,12 @@ pub(crate) fn mcap_options(chunk_size: u64) -> mcap::WriteOptions {
         .chunk_size(Some(chunk_size))
         .disable_seeking(true)
         .profile("")
-        .library(concat!("hilgate-runlog/", env!("CARGO_PKG_VERSION"), "; ", "mcap-rust/0.26"))
+        .library(concat!(
+            "hilgate-runlog/",
+            env!("CARGO_PKG_VERSION"),
+            "; ",
+            "mcap-rust/0.26"
+        ))
 }
 
 /// Adds every schema and channel of the contract; returns the channel ids in topic order.
@@ -420,7 +451,10 @@ impl Worker {
                 self.write(&r)?;
                 n += 1;
             }
-            if self.chunk_opened.is_some_and(|t| t.elapsed() >= self.flush_interval) {
+            if self
+                .chunk_opened
+                .is_some_and(|t| t.elapsed() >= self.flush_interval)
+            {
                 self.mcap.flush().map_err(|e| self.err(e))?;
                 self.chunk_opened = None;
             }
@@ -434,7 +468,10 @@ impl Worker {
     }
 
     fn err(&self, source: mcap::McapError) -> LogError {
-        LogError::Write { path: self.path.clone(), source }
+        LogError::Write {
+            path: self.path.clone(),
+            source,
+        }
     }
 
     fn write(&mut self, record: &Record) -> Result<(), LogError> {
@@ -481,7 +518,9 @@ impl Worker {
             publish_time: ns,
         };
         self.sequence[topic] = self.sequence[topic].wrapping_add(1);
-        self.mcap.write_to_known_channel(&header, &self.buf).map_err(|e| self.err(e))?;
+        self.mcap
+            .write_to_known_channel(&header, &self.buf)
+            .map_err(|e| self.err(e))?;
         self.messages += 1;
         if self.chunk_opened.is_none() {
             self.chunk_opened = Some(Instant::now());
@@ -496,18 +535,26 @@ impl Worker {
         m.insert("messages".to_owned(), self.messages.to_string());
         m.insert("queue_dropped".to_owned(), dropped.to_string());
         m.insert("invalid".to_owned(), self.invalid.to_string());
-        m.insert("wall_duration_s".to_owned(), format!("{:.3}", self.started.elapsed().as_secs_f64()));
+        m.insert(
+            "wall_duration_s".to_owned(),
+            format!("{:.3}", self.started.elapsed().as_secs_f64()),
+        );
         if let Some((a, b)) = self.t_us_range {
             m.insert("first_t_us".to_owned(), a.to_string());
             m.insert("last_t_us".to_owned(), b.to_string());
         }
-        let meta = Metadata { name: META_RUN_STATS.to_owned(), metadata: m };
+        let meta = Metadata {
+            name: META_RUN_STATS.to_owned(),
+            metadata: m,
+        };
         self.mcap.write_metadata(&meta).map_err(|e| self.err(e))?;
         let summary = self.mcap.finish().map_err(|e| self.err(e))?;
         let sink = self.mcap.into_inner();
         let bytes = sink.position();
-        sink.close()
-            .map_err(|e| LogError::Write { path: self.path.clone(), source: e.into() })?;
+        sink.close().map_err(|e| LogError::Write {
+            path: self.path.clone(),
+            source: e.into(),
+        })?;
         Ok(RunStats {
             records: self.records,
             messages: self.messages,

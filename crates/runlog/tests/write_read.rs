@@ -45,7 +45,12 @@ fn validate(schema: &Value, v: &Value, at: &str) {
         assert!(s.chars().count() as u64 <= n, "{at}: string too long");
     }
     if let Some(obj) = v.as_object() {
-        for r in schema.get("required").and_then(Value::as_array).into_iter().flatten() {
+        for r in schema
+            .get("required")
+            .and_then(Value::as_array)
+            .into_iter()
+            .flatten()
+        {
             assert!(obj.contains_key(r.as_str().unwrap()), "{at}: missing {r}");
         }
         if let Some(props) = schema.get("properties").and_then(Value::as_object) {
@@ -71,7 +76,8 @@ fn every_record_kind_round_trips_through_the_mcap_crate() {
     let dir = tempdir();
     let path = dir.path().join("run.mcap");
     let cycles = 120;
-    let (mut p, logger) = RunLogger::create_with(&path, &metadata(), &LogConfig::default()).unwrap();
+    let (mut p, logger) =
+        RunLogger::create_with(&path, &metadata(), &LogConfig::default()).unwrap();
     let mut pushed = 0;
     for k in 0..cycles {
         for r in cycle_records(k) {
@@ -96,16 +102,23 @@ fn every_record_kind_round_trips_through_the_mcap_crate() {
 
     // Schemas and channels, from the summary.
     let summary = summary(&path);
-    let declared: BTreeSet<(&str, &str)> =
-        summary.channels.values().map(|c| (c.topic.as_str(), c.schema.as_ref().unwrap().name.as_str())).collect();
-    let contract: BTreeSet<(&str, &str)> = TOPICS.iter().map(|t| (t.topic, t.schema_name)).collect();
+    let declared: BTreeSet<(&str, &str)> = summary
+        .channels
+        .values()
+        .map(|c| (c.topic.as_str(), c.schema.as_ref().unwrap().name.as_str()))
+        .collect();
+    let contract: BTreeSet<(&str, &str)> =
+        TOPICS.iter().map(|t| (t.topic, t.schema_name)).collect();
     assert_eq!(declared, contract);
     for c in summary.channels.values() {
         assert_eq!(c.message_encoding, "json");
         let s = c.schema.as_ref().unwrap();
         assert_eq!(s.encoding, "jsonschema");
         let schema: Value = serde_json::from_slice(&s.data).expect("schema is JSON");
-        assert_eq!(schema["$schema"], "https://json-schema.org/draft/2020-12/schema");
+        assert_eq!(
+            schema["$schema"],
+            "https://json-schema.org/draft/2020-12/schema"
+        );
         assert_eq!(schema["type"], "object");
         assert_eq!(schema["title"], s.name);
         let props = schema["properties"].as_object().unwrap();
@@ -122,15 +135,28 @@ fn every_record_kind_round_trips_through_the_mcap_crate() {
     let msgs = read_messages(&path);
     let c = counts(&msgs);
     assert_eq!(c["/can/frames"], 10 * cycles);
-    for t in ["/pose/desired", "/pose/actual", "/pose/measured", "/chain/1", "/chain/4", "/cycle"] {
+    for t in [
+        "/pose/desired",
+        "/pose/actual",
+        "/pose/measured",
+        "/chain/1",
+        "/chain/4",
+        "/cycle",
+    ] {
         assert_eq!(c[t], cycles, "{t}");
     }
     assert_eq!(c["/events"], events);
     assert_eq!(c["/log"], events);
     for m in &msgs {
-        let schema: Value =
-            serde_json::from_slice(&summary.schemas.values().find(|s| s.name == m.schema_name).unwrap().data)
-                .unwrap();
+        let schema: Value = serde_json::from_slice(
+            &summary
+                .schemas
+                .values()
+                .find(|s| s.name == m.schema_name)
+                .unwrap()
+                .data,
+        )
+        .unwrap();
         validate(&schema, &m.json, &m.topic);
         assert_eq!(m.publish_time, m.log_time);
         if let Some(t) = m.json.get("t_us") {
@@ -138,12 +164,20 @@ fn every_record_kind_round_trips_through_the_mcap_crate() {
         }
     }
     // Per-topic sequence numbers count from 0.
-    let seqs: Vec<u32> = msgs.iter().filter(|m| m.topic == "/chain/2").map(|m| m.sequence).collect();
+    let seqs: Vec<u32> = msgs
+        .iter()
+        .filter(|m| m.topic == "/chain/2")
+        .map(|m| m.sequence)
+        .collect();
     assert_eq!(seqs, (0..cycles as u32).collect::<Vec<_>>());
 
     // Decoded values.
     let at = |topic: &str, t_us: u64| {
-        msgs.iter().find(|m| m.topic == topic && m.log_time == t_us * 1000).unwrap().json.clone()
+        msgs.iter()
+            .find(|m| m.topic == topic && m.log_time == t_us * 1000)
+            .unwrap()
+            .json
+            .clone()
     };
     let tpdo = msgs
         .iter()
@@ -154,13 +188,29 @@ fn every_record_kind_round_trips_through_the_mcap_crate() {
         json!({"t_us": 4000, "dir": "rx", "id": 0x183, "extended": false, "rtr": false, "len": 8,
                "data": [0x37, 0x16, 1, 2, 3, 4, 5, 6]})
     );
-    let sync = msgs.iter().find(|m| m.topic == "/can/frames" && m.json["id"] == 0x80).unwrap();
-    assert_eq!((sync.json["len"].clone(), sync.json["data"].clone(), sync.json["dir"].clone()), (json!(0), json!([]), json!("tx")));
-    let Record::Pose(want) = cycle_records(3)[11] else { panic!() };
+    let sync = msgs
+        .iter()
+        .find(|m| m.topic == "/can/frames" && m.json["id"] == 0x80)
+        .unwrap();
+    assert_eq!(
+        (
+            sync.json["len"].clone(),
+            sync.json["data"].clone(),
+            sync.json["dir"].clone()
+        ),
+        (json!(0), json!([]), json!("tx"))
+    );
+    let Record::Pose(want) = cycle_records(3)[11] else {
+        panic!()
+    };
     let got: PoseRecordJson = serde_json::from_value(at("/pose/actual", 6000)).unwrap();
     assert_eq!(want.which, PoseSource::Actual);
     assert_eq!(got.which, "actual");
-    for (a, b) in [(got.y_mm, want.y_mm), (got.z_mm, want.z_mm), (got.beta_deg, want.beta_deg)] {
+    for (a, b) in [
+        (got.y_mm, want.y_mm),
+        (got.z_mm, want.z_mm),
+        (got.beta_deg, want.beta_deg),
+    ] {
         assert!(close(a, b), "{a} vs {b}");
     }
     let chain4 = at("/chain/4", 10_000);
@@ -172,10 +222,16 @@ fn every_record_kind_round_trips_through_the_mcap_crate() {
     let cycle = at("/cycle", 194_000);
     assert_eq!(cycle["cycle"], 97);
     assert_eq!(cycle["overrun"], true);
-    assert_eq!(cycle["queue_dropped"], 0, "push replaces the caller's value");
+    assert_eq!(
+        cycle["queue_dropped"], 0,
+        "push replaces the caller's value"
+    );
     assert_eq!(cycle["wake_latency_ns"], -3000 + 6000);
     let ev = at("/events", 100_000);
-    assert_eq!(ev, json!({"t_us": 100_000, "level": "info", "code": 100, "text": "cycle 50 reached", "truncated": false}));
+    assert_eq!(
+        ev,
+        json!({"t_us": 100_000, "level": "info", "code": 100, "text": "cycle 50 reached", "truncated": false})
+    );
     let log = at("/log", 100_000);
     assert_eq!(
         log,
@@ -191,9 +247,17 @@ fn every_record_kind_round_trips_through_the_mcap_crate() {
 
     // Metadata: config, run, run_stats.
     let bytes = std::fs::read(&path).unwrap();
-    let names: Vec<&str> = summary.metadata_indexes.iter().map(|m| m.name.as_str()).collect();
+    let names: Vec<&str> = summary
+        .metadata_indexes
+        .iter()
+        .map(|m| m.name.as_str())
+        .collect();
     assert_eq!(names, ["config", "run", "run_stats"]);
-    let meta = |i: usize| mcap::read::metadata(&bytes, &summary.metadata_indexes[i]).unwrap().metadata;
+    let meta = |i: usize| {
+        mcap::read::metadata(&bytes, &summary.metadata_indexes[i])
+            .unwrap()
+            .metadata
+    };
     assert_eq!(meta(0)["toml"], CONFIG_TOML);
     let run = meta(1);
     assert_eq!(run["controller"], "asmc");
@@ -222,7 +286,10 @@ fn assert_json_close(a: &Value, b: &Value) {
             }
         }
         (Value::Number(x), Value::Number(y)) if x.is_f64() || y.is_f64() => {
-            assert!(close(x.as_f64().unwrap(), y.as_f64().unwrap()), "{x} vs {y}");
+            assert!(
+                close(x.as_f64().unwrap(), y.as_f64().unwrap()),
+                "{x} vs {y}"
+            );
         }
         _ => assert_eq!(a, b),
     }
@@ -251,7 +318,10 @@ fn non_finite_numbers_are_written_as_null() {
     logger.finish().unwrap();
     let msgs = read_messages(&path);
     assert_eq!(msgs.len(), 1);
-    assert_eq!(msgs[0].json, json!({"t_us": 1, "which": "measured", "y_mm": null, "z_mm": null, "beta_deg": 1.5}));
+    assert_eq!(
+        msgs[0].json,
+        json!({"t_us": 1, "which": "measured", "y_mm": null, "z_mm": null, "beta_deg": 1.5})
+    );
 }
 
 #[test]
@@ -262,7 +332,12 @@ fn non_rt_senders_and_the_producer_log_into_one_file() {
     let sender = logger.sender();
     // Start-up code logs before the RT thread runs.
     assert!(sender.event(0, Level::Info, 1, "start-up"));
-    assert!(p.push(Record::event(1, Level::Info, 2, "producer before the RT thread")));
+    assert!(p.push(Record::event(
+        1,
+        Level::Info,
+        2,
+        "producer before the RT thread"
+    )));
     let threads: Vec<_> = (0..3u64)
         .map(|i| {
             let s = sender.clone();
@@ -275,7 +350,10 @@ fn non_rt_senders_and_the_producer_log_into_one_file() {
         .collect();
     let rt = std::thread::spawn(move || {
         for k in 0..100 {
-            assert!(push_wait(&mut p, Record::event(1000 + k, Level::Error, 9, "rt")));
+            assert!(push_wait(
+                &mut p,
+                Record::event(1000 + k, Level::Error, 9, "rt")
+            ));
         }
         p
     });
@@ -303,7 +381,10 @@ fn dropping_the_logger_still_writes_a_summary() {
         }
     }
     let s = summary(&path);
-    assert_eq!(s.stats.unwrap().message_count, cycle_records(1).len() as u64);
+    assert_eq!(
+        s.stats.unwrap().message_count,
+        cycle_records(1).len() as u64
+    );
 }
 
 #[test]
@@ -311,7 +392,10 @@ fn a_bad_path_or_configuration_is_an_error_not_a_panic() {
     let dir = tempdir();
     let err = RunLogger::create(dir.path().join("no/such/dir/run.mcap"), &metadata()).unwrap_err();
     assert!(err.to_string().starts_with("cannot create"), "{err}");
-    let bad = LogConfig { queue_capacity: 1, ..LogConfig::default() };
+    let bad = LogConfig {
+        queue_capacity: 1,
+        ..LogConfig::default()
+    };
     let err = RunLogger::create_with(dir.path().join("x.mcap"), &metadata(), &bad).unwrap_err();
     assert!(err.to_string().contains("queue_capacity"), "{err}");
 }

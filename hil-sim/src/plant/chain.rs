@@ -123,6 +123,20 @@ impl ChainCompliance {
         self.stiffness * (s - z - self.geometry_error[i]) + self.damping * (s_dot - z_dot)
     }
 
+    /// The four chain forces (N) for nut positions and velocities and slider positions and
+    /// velocities (m, m/s).
+    #[must_use]
+    #[inline]
+    pub fn forces(
+        &self,
+        s: &Vector4<f64>,
+        s_dot: &Vector4<f64>,
+        z: &Vector4<f64>,
+        z_dot: &Vector4<f64>,
+    ) -> Vector4<f64> {
+        (s - z - self.geometry_error) * self.stiffness + (s_dot - z_dot) * self.damping
+    }
+
     /// The spring's deflection `s - z - err_i` (m) of chain index `i`.
     #[must_use]
     pub fn deflection(&self, i: usize, s: f64, z: f64) -> f64 {

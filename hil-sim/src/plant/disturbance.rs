@@ -19,7 +19,8 @@ pub struct Disturbance {
     amplitude: f64,
     hold_us: u64,
     rngs: [ChaCha8Rng; 4],
-    window: Option<u64>,
+    /// Start of the next window (us); `0` before the first sample.
+    next_window_us: u64,
     values: [f64; 4],
 }
 
@@ -31,7 +32,7 @@ impl Disturbance {
             amplitude,
             hold_us: u64::from(hold_us.max(1)),
             rngs: Chain::ALL.map(|c| stream(seed, Stream::Disturbance(c))),
-            window: None,
+            next_window_us: 0,
             values: [0.0; 4],
         }
     }
@@ -43,15 +44,15 @@ impl Disturbance {
     }
 
     /// The values for a sub-step starting at `t_us`, drawing new samples when a new window
-    /// starts.
+    /// starts. `t_us` must not decrease from call to call.
     #[inline]
     pub fn at(&mut self, t_us: u64) -> [f64; 4] {
         if self.amplitude == 0.0 {
             return [0.0; 4];
         }
-        let window = t_us / self.hold_us;
-        if self.window != Some(window) {
-            self.window = Some(window);
+        // Times only increase, so a new window starts when t reaches the next boundary.
+        if t_us >= self.next_window_us {
+            self.next_window_us = (t_us / self.hold_us + 1) * self.hold_us;
             for (v, rng) in self.values.iter_mut().zip(self.rngs.iter_mut()) {
                 *v = self.amplitude * uniform01(rng);
             }

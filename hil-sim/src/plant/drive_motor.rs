@@ -112,6 +112,16 @@ impl Zoh {
     pub fn apply(&self, x: &Vector4<f64>, command: f64, t_load: f64, d: f64) -> Vector4<f64> {
         self.ad * x + self.bd * Vector3::new(command, t_load, d)
     }
+
+    /// [`Zoh::apply`] for a model whose fourth state stays zero (speed loop): the 3x3 blocks.
+    #[must_use]
+    #[inline]
+    fn apply3(&self, x: &Vector4<f64>, command: f64, t_load: f64, d: f64) -> Vector4<f64> {
+        let ad = self.ad.fixed_view::<3, 3>(0, 0);
+        let bd = self.bd.fixed_view::<3, 3>(0, 0);
+        let y = ad * x.fixed_rows::<3>(0) + bd * Vector3::new(command, t_load, d);
+        Vector4::new(y[0], y[1], y[2], 0.0)
+    }
 }
 
 /// `exp([[A, B], [0, 0]] dt)` split into `(Ad, Bd)` for a 3-state, 3-input system.
@@ -420,7 +430,7 @@ impl DriveMotor {
         let mut ramp = self.ramp;
         let next = match (self.regime, self.input) {
             (DriveRegime::SpeedLoop, DriveInput::Velocity { rad_s }) => {
-                self.speed.apply(&self.x, self.params.nominal.k_v * rad_s, t_load, d)
+                self.speed.apply3(&self.x, self.params.nominal.k_v * rad_s, t_load, d)
             }
             (DriveRegime::TorqueLoop, DriveInput::Torque { nm }) => {
                 self.torque.apply(&self.x, nm, t_load, d)
@@ -428,13 +438,13 @@ impl DriveMotor {
             (DriveRegime::QuickStop, _) => {
                 let dec = self.params.quick_stop_decel_rad_s2 * self.dt;
                 ramp = if ramp.abs() <= dec { 0.0 } else { ramp - dec.copysign(ramp) };
-                self.speed.apply(&self.x, self.params.nominal.k_v * self.ramp, t_load, d)
+                self.speed.apply3(&self.x, self.params.nominal.k_v * self.ramp, t_load, d)
             }
             (DriveRegime::Coasting, _) => self.coast.apply(&self.x, 0.0, t_load, 0.0),
             // Braked (or an input that does not match the regime, which set_input prevents).
             _ => Vector4::new(self.x[0], 0.0, 0.0, 0.0),
         };
-        if next.iter().all(|v| v.is_finite()) {
+        if next.sum().is_finite() {
             self.x = next;
             self.ramp = ramp;
             Ok(())

@@ -10,6 +10,7 @@
 //! stiction: a slider at rest feels no friction. The force enters the mechanism as `J^T F_f`.
 
 use hilgate_config::FrictionConfig;
+use mechanism::nalgebra::Vector4;
 
 /// `|v / w|` beyond which `tanh` is exactly `+-1` in `f64` (tanh(19.07) rounds to 1).
 const SATURATED: f64 = 20.0;
@@ -55,12 +56,15 @@ impl SliderFriction {
     #[inline]
     pub fn force(&self, i: usize, v: f64) -> f64 {
         let fc = self.coulomb[i];
-        let coulomb = if fc == 0.0 {
-            0.0
-        } else {
-            fc * tanh(v / self.width)
-        };
+        let coulomb = if fc == 0.0 { 0.0 } else { fc * tanh(v / self.width) };
         -(coulomb + self.viscous[i] * v)
+    }
+
+    /// The friction forces of the four sliders moving at `v` (m/s).
+    #[must_use]
+    #[inline]
+    pub fn forces(&self, v: &Vector4<f64>) -> Vector4<f64> {
+        Vector4::new(self.force(0, v[0]), self.force(1, v[1]), self.force(2, v[2]), self.force(3, v[3]))
     }
 
     /// The largest damping the friction adds near zero velocity, `Fc / w + b` (N s/m), of

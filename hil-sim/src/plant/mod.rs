@@ -60,7 +60,7 @@ pub use perturbation::{Eq15, MotorUncertainty, Perturbation};
 use core::f64::consts::PI;
 
 use hilgate_config::Config;
-use mechanism::nalgebra::{Cholesky, Matrix3, Matrix4x3, Vector3, Vector4};
+use mechanism::nalgebra::{Matrix3, Matrix4x3, Vector3, Vector4};
 use mechanism::{
     Configuration, CurrentLoop, Dynamics, ForceError, Geometry, KinematicsError, MotorParams,
     Pose, Screw, internal_force_direction, min_norm,
@@ -169,9 +169,13 @@ pub struct Plant {
     h: f64,
     h_us: u64,
     update_every: u64,
+    /// Sub-steps left until the next re-evaluation of `M`, `C`, `G`.
+    until_update: u64,
     geometry: Geometry,
     dynamics: Dynamics,
     screw: Screw,
+    /// `p / (2 pi eta)` (N m/N): [`Screw::load_torque`] of 1 N.
+    torque_per_newton: f64,
     chain: ChainCompliance,
     friction: SliderFriction,
     increments_per_rev: f64,
@@ -202,9 +206,15 @@ fn invalid(key: &'static str, value: f64, reason: &'static str) -> PlantError {
     PlantError::InvalidParameter { key, value, reason }
 }
 
+/// The held terms; `None` unless `M` is positive definite (Sylvester's criterion) with a
+/// finite inverse (closed-form 3x3).
 fn inertia_of(m: &Matrix3<f64>, c: &Matrix3<f64>, g: &Vector3<f64>) -> Option<Inertia> {
-    let m_inv = Cholesky::new(*m)?.inverse();
-    Some(Inertia { m_inv, coriolis: *c, gravity: *g })
+    let minor2 = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
+    if !(m[(0, 0)] > 0.0 && minor2 > 0.0 && m.determinant() > 0.0) {
+        return None;
+    }
+    let m_inv = m.try_inverse()?;
+    m_inv.sum().is_finite().then_some(Inertia { m_inv, coriolis: *c, gravity: *g })
 }
 
 fn kinematics_error(e: KinematicsError, t_us: u64) -> PlantError {
@@ -348,9 +358,13 @@ impl Plant {
             h,
             h_us,
             update_every: update_us / h_us,
+            until_update: update_us / h_us,
             geometry,
             dynamics,
             screw,
+            torque_per_newton: screw
+                .load_torque(1.0)
+                .map_err(|source| PlantError::Motor { chain: 0, source })?,
             chain,
             friction,
             increments_per_rev: f64::from(increments),
@@ -412,6 +426,9 @@ impl Plant {
     /// [`PlantError::NonFiniteInput`] for a non-finite wrench (nothing changes).
     pub fn set_external_wrench(&mut self, wrench: Vector3<f64>) -> Result<(), PlantError> {
         if wrench.iter().all(|v| v.is_finite()) {
+            // The acceleration the next sub-step starts from (velocity Verlet's first kick)
+            // takes the new wrench, so it acts over whole sub-steps only.
+            self.qdd += self.inertia.m_inv * (wrench - self.wrench);
             self.wrench = wrench;
             Ok(())
         } else {
@@ -480,8 +497,15 @@ impl Plant {
     #[inline]
     fn nuts(&self) -> (Vector4<f64>, Vector4<f64>) {
         let lead = self.chain.lead_per_rad();
-        let s = Vector4::from_fn(|i, _| self.chain.nut_position(i, self.drives[i].theta()));
-        let s_dot = Vector4::from_fn(|i, _| self.drives[i].omega() * lead);
+        let [d1, d2, d3, d4] = &self.drives;
+        let c = &self.chain;
+        let s = Vector4::new(
+            c.nut_position(0, d1.theta()),
+            c.nut_position(1, d2.theta()),
+            c.nut_position(2, d3.theta()),
+            c.nut_position(3, d4.theta()),
+        );
+        let s_dot = Vector4::new(d1.omega(), d2.omega(), d3.omega(), d4.omega()) * lead;
         (s, s_dot)
     }
 
@@ -495,9 +519,8 @@ impl Plant {
         nut: &Vector4<f64>,
         nut_dot: &Vector4<f64>,
     ) -> (Vector4<f64>, Vector4<f64>) {
-        let f = Vector4::from_fn(|i, _| self.chain.force(i, nut[i], nut_dot[i], z[i], z_dot[i]));
-        let ff = Vector4::from_fn(|i, _| self.friction.force(i, z_dot[i]));
-        (f, ff)
+        let f = self.chain.forces(nut, nut_dot, z, z_dot);
+        (f, self.friction.forces(z_dot))
     }
 
     /// `qdd = M^-1 (J^T (F + F_f) + wrench - C qd - G)` with the held rigid-body terms.
@@ -568,11 +591,7 @@ impl Plant {
                 self.z[i] + self.z_dot[i] * half,
                 self.z_dot[i],
             );
-            let stepped = self
-                .screw
-                .load_torque(f_mid)
-                .and_then(|t_load| self.drives[i].step(t_load, d[i]));
-            if let Err(source) = stepped {
+            if let Err(source) = self.drives[i].step(f_mid * self.torque_per_newton, d[i]) {
                 self.restore(&saved);
                 return Err(PlantError::MotorDiverged { chain: i as u8 + 1, t_us: t1, source });
             }
@@ -583,33 +602,34 @@ impl Plant {
         let qd_half = self.qd + self.qdd * (0.5 * h);
         let q1 = self.q + qd_half * h;
         let qd_pred = self.qd + self.qdd * h;
-        let update = (self.steps + 1) % self.update_every == 0;
-        let (z1, jac, kin, inertia) = if update || !self.kin.covers(&q1) {
-            match self.exact_terms(&q1, &qd_pred, update, t1) {
-                Ok(terms) => terms,
-                Err(e) => {
-                    self.restore(&saved);
-                    return Err(e);
-                }
+        self.until_update -= 1;
+        let update = self.until_update == 0;
+        if update || !self.kin.covers(&q1) {
+            // Exact kinematics (and the rigid-body terms of the next window): the expansion
+            // point moves to q1. On failure nothing is kept.
+            if let Err(e) = self.exact_terms(&q1, &qd_pred, update, t1) {
+                self.until_update += 1;
+                self.restore(&saved);
+                return Err(e);
             }
-        } else {
-            let (z, j) = self.kin.at(&q1);
-            (z, j, self.kin, self.inertia)
-        };
+        }
+        if update {
+            self.until_update = self.update_every;
+        }
+        let (z1, jac) = self.kin.at(&q1);
         let z_dot_pred = jac * qd_pred;
         let (f_pred, ff) = self.forces(&z1, &z_dot_pred, &nut1, &nut_dot1);
-        let qdd1 = self.acceleration(&jac, &f_pred, &ff, &qd_pred, &inertia);
+        let qdd1 = self.acceleration(&jac, &f_pred, &ff, &qd_pred, &self.inertia);
         let qd1 = qd_half + qdd1 * (0.5 * h);
 
         // 3. The chain forces of the new state (the friction stays at the predicted
         //    velocity).
         let z_dot1 = jac * qd1;
-        let f1 = Vector4::from_fn(|i, _| {
-            self.chain.force(i, nut1[i], nut_dot1[i], z1[i], z_dot1[i])
-        });
-        let finite = q1.iter().chain(qd1.iter()).chain(qdd1.iter()).all(|v| v.is_finite())
-            && f1.iter().chain(ff.iter()).all(|v| v.is_finite());
+        let f1 = self.chain.forces(&nut1, &nut_dot1, &z1, &z_dot1);
+        let finite = (q1.sum() + qd1.sum() + qdd1.sum() + f1.sum() + ff.sum()).is_finite();
         if !finite {
+            // The expansion and the held terms may have moved: they are only evaluation
+            // aids, and the plant is failed from here on.
             self.restore(&saved);
             return Err(PlantError::NonFinite { what: "pose, rate or forces", t_us: t1 });
         }
@@ -621,29 +641,29 @@ impl Plant {
         self.jacobian = jac;
         self.force = f1;
         self.friction_force = ff;
-        self.inertia = inertia;
-        self.kin = kin;
         Ok(())
     }
 
-    /// The exact kinematics at `q` (and, with `update`, the rigid-body terms for the next
-    /// window): slider positions, Jacobian, the new expansion, the terms.
-    #[allow(clippy::type_complexity)]
+    /// Solves the kinematics at `q` exactly and moves the expansion there; with `update`
+    /// also evaluates the rigid-body terms of the next window. Changes nothing on error.
+    #[cold]
     fn exact_terms(
-        &self,
+        &mut self,
         q: &Vector3<f64>,
         qd: &Vector3<f64>,
         update: bool,
         t_us: u64,
-    ) -> Result<(Vector4<f64>, Matrix4x3<f64>, LocalKinematics, Inertia), PlantError> {
+    ) -> Result<(), PlantError> {
         let cfg = self
             .geometry
             .configure(&Pose::from_vector(q))
             .map_err(|e| kinematics_error(e, t_us))?;
         let kin = LocalKinematics::new(&cfg).map_err(|e| kinematics_error(e, t_us))?;
-        let inertia =
-            if update { self.evaluate_inertia(&cfg, q, qd, t_us)? } else { self.inertia };
-        Ok((cfg.sliders(), cfg.jacobian(), kin, inertia))
+        if update {
+            self.inertia = self.evaluate_inertia(&cfg, q, qd, t_us)?;
+        }
+        self.kin = kin;
+        Ok(())
     }
 
     fn restore(&mut self, saved: &[(Vector4<f64>, f64); 4]) {

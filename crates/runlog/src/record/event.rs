@@ -56,8 +56,11 @@ pub struct EventText {
 
 impl EventText {
     /// Empty text.
-    pub const EMPTY: EventText =
-        EventText { buf: [0; EVENT_TEXT_CAPACITY], len: 0, truncated: false };
+    pub const EMPTY: EventText = EventText {
+        buf: [0; EVENT_TEXT_CAPACITY],
+        len: 0,
+        truncated: false,
+    };
 
     /// `text`, cut at a character boundary if longer than [`EVENT_TEXT_CAPACITY`] bytes.
     pub fn new(text: &str) -> EventText {
@@ -114,7 +117,11 @@ impl Default for EventText {
 impl fmt::Debug for EventText {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         fmt::Debug::fmt(self.as_str(), f)?;
-        if self.truncated { f.write_str("...") } else { Ok(()) }
+        if self.truncated {
+            f.write_str("...")
+        } else {
+            Ok(())
+        }
     }
 }
 
@@ -154,7 +161,12 @@ pub struct EventRecord {
 impl EventRecord {
     /// An event; `text` is cut at a character boundary if too long. Does not allocate.
     pub fn new(t_us: u64, level: Level, code: u16, text: &str) -> EventRecord {
-        EventRecord { t_us, level, code, text: EventText::new(text) }
+        EventRecord {
+            t_us,
+            level,
+            code,
+            text: EventText::new(text),
+        }
     }
 }
 
@@ -277,7 +289,10 @@ mod tests {
         // Exactly 120 bytes fit whole.
         let s = format!("{}€", "a".repeat(117));
         let t = EventText::new(&s);
-        assert_eq!((t.len(), t.is_truncated(), t.as_str()), (120, false, s.as_str()));
+        assert_eq!(
+            (t.len(), t.is_truncated(), t.as_str()),
+            (120, false, s.as_str())
+        );
         // All multi-byte: 4-byte characters, 30 fit.
         let t = EventText::new(&"🦀".repeat(31));
         assert_eq!((t.len(), t.is_truncated()), (120, true));

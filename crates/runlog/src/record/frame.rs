@@ -51,7 +51,11 @@ impl FrameRecord {
 
     /// The data bytes as JSON carries them: `len` bytes (at most 8), none for RTR.
     pub fn payload(&self) -> &[u8] {
-        if self.rtr { &[] } else { &self.data[..usize::from(self.len.min(8))] }
+        if self.rtr {
+            &[]
+        } else {
+            &self.data[..usize::from(self.len.min(8))]
+        }
     }
 }
 

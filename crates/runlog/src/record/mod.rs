@@ -160,17 +160,38 @@ pub(crate) mod test_util {
     /// is a property.
     pub(crate) fn assert_matches_schema<P: Payload>(value: &P) {
         let json = serde_json::to_value(value).unwrap();
-        let keys: std::collections::BTreeSet<&str> =
-            json.as_object().unwrap().keys().map(String::as_str).collect();
+        let keys: std::collections::BTreeSet<&str> = json
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(String::as_str)
+            .collect();
         let props = P::properties();
-        let schema_keys: std::collections::BTreeSet<&str> =
-            props.as_object().unwrap().keys().map(String::as_str).collect();
-        assert_eq!(keys, schema_keys, "{}: serialised keys vs schema properties", P::SCHEMA_NAME);
+        let schema_keys: std::collections::BTreeSet<&str> = props
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(String::as_str)
+            .collect();
+        assert_eq!(
+            keys,
+            schema_keys,
+            "{}: serialised keys vs schema properties",
+            P::SCHEMA_NAME
+        );
         for r in P::required() {
-            assert!(schema_keys.contains(r), "{}: required `{r}` is no property", P::SCHEMA_NAME);
+            assert!(
+                schema_keys.contains(r),
+                "{}: required `{r}` is no property",
+                P::SCHEMA_NAME
+            );
         }
         for (k, p) in props.as_object().unwrap() {
-            assert!(p.get("description").is_some(), "{}.{k} has no description", P::SCHEMA_NAME);
+            assert!(
+                p.get("description").is_some(),
+                "{}.{k} has no description",
+                P::SCHEMA_NAME
+            );
         }
     }
 }

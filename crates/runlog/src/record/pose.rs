@@ -19,7 +19,11 @@ pub enum PoseSource {
 
 impl PoseSource {
     /// All sources, in topic order.
-    pub const ALL: [PoseSource; 3] = [PoseSource::Desired, PoseSource::Actual, PoseSource::Measured];
+    pub const ALL: [PoseSource; 3] = [
+        PoseSource::Desired,
+        PoseSource::Actual,
+        PoseSource::Measured,
+    ];
 }
 
 /// The platform pose (y, z, beta) from one source.

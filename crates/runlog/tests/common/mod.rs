@@ -27,7 +27,10 @@ pub fn metadata() -> RunMetadata {
 
 /// A test directory that is removed on drop.
 pub fn tempdir() -> tempfile::TempDir {
-    tempfile::Builder::new().prefix("runlog-test-").tempdir().unwrap()
+    tempfile::Builder::new()
+        .prefix("runlog-test-")
+        .tempdir()
+        .unwrap()
 }
 
 /// The records of control cycle `k` (t = 2 ms k): SYNC, 4 RPDOs, 4 TPDOs, a vision frame,
@@ -49,7 +52,11 @@ pub fn cycle_records(k: u64) -> Vec<Record> {
     };
     let mut v = vec![f(Direction::Tx, 0x080, &[])];
     for n in 1..=4u32 {
-        v.push(f(Direction::Tx, 0x200 + n, &[0x0F, 0, n as u8, (k & 0xFF) as u8, 0, 0]));
+        v.push(f(
+            Direction::Tx,
+            0x200 + n,
+            &[0x0F, 0, n as u8, (k & 0xFF) as u8, 0, 0],
+        ));
     }
     for n in 1..=4u32 {
         v.push(f(Direction::Rx, 0x180 + n, &[0x37, 0x16, 1, 2, 3, 4, 5, 6]));
@@ -74,11 +81,16 @@ pub fn cycle_records(k: u64) -> Vec<Record> {
         wake_latency_ns: (k % 7) as i64 * 1000 - 3000,
         compute_ns: 40_000 + k % 100,
         sync_to_tx_ns: 90_000,
-        overrun: k % 97 == 0,
+        overrun: k.is_multiple_of(97),
         queue_dropped: 12345, // replaced by push
     }));
-    if k % 50 == 0 {
-        v.push(Record::event(t, Level::Info, 100, &format!("cycle {k} reached")));
+    if k.is_multiple_of(50) {
+        v.push(Record::event(
+            t,
+            Level::Info,
+            100,
+            &format!("cycle {k} reached"),
+        ));
     }
     v
 }
@@ -97,7 +109,11 @@ pub fn chain_record(t_us: u64, chain: u8, s: f64) -> ChainRecord {
         switching: 0.25,
         force_n: 10.0 * f64::from(chain),
         target: 1000 * i32::from(chain),
-        mode: if chain == 4 { DriveMode::Cst } else { DriveMode::Csv },
+        mode: if chain == 4 {
+            DriveMode::Cst
+        } else {
+            DriveMode::Csv
+        },
         following_error_rad: 1e-4,
     }
 }
@@ -187,7 +203,11 @@ pub fn chunks(path: &Path) -> Vec<(u64, u64, u64)> {
         .iter()
         .map(|ci| {
             let n = s.stream_chunk(&bytes, ci).unwrap().count() as u64;
-            (ci.chunk_start_offset, ci.chunk_start_offset + ci.chunk_length, n)
+            (
+                ci.chunk_start_offset,
+                ci.chunk_start_offset + ci.chunk_length,
+                n,
+            )
         })
         .collect()
 }

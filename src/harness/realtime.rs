@@ -1,0 +1,146 @@
+//! Paced real time: the gateway on one dedicated thread that owns the bus.
+//!
+//! The thread (after ethercrab's examples) is named, raised to SCHED_FIFO when the process may
+//! (root or CAP_SYS_NICE; otherwise it says so and runs at normal priority), optionally pinned
+//! to a core. It sleeps until the gateway's next absolute deadline — each wait is computed from
+//! the absolute [`Gateway::poll_timeout`], so waits never accumulate drift — wakes early for
+//! frames, and in the cycle neither allocates, locks nor logs: every [`GatewayEvent`] goes out
+//! through a wait-free single-producer queue ([`rtrb`]) to the non-real-time side, which logs,
+//! writes the MCAP file and builds the summary. A full queue drops events and counts them; it
+//! never blocks the cycle.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
+use canbus::{Bus, BusError};
+use canopen::Instant;
+
+use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Phase};
+
+/// How the real-time thread is set up.
+#[derive(Debug, Clone, Default)]
+pub struct RtOptions {
+    /// SCHED_FIFO priority 1..=99; `None` leaves the default scheduler.
+    pub fifo_priority: Option<u8>,
+    /// Pin the thread to this CPU.
+    pub cpu: Option<usize>,
+}
+
+/// What became of the real-time thread's set-up wishes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RtSetup {
+    /// The SCHED_FIFO priority in force, or why not.
+    pub fifo: Result<u8, String>,
+    /// Whether pinning to the requested CPU worked.
+    pub pinned: Option<bool>,
+}
+
+/// Applies [`RtOptions`] to the calling thread.
+pub fn apply(options: &RtOptions) -> RtSetup {
+    let fifo = match options.fifo_priority {
+        None => Err("not requested".to_string()),
+        Some(p) => set_fifo(p),
+    };
+    let pinned = options.cpu.map(|cpu| {
+        core_affinity::get_core_ids()
+            .and_then(|ids| ids.into_iter().find(|c| c.id == cpu))
+            .is_some_and(core_affinity::set_for_current)
+    });
+    RtSetup { fifo, pinned }
+}
+
+fn set_fifo(priority: u8) -> Result<u8, String> {
+    use thread_priority::{
+        RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
+        set_thread_priority_and_policy, thread_native_id,
+    };
+    let value = ThreadPriorityValue::try_from(priority.clamp(1, 99)).map_err(|e| format!("{e:?}"))?;
+    set_thread_priority_and_policy(
+        thread_native_id(),
+        ThreadPriority::Crossplatform(value),
+        ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+    )
+    .map(|()| priority)
+    .map_err(|e| format!("SCHED_FIFO refused ({e:?}); run as root or grant CAP_SYS_NICE"))
+}
+
+/// Counters the real-time loop shares with the other side.
+#[derive(Debug, Default)]
+pub struct RtCounters {
+    /// Events dropped because the queue was full.
+    pub dropped_events: AtomicU64,
+    /// Worst lateness of a wake-up against its deadline (us).
+    pub worst_wake_late_us: AtomicU64,
+    /// Bus errors on send (each also reported as a warning event if the queue has room).
+    pub send_errors: AtomicU64,
+}
+
+/// Why the loop ended early.
+#[derive(Debug, thiserror::Error)]
+pub enum RtError {
+    #[error("CAN bus: {0}")]
+    Bus(#[from] BusError),
+}
+
+/// Runs `gateway` on `bus` on the calling thread until the gateway is done. `stop` asks for a
+/// controlled stop (set by the SIGINT/SIGTERM handler); `events` receives every event.
+pub fn run<L: CycleLaw, B: Bus>(
+    gateway: &mut Gateway<L>,
+    bus: &mut B,
+    stop: &AtomicBool,
+    events: &mut rtrb::Producer<GatewayEvent>,
+    counters: &RtCounters,
+) -> Result<Instant, RtError> {
+    let mut stop_sent = false;
+    gateway.handle_timeout(bus.now());
+    loop {
+        if !stop_sent && stop.load(Ordering::Relaxed) {
+            stop_sent = true;
+            gateway.request_stop(bus.now());
+        }
+        while let Some(f) = gateway.poll_transmit() {
+            if bus.send(&f).is_err() {
+                // The gateway's own limits (missed TPDOs, heartbeats) react to a dead bus; the
+                // drives' heartbeat consumers stop them if the gateway cannot be heard.
+                counters.send_errors.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+        while let Some(ev) = gateway.poll_event() {
+            if events.push(ev).is_err() {
+                counters.dropped_events.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+        if gateway.phase() == Phase::Done {
+            return Ok(bus.now());
+        }
+        let now = bus.now();
+        match gateway.poll_timeout() {
+            Some(deadline) if deadline <= now => {
+                let late = now.saturating_duration_since(deadline).as_micros();
+                counters.worst_wake_late_us.fetch_max(late, Ordering::Relaxed);
+                gateway.handle_timeout(now);
+                continue;
+            }
+            deadline => {
+                let wait = deadline.map(|d| d.saturating_duration_since(now));
+                match bus.recv(wait)? {
+                    Some(r) => gateway.handle_frame(r.at, &r.frame),
+                    None => {
+                        while bus.poll_event().is_some() {}
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The SIGINT/SIGTERM flag: set once a signal arrives; a second signal ends the process
+/// at once (the drives' heartbeat consumers then quick-stop them).
+pub fn stop_flag() -> std::io::Result<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&flag))?;
+        signal_hook::flag::register(sig, Arc::clone(&flag))?;
+    }
+    Ok(flag)
+}

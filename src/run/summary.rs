@@ -1,0 +1,176 @@
+//! The run's figures: tracking errors per axis over the whole run and its steady part, the
+//! chattering index and peak command per chain.
+//!
+//! Time alignment: the command computed in cycle k takes effect at SYNC k+1, and the law
+//! reports the reference pose for that instant. The pose reached at SYNC k+1 is what the drives
+//! report in cycle k+1 (forward kinematics of the encoders), or the simulator's truth at that
+//! SYNC. So the error of cycle k+1 is `actual(k+1) - desired(k)`.
+
+use serde::Serialize;
+
+use crate::gateway::CycleRecord;
+
+/// Max and RMS of one axis' error.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct AxisStats {
+    pub max_abs: f64,
+    pub rms: f64,
+    pub steady_max_abs: f64,
+    pub steady_rms: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Acc {
+    max: f64,
+    sum_sq: f64,
+    n: u64,
+    steady_max: f64,
+    steady_sum_sq: f64,
+    steady_n: u64,
+}
+
+impl Acc {
+    fn add(&mut self, e: f64, steady: bool) {
+        let a = e.abs();
+        self.max = self.max.max(a);
+        self.sum_sq += e * e;
+        self.n += 1;
+        if steady {
+            self.steady_max = self.steady_max.max(a);
+            self.steady_sum_sq += e * e;
+            self.steady_n += 1;
+        }
+    }
+    fn stats(&self, scale: f64) -> AxisStats {
+        let rms = |s: f64, n: u64| if n == 0 { 0.0 } else { (s / n as f64).sqrt() };
+        AxisStats {
+            max_abs: self.max * scale,
+            rms: rms(self.sum_sq, self.n) * scale,
+            steady_max_abs: self.steady_max * scale,
+            steady_rms: rms(self.steady_sum_sq, self.steady_n) * scale,
+        }
+    }
+}
+
+/// Per-axis figures: y, z in mm, beta in deg.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct PoseErrors {
+    pub y: AxisStats,
+    pub z: AxisStats,
+    pub beta: AxisStats,
+}
+
+/// One chain's command figures.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct ChainStats {
+    pub chain: u8,
+    /// Total variation of the command per second: of u for chains 1-3, of the target torque
+    /// (N m) for chain 4.
+    pub chattering_index: f64,
+    /// Largest |u| (chains 1-3) or |torque| in N m (chain 4).
+    pub peak_command: f64,
+    /// Largest |target| in drive units: increments/s (1-3) or per mille (4).
+    pub peak_drive_command: f64,
+}
+
+/// Accumulates cycle records into the figures.
+#[derive(Debug, Clone)]
+pub struct SummaryBuilder {
+    cycle_s: f64,
+    steady_after_s: f64,
+    prev_desired: Option<[f64; 3]>,
+    truth: [Acc; 3],
+    encoder: [Acc; 3],
+    have_truth: bool,
+    prev_cmd: Option<[f64; 4]>,
+    tv: [f64; 4],
+    peak: [f64; 4],
+    peak_drive: [f64; 4],
+    motion_cycles: u64,
+}
+
+impl SummaryBuilder {
+    pub fn new(cycle_s: f64, steady_after_s: f64) -> SummaryBuilder {
+        SummaryBuilder {
+            cycle_s,
+            steady_after_s,
+            prev_desired: None,
+            truth: [Acc::default(); 3],
+            encoder: [Acc::default(); 3],
+            have_truth: false,
+            prev_cmd: None,
+            tv: [0.0; 4],
+            peak: [0.0; 4],
+            peak_drive: [0.0; 4],
+            motion_cycles: 0,
+        }
+    }
+
+    /// Adds one cycle; `truth` is the simulator's pose at this cycle's SYNC (y, z m; beta rad).
+    pub fn add(&mut self, r: &CycleRecord, truth: Option<[f64; 3]>) {
+        let Some(k) = r.motion_cycle else {
+            self.prev_desired = None;
+            return;
+        };
+        // This cycle's measurement is the pose reached at SYNC k, where the previous cycle's
+        // reference applied. t = k * Ts from the start of motion.
+        let t = k as f64 * self.cycle_s;
+        let steady = t >= self.steady_after_s;
+        if let Some(d) = self.prev_desired {
+            let m = r.output.measured_pose;
+            for i in 0..3 {
+                self.encoder[i].add(m[i] - d[i], steady);
+            }
+            if let Some(tr) = truth {
+                self.have_truth = true;
+                for i in 0..3 {
+                    self.truth[i].add(tr[i] - d[i], steady);
+                }
+            }
+        }
+        self.prev_desired = Some(r.output.desired_pose);
+        let cmd = [r.output.chains[0].u, r.output.chains[1].u, r.output.chains[2].u, r.output.torque_nm];
+        if let Some(p) = self.prev_cmd {
+            for i in 0..4 {
+                self.tv[i] += (cmd[i] - p[i]).abs();
+            }
+        }
+        self.prev_cmd = Some(cmd);
+        for i in 0..4 {
+            self.peak[i] = self.peak[i].max(cmd[i].abs());
+        }
+        for i in 0..3 {
+            self.peak_drive[i] = self.peak_drive[i].max(f64::from(r.target_velocity[i]).abs());
+        }
+        self.peak_drive[3] = self.peak_drive[3].max(f64::from(r.target_torque).abs());
+        self.motion_cycles += 1;
+    }
+
+    fn errors(acc: &[Acc; 3]) -> PoseErrors {
+        PoseErrors { y: acc[0].stats(1e3), z: acc[1].stats(1e3), beta: acc[2].stats(180.0 / std::f64::consts::PI) }
+    }
+
+    /// Errors against the simulator's truth, if any was given.
+    pub fn truth_errors(&self) -> Option<PoseErrors> {
+        self.have_truth.then(|| Self::errors(&self.truth))
+    }
+
+    /// Errors of the pose the gateway computes from its encoders.
+    pub fn encoder_errors(&self) -> PoseErrors {
+        Self::errors(&self.encoder)
+    }
+
+    pub fn chains(&self) -> [ChainStats; 4] {
+        let secs = (self.motion_cycles as f64 * self.cycle_s).max(self.cycle_s);
+        std::array::from_fn(|i| ChainStats {
+            chain: i as u8 + 1,
+            chattering_index: self.tv[i] / secs,
+            peak_command: self.peak[i],
+            peak_drive_command: self.peak_drive[i],
+        })
+    }
+
+    pub fn motion_seconds(&self) -> f64 {
+        self.motion_cycles as f64 * self.cycle_s
+    }
+}
