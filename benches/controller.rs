@@ -33,13 +33,16 @@ fn cycle(c: &mut Criterion) {
         })
         .collect();
     let mut k = 0;
-    c.bench_function("cycle: 4 chains (IK x2, 3 observers, 3 laws, dynamics, forces)", |b| {
-        b.iter(|| {
-            let (w, input) = &windows[k % windows.len()];
-            k += 1;
-            black_box(ctl.step(black_box(input), black_box(w))).ok()
-        });
-    });
+    c.bench_function(
+        "cycle: 4 chains (IK x2, 3 observers, 3 laws, dynamics, forces)",
+        |b| {
+            b.iter(|| {
+                let (w, input) = &windows[k % windows.len()];
+                k += 1;
+                black_box(ctl.step(black_box(input), black_box(w))).ok()
+            });
+        },
+    );
     let mut k = 0;
     c.bench_function("cycle incl. trajectory sampling", |b| {
         b.iter(|| {

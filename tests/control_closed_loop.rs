@@ -9,8 +9,7 @@ use core::f64::consts::PI;
 
 use hilgate::control::{
     ChainController, ChainGains, ChainObserver, ChainReference, ChainState, ControlError,
-    ControllerKind, CycleController, CycleInput, CycleSettings, ObserverSettings,
-    ReferenceWindow,
+    ControllerKind, CycleController, CycleInput, CycleSettings, ObserverSettings, ReferenceWindow,
 };
 use hilgate::trajectory::{self, CircleSpec, MotionLimits, Plan, SegmentLabel, Trajectory};
 use mechanism::nalgebra::Vector3;
@@ -68,7 +67,7 @@ impl Plant {
     /// One cycle with the command `u` held.
     fn advance(&mut self, u: f64) {
         for _ in 0..SUB_STEPS {
-            if self.sub % HOLD_STEPS == 0 {
+            if self.sub.is_multiple_of(HOLD_STEPS) {
                 self.d = self.amplitude * self.rng.random::<f64>();
             }
             self.sub += 1;
@@ -171,7 +170,11 @@ fn single_chain(opts: &Options) -> Metrics {
         let t = f64::from(k) * CYCLE;
         let err = (plant.x.theta - reference(t).theta) / to_angle;
         let est = obs.update(
-            if opts.quantize { quantize(plant.x.theta) } else { plant.x.theta },
+            if opts.quantize {
+                quantize(plant.x.theta)
+            } else {
+                plant.x.theta
+            },
             opts.use_velocity.then_some(plant.x.omega),
             applied,
         );
@@ -239,8 +242,14 @@ fn single_chain_all_laws() {
         show(kind.name(), &m);
         results.push((kind, m));
     }
-    let get = |k| results.iter().find(|(kk, _)| *kk == k).map(|(_, m)| *m).unwrap();
-    let (bio, smc) = (get(ControllerKind::Bio), get(ControllerKind::Smc));
+    let get = |k| {
+        results
+            .iter()
+            .find(|(kk, _)| *kk == k)
+            .map(|(_, m)| *m)
+            .unwrap()
+    };
+    let bio = get(ControllerKind::Bio);
     // Micrometre tracking of the slider on the circle after 2 s.
     assert!(bio.max < 2e-6, "bio max slider error {} um", bio.max * 1e6);
     assert!(bio.rms < 1e-6, "bio rms slider error {} um", bio.rms * 1e6);
@@ -249,8 +258,14 @@ fn single_chain_all_laws() {
     assert!(get(ControllerKind::Pd).max > 1e-4);
     // Chattering and tracking, bio against smc, over several disturbance seeds.
     for seed in 1..=3 {
-        let bio = single_chain(&Options { seed, ..Options::new(ControllerKind::Bio) });
-        let smc = single_chain(&Options { seed, ..Options::new(ControllerKind::Smc) });
+        let bio = single_chain(&Options {
+            seed,
+            ..Options::new(ControllerKind::Bio)
+        });
+        let smc = single_chain(&Options {
+            seed,
+            ..Options::new(ControllerKind::Smc)
+        });
         println!(
             "seed {seed}: chattering bio {:.2}/s vs smc {:.2}/s ({:.0} % lower); rms {:.3} vs \
              {:.3} um; max {:.3} vs {:.3} um",
@@ -262,10 +277,25 @@ fn single_chain_all_laws() {
             bio.max * 1e6,
             smc.max * 1e6
         );
-        assert!(bio.tv_fb <= 0.7 * smc.tv_fb, "seed {seed}: {} vs {}", bio.tv_fb, smc.tv_fb);
-        assert!(bio.rms <= smc.rms, "seed {seed}: rms {} vs {}", bio.rms, smc.rms);
+        assert!(
+            bio.tv_fb <= 0.7 * smc.tv_fb,
+            "seed {seed}: {} vs {}",
+            bio.tv_fb,
+            smc.tv_fb
+        );
+        assert!(
+            bio.rms <= smc.rms,
+            "seed {seed}: rms {} vs {}",
+            bio.rms,
+            smc.rms
+        );
         // The peak error is the same within a few per cent (both are set by the sampling).
-        assert!(bio.max <= 1.05 * smc.max, "seed {seed}: max {} vs {}", bio.max, smc.max);
+        assert!(
+            bio.max <= 1.05 * smc.max,
+            "seed {seed}: max {} vs {}",
+            bio.max,
+            smc.max
+        );
     }
 }
 
@@ -286,7 +316,10 @@ fn single_chain_variants() {
         "bio, observer without D",
         &bio(&|o| o.observer.estimate_disturbance = false),
     );
-    show("bio, no D feed-forward", &bio(&|o| o.disturbance_feedforward = false));
+    show(
+        "bio, no D feed-forward",
+        &bio(&|o| o.disturbance_feedforward = false),
+    );
     show("bio, gamma = h^2/4", &bio(&|o| o.gains.gamma = 90_000.0));
     let clean = bio(&|o| {
         o.amplitude = 0.0;
@@ -327,6 +360,8 @@ fn three_chains(kind: ControllerKind) -> (Result<(), ControlError>, Vector3<f64>
     let mut applied = [0.0; 3];
     let mut max_pose = Vector3::zeros();
     let mut max_slider = 0.0f64;
+    let (mut peak_torque, mut peak_f4, mut peak_force_torque) = (0.0f64, 0.0f64, 0.0f64);
+    let mut saturated = 0u32;
     let cycles = (plan.duration() / CYCLE).ceil() as u32;
     for k in 0..cycles {
         let t = f64::from(k) * CYCLE;
@@ -349,14 +384,28 @@ fn three_chains(kind: ControllerKind) -> (Result<(), ControlError>, Vector3<f64>
         };
         let window = ReferenceWindow::sample(&plan, t + CYCLE, CYCLE);
         let u = match ctl.step(&input, &window) {
-            Ok(out) => out.u,
-            Err(e) => return (Err(e), max_pose, max_slider),
+            Ok(out) => {
+                peak_torque = peak_torque.max(out.chain4.torque_nm.abs());
+                peak_f4 = peak_f4.max(out.chain4.force_n.abs());
+                peak_force_torque = peak_force_torque.max(out.chain4.force_torque_nm.abs());
+                saturated += u32::from(out.chain4.saturated);
+                out.u
+            }
+            Err(e) => {
+                println!("{}: stopped at t = {t:.3} s: {e}", kind.name());
+                return (Err(e), max_pose, max_slider);
+            }
         };
         for (p, a) in plants.iter_mut().zip(applied) {
             p.advance(a);
         }
         applied = u;
     }
+    println!(
+        "{}: chain 4 peak torque {peak_torque:.1} N m (of which f4: {peak_force_torque:.3} N m), \
+         peak |f4| {peak_f4:.1} N, per-mille target saturated in {saturated} of {cycles} cycles",
+        kind.name()
+    );
     (Ok(()), max_pose, max_slider)
 }
 

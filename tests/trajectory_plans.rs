@@ -21,7 +21,12 @@ fn assert_smooth<T: Trajectory>(plan: &T, boundaries: &[f64], jerk_bound: f64) {
     for &t in boundaries {
         let (a, b) = (plan.sample(t - 1e-9), plan.sample(t + 1e-9));
         assert!((a.q - b.q).norm() < 1e-9, "q jumps at {t}");
-        assert!((a.qd - b.qd).norm() < 1e-6, "q' jumps at {t}: {:?} {:?}", a.qd, b.qd);
+        assert!(
+            (a.qd - b.qd).norm() < 1e-6,
+            "q' jumps at {t}: {:?} {:?}",
+            a.qd,
+            b.qd
+        );
         assert!(
             (a.qdd - b.qdd).norm() < 1e-4,
             "q'' jumps at {t}: {:?} {:?}",
@@ -38,7 +43,11 @@ fn assert_smooth<T: Trajectory>(plan: &T, boundaries: &[f64], jerk_bound: f64) {
         let qd = (p.q - m.q) / (2.0 * h);
         let qdd = (p.qd - m.qd) / (2.0 * h);
         assert!((qd - c.qd).norm() < 1e-6, "q' at {t}: {qd:?} vs {:?}", c.qd);
-        assert!((qdd - c.qdd).norm() < 1e-3, "q'' at {t}: {qdd:?} vs {:?}", c.qdd);
+        assert!(
+            (qdd - c.qdd).norm() < 1e-3,
+            "q'' at {t}: {qdd:?} vs {:?}",
+            c.qdd
+        );
         assert!(c.qddd.norm() <= jerk_bound, "q''' at {t}: {:?}", c.qddd);
     }
 }
@@ -49,8 +58,8 @@ fn boundaries(plan: &Plan) -> Vec<f64> {
 
 #[test]
 fn circle_is_the_papers_and_is_smooth() {
-    let plan = trajectory::circle(&geometry(), &MotionLimits::default(), &CircleSpec::paper())
-        .unwrap();
+    let plan =
+        trajectory::circle(&geometry(), &MotionLimits::default(), &CircleSpec::paper()).unwrap();
     let labels: Vec<SegmentLabel> = plan.segments().iter().map(|s| s.label).collect();
     assert_eq!(
         labels,
@@ -90,7 +99,11 @@ fn table1_path_corrected_points_dwell_and_return() {
     for (i, d) in dwells.iter().enumerate() {
         let [y, z] = TABLE1_POINTS_MM[i % 13];
         let q = d.sample_local(0.5).q;
-        assert!((q - Vector3::new(y * 1e-3, z * 1e-3, 0.0)).norm() < 1e-12, "{}", d.label);
+        assert!(
+            (q - Vector3::new(y * 1e-3, z * 1e-3, 0.0)).norm() < 1e-12,
+            "{}",
+            d.label
+        );
         assert!((d.duration - 1.0).abs() < 1e-12);
     }
     // Run 2 starts with the straight move P13 -> P1.
@@ -288,8 +301,12 @@ fn waypoint_file_errors_name_the_problem() {
 #[test]
 fn a_plan_samples_without_allocating_and_deterministically() {
     let plan = table1_once();
-    let a: Vec<_> = (0..1000).map(|k| plan.sample(f64::from(k) * 0.037)).collect();
-    let b: Vec<_> = (0..1000).map(|k| plan.sample(f64::from(k) * 0.037)).collect();
+    let a: Vec<_> = (0..1000)
+        .map(|k| plan.sample(f64::from(k) * 0.037))
+        .collect();
+    let b: Vec<_> = (0..1000)
+        .map(|k| plan.sample(f64::from(k) * 0.037))
+        .collect();
     assert_eq!(a, b);
     // Before the start and after the end: at rest.
     assert_eq!(plan.sample(-1.0).qd, Vector3::zeros());
@@ -298,8 +315,8 @@ fn a_plan_samples_without_allocating_and_deterministically() {
 
 #[test]
 fn a_stop_brings_the_reference_to_rest_on_its_path() {
-    let plan = trajectory::circle(&geometry(), &MotionLimits::default(), &CircleSpec::paper())
-        .unwrap();
+    let plan =
+        trajectory::circle(&geometry(), &MotionLimits::default(), &CircleSpec::paper()).unwrap();
     let mut s = Stoppable::new(&plan);
     s.request_stop(3.0, 0.5);
     assert_eq!(s.rest_time(), Some(3.5));
@@ -307,7 +324,10 @@ fn a_stop_brings_the_reference_to_rest_on_its_path() {
     let rest = s.sample(4.0);
     assert_eq!(rest.qd, Vector3::zeros());
     assert!((rest.q - plan.sample(3.25).q).norm() < 1e-12);
-    assert!((rest.q.xy().norm() - 0.05).abs() < 1e-12, "stays on the circle");
+    assert!(
+        (rest.q.xy().norm() - 0.05).abs() < 1e-12,
+        "stays on the circle"
+    );
     assert_eq!(s.duration(), 3.5);
 }
 

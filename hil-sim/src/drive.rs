@@ -773,17 +773,23 @@ impl VirtualDrive {
         let code = self.device.error_code();
         let od = self.node.od_mut();
         let changed = [
-            (od.get_at::<u16>(self.h.statusword) != Ok(sw), 0x6041),
-            (od.get_at::<i8>(self.h.mode_display) != Ok(mode), 0x6061),
-            (od.get_at::<u16>(self.h.error_code) != Ok(code), 0x603F),
+            od.get_at::<u16>(self.h.statusword) != Ok(sw),
+            od.get_at::<i8>(self.h.mode_display) != Ok(mode),
+            od.get_at::<u16>(self.h.error_code) != Ok(code),
         ];
         let _ = od.set_at(self.h.statusword, sw);
         let _ = od.set_at(self.h.mode_display, mode);
         let _ = od.set_at(self.h.error_code, code);
-        for (c, index) in changed {
-            if c {
-                self.node.notify_changed(now, index, 0);
+        if changed.iter().any(|c| *c) {
+            let mut objects = [(0u16, 0u8); 3];
+            let mut n = 0;
+            for (c, index) in changed.into_iter().zip([0x6041, 0x6061, 0x603F]) {
+                if c {
+                    objects[n] = (index, 0);
+                    n += 1;
+                }
             }
+            self.node.notify_changed_all(now, &objects[..n]);
         }
     }
 }

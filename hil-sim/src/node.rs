@@ -486,7 +486,15 @@ impl CanopenNode {
 
     /// The application changed `index:sub`: event-driven TPDOs mapping it are scheduled.
     pub fn notify_changed(&mut self, now: Instant, index: u16, sub: u8) {
-        self.pdo.notify_changed(index, sub);
+        self.notify_changed_all(now, &[(index, sub)]);
+    }
+
+    /// The application changed these objects together: each event-driven TPDO mapping any
+    /// of them is scheduled once.
+    pub fn notify_changed_all(&mut self, now: Instant, objects: &[(u16, u8)]) {
+        for &(index, sub) in objects {
+            self.pdo.notify_changed(index, sub);
+        }
         self.pump(now);
     }
 

@@ -88,13 +88,18 @@ mod tests {
     #[test]
     fn streams_are_distinct_and_reproducible() {
         let c1 = Chain::One;
-        let a: Vec<u64> = (0..4).map(|_| stream(7, Stream::Disturbance(c1)).next_u64()).collect();
+        let a: Vec<u64> = (0..4)
+            .map(|_| stream(7, Stream::Disturbance(c1)).next_u64())
+            .collect();
         assert!(a.windows(2).all(|w| w[0] == w[1]));
         let mut d1 = stream(7, Stream::Disturbance(c1));
         let mut d2 = stream(7, Stream::Disturbance(Chain::Two));
         assert_ne!(d1.next_u64(), d2.next_u64());
         let mut other_seed = stream(8, Stream::Disturbance(c1));
-        assert_ne!(stream(7, Stream::Disturbance(c1)).next_u64(), other_seed.next_u64());
+        assert_ne!(
+            stream(7, Stream::Disturbance(c1)).next_u64(),
+            other_seed.next_u64()
+        );
     }
 
     #[test]

@@ -261,7 +261,7 @@ impl Simulator {
             return;
         }
         self.stats.rx += 1;
-        if frame.id() == SYNC_ID && !frame.is_remote() {
+        if frame.id() == SYNC_ID && !frame.is_remote() && frame.dlc() <= 1 {
             self.on_sync(now, frame);
         } else {
             for d in &mut self.drives {

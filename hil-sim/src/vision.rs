@@ -258,16 +258,17 @@ impl VisionNode {
         let _ = od.set_u8(0x2001, 0, STATUS_VALID | STATUS_LEFT_OK | STATUS_RIGHT_OK);
         let _ = od.set_u16(0x2002, 0, m.frame as u16);
         let _ = od.set_u16(0x2004, 0, age);
-        for (index, sub) in [
-            (0x2000, 1),
-            (0x2000, 2),
-            (0x2000, 3),
-            (0x2001, 0),
-            (0x2002, 0),
-            (0x2004, 0),
-        ] {
-            self.node.notify_changed(now, index, sub);
-        }
+        self.node.notify_changed_all(
+            now,
+            &[
+                (0x2000, 1),
+                (0x2000, 2),
+                (0x2000, 3),
+                (0x2001, 0),
+                (0x2002, 0),
+                (0x2004, 0),
+            ],
+        );
         self.published = Some((m, t_us));
         self.published_count += 1;
     }

@@ -31,7 +31,8 @@ fn held_rigid_body_terms_stay_close_to_the_exact_integration() {
     for &(_, f) in &exact {
         f_scale = f.iter().fold(f_scale, |m, v| m.max(v.abs()));
     }
-    for update in [500, 1000, 2000] {
+    let default = config().simulation.dynamics_update_us;
+    for update in [500, 1000, 2000, 5000] {
         let held = run(update);
         let (mut dq, mut dbeta, mut df) = (0.0f64, 0.0f64, 0.0f64);
         for ((qa, fa), (qb, fb)) in exact.iter().zip(&held) {
@@ -43,13 +44,13 @@ fn held_rigid_body_terms_stay_close_to_the_exact_integration() {
         }
         println!(
             "dynamics_update_us = {update} vs exact every sub-step, paper's circle 2 s: \
-             max |dy|, |dz| {:.3} um, |dbeta| {:.2e} deg, |dF| {df:.3} N (of {f_scale:.0} N)",
-            dq * 1e6,
+             max |dy|, |dz| {:.3} nm, |dbeta| {:.2e} deg, |dF| {df:.4} N (of {f_scale:.0} N)",
+            dq * 1e9,
             dbeta.to_degrees()
         );
-        if update == 1000 {
-            assert!(dq < 0.1e-6, "{dq}");
-            assert!(df < 1e-3 * f_scale, "{df}");
+        if update == default {
+            assert!(dq < 10e-9, "{dq}");
+            assert!(df < 0.1, "{df}");
         }
     }
 }

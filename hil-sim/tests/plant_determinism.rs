@@ -30,10 +30,18 @@ fn same_seed_same_inputs_give_bit_identical_states() {
     assert_eq!(a.t_us, 1_000_000);
     assert_eq!(a.bits(), b.bits());
     assert_eq!(a.rng_words, b.rng_words);
-    assert!(a.rng_words.iter().all(|&w| w > 0), "the disturbance streams were drawn from");
+    assert!(
+        a.rng_words.iter().all(|&w| w > 0),
+        "the disturbance streams were drawn from"
+    );
 
     let other = run(8, cycles);
-    let differing = a.bits().iter().zip(other.bits()).filter(|(x, y)| *x != y).count();
+    let differing = a
+        .bits()
+        .iter()
+        .zip(other.bits())
+        .filter(|(x, y)| *x != y)
+        .count();
     println!("seed 7 vs seed 8 after 1 s: {differing} of 33 state words differ");
     assert!(differing > 20, "{differing}");
     assert_ne!(a.disturbance, other.disturbance);
@@ -42,7 +50,9 @@ fn same_seed_same_inputs_give_bit_identical_states() {
 fn constant_input_plant() -> Plant {
     let mut plant = Plant::new(&config()).expect("plant");
     for (c, w) in Chain::ALL.into_iter().zip([3.0, -2.0, 1.0, 0.5]) {
-        plant.set_drive_input(c, DriveInput::Velocity { rad_s: w }).unwrap();
+        plant
+            .set_drive_input(c, DriveInput::Velocity { rad_s: w })
+            .unwrap();
     }
     plant
 }

@@ -38,14 +38,20 @@ fn hold(err_mm: [f64; 4], f4: Option<f64>) -> (f64, f64) {
     let cycles = (RUN_S * 1e6) as u64 / CYCLE_US;
     for k in 0..cycles {
         let t = (k * CYCLE_US) as f64 * 1e-6;
-        let ramp = if t < RAMP_S { 0.5 * (1.0 - (PI * t / RAMP_S).cos()) } else { 1.0 };
+        let ramp = if t < RAMP_S {
+            0.5 * (1.0 - (PI * t / RAMP_S).cos())
+        } else {
+            1.0
+        };
         let targets = [0, 1, 2, 3].map(|i| start[i] + ramp * (nominal[i] - start[i]));
         match f4 {
             None => position_loop(&mut plant, &Chain::ALL, &targets, KP),
             Some(f) => {
                 position_loop(&mut plant, &POSITION, &targets, KP);
                 let nm = screw.load_torque(ramp * f).expect("finite");
-                plant.set_drive_input(Chain::Four, DriveInput::Torque { nm }).expect("finite");
+                plant
+                    .set_drive_input(Chain::Four, DriveInput::Torque { nm })
+                    .expect("finite");
             }
         }
         plant.advance_by(CYCLE_US).expect("plant runs");

@@ -7,6 +7,9 @@ use mechanism::nalgebra::{Complex, Vector3};
 use mechanism::{CurrentLoop, MotorParams};
 
 const DT: f64 = 100e-6;
+/// The paper's printed rotor inertia (kg m^2), close to but not `1 / pi`.
+#[allow(clippy::approx_constant)]
+const J_PAPER: f64 = 0.318;
 
 fn params(actual: MotorParams) -> DriveMotorParams {
     DriveMotorParams {
@@ -33,13 +36,18 @@ struct Analytic {
 impl Analytic {
     fn paper() -> Self {
         let (kpre, kv, ka, ki, ktp, rp, lp, j): (f64, f64, f64, f64, f64, f64, f64, f64) =
-            (11.0, 2.6, 2.0, 2.6, 0.67, 3.7, 0.0099, 0.318);
+            (11.0, 2.6, 2.0, 2.6, 0.67, 3.7, 0.0099, J_PAPER);
         let a1 = -(rp + ka * ki) / lp;
         let a2 = -1.5 * ktp * (ktp + ka * kv * kpre) / (lp * j);
         let b = 1.5 * ktp * ka * kpre / (lp * j);
         // s^2 - a1 s - a2 = 0.
         let disc = (a1 * a1 + 4.0 * a2).sqrt();
-        Self { b, p1: 0.5 * (a1 + disc), p2: 0.5 * (a1 - disc), kv }
+        Self {
+            b,
+            p1: 0.5 * (a1 + disc),
+            p2: 0.5 * (a1 - disc),
+            kv,
+        }
     }
 
     /// `(theta, w, theta'')` for the step `u = u0` from rest at `t = 0`:
@@ -98,7 +106,7 @@ fn velocity_step_matches_eq14() {
         let t = k as f64 * DT;
         let want = an.step(u0, t);
         let kt = 1.5 * 0.67;
-        let got = Vector3::new(m.theta(), m.omega(), kt * m.current() / 0.318);
+        let got = Vector3::new(m.theta(), m.omega(), kt * m.current() / J_PAPER);
         for i in 0..3 {
             max_err[i] = f64::max(max_err[i], (got[i] - want[i]).abs());
             scale[i] = f64::max(scale[i], want[i].abs());
@@ -123,7 +131,10 @@ fn sine_case(hz: f64, periods: f64) -> (f64, f64) {
     for k in 0..steps {
         // The target sampled at the middle of the sub-step and held over it.
         let t_mid = (k as f64 + 0.5) * DT;
-        m.set_input(DriveInput::Velocity { rad_s: amp * (om * t_mid).sin() }).unwrap();
+        m.set_input(DriveInput::Velocity {
+            rad_s: amp * (om * t_mid).sin(),
+        })
+        .unwrap();
         m.step(0.0, 0.0).unwrap();
         let t = (k + 1) as f64 * DT;
         let (theta, w) = an.sine(u0, om, t);
@@ -144,7 +155,10 @@ fn velocity_sine_matches_eq14_including_the_transient() {
             "velocity sine {hz} Hz over {periods} periods: max error / amplitude: \
              theta {rel_theta:.2e}, w {rel_w:.2e}"
         );
-        assert!(rel_theta < 1e-3 && rel_w < 1e-3, "{hz} Hz: {rel_theta} {rel_w}");
+        assert!(
+            rel_theta < 1e-3 && rel_w < 1e-3,
+            "{hz} Hz: {rel_theta} {rel_w}"
+        );
     }
 }
 
@@ -156,11 +170,17 @@ fn speed_loop_zoh_is_the_mechanism_crates_discretisation() {
     for r in 0..3 {
         for c in 0..3 {
             let (a, b) = (speed.ad[(r, c)], reference.ad[(r, c)]);
-            assert!((a - b).abs() <= 1e-12 * (1.0 + b.abs()), "ad[{r},{c}] {a} vs {b}");
+            assert!(
+                (a - b).abs() <= 1e-12 * (1.0 + b.abs()),
+                "ad[{r},{c}] {a} vs {b}"
+            );
         }
         for c in 0..2 {
             let (a, b) = (speed.bd[(r, c)], reference.bd[(r, c)]);
-            assert!((a - b).abs() <= 1e-12 * (1.0 + b.abs()), "bd[{r},{c}] {a} vs {b}");
+            assert!(
+                (a - b).abs() <= 1e-12 * (1.0 + b.abs()),
+                "bd[{r},{c}] {a} vs {b}"
+            );
         }
     }
 }
@@ -172,8 +192,14 @@ fn disturbance_enters_theta_triple_dot_as_in_eq16() {
     let (w_ref, d) = (5.0, 1500.0);
     let mut with_d = motor();
     let mut shifted = motor();
-    with_d.set_input(DriveInput::Velocity { rad_s: w_ref }).unwrap();
-    shifted.set_input(DriveInput::Velocity { rad_s: w_ref + d / (an.b * an.kv) }).unwrap();
+    with_d
+        .set_input(DriveInput::Velocity { rad_s: w_ref })
+        .unwrap();
+    shifted
+        .set_input(DriveInput::Velocity {
+            rad_s: w_ref + d / (an.b * an.kv),
+        })
+        .unwrap();
     for _ in 0..20_000 {
         with_d.step(0.0, d).unwrap();
         shifted.step(0.0, 0.0).unwrap();
@@ -182,14 +208,22 @@ fn disturbance_enters_theta_triple_dot_as_in_eq16() {
     assert!((a - b).norm() < 1e-9 * b.norm(), "{a:?} vs {b:?}");
     // Steady speed -(b u + d) / a2 (p1 p2 = -a2).
     let want = (an.b * an.kv * w_ref + d) / (an.p1 * an.p2);
-    assert!((with_d.omega() - want).abs() < 1e-6 * want, "{} vs {want}", with_d.omega());
+    assert!(
+        (with_d.omega() - want).abs() < 1e-6 * want,
+        "{} vs {want}",
+        with_d.omega()
+    );
 }
 
 #[test]
 fn torque_mode_tracks_the_reference_through_the_nominal_kt() {
     // True Ktp 5 % low: the drive converts with the nominal Kt, so the torque is 5 % low.
     let nominal = MotorParams::paper();
-    let actual = MotorParams { k_tp: nominal.k_tp * 0.95, r_p: nominal.r_p * 1.1, ..nominal };
+    let actual = MotorParams {
+        k_tp: nominal.k_tp * 0.95,
+        r_p: nominal.r_p * 1.1,
+        ..nominal
+    };
     let mut m = DriveMotor::new(&params(actual), DT).unwrap();
     m.set_input(DriveInput::Torque { nm: 0.5 }).unwrap();
     let load = 0.2; // N m, constant
@@ -205,9 +239,17 @@ fn torque_mode_tracks_the_reference_through_the_nominal_kt() {
     // drive's (nominal) Kic = Rp wc.
     let i_ref = 0.5 / (1.5 * nominal.k_tp);
     let lag = actual.k_tp * acc / (nominal.r_p * 2000.0);
-    assert!((m.current() - (i_ref - lag)).abs() < 1e-7, "{} vs {i_ref} - {lag}", m.current());
+    assert!(
+        (m.current() - (i_ref - lag)).abs() < 1e-7,
+        "{} vs {i_ref} - {lag}",
+        m.current()
+    );
     let want_torque = 1.5 * actual.k_tp * (i_ref - lag);
-    assert!((m.torque() - want_torque).abs() < 1e-6, "{} vs {want_torque}", m.torque());
+    assert!(
+        (m.torque() - want_torque).abs() < 1e-6,
+        "{} vs {want_torque}",
+        m.torque()
+    );
 }
 
 #[test]
@@ -239,16 +281,23 @@ fn quick_stop_ramps_the_speed_to_zero() {
 #[test]
 fn disabled_drive_has_no_current_and_brakes_or_coasts() {
     let mut coast = motor();
-    coast.set_input(DriveInput::Velocity { rad_s: 10.0 }).unwrap();
+    coast
+        .set_input(DriveInput::Velocity { rad_s: 10.0 })
+        .unwrap();
     for _ in 0..5000 {
         coast.step(0.0, 0.0).unwrap();
     }
     let mut braked = DriveMotor::new(
-        &DriveMotorParams { brake_when_disabled: true, ..params(MotorParams::paper()) },
+        &DriveMotorParams {
+            brake_when_disabled: true,
+            ..params(MotorParams::paper())
+        },
         DT,
     )
     .unwrap();
-    braked.set_input(DriveInput::Velocity { rad_s: 10.0 }).unwrap();
+    braked
+        .set_input(DriveInput::Velocity { rad_s: 10.0 })
+        .unwrap();
     for _ in 0..5000 {
         braked.step(0.0, 0.0).unwrap();
     }
@@ -266,15 +315,25 @@ fn disabled_drive_has_no_current_and_brakes_or_coasts() {
     assert_eq!(braked.theta(), theta_b);
     assert_eq!(braked.omega(), 0.0);
     // Coasting: only the load torque decelerates the rotor (0.1 N m over 10 ms).
-    let want = w - 0.1 / 0.318 * 100.0 * DT;
-    assert!((coast.omega() - want).abs() < 1e-12, "{} vs {want}", coast.omega());
+    let want = w - 0.1 / J_PAPER * 100.0 * DT;
+    assert!(
+        (coast.omega() - want).abs() < 1e-12,
+        "{} vs {want}",
+        coast.omega()
+    );
 }
 
 #[test]
 fn non_finite_targets_and_loads_are_refused() {
     let mut m = motor();
-    assert!(m.set_input(DriveInput::Velocity { rad_s: f64::NAN }).is_err());
-    assert!(m.set_input(DriveInput::Torque { nm: f64::INFINITY }).is_err());
+    assert!(
+        m.set_input(DriveInput::Velocity { rad_s: f64::NAN })
+            .is_err()
+    );
+    assert!(
+        m.set_input(DriveInput::Torque { nm: f64::INFINITY })
+            .is_err()
+    );
     assert_eq!(m.input(), DriveInput::Disabled);
     m.set_input(DriveInput::Velocity { rad_s: 1.0 }).unwrap();
     let before = m.state();

@@ -15,11 +15,19 @@ fn initial_state_is_a_preload_free_equilibrium() {
         let plant = Plant::at_pose(&config(), pose).expect("plant");
         let f = plant.chain_forces();
         // J^T F = G: the chains carry gravity (min-norm share, no internal force).
-        let g = plant.dynamics().evaluate(&pose, &Vector3::zeros()).unwrap().g;
+        let g = plant
+            .dynamics()
+            .evaluate(&pose, &Vector3::zeros())
+            .unwrap()
+            .g;
         let want = min_norm(&plant.jacobian(), &g).unwrap();
         assert!((f - want).amax() < 1e-6, "{f:?} vs {want:?}");
         assert!(plant.internal_force().unwrap().abs() < 1e-6);
-        assert!(plant.pose_acceleration().amax() < 1e-6, "{:?}", plant.pose_acceleration());
+        assert!(
+            plant.pose_acceleration().amax() < 1e-6,
+            "{:?}",
+            plant.pose_acceleration()
+        );
         // Static deflection F / k of each chain.
         let k = plant.chain_compliance().stiffness;
         let defl = plant.nut_positions() - plant.slider_positions();
@@ -33,7 +41,9 @@ fn held_platform_settles_without_drift() {
     let mut plant = Plant::new(&config).expect("plant");
     let targets = Chain::ALL.map(|c| plant.drive(c).position_rad);
     // A 20 ms push of 200 N along y and z, then hands off.
-    plant.set_external_wrench(Vector3::new(200.0, 200.0, 5.0)).unwrap();
+    plant
+        .set_external_wrench(Vector3::new(200.0, 200.0, 5.0))
+        .unwrap();
     let mut pose_at_1s = Pose::ZERO;
     for k in 0..1500u64 {
         if k == 10 {
@@ -50,7 +60,10 @@ fn held_platform_settles_without_drift() {
     let end = plant.pose();
     let qd = plant.pose_velocity();
     let drift = (end.to_vector() - pose_at_1s.to_vector()).amax();
-    println!("after 3 s: |qd| = {:.2e}, drift over the last second {drift:.2e}", qd.amax());
+    println!(
+        "after 3 s: |qd| = {:.2e}, drift over the last second {drift:.2e}",
+        qd.amax()
+    );
     assert!(qd.amax() < 1e-9, "{qd:?}");
     assert!(drift < 1e-9, "{drift}");
     // The P loops hold the motor angles they were given.
@@ -70,7 +83,9 @@ fn undamped_energy_drift(dynamics_update_us: u32) -> f64 {
         plant.set_drive_input(c, DriveInput::Disabled).unwrap();
     }
     // Kick it, then let it ring on its springs against the braked rotors.
-    plant.set_external_wrench(Vector3::new(500.0, -500.0, 20.0)).unwrap();
+    plant
+        .set_external_wrench(Vector3::new(500.0, -500.0, 20.0))
+        .unwrap();
     plant.advance_to(2_000).unwrap();
     plant.set_external_wrench(Vector3::zeros()).unwrap();
     let e0 = plant.energy().unwrap();
@@ -96,4 +111,41 @@ fn undamped_vibration_conserves_energy() {
         let rel = undamped_energy_drift(update);
         assert!(rel < tolerance, "update {update}: {rel}");
     }
+}
+
+#[test]
+fn modes_and_uncertainty_of_the_default_plant() {
+    let plant = Plant::new(&config()).expect("plant");
+    let m = plant.modes();
+    let ch = plant.chain_compliance();
+    println!("chain stiffness {:.3e} N/m, damping {:.1} N s/m", ch.stiffness, ch.damping);
+    for j in 0..3 {
+        println!(
+            "slider-side mode {}: {:.1} rad/s ({:.1} Hz), zeta {:.3}, shape (y, z, beta) {:?}",
+            j + 1,
+            m.frequencies_rad_s[j],
+            m.frequencies_rad_s[j] / (2.0 * core::f64::consts::PI),
+            m.damping_ratios[j],
+            m.shapes[j].normalize()
+        );
+    }
+    println!("largest damping rate {:.0} 1/s", m.max_damping_rate);
+    let r = m.rotors[0];
+    println!(
+        "rotor on its chain: m_r {:.3e} kg, {:.2} rad/s ({:.3} Hz), zeta {:.2e}",
+        r.effective_mass_kg,
+        r.frequency_rad_s,
+        r.frequency_rad_s / (2.0 * core::f64::consts::PI),
+        r.damping_ratio
+    );
+    let u = plant.motor_uncertainty();
+    println!("eq. 15 nominal {:?}", u.nominal);
+    println!("eq. 15 true    {:?}", u.actual);
+    println!(
+        "delta a1 {:.3} 1/s, delta a2 {:.3} 1/s^2, delta b {:.3}",
+        u.delta_a1, u.delta_a2, u.delta_b
+    );
+    println!("initial chain forces {:?} N", plant.chain_forces());
+    assert!(m.damping_ratios[0] > 0.099 && m.damping_ratios[0] < 0.101);
+    assert!(u.delta_b < 0.0);
 }

@@ -192,10 +192,23 @@ fn print_recover(input: &std::path::Path, output: &std::path::Path, s: &runlog::
 mod tests {
     use super::*;
 
-    fn temp(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("hilgate-mcap-cmd-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        dir.join(name)
+    /// A scratch directory per test, removed at the end of the test.
+    struct Scratch(PathBuf);
+    impl Scratch {
+        fn new(tag: &str) -> Scratch {
+            let dir =
+                std::env::temp_dir().join(format!("hilgate-mcap-cmd-{}-{tag}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap();
+            Scratch(dir)
+        }
+        fn path(&self, name: &str) -> PathBuf {
+            self.0.join(name)
+        }
+    }
+    impl Drop for Scratch {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
     }
 
     fn status(r: Result<(), CliError>) -> u8 {
@@ -204,6 +217,8 @@ mod tests {
 
     #[test]
     fn bad_input_is_exit_status_2() {
+        let dir = Scratch::new("bad");
+        let temp = |name| dir.path(name);
         let missing = temp("missing.mcap");
         assert_eq!(
             status(run(McapCmd::Info {
@@ -228,9 +243,12 @@ mod tests {
             json: false,
         };
         assert_eq!(status(run(cmd)), 2);
+        let log = temp("same.mcap");
+        let (_p, logger) = runlog::RunLogger::create(&log, &Default::default()).unwrap();
+        logger.finish().unwrap();
         let cmd = McapCmd::Recover {
-            input: text.clone(),
-            output: text.clone(),
+            input: log.clone(),
+            output: log.clone(),
             json: false,
         };
         let e = run(cmd).unwrap_err();
@@ -240,6 +258,8 @@ mod tests {
 
     #[test]
     fn info_and_recover_run_on_a_log() {
+        let dir = Scratch::new("ok");
+        let temp = |name| dir.path(name);
         let path = temp("run.mcap");
         let (mut p, logger) = runlog::RunLogger::create(&path, &Default::default()).unwrap();
         assert!(p.push(runlog::Record::event(2000, runlog::Level::Info, 1, "hello")));

@@ -93,7 +93,7 @@ pub fn parse_value(text: &str, ty: ValueType) -> Result<Vec<u8>, String> {
                 .chars()
                 .filter(|c| !matches!(c, ':' | ' ' | '-'))
                 .collect();
-            if clean.len() % 2 != 0 {
+            if !clean.len().is_multiple_of(2) {
                 return Err(format!("`{text}` has an odd number of hex digits"));
             }
             (0..clean.len())
@@ -124,13 +124,13 @@ pub fn format_value(data: &[u8], ty: Option<ValueType>) -> Result<String, String
         }
         return Ok(format!("{hex} ({} bytes)", data.len()));
     };
-    if let Some(size) = ty.size() {
-        if data.len() != size {
-            return Err(format!(
-                "the object holds {} bytes ({hex}); {ty:?} needs {size}: pick another --type",
-                data.len()
-            ));
-        }
+    if let Some(size) = ty.size()
+        && data.len() != size
+    {
+        return Err(format!(
+            "the object holds {} bytes ({hex}); {ty:?} needs {size}: pick another --type",
+            data.len()
+        ));
     }
     let mut b = [0u8; 8];
     b[..data.len().min(8)].copy_from_slice(&data[..data.len().min(8)]);

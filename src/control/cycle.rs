@@ -10,8 +10,7 @@ use mechanism::{Dynamics, Geometry, MotorParams, Screw, chain4_force_mode, min_n
 
 use super::error::ControlError;
 use super::law::{
-    ChainController, ChainGains, ChainInternals, ChainReference, ChainState,
-    target_velocity_rad_s,
+    ChainController, ChainGains, ChainInternals, ChainReference, ChainState, target_velocity_rad_s,
 };
 use super::observer::{ChainObserver, ObserverEstimate, ObserverSettings};
 use super::redundant::{Chain4Command, RedundantDrive};

@@ -247,7 +247,7 @@ impl PaperFilter {
 
     /// Advances by `dt` with `u` held; returns `u'`.
     pub fn step(&mut self, u: f64, dt: f64) -> f64 {
-        if !u.is_finite() || !(dt > 0.0) {
+        if !u.is_finite() || dt.is_nan() || dt <= 0.0 {
             return self.u_prime;
         }
         let p = &self.params;
@@ -428,7 +428,10 @@ impl ChainController {
         } else {
             self.sliding(x, r, ff_correction)
         };
-        if [out.u, out.u_law, out.s, out.dhat].iter().all(|v| v.is_finite()) {
+        if [out.u, out.u_law, out.s, out.dhat]
+            .iter()
+            .all(|v| v.is_finite())
+        {
             Ok(out)
         } else {
             Err(ControlError::NonFinite {
@@ -595,7 +598,10 @@ mod tests {
         let out = ctl.update(&x, &r, 0.0).unwrap();
         let u = out.u_law;
         let d = 123.0;
-        let x3d = motor.a1().unwrap() * x.alpha + motor.a2().unwrap() * x.omega + motor.b().unwrap() * u + d;
+        let x3d = motor.a1().unwrap() * x.alpha
+            + motor.a2().unwrap() * x.omega
+            + motor.b().unwrap() * u
+            + d;
         // s as a function of (x, r): differentiate along the flows.
         let s_of = |x1: f64, x2: f64, x3: f64, r0: f64, r1: f64, r2: f64| {
             let e1 = x1 - r0;

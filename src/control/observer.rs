@@ -164,7 +164,8 @@ impl ChainObserver {
         let mut vl = SMatrix::<f64, 8, 8>::zeros();
         vl.fixed_view_mut::<4, 4>(0, 0).copy_from(&(-a * dt));
         vl.fixed_view_mut::<4, 4>(0, 4).copy_from(&(qc * dt));
-        vl.fixed_view_mut::<4, 4>(4, 4).copy_from(&(a.transpose() * dt));
+        vl.fixed_view_mut::<4, 4>(4, 4)
+            .copy_from(&(a.transpose() * dt));
         let ev = vl.exp();
         let phi_t: Matrix4<f64> = ev.fixed_view::<4, 4>(4, 4).into_owned();
         let upper: Matrix4<f64> = ev.fixed_view::<4, 4>(0, 4).into_owned();
@@ -339,8 +340,16 @@ mod tests {
             }
             // est predicted the state at the end of this interval.
         }
-        assert!((est.theta - th).abs() < 1e-6 * th.abs().max(1.0), "{} {th}", est.theta);
-        assert!((est.omega - w).abs() < 1e-5 * w.abs().max(1.0), "{} {w}", est.omega);
+        assert!(
+            (est.theta - th).abs() < 1e-6 * th.abs().max(1.0),
+            "{} {th}",
+            est.theta
+        );
+        assert!(
+            (est.omega - w).abs() < 1e-5 * w.abs().max(1.0),
+            "{} {w}",
+            est.omega
+        );
         assert!((est.disturbance - d).abs() < 1.0, "{}", est.disturbance);
     }
 }

@@ -108,7 +108,7 @@ impl ShuntingNeuron {
     /// and returns the new state. A NaN input or step leaves the state unchanged; an infinite
     /// input drives it to the bound.
     pub fn step(&mut self, s: f64, dt: f64) -> f64 {
-        if s.is_nan() || !(dt >= 0.0) {
+        if s.is_nan() || dt.is_nan() || dt < 0.0 {
             return self.x;
         }
         let p = &self.params;

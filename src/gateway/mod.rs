@@ -111,6 +111,8 @@ pub struct CycleRecord {
 }
 
 /// What the gateway reports.
+// `Cycle` is large, and it is the one event of every cycle: boxing it would allocate there.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum GatewayEvent {
     PhaseChanged { at: Instant, phase: Phase },
@@ -470,10 +472,8 @@ impl<L: CycleLaw> Gateway<L> {
         if self.next_sync.is_some_and(|t| now >= t) && self.open.is_none() {
             self.send_sync(now);
         }
-        if let Some(open) = self.open {
-            if now >= open.compute_by {
-                self.compute(now);
-            }
+        if self.open.is_some_and(|open| now >= open.compute_by) {
+            self.compute(now);
         }
         self.process(now);
     }
@@ -670,32 +670,33 @@ impl<L: CycleLaw> Gateway<L> {
             }
             Phase::Enable | Phase::Run | Phase::Ramp | Phase::SafeStop | Phase::Done => {}
         }
-        if self.phase == Phase::Enable && now >= self.phase_since + self.settings.enable_timeout + self.settings.enable_timeout {
-            if let Some(d) = self.drives.iter().find(|d| !matches!(d.seq.status(), SequencerStatus::Enabled { .. })) {
-                let reason = format!("{:?} (statusword 0x{:04X})", d.seq.status(), d.statusword);
-                let f = GatewayFault::Enable { chain: d.chain, node: d.node.get(), reason };
-                self.fault(now, f);
-            }
+        let enable_by = self.phase_since + self.settings.enable_timeout + self.settings.enable_timeout;
+        if self.phase == Phase::Enable
+            && now >= enable_by
+            && let Some(d) = self.drives.iter().find(|d| !matches!(d.seq.status(), SequencerStatus::Enabled { .. }))
+        {
+            let reason = format!("{:?} (statusword 0x{:04X})", d.seq.status(), d.statusword);
+            let f = GatewayFault::Enable { chain: d.chain, node: d.node.get(), reason };
+            self.fault(now, f);
         }
-        if self.phase == Phase::SafeStop && now >= self.phase_since + self.settings.safe_state_timeout {
-            if let Some(d) = self.drives.iter().find(|d| !matches!(d.seq.status(), SequencerStatus::Safe { .. })) {
-                let waited_ms = self.settings.safe_state_timeout.as_millis();
-                let node = d.node.get();
-                let outcome = match self.outcome.take() {
-                    Some(Outcome::Faulted(f)) => Outcome::Faulted(f),
-                    _ => Outcome::Faulted(GatewayFault::SafeStateTimeout { node, waited_ms }),
-                };
-                self.finish(now, outcome);
-            }
+        if self.phase == Phase::SafeStop
+            && now >= self.phase_since + self.settings.safe_state_timeout
+            && let Some(d) = self.drives.iter().find(|d| !matches!(d.seq.status(), SequencerStatus::Safe { .. }))
+        {
+            let waited_ms = self.settings.safe_state_timeout.as_millis();
+            let node = d.node.get();
+            let outcome = match self.outcome.take() {
+                Some(Outcome::Faulted(f)) => Outcome::Faulted(f),
+                _ => Outcome::Faulted(GatewayFault::SafeStateTimeout { node, waited_ms }),
+            };
+            self.finish(now, outcome);
         }
     }
 
     fn mark_present(&mut self, now: Instant, node: NodeId) {
-        if let Some(n) = self.nodes.iter_mut().find(|n| n.id == node) {
-            if !n.present {
-                n.present = true;
-                self.emit(GatewayEvent::NodeSeen { at: now, node });
-            }
+        if let Some(n) = self.nodes.iter_mut().find(|n| n.id == node && !n.present) {
+            n.present = true;
+            self.emit(GatewayEvent::NodeSeen { at: now, node });
         }
     }
 
@@ -713,6 +714,11 @@ impl<L: CycleLaw> Gateway<L> {
                 let op = n.plan[n.next].clone();
                 let (index, sub) = op.object();
                 match (ev, &op) {
+                    (ClientEvent::Failed { error, .. }, _)
+                        if op.absent_ok() && error.abort_code() == canopen::AbortCode::NoObject =>
+                    {
+                        n.next += 1;
+                    }
                     (ClientEvent::Failed { error, .. }, _) => {
                         failure = Some(GatewayFault::Configure { node: n.id.get(), what: op.what(), index, sub, error });
                     }
@@ -888,21 +894,18 @@ impl<L: CycleLaw> Gateway<L> {
         self.update_sequencers(now);
         let mut output = LawOutput::default();
         let mut motion_cycle = None;
-        match self.phase {
-            Phase::Enable => {
-                if self.drives.iter().all(|d| matches!(d.seq.status(), SequencerStatus::Enabled { .. })) {
-                    match self.law.start(&input) {
-                        Ok(()) => {
-                            self.set_phase(now, Phase::Run);
-                            if self.stop_requested {
-                                self.request_stop(now);
-                            }
-                        }
-                        Err(e) => self.fault(now, GatewayFault::Law(e)),
+        if self.phase == Phase::Enable
+            && self.drives.iter().all(|d| matches!(d.seq.status(), SequencerStatus::Enabled { .. }))
+        {
+            match self.law.start(&input) {
+                Ok(()) => {
+                    self.set_phase(now, Phase::Run);
+                    if self.stop_requested {
+                        self.request_stop(now);
                     }
                 }
+                Err(e) => self.fault(now, GatewayFault::Law(e)),
             }
-            _ => {}
         }
         if matches!(self.phase, Phase::Run | Phase::Ramp) {
             motion_cycle = Some(self.motion_cycle);
@@ -979,7 +982,7 @@ impl<L: CycleLaw> Gateway<L> {
                 return;
             }
             let fe_mm = output.following_error_rad[i].abs() / self.mm_to_rad;
-            if !(fe_mm <= self.settings.max_following_error_rad / self.mm_to_rad) {
+            if fe_mm.is_nan() || fe_mm > self.settings.max_following_error_rad / self.mm_to_rad {
                 let limit_mm = self.settings.max_following_error_rad / self.mm_to_rad;
                 self.fault(now, GatewayFault::FollowingError { chain: d.chain, error_mm: fe_mm, limit_mm });
                 return;
@@ -987,7 +990,7 @@ impl<L: CycleLaw> Gateway<L> {
             let speed = input.drives[i].velocity_rad_s.abs();
             let commanded = if i < 3 { output.velocity_rad_s[i].abs() } else { 0.0 };
             let worst = speed.max(commanded);
-            if !(worst <= self.settings.max_speed_rad_s) {
+            if worst.is_nan() || worst > self.settings.max_speed_rad_s {
                 let f = GatewayFault::Speed {
                     chain: d.chain,
                     speed_mm_s: worst / self.mm_to_rad,

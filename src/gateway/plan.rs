@@ -25,6 +25,16 @@ pub(crate) enum SdoOp {
 }
 
 impl SdoOp {
+    /// Whether an abort "object does not exist" is fine: disabling a PDO the node does not
+    /// have (a sensor without RPDOs) leaves it as disabled as it can be.
+    pub(crate) fn absent_ok(&self) -> bool {
+        matches!(self, SdoOp::Write { what: UNUSED_PDO, .. })
+    }
+}
+
+const UNUSED_PDO: &str = "unused PDO disabled";
+
+impl SdoOp {
     fn write(index: u16, sub: u8, data: &[u8], what: &'static str) -> SdoOp {
         let mut v = heapless::Vec::new();
         let _ = v.extend_from_slice(&data[..data.len().min(4)]);
@@ -87,7 +97,7 @@ fn pdo_writes(node: NodeId, set: &PdoSet, ops: &mut Vec<SdoOp>) -> Result<(), St
                 }
                 None => {
                     let w = PdoSetup::destroy(id, cob);
-                    ops.push(SdoOp::write(w.index, w.sub, w.data(), "unused PDO disabled"));
+                    ops.push(SdoOp::write(w.index, w.sub, w.data(), UNUSED_PDO));
                 }
             }
         }

@@ -17,6 +17,29 @@ pub trait SimNetwork {
     fn handle_timeout(&mut self, now: Instant);
     fn poll_transmit(&mut self) -> Option<Frame>;
     fn poll_timeout(&self) -> Option<Instant>;
+    /// The true platform pose (y, z in m, beta in rad), where the network simulates one.
+    fn true_pose(&self) -> Option<[f64; 3]> {
+        None
+    }
+}
+
+impl SimNetwork for hil_sim::sim::Simulator {
+    fn handle_frame(&mut self, now: Instant, frame: &Frame) {
+        hil_sim::sim::Simulator::handle_frame(self, now, frame);
+    }
+    fn handle_timeout(&mut self, now: Instant) {
+        hil_sim::sim::Simulator::handle_timeout(self, now);
+    }
+    fn poll_transmit(&mut self) -> Option<Frame> {
+        hil_sim::sim::Simulator::poll_transmit(self)
+    }
+    fn poll_timeout(&self) -> Option<Instant> {
+        hil_sim::sim::Simulator::poll_timeout(self)
+    }
+    fn true_pose(&self) -> Option<[f64; 3]> {
+        let p = hil_sim::sim::Simulator::true_pose(self);
+        Some([p.y, p.z, p.beta])
+    }
 }
 
 /// Which way a frame went, seen from the gateway.
@@ -31,7 +54,8 @@ pub enum Direction {
 /// What the harness reports to its caller as the run goes.
 pub trait Observer {
     fn frame(&mut self, _at: Instant, _dir: Direction, _frame: &Frame) {}
-    fn event(&mut self, _event: &GatewayEvent) {}
+    /// A gateway event; `truth` is the simulated pose at this instant, if any.
+    fn event(&mut self, _event: &GatewayEvent, _truth: Option<[f64; 3]>) {}
 }
 
 /// An observer that ignores everything.
@@ -86,7 +110,7 @@ pub fn run<L: CycleLaw, S: SimNetwork>(
                 moved = true;
             }
             while let Some(ev) = gateway.poll_event() {
-                observer.event(&ev);
+                observer.event(&ev, sim.true_pose());
             }
             if !moved {
                 break;

@@ -137,7 +137,7 @@ fn check_sample(
     }
     let cond = geometry.condition(&cfg.jacobian());
     report.max_condition = report.max_condition.max(cond);
-    if !(cond <= limits.max_condition) {
+    if cond.is_nan() || cond > limits.max_condition {
         return Err(limit(
             LimitQuantity::Condition,
             None,
@@ -182,7 +182,7 @@ fn check_sample(
         let motor = sliders.zd[i].abs() * k;
         report.peak_drive_accel_m_s2[i] = report.peak_drive_accel_m_s2[i].max(accel);
         report.peak_motor_speed_rad_s[i] = report.peak_motor_speed_rad_s[i].max(motor);
-        if !(accel <= limits.max_drive_accel_m_s2 * (1.0 + SLACK)) {
+        if accel.is_nan() || accel > limits.max_drive_accel_m_s2 * (1.0 + SLACK) {
             return Err(limit(
                 LimitQuantity::DriveAcceleration,
                 Some(chain_no(i)),
@@ -190,7 +190,7 @@ fn check_sample(
                 limits.max_drive_accel_m_s2,
             ));
         }
-        if !(motor <= limits.max_motor_speed_rad_s * (1.0 + SLACK)) {
+        if motor.is_nan() || motor > limits.max_motor_speed_rad_s * (1.0 + SLACK) {
             return Err(limit(
                 LimitQuantity::MotorSpeed,
                 Some(chain_no(i)),

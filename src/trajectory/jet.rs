@@ -189,7 +189,11 @@ mod tests {
         let jac = cfg.jacobian();
         let jd = cfg.jacobian_dot(&j.qd).unwrap();
         assert!((s.z - cfg.sliders()).norm() < 1e-15);
-        assert!((s.zd - jac * j.qd).norm() < 1e-14, "{:?}", s.zd - jac * j.qd);
+        assert!(
+            (s.zd - jac * j.qd).norm() < 1e-14,
+            "{:?}",
+            s.zd - jac * j.qd
+        );
         let zdd = jac * j.qdd + jd * j.qd;
         assert!((s.zdd - zdd).norm() < 1e-13, "{:?}", s.zdd - zdd);
     }
@@ -218,6 +222,9 @@ mod tests {
         let h = 1e-5;
         let fd = (at(h).zdd - at(-h).zdd) / (2.0 * h);
         let exact = at(0.0).zddd;
-        assert!((fd - exact).norm() < 1e-6 * exact.norm(), "{fd:?} vs {exact:?}");
+        assert!(
+            (fd - exact).norm() < 1e-6 * exact.norm(),
+            "{fd:?} vs {exact:?}"
+        );
     }
 }

@@ -61,12 +61,9 @@ pub fn from_config(config: &Config) -> Result<Plan, TrajectoryError> {
     let limits = MotionLimits::from_config(&t.limits);
     match t.kind {
         TrajectoryKind::Circle => circle(&geometry, &limits, &CircleSpec::from_config(&t.circle)),
-        TrajectoryKind::Table1 => table1(
-            &geometry,
-            &limits,
-            t.table1.dwell_s,
-            t.table1.repetitions,
-        ),
+        TrajectoryKind::Table1 => {
+            table1(&geometry, &limits, t.table1.dwell_s, t.table1.repetitions)
+        }
         TrajectoryKind::Waypoints => {
             let path = t
                 .waypoints_file

@@ -144,7 +144,7 @@ impl<'a> Builder<'a> {
             v = v.min(l.max_rate_rad_s / lb);
         }
         let (mut g, k) = self.drive_bounds(&q0, &dq);
-        if !(g > 0.0) {
+        if g.is_nan() || g <= 0.0 {
             g = dq.norm();
         }
         let pitch = self.geometry.pitch;
@@ -400,7 +400,14 @@ pub fn path(
         for (i, p) in points.iter().enumerate() {
             let to = i + 1;
             b.line_to(p.q, SegmentLabel::Move { prefix, to, run }, p.speed_m_s)?;
-            b.hold(p.dwell_s, SegmentLabel::Dwell { prefix, at: to, run })?;
+            b.hold(
+                p.dwell_s,
+                SegmentLabel::Dwell {
+                    prefix,
+                    at: to,
+                    run,
+                },
+            )?;
         }
     }
     if home {

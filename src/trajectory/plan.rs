@@ -133,6 +133,9 @@ fn ramp(omega: f64, t_r: f64, tau: f64) -> [f64; 4] {
 
 /// The geometric shape of a segment.
 #[derive(Debug, Clone, Copy, PartialEq)]
+// The S-curve makes `Line` the largest variant; segments live in one `Vec` built at planning
+// time and sampling must not allocate, so no `Box`.
+#[allow(clippy::large_enum_variant)]
 pub(crate) enum Shape {
     /// At rest at `q`.
     Hold { q: Vector3<f64> },
@@ -271,7 +274,7 @@ impl Plan {
 
 impl Trajectory for Plan {
     fn sample(&self, t: f64) -> PoseJet {
-        if !(t >= 0.0) || self.segments.is_empty() {
+        if t.is_nan() || t < 0.0 || self.segments.is_empty() {
             return PoseJet::at_rest(self.start);
         }
         if t >= self.duration() {

@@ -111,7 +111,7 @@ impl SCurve {
     /// start the profile is at rest at 0, after the end at rest at `distance`.
     #[must_use]
     pub fn sample(&self, t: f64) -> [f64; 4] {
-        if !(t > 0.0) {
+        if t.is_nan() || t <= 0.0 {
             return [0.0; 4];
         }
         if t >= self.t[7] {

@@ -199,7 +199,7 @@ pub(crate) fn check_simulation(config: &Config, issues: &mut Vec<Issue>) {
         1,
         100_000,
     );
-    if s.sub_step_us > 0 && s.dynamics_update_us % s.sub_step_us != 0 {
+    if s.sub_step_us > 0 && !s.dynamics_update_us.is_multiple_of(s.sub_step_us) {
         c.push(
             "simulation.dynamics_update_us",
             format!(
@@ -225,17 +225,18 @@ pub(crate) fn check_simulation(config: &Config, issues: &mut Vec<Issue>) {
     let pose_finite =
         s.initial_y_mm.is_finite() && s.initial_z_mm.is_finite() && s.initial_beta_deg.is_finite();
     let geometry = config.geometry_si();
-    if pose_finite && geometry.validate().is_ok() {
-        if let Err(e) = geometry.configure(&s.initial_pose()) {
-            c.push(
-                "simulation.initial_y_mm",
-                format!(
-                    "the initial pose ({} mm, {} mm, {} deg) is outside the workspace: {e}; \
-                     move it towards (0, 0, 0)",
-                    s.initial_y_mm, s.initial_z_mm, s.initial_beta_deg
-                ),
-            );
-        }
+    if pose_finite
+        && geometry.validate().is_ok()
+        && let Err(e) = geometry.configure(&s.initial_pose())
+    {
+        c.push(
+            "simulation.initial_y_mm",
+            format!(
+                "the initial pose ({} mm, {} mm, {} deg) is outside the workspace: {e}; move \
+                 it towards (0, 0, 0)",
+                s.initial_y_mm, s.initial_z_mm, s.initial_beta_deg
+            ),
+        );
     }
 
     let d = &s.drive;
@@ -376,7 +377,7 @@ mod tests {
 
     #[test]
     fn dynamics_update_must_be_a_multiple_of_the_sub_step() {
-        let found = issues("dynamics_update_us = 1000", "dynamics_update_us = 1050");
+        let found = issues("dynamics_update_us = 2000", "dynamics_update_us = 2050");
         assert_eq!(found.len(), 1, "{found:?}");
         assert!(
             found[0].contains("multiple of simulation.sub_step_us"),

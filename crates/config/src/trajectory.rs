@@ -223,3 +223,79 @@ pub(crate) fn check_trajectory(config: &Config, issues: &mut Vec<Issue>) {
         });
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::{ConfigError, DEFAULT_TOML, TrajectoryKind, from_toml_str};
+
+    fn issues(text: &str) -> Vec<String> {
+        match from_toml_str(text, "test.toml") {
+            Err(ConfigError::Invalid { issues, .. }) => {
+                issues.iter().map(ToString::to_string).collect()
+            }
+            other => panic!("expected validation issues, got {other:?}"),
+        }
+    }
+
+    fn with(replace: &str, by: &str) -> String {
+        assert!(
+            DEFAULT_TOML.contains(replace),
+            "default.toml has no `{replace}`"
+        );
+        DEFAULT_TOML.replacen(replace, by, 1)
+    }
+
+    #[test]
+    fn default_trajectory_section() {
+        let c = from_toml_str(DEFAULT_TOML, "default").unwrap();
+        let t = &c.trajectory;
+        assert_eq!(t.kind, TrajectoryKind::Circle);
+        assert_eq!(t.limits.max_speed_mm_s, 100.0);
+        assert_eq!(t.limits.max_rate_deg_s, 12.0);
+        assert_eq!(t.limits.max_drive_accel_m_s2, 9.80665);
+        assert_eq!(t.circle.radius_mm, 50.0);
+        assert_eq!(t.circle.period_s, 2.0);
+        assert_eq!(t.table1.repetitions, 20);
+    }
+
+    #[test]
+    fn trajectory_issues_name_the_key() {
+        let found = issues(&with("max_speed_mm_s = 100.0", "max_speed_mm_s = -1.0"));
+        assert_eq!(found.len(), 1, "{found:?}");
+        assert!(
+            found[0].starts_with("trajectory.limits.max_speed_mm_s: -1"),
+            "{found:?}"
+        );
+
+        let found = issues(&with("kind = \"circle\"", "kind = \"waypoints\""));
+        assert!(
+            found[0].starts_with("trajectory.waypoints_file"),
+            "{found:?}"
+        );
+
+        let found = issues(&with("ramp_s = 1.0", "ramp_s = 0.0"));
+        assert!(
+            found[0].starts_with("trajectory.circle.ramp_s"),
+            "{found:?}"
+        );
+        let ok =
+            with("ramp_s = 1.0", "ramp_s = 0.0").replacen("approach = true", "approach = false", 1);
+        assert!(from_toml_str(&ok, "t").is_ok());
+
+        let found = issues(&with("max_condition = 6.0", "max_condition = 0.5"));
+        assert!(
+            found[0].starts_with("trajectory.limits.max_condition"),
+            "{found:?}"
+        );
+    }
+
+    #[test]
+    fn unknown_trajectory_key_is_rejected() {
+        let text = with(
+            "check_step_ms = 1.0",
+            "check_step_ms = 1.0\ncheck_step_s = 1.0",
+        );
+        let err = from_toml_str(&text, "t").unwrap_err();
+        assert!(err.to_string().contains("check_step_s"), "{err}");
+    }
+}

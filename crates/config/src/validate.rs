@@ -131,10 +131,10 @@ fn geometry(c: &mut Checker, config: &Config) {
         }
     }
     // What the ranges above do not catch (e.g. R = r: legs 1 and 2 parallel, singular).
-    if c.issues.is_empty() {
-        if let Err(e) = config.geometry_si().validate() {
-            c.push("geometry", format!("{e}; change the offsets in [geometry]"));
-        }
+    if c.issues.is_empty()
+        && let Err(e) = config.geometry_si().validate()
+    {
+        c.push("geometry", format!("{e}; change the offsets in [geometry]"));
     }
 }
 
@@ -404,7 +404,7 @@ fn simulation(c: &mut Checker, config: &Config) {
         1_000_000,
     );
     c.int_range("simulation.sub_step_us", s.sub_step_us.into(), 1, 100);
-    if s.sub_step_us > 0 && config.canopen.cycle_us % s.sub_step_us != 0 {
+    if s.sub_step_us > 0 && !config.canopen.cycle_us.is_multiple_of(s.sub_step_us) {
         c.push(
             "simulation.sub_step_us",
             format!(

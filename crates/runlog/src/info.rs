@@ -43,7 +43,7 @@ pub struct Info {
     /// The file.
     #[serde(serialize_with = "lossy_path")]
     pub path: PathBuf,
-    /// File size [bytes].
+    /// File size (bytes).
     pub file_size: u64,
     /// The writer library named in the header.
     pub library: String,
@@ -53,7 +53,7 @@ pub struct Info {
     pub topics: Vec<TopicInfo>,
     /// Messages in all channels.
     pub message_count: u64,
-    /// Log time of the first and the last message [ns], if any message.
+    /// Log time of the first and the last message (ns), if any message.
     pub log_time_range_ns: Option<(u64, u64)>,
     /// Chunks (whole ones, for a truncated file).
     pub chunk_count: u64,
@@ -94,7 +94,7 @@ fn lossy_path<S: serde::Serializer>(p: &Path, s: S) -> Result<S::Ok, S::Error> {
     s.collect_str(&p.display())
 }
 
-/// Footer record (opcode, length, 20-byte body) plus the closing magic [bytes].
+/// Footer record (opcode, length, 20-byte body) plus the closing magic (bytes).
 const FOOTER_TAIL: u64 = 9 + 20 + 8;
 
 /// What `path` holds. A complete file is read through its summary (statistics, chunk and

@@ -29,9 +29,9 @@ pub struct RecoverStats {
     pub metadata: u64,
     /// Attachments carried over.
     pub attachments: u64,
-    /// Input size [bytes].
+    /// Input size (bytes).
     pub input_bytes: u64,
-    /// Output size [bytes].
+    /// Output size (bytes).
     pub output_bytes: u64,
     /// Where and why the input stopped being readable; `None` if its data section was
     /// whole (the file was only missing its summary, or was complete).
@@ -80,13 +80,13 @@ pub fn recover(
     output: impl AsRef<Path>,
 ) -> Result<RecoverStats, RecoverError> {
     let (input, output) = (input.as_ref(), output.as_ref());
+    // Check the input before touching the output.
+    let scanner = Scanner::open(input)?;
     if same_file(input, output) {
         return Err(RecoverError::SameFile {
             path: output.to_path_buf(),
         });
     }
-    // Check the input before touching the output.
-    let scanner = Scanner::open(input)?;
     let file = File::create(output).map_err(|source| RecoverError::Create {
         path: output.to_path_buf(),
         source,
@@ -100,7 +100,15 @@ pub fn recover(
     Ok(stats)
 }
 
+/// `a` and `b` name the same file (through a symlink, a hard link or `..` too).
 fn same_file(a: &Path, b: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        if let (Ok(x), Ok(y)) = (fs::metadata(a), fs::metadata(b)) {
+            return (x.dev(), x.ino()) == (y.dev(), y.ino());
+        }
+    }
     match (fs::canonicalize(a), fs::canonicalize(b)) {
         (Ok(a), Ok(b)) => a == b,
         _ => a == b,

@@ -13,7 +13,7 @@ use mcap::records::{Record, op};
 /// The 8 bytes every MCAP file starts and ends with.
 pub(crate) const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
-/// Opcode + length prefix of every record [bytes].
+/// Opcode + length prefix of every record (bytes).
 const PREFIX: u64 = 9;
 
 /// Why an MCAP file could not be read.

@@ -29,13 +29,13 @@ pub const WRITER_THREAD_NAME: &str = "hilgate-runlog";
 /// How the logger buffers and writes. [`LogConfig::default`] suits a 2 ms cycle.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct LogConfig {
-    /// Slots of the real-time queue [records]. Memory is `queue_capacity *`
+    /// Slots of the real-time queue (records). Memory is `queue_capacity *`
     /// [`crate::RECORD_SIZE`] bytes, allocated at creation. Default 65 536 (about 4 s of a
     /// 2 ms cycle with 30 records per cycle).
     pub queue_capacity: usize,
-    /// Slots of the non-RT [`LogSender`] channel [records]. Default 1024.
+    /// Slots of the non-RT [`LogSender`] channel (records). Default 1024.
     pub sender_capacity: usize,
-    /// A chunk is closed when its uncompressed size passes this [bytes]. Default 1 MiB.
+    /// A chunk is closed when its uncompressed size passes this (bytes). Default 1 MiB.
     pub chunk_size: u64,
     /// A chunk is closed and handed to the OS at the latest this long after its first
     /// message (wall time), so a killed run loses at most this much. Default 1 s.
@@ -107,11 +107,11 @@ pub struct RunStats {
     pub invalid: u64,
     /// Chunks in the file.
     pub chunks: u64,
-    /// File size [bytes].
+    /// File size (bytes).
     pub bytes: u64,
     /// Wall time from `create` to the end of `finish`.
     pub duration: Duration,
-    /// Earliest and latest record time stamp [us], if any record was written.
+    /// Earliest and latest record time stamp (us), if any record was written.
     pub t_us_range: Option<(u64, u64)>,
 }
 
@@ -173,7 +173,7 @@ impl LogProducer {
         self.producer.slots()
     }
 
-    /// The queue's capacity [records].
+    /// The queue's capacity (records).
     pub fn capacity(&self) -> usize {
         self.producer.buffer().capacity()
     }
@@ -382,11 +382,10 @@ pub(crate) fn mcap_options(chunk_size: u64) -> mcap::WriteOptions {
         .chunk_size(Some(chunk_size))
         .disable_seeking(true)
         .profile("")
-        .library(concat!(
-            "hilgate-runlog/",
+        .library(format!(
+            "hilgate-runlog/{}; mcap-rust/{}",
             env!("CARGO_PKG_VERSION"),
-            "; ",
-            "mcap-rust/0.26"
+            mcap::VERSION
         ))
 }
 

@@ -232,6 +232,14 @@ fn bad_input_is_an_error_never_a_panic() {
         runlog::recover(&good, &via_dots),
         Err(runlog::RecoverError::SameFile { .. })
     ));
+    let link = dir.path().join("link.mcap");
+    std::fs::hard_link(&good, &link).unwrap();
+    let e = runlog::recover(&good, &link).unwrap_err();
+    assert!(matches!(e, runlog::RecoverError::SameFile { .. }), "{e}");
+    let sym = dir.path().join("sym.mcap");
+    std::os::unix::fs::symlink(&good, &sym).unwrap();
+    let e = runlog::recover(&sym, &good).unwrap_err();
+    assert!(matches!(e, runlog::RecoverError::SameFile { .. }), "{e}");
     assert!(
         runlog::info(&good).unwrap().truncated.is_none(),
         "the input is untouched"
@@ -286,7 +294,7 @@ fn a_killed_run_is_readable_and_recoverable() {
     }
     let dir = tempdir();
     let path = dir.path().join("killed.mcap");
-    let mut child = Command::new(std::env::current_exe().unwrap())
+    let child = Command::new(std::env::current_exe().unwrap())
         .args([
             "--exact",
             "a_killed_run_is_readable_and_recoverable",
@@ -296,6 +304,15 @@ fn a_killed_run_is_readable_and_recoverable() {
         .stdout(Stdio::null())
         .spawn()
         .unwrap();
+    // Kills the child even if an assertion below fails first.
+    struct KillOnDrop(std::process::Child);
+    impl Drop for KillOnDrop {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let mut child = KillOnDrop(child);
     // Wait until a few chunks of messages are on disk, then SIGKILL mid-run.
     let deadline = Instant::now() + Duration::from_secs(60);
     loop {
@@ -306,14 +323,14 @@ fn a_killed_run_is_readable_and_recoverable() {
             break;
         }
         assert!(
-            child.try_wait().unwrap().is_none(),
+            child.0.try_wait().unwrap().is_none(),
             "the child exited early"
         );
         assert!(Instant::now() < deadline, "no chunks on disk after 60 s");
         std::thread::sleep(Duration::from_millis(20));
     }
-    child.kill().unwrap(); // SIGKILL
-    child.wait().unwrap();
+    child.0.kill().unwrap(); // SIGKILL
+    child.0.wait().unwrap();
 
     let info = runlog::info(&path).unwrap();
     assert!(info.truncated.is_some());

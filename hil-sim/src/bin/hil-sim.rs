@@ -1,1 +1,203 @@
-fn main() {}
+//! `hil-sim`: the four virtual CiA 402 drives, the vision node and the plant on a SocketCAN
+//! bus (`docs/hil-sim.md`).
+//!
+//! ```text
+//! hil-sim --bus vcan0 [--config FILE] [--fault SPEC]... [--verbose]
+//! ```
+//!
+//! Exit status: 0 after SIGINT/SIGTERM, 1 when the bus fails, 2 for bad input (arguments,
+//! configuration, fault specs, an interface that does not exist).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use canbus::{BusError, MonotonicClock, SocketCanBus, SocketCanConfig};
+use clap::Parser;
+use hil_sim::sim::{RunReport, Simulator};
+use hilgate_config::{Config, ConfigError, SimFault};
+use nix::sys::signal::{SigSet, Signal};
+
+/// Emulate the hilgate drives, vision node and mechanism on a CAN bus.
+#[derive(Debug, Parser)]
+#[command(name = "hil-sim", version)]
+struct Args {
+    /// SocketCAN interface, e.g. vcan0 or can0.
+    #[arg(long, value_name = "IFACE")]
+    bus: String,
+    /// Configuration file (default: the embedded config/default.toml).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// A fault to inject: KIND,KEY=VALUE,... as in [[simulation.fault]], e.g.
+    /// drive_fault,at_s=2,node=2,code=0x2310 (repeatable).
+    #[arg(long = "fault", value_name = "SPEC")]
+    faults: Vec<String>,
+    /// Print a status line every second to stderr.
+    #[arg(long, short)]
+    verbose: bool,
+}
+
+/// A failure and its exit status.
+struct Failure {
+    status: u8,
+    message: String,
+}
+
+fn bad_input(message: String) -> Failure {
+    Failure { status: 2, message }
+}
+
+fn config_error(e: &ConfigError) -> String {
+    match e {
+        ConfigError::Invalid { origin, issues } => {
+            let list: Vec<String> = issues.iter().map(ToString::to_string).collect();
+            format!("{origin}: {}", list.join("; "))
+        }
+        other => other.to_string(),
+    }
+}
+
+fn load(args: &Args) -> Result<Config, Failure> {
+    let mut config = match &args.config {
+        Some(path) => hilgate_config::load_file(path),
+        None => hilgate_config::load_default(),
+    }
+    .map_err(|e| {
+        bad_input(format!(
+            "{} (fix the file, or check it with `hilgate config check`)",
+            config_error(&e)
+        ))
+    })?;
+    for spec in &args.faults {
+        let fault: SimFault = spec.parse().map_err(|e: String| bad_input(format!("--fault: {e}")))?;
+        if let Some((key, message)) = fault.problems(&config).into_iter().next() {
+            return Err(bad_input(format!("--fault `{spec}`: {key}: {message}")));
+        }
+        config.simulation.fault.push(fault);
+    }
+    Ok(config)
+}
+
+/// SIGINT and SIGTERM set `stop`: blocked in every thread, taken by a waiting thread.
+fn catch_signals(stop: Arc<AtomicBool>) -> Result<(), Failure> {
+    let mut set = SigSet::empty();
+    set.add(Signal::SIGINT);
+    set.add(Signal::SIGTERM);
+    set.thread_block().map_err(|e| Failure {
+        status: 1,
+        message: format!("cannot block SIGINT/SIGTERM: {e}"),
+    })?;
+    std::thread::Builder::new()
+        .name("signals".into())
+        .spawn(move || {
+            if set.wait().is_ok() {
+                stop.store(true, Ordering::Relaxed);
+            }
+        })
+        .map_err(|e| Failure {
+            status: 1,
+            message: format!("cannot start the signal thread: {e}"),
+        })?;
+    Ok(())
+}
+
+fn status_line(sim: &Simulator, report: &RunReport) {
+    let states: Vec<String> = sim
+        .drives()
+        .iter()
+        .map(|d| {
+            let nmt = match d.nmt_state() {
+                canopen::nmt::NmtState::Initialising => "init",
+                canopen::nmt::NmtState::PreOperational => "preop",
+                canopen::nmt::NmtState::Operational => "op",
+                canopen::nmt::NmtState::Stopped => "stop",
+            };
+            format!("{}:{nmt}/{}", d.node_id(), d.state().name())
+        })
+        .collect();
+    let pose = sim.true_pose();
+    eprintln!(
+        "hil-sim: sim {:.3} s, {} SYNC, rx {} tx {}, late {:?}, pose y {:.3} mm z {:.3} mm beta {:.3} deg, drives {}",
+        sim.sim_time_us() as f64 * 1e-6,
+        sim.syncs(),
+        report.bus.rx,
+        report.bus.tx,
+        sim.late_targets(),
+        pose.y * 1e3,
+        pose.z * 1e3,
+        pose.beta.to_degrees(),
+        states.join(" ")
+    );
+}
+
+fn run(args: &Args) -> Result<(), Failure> {
+    let config = load(args)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    catch_signals(stop.clone())?;
+    let clock = MonotonicClock::new();
+    let mut sim = Simulator::new(&config, clock.now()).map_err(|e| {
+        bad_input(format!(
+            "the configuration does not make a simulator: {e} (check [simulation] and [canopen])"
+        ))
+    })?;
+    let cfg = SocketCanConfig::new(&args.bus)
+        .with_filters(sim.filters())
+        .with_clock(clock);
+    let iface = &args.bus;
+    let bus = SocketCanBus::open(cfg).map_err(|e| match e {
+        BusError::NoDevice { .. } => bad_input(format!(
+            "--bus {iface}: no such CAN interface; create it (ip link add dev {iface} type vcan && \
+             ip link set {iface} up) or name another"
+        )),
+        BusError::NetDown { .. } => Failure {
+            status: 1,
+            message: format!("--bus {iface}: the interface is down; ip link set {iface} up"),
+        },
+        other => Failure {
+            status: 1,
+            message: format!(
+                "--bus {iface}: cannot open SocketCAN: {other} (does this kernel have CAN? \
+                 modprobe vcan can-raw)"
+            ),
+        },
+    })?;
+    if args.verbose {
+        let nodes: Vec<String> = sim.node_ids().map(|n| n.to_string()).collect();
+        eprintln!(
+            "hil-sim: on {iface}, nodes {}, boot-up after {} ms, {} fault(s) scheduled",
+            nodes.join(", "),
+            config.simulation.boot_delay_ms,
+            config.simulation.fault.len()
+        );
+    }
+    let verbose = args.verbose;
+    let report = sim
+        .run_realtime_with(bus, &stop, canopen::Duration::from_secs(1), |s, r| {
+            if verbose {
+                status_line(s, r);
+            }
+        })
+        .map_err(|e| Failure {
+            status: 1,
+            message: format!("--bus {iface}: {e}"),
+        })?;
+    if verbose {
+        eprintln!(
+            "hil-sim: stopped after {} SYNC, {} frames received, {} sent, {} send failures",
+            report.sim.syncs, report.sim.rx, report.sim.tx, report.send_failures
+        );
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("hil-sim: {}", f.message);
+            ExitCode::from(f.status)
+        }
+    }
+}

@@ -130,7 +130,10 @@ fn zoh3(a: &Matrix3<f64>, b: &Matrix3<f64>, dt: f64) -> (Matrix3<f64>, Matrix3<f
     aug.fixed_view_mut::<3, 3>(0, 0).copy_from(&(a * dt));
     aug.fixed_view_mut::<3, 3>(0, 3).copy_from(&(b * dt));
     let e = aug.exp();
-    (e.fixed_view::<3, 3>(0, 0).into_owned(), e.fixed_view::<3, 3>(0, 3).into_owned())
+    (
+        e.fixed_view::<3, 3>(0, 0).into_owned(),
+        e.fixed_view::<3, 3>(0, 3).into_owned(),
+    )
 }
 
 /// `exp([[A, B], [0, 0]] dt)` split into `(Ad, Bd)` for a 4-state, 3-input system.
@@ -139,7 +142,10 @@ fn zoh4(a: &Matrix4<f64>, b: &Matrix4x3<f64>, dt: f64) -> (Matrix4<f64>, Matrix4
     aug.fixed_view_mut::<4, 4>(0, 0).copy_from(&(a * dt));
     aug.fixed_view_mut::<4, 3>(0, 4).copy_from(&(b * dt));
     let e = aug.exp();
-    (e.fixed_view::<4, 4>(0, 0).into_owned(), e.fixed_view::<4, 3>(0, 4).into_owned())
+    (
+        e.fixed_view::<4, 4>(0, 0).into_owned(),
+        e.fixed_view::<4, 3>(0, 4).into_owned(),
+    )
 }
 
 /// Speed loop of eq. 14 with the disturbance column, from [`MotorParams::state_space`].
@@ -242,7 +248,10 @@ impl DriveMotor {
         let torque = torque_zoh(params, dt).map_err(motor)?;
         let coast = coast_zoh(&params.actual, dt);
         let kt = params.actual.torque_constant().map_err(motor)?;
-        let (_, kic) = params.nominal.current_loop_gains(&params.current_loop).map_err(motor)?;
+        let (_, kic) = params
+            .nominal
+            .current_loop_gains(&params.current_loop)
+            .map_err(motor)?;
         let all_finite = [&speed, &torque, &coast]
             .iter()
             .all(|z| z.ad.iter().chain(z.bd.iter()).all(|v| v.is_finite()));
@@ -422,23 +431,33 @@ impl DriveMotor {
     #[inline]
     pub fn step(&mut self, t_load: f64, d: f64) -> Result<(), MotorError> {
         if !t_load.is_finite() {
-            return Err(MotorError::NonFinite { quantity: Quantity::LoadTorque });
+            return Err(MotorError::NonFinite {
+                quantity: Quantity::LoadTorque,
+            });
         }
         if !d.is_finite() {
-            return Err(MotorError::NonFinite { quantity: Quantity::MotorCommand });
+            return Err(MotorError::NonFinite {
+                quantity: Quantity::MotorCommand,
+            });
         }
         let mut ramp = self.ramp;
         let next = match (self.regime, self.input) {
             (DriveRegime::SpeedLoop, DriveInput::Velocity { rad_s }) => {
-                self.speed.apply3(&self.x, self.params.nominal.k_v * rad_s, t_load, d)
+                self.speed
+                    .apply3(&self.x, self.params.nominal.k_v * rad_s, t_load, d)
             }
             (DriveRegime::TorqueLoop, DriveInput::Torque { nm }) => {
                 self.torque.apply(&self.x, nm, t_load, d)
             }
             (DriveRegime::QuickStop, _) => {
                 let dec = self.params.quick_stop_decel_rad_s2 * self.dt;
-                ramp = if ramp.abs() <= dec { 0.0 } else { ramp - dec.copysign(ramp) };
-                self.speed.apply3(&self.x, self.params.nominal.k_v * self.ramp, t_load, d)
+                ramp = if ramp.abs() <= dec {
+                    0.0
+                } else {
+                    ramp - dec.copysign(ramp)
+                };
+                self.speed
+                    .apply3(&self.x, self.params.nominal.k_v * self.ramp, t_load, d)
             }
             (DriveRegime::Coasting, _) => self.coast.apply(&self.x, 0.0, t_load, 0.0),
             // Braked (or an input that does not match the regime, which set_input prevents).
@@ -449,7 +468,9 @@ impl DriveMotor {
             self.ramp = ramp;
             Ok(())
         } else {
-            Err(MotorError::NonFinite { quantity: Quantity::MotorState })
+            Err(MotorError::NonFinite {
+                quantity: Quantity::MotorState,
+            })
         }
     }
 }

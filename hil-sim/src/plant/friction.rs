@@ -43,28 +43,53 @@ pub struct SliderFriction {
 
 impl SliderFriction {
     /// No friction.
-    pub const NONE: Self = Self { coulomb: [0.0; 4], viscous: [0.0; 4], width: 1e-3 };
+    pub const NONE: Self = Self {
+        coulomb: [0.0; 4],
+        viscous: [0.0; 4],
+        width: 1e-3,
+    };
 
     /// From `[simulation.friction]`.
     #[must_use]
     pub fn from_config(c: &FrictionConfig) -> Self {
-        Self { coulomb: c.coulomb_n, viscous: c.viscous_n_s_per_m, width: c.tanh_width_m_s }
+        Self {
+            coulomb: c.coulomb_n,
+            viscous: c.viscous_n_s_per_m,
+            width: c.tanh_width_m_s,
+        }
     }
 
-    /// The friction force on slider index `i` moving at `v` (m/s), in N along `+z_i`.
+    /// The friction force on slider index `i` moving at `v` (m/s), in N along `+z_i`
+    /// (bit-identical to the entry `i` of [`SliderFriction::forces`]).
     #[must_use]
-    #[inline]
     pub fn force(&self, i: usize, v: f64) -> f64 {
-        let fc = self.coulomb[i];
-        let coulomb = if fc == 0.0 { 0.0 } else { fc * tanh(v / self.width) };
-        -(coulomb + self.viscous[i] * v)
+        let mut speeds = Vector4::zeros();
+        speeds[i] = v;
+        self.forces(&speeds)[i]
     }
 
-    /// The friction forces of the four sliders moving at `v` (m/s).
+    /// The friction forces of the four sliders moving at `v` (m/s): the four `exp` first,
+    /// then the rest on whole vectors.
     #[must_use]
     #[inline]
     pub fn forces(&self, v: &Vector4<f64>) -> Vector4<f64> {
-        Vector4::new(self.force(0, v[0]), self.force(1, v[1]), self.force(2, v[2]), self.force(3, v[3]))
+        let x = v / self.width;
+        let mut e = Vector4::zeros();
+        for i in 0..4 {
+            let a = x[i].abs();
+            // e = 0 gives tanh = +-1: saturated, or no Coulomb term at all.
+            e[i] = if self.coulomb[i] == 0.0 || a >= SATURATED {
+                0.0
+            } else {
+                (-2.0 * a).exp()
+            };
+        }
+        let one = Vector4::repeat(1.0);
+        let magnitude = (one - e).component_div(&(one + e));
+        let tanh = Vector4::from_fn(|i, _| magnitude[i].copysign(x[i]));
+        let coulomb = Vector4::from(self.coulomb).component_mul(&tanh);
+        let viscous = Vector4::from(self.viscous).component_mul(v);
+        -(coulomb + viscous)
     }
 
     /// The largest damping the friction adds near zero velocity, `Fc / w + b` (N s/m), of

@@ -62,8 +62,8 @@ use core::f64::consts::PI;
 use hilgate_config::Config;
 use mechanism::nalgebra::{Matrix3, Matrix4x3, Vector3, Vector4};
 use mechanism::{
-    Configuration, CurrentLoop, Dynamics, ForceError, Geometry, KinematicsError, MotorParams,
-    Pose, Screw, internal_force_direction, min_norm,
+    Configuration, CurrentLoop, Dynamics, ForceError, Geometry, KinematicsError, MotorParams, Pose,
+    Screw, internal_force_direction, min_norm,
 };
 
 use local_kinematics::LocalKinematics;
@@ -214,14 +214,25 @@ fn inertia_of(m: &Matrix3<f64>, c: &Matrix3<f64>, g: &Vector3<f64>) -> Option<In
         return None;
     }
     let m_inv = m.try_inverse()?;
-    m_inv.sum().is_finite().then_some(Inertia { m_inv, coriolis: *c, gravity: *g })
+    m_inv.sum().is_finite().then_some(Inertia {
+        m_inv,
+        coriolis: *c,
+        gravity: *g,
+    })
 }
 
 fn kinematics_error(e: KinematicsError, t_us: u64) -> PlantError {
     match e {
-        KinematicsError::OutOfWorkspace { chain, offset, leg_length } => {
-            PlantError::OutOfWorkspace { chain, t_us, offset_m: offset, leg_length_m: leg_length }
-        }
+        KinematicsError::OutOfWorkspace {
+            chain,
+            offset,
+            leg_length,
+        } => PlantError::OutOfWorkspace {
+            chain,
+            t_us,
+            offset_m: offset,
+            leg_length_m: leg_length,
+        },
         _ => PlantError::NonFinite { what: "pose", t_us },
     }
 }
@@ -249,7 +260,11 @@ impl Plant {
         let sim = &config.simulation;
         let h_us = u64::from(sim.sub_step_us);
         if h_us == 0 {
-            return Err(invalid("simulation.sub_step_us", 0.0, "must be at least 1 us"));
+            return Err(invalid(
+                "simulation.sub_step_us",
+                0.0,
+                "must be at least 1 us",
+            ));
         }
         let update_us = u64::from(sim.dynamics_update_us);
         if update_us == 0 || update_us % h_us != 0 {
@@ -266,13 +281,17 @@ impl Plant {
         let masses = perturbation.actual_masses(&config.mass_properties());
         let dynamics = Dynamics::new(geometry, masses)?.with_gravity(config.masses.gravity_m_s2)?;
         let screw = config.screw();
-        screw.validate().map_err(|source| PlantError::Motor { chain: 0, source })?;
+        screw
+            .validate()
+            .map_err(|source| PlantError::Motor { chain: 0, source })?;
 
         let nominal = config.motor_params();
         let params = DriveMotorParams {
             nominal,
             actual: perturbation.actual_motor(&nominal),
-            current_loop: CurrentLoop { bandwidth: config.motor.current_loop_bandwidth_rad_s },
+            current_loop: CurrentLoop {
+                bandwidth: config.motor.current_loop_bandwidth_rad_s,
+            },
             brake_when_disabled: sim.drive.brake_when_disabled,
             quick_stop_decel_rad_s2: sim.drive.quick_stop_decel_rad_s2,
         };
@@ -280,11 +299,19 @@ impl Plant {
 
         let k = sim.chain.stiffness_n_per_m;
         if !(k.is_finite() && k > 0.0) {
-            return Err(invalid("simulation.chain.stiffness_n_per_m", k, "must be positive"));
+            return Err(invalid(
+                "simulation.chain.stiffness_n_per_m",
+                k,
+                "must be positive",
+            ));
         }
         let zeta = sim.chain.damping_ratio;
         if !(zeta.is_finite() && zeta >= 0.0) {
-            return Err(invalid("simulation.chain.damping_ratio", zeta, "must be at least 0"));
+            return Err(invalid(
+                "simulation.chain.damping_ratio",
+                zeta,
+                "must be at least 0",
+            ));
         }
         let friction = SliderFriction::from_config(&sim.friction);
         if !(friction.width.is_finite() && friction.width > 0.0) {
@@ -296,12 +323,20 @@ impl Plant {
         }
         for v in friction.coulomb.iter().chain(friction.viscous.iter()) {
             if !(v.is_finite() && *v >= 0.0) {
-                return Err(invalid("simulation.friction", *v, "forces must be at least 0"));
+                return Err(invalid(
+                    "simulation.friction",
+                    *v,
+                    "forces must be at least 0",
+                ));
             }
         }
         let wrong_error = perturbation.geometry_error.iter().find(|e| !e.is_finite());
         if let Some(e) = wrong_error {
-            return Err(invalid("simulation.perturbation.geometry_error_mm", *e, "not finite"));
+            return Err(invalid(
+                "simulation.perturbation.geometry_error_mm",
+                *e,
+                "not finite",
+            ));
         }
 
         let cfg0 = geometry.configure(&pose)?;
@@ -314,7 +349,11 @@ impl Plant {
             hint: "the mass matrix is not positive definite; check [masses]",
         };
         let omega = ModalAnalysis::slider_frequencies(&rest.m, &jac0, k).ok_or(unstable_model)?;
-        let c = if omega[0] > 0.0 { 2.0 * zeta * k / omega[0] } else { 0.0 };
+        let c = if omega[0] > 0.0 {
+            2.0 * zeta * k / omega[0]
+        } else {
+            0.0
+        };
         let rotor_inertia = [screw.efficiency * params.actual.j; 4];
         let modes = ModalAnalysis::new(&ModalInputs {
             mass: &rest.m,
@@ -407,10 +446,12 @@ impl Plant {
     /// # Errors
     /// [`PlantError::NonFiniteInput`] for a non-finite target (nothing changes).
     pub fn set_drive_input(&mut self, chain: Chain, input: DriveInput) -> Result<(), PlantError> {
-        self.drives[chain.index()].set_input(input).map_err(|_| PlantError::NonFiniteInput {
-            chain: chain.number(),
-            what: "drive target",
-        })
+        self.drives[chain.index()]
+            .set_input(input)
+            .map_err(|_| PlantError::NonFiniteInput {
+                chain: chain.number(),
+                what: "drive target",
+            })
     }
 
     /// The input in force on drive `chain`.
@@ -432,7 +473,10 @@ impl Plant {
             self.wrench = wrench;
             Ok(())
         } else {
-            Err(PlantError::NonFiniteInput { chain: 0, what: "external wrench" })
+            Err(PlantError::NonFiniteInput {
+                chain: 0,
+                what: "external wrench",
+            })
         }
     }
 
@@ -450,7 +494,10 @@ impl Plant {
             return Err(e);
         }
         if t_us < self.clock_us {
-            return Err(PlantError::TimeWentBackwards { now_us: self.clock_us, requested_us: t_us });
+            return Err(PlantError::TimeWentBackwards {
+                now_us: self.clock_us,
+                requested_us: t_us,
+            });
         }
         self.clock_us = t_us;
         while self.steps.saturating_add(1).saturating_mul(self.h_us) <= t_us {
@@ -533,9 +580,8 @@ impl Plant {
         qd: &Vector3<f64>,
         inertia: &Inertia,
     ) -> Vector3<f64> {
-        let tau = jacobian.tr_mul(&(f + ff)) + self.wrench
-            - inertia.coriolis * qd
-            - inertia.gravity;
+        let tau =
+            jacobian.tr_mul(&(f + ff)) + self.wrench - inertia.coriolis * qd - inertia.gravity;
         inertia.m_inv * tau
     }
 
@@ -552,7 +598,10 @@ impl Plant {
         let ahead = 0.5 * (self.update_every - 1) as f64 * self.h;
         let mid_cfg;
         let at = if ahead > 0.0 {
-            match self.geometry.configure(&Pose::from_vector(&(q + qd * ahead))) {
+            match self
+                .geometry
+                .configure(&Pose::from_vector(&(q + qd * ahead)))
+            {
                 Ok(c) => {
                     mid_cfg = c;
                     &mid_cfg
@@ -566,9 +615,14 @@ impl Plant {
         let terms = self
             .dynamics
             .evaluate_at(at, qd)
-            .map_err(|_| PlantError::NonFinite { what: "rigid-body terms", t_us })?;
-        inertia_of(&terms.m, &terms.c, &terms.g)
-            .ok_or(PlantError::NonFinite { what: "mass matrix", t_us })
+            .map_err(|_| PlantError::NonFinite {
+                what: "rigid-body terms",
+                t_us,
+            })?;
+        inertia_of(&terms.m, &terms.c, &terms.g).ok_or(PlantError::NonFinite {
+            what: "mass matrix",
+            t_us,
+        })
     }
 
     /// One sub-step. See `docs/plant.md`, "Integration".
@@ -593,7 +647,11 @@ impl Plant {
             );
             if let Err(source) = self.drives[i].step(f_mid * self.torque_per_newton, d[i]) {
                 self.restore(&saved);
-                return Err(PlantError::MotorDiverged { chain: i as u8 + 1, t_us: t1, source });
+                return Err(PlantError::MotorDiverged {
+                    chain: i as u8 + 1,
+                    t_us: t1,
+                    source,
+                });
             }
         }
         let (nut1, nut_dot1) = self.nuts();
@@ -631,7 +689,10 @@ impl Plant {
             // The expansion and the held terms may have moved: they are only evaluation
             // aids, and the plant is failed from here on.
             self.restore(&saved);
-            return Err(PlantError::NonFinite { what: "pose, rate or forces", t_us: t1 });
+            return Err(PlantError::NonFinite {
+                what: "pose, rate or forces",
+                t_us: t1,
+            });
         }
         self.q = q1;
         self.qd = qd1;

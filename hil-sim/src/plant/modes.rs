@@ -94,7 +94,11 @@ impl ModalAnalysis {
         let cq = jtj * p.damping;
         let damping_ratios = [0, 1, 2].map(|j| {
             let w = frequencies_rad_s[j];
-            if w > 0.0 { shapes[j].dot(&(cq * shapes[j])) / (2.0 * w) } else { 0.0 }
+            if w > 0.0 {
+                shapes[j].dot(&(cq * shapes[j])) / (2.0 * w)
+            } else {
+                0.0
+            }
         });
         let mut weighted = *p.jacobian;
         for i in 0..4 {
@@ -131,7 +135,11 @@ impl ModalAnalysis {
     pub fn check_stability(&self, h: f64) -> Result<(), PlantError> {
         const LIMIT: f64 = 1.0;
         let omega_max = self.frequencies_rad_s[2];
-        let rotor_omega = self.rotors.iter().map(|r| r.frequency_rad_s).fold(0.0, f64::max);
+        let rotor_omega = self
+            .rotors
+            .iter()
+            .map(|r| r.frequency_rad_s)
+            .fold(0.0, f64::max);
         let rotor_rate = self
             .rotors
             .iter()
@@ -163,8 +171,13 @@ impl ModalAnalysis {
             ),
         ];
         for (quantity, value, hint) in checks {
-            if !(value <= LIMIT) {
-                return Err(PlantError::Unstable { quantity, value, limit: LIMIT, hint });
+            if value.is_nan() || value > LIMIT {
+                return Err(PlantError::Unstable {
+                    quantity,
+                    value,
+                    limit: LIMIT,
+                    hint,
+                });
             }
         }
         Ok(())

@@ -98,7 +98,11 @@ impl Eq15 {
     /// # Errors
     /// [`MotorError`] for invalid parameters.
     pub fn of(m: &MotorParams) -> Result<Self, MotorError> {
-        Ok(Self { a1: m.a1()?, a2: m.a2()?, b: m.b()? })
+        Ok(Self {
+            a1: m.a1()?,
+            a2: m.a2()?,
+            b: m.b()?,
+        })
     }
 }
 

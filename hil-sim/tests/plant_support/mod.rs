@@ -47,7 +47,9 @@ pub(crate) fn position_loop(plant: &mut Plant, chains: &[Chain], targets: &[f64;
     for &c in chains {
         let theta = plant.drive(c).position_rad;
         let rad_s = kp * (targets[c.index()] - theta);
-        plant.set_drive_input(c, DriveInput::Velocity { rad_s }).expect("finite target");
+        plant
+            .set_drive_input(c, DriveInput::Velocity { rad_s })
+            .expect("finite target");
     }
 }
 
@@ -67,14 +69,22 @@ pub(crate) struct Circle {
 }
 
 impl Circle {
-    pub(crate) const PAPER: Self = Self { radius_m: 0.05, omega: PI, ramp_s: 1.0 };
+    pub(crate) const PAPER: Self = Self {
+        radius_m: 0.05,
+        omega: PI,
+        ramp_s: 1.0,
+    };
 
     /// `(phi, phi', phi'')`.
     fn phase(&self, t: f64) -> (f64, f64, f64) {
         let (w, tr) = (self.omega, self.ramp_s);
         if t < tr {
             let x = PI * t / tr;
-            (0.5 * w * (t - tr / PI * x.sin()), 0.5 * w * (1.0 - x.cos()), 0.5 * w * PI / tr * x.sin())
+            (
+                0.5 * w * (t - tr / PI * x.sin()),
+                0.5 * w * (1.0 - x.cos()),
+                0.5 * w * PI / tr * x.sin(),
+            )
         } else {
             (0.5 * w * tr + w * (t - tr), w, 0.0)
         }
@@ -110,17 +120,25 @@ pub(crate) fn track(plant: &mut Plant, config: &Config, circle: &Circle, t: f64,
     let targets = nominal_angles(config, &pose);
     let per_m = 2.0 * PI / g.pitch;
     let rates = cfg.jacobian() * circle.rate(t) * per_m;
-    let chains: &[Chain] = if f4.is_some() { &Chain::ALL[..3] } else { &Chain::ALL };
+    let chains: &[Chain] = if f4.is_some() {
+        &Chain::ALL[..3]
+    } else {
+        &Chain::ALL
+    };
     for &c in chains {
         let i = c.index();
         let theta = plant.drive(c).position_rad;
         let rad_s = rates[i] + KP * (targets[i] - theta);
-        plant.set_drive_input(c, DriveInput::Velocity { rad_s }).expect("finite");
+        plant
+            .set_drive_input(c, DriveInput::Velocity { rad_s })
+            .expect("finite");
     }
     if let Some(f) = f4 {
         // z4 = -y: theta4'' = -(2 pi / p) y''.
         let rotor = config.motor_params().j * (-circle.accel(t)[0] * per_m);
         let nm = config.screw().load_torque(f).expect("finite") + rotor;
-        plant.set_drive_input(Chain::Four, DriveInput::Torque { nm }).expect("finite");
+        plant
+            .set_drive_input(Chain::Four, DriveInput::Torque { nm })
+            .expect("finite");
     }
 }

@@ -4,7 +4,7 @@
 
 use canopen::cia402::State;
 use canopen::nmt::{Command, NmtRepr, Target};
-use canopen::pdo::{MappingEntry, PdoCobId, PdoConfig, PdoId, TransmissionType};
+use canopen::pdo::{MappingEntry, PdoConfig, PdoId, TransmissionType};
 use canopen::sdo::{ClientConfig, ClientEvent, SdoClient, SdoError};
 use canopen::{CanId, Duration, Frame, Instant, NodeId};
 use hil_sim::sim::Simulator;

@@ -26,37 +26,37 @@ pub enum DriveMode {
 /// written as JSON `null`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ChainRecord {
-    /// Time of the cycle [us, run time base].
+    /// Time of the cycle (us, run time base).
     pub t_us: u64,
     /// Chain number, 1..=4 (chain 4 is the redundant, force-controlled one). A record with
     /// another number is not written (counted in [`crate::RunStats::invalid`]).
     pub chain: u8,
-    /// Desired motor angle [rad].
+    /// Desired motor angle (rad).
     pub theta_d_rad: f64,
-    /// Motor angle, from the drive's position actual value [rad].
+    /// Motor angle, from the drive's position actual value (rad).
     pub theta_rad: f64,
-    /// Motor speed, observer estimate [rad/s].
+    /// Motor speed, observer estimate (rad/s).
     pub theta_dot_rad_s: f64,
-    /// Motor acceleration, observer estimate [rad/s^2].
+    /// Motor acceleration, observer estimate (rad/s^2).
     pub theta_ddot_rad_s2: f64,
     /// Control input u of the motor model (eq. 14): the "Kv-scaled speed", u = Kv w_ref,
     /// in the controller's units.
     pub u: f64,
-    /// Sliding variable s = k1 e1 + k2 e2 + e3 [rad/s^2].
+    /// Sliding variable s = k1 e1 + k2 e2 + e3 (rad/s^2).
     pub s: f64,
-    /// Adaptive estimate of the lumped disturbance D [rad/s^3].
+    /// Adaptive estimate of the lumped disturbance D (rad/s^3).
     pub dhat: f64,
     /// The switching term used in place of sgn(s): the shunting neuron's output divided by
     /// its bound B, dimensionless in [-1, 1] (or sgn(s) itself).
     pub switching: f64,
-    /// Slider force of this chain from the force distribution (eq. 12) [N].
+    /// Slider force of this chain from the force distribution (eq. 12) (N).
     pub force_n: f64,
-    /// What was sent to the drive: CSV target velocity (0x60FF) [drive velocity units], or
-    /// CST target torque (0x6071) [per mille of rated torque].
+    /// What was sent to the drive: CSV target velocity (0x60FF) (drive velocity units), or
+    /// CST target torque (0x6071) (per mille of rated torque).
     pub target: i32,
     /// The drive mode that gives `target` its meaning.
     pub mode: DriveMode,
-    /// Following error theta_d - theta [rad].
+    /// Following error theta_d - theta (rad).
     pub following_error_rad: f64,
 }
 

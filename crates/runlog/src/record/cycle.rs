@@ -8,15 +8,15 @@ use super::{Payload, boolean, integer, t_us};
 /// Timing of one control cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 pub struct CycleRecord {
-    /// Time of the cycle's SYNC [us, run time base].
+    /// Time of the cycle's SYNC (us, run time base).
     pub t_us: u64,
     /// Cycle number, from 0.
     pub cycle: u64,
-    /// Actual wake-up minus scheduled wake-up [ns]; negative if early. 0 in lockstep runs.
+    /// Actual wake-up minus scheduled wake-up (ns); negative if early. 0 in lockstep runs.
     pub wake_latency_ns: i64,
-    /// Wake-up to commands ready: read, observe, control, distribute [ns].
+    /// Wake-up to commands ready: read, observe, control, distribute (ns).
     pub compute_ns: u64,
-    /// SYNC written to the socket to the last RPDO written [ns].
+    /// SYNC written to the socket to the last RPDO written (ns).
     pub sync_to_tx_ns: u64,
     /// The cycle missed its deadline.
     pub overrun: bool,

@@ -148,7 +148,7 @@ impl From<&str> for EventText {
 /// Something that happened during the run (`/events`, and `/log` as `foxglove.Log`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct EventRecord {
-    /// When [us, run time base].
+    /// When (us, run time base).
     pub t_us: u64,
     /// How serious.
     pub level: Level,

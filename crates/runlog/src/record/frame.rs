@@ -18,7 +18,7 @@ pub enum Direction {
 /// A classical CAN frame (`/can/frames`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct FrameRecord {
-    /// Time the frame was received, or handed to the socket [us, run time base].
+    /// Time the frame was received, or handed to the socket (us, run time base).
     pub t_us: u64,
     /// Received or sent.
     pub dir: Direction,

@@ -29,15 +29,15 @@ impl PoseSource {
 /// The platform pose (y, z, beta) from one source.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct PoseRecord {
-    /// Time the pose refers to [us, run time base].
+    /// Time the pose refers to (us, run time base).
     pub t_us: u64,
     /// Desired, actual (emulator truth) or measured (vision).
     pub which: PoseSource,
-    /// Platform position along y [mm].
+    /// Platform position along y (mm).
     pub y_mm: f64,
-    /// Platform position along z [mm].
+    /// Platform position along z (mm).
     pub z_mm: f64,
-    /// Platform orientation beta [deg].
+    /// Platform orientation beta (deg).
     pub beta_deg: f64,
 }
 

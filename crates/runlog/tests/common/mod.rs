@@ -129,7 +129,8 @@ pub fn write_log(path: &Path, cycles: u64, config: &LogConfig) -> RunStats {
     logger.finish().unwrap()
 }
 
-/// Pushes, retrying while the queue is full; `false` if the writer has gone away.
+/// Pushes, retrying while the queue is full (each refused push counts as a drop, as it
+/// would on the RT thread); `false` if the writer has gone away.
 pub fn push_wait(p: &mut LogProducer, r: Record) -> bool {
     loop {
         let before = p.dropped();
