@@ -5,5 +5,6 @@ pub mod cli;
 pub mod commission;
 pub mod gateway;
 pub mod harness;
+pub mod run;
 pub mod control;
 pub mod trajectory;

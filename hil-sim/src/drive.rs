@@ -69,9 +69,7 @@ use canopen::od::{ObjectDictionary, PdoLock, WriteGuard, WriteRequest};
 use canopen::{AbortCode, Duration, Frame, Instant, NodeId};
 use hilgate_config::{Config, DriveConfig};
 
-use crate::node::{
-    CanopenNode, Handled, NodeConfig, NodeEvent, Outgoing, ResetKind, WriteSource,
-};
+use crate::node::{CanopenNode, Handled, NodeConfig, NodeEvent, Outgoing, ResetKind, WriteSource};
 
 /// The drive's object dictionary, `config/drive.eds`.
 pub const DRIVE_EDS: &str = include_str!("../../config/drive.eds");
@@ -222,7 +220,10 @@ impl WriteGuard for DriveGuard {
         }
         if (r.index, r.sub) == (0x605A, 0)
             && let Some(v) = r.value.and_then(|v| v.as_i64())
-            && matches!(QuickStopOption::from_raw(v as i16), QuickStopOption::Unknown(_))
+            && matches!(
+                QuickStopOption::from_raw(v as i16),
+                QuickStopOption::Unknown(_)
+            )
         {
             return Err(AbortCode::ValueRange);
         }
@@ -395,8 +396,8 @@ impl VirtualDrive {
         }
         if self.device.mode_display() == Mode::ProfileVelocity {
             let target = f64::from(self.targets.velocity) / per_rad;
-            let reached = (actuals.velocity_rad_s - target).abs()
-                <= self.params.tuning.velocity_window_rad_s;
+            let reached =
+                (actuals.velocity_rad_s - target).abs() <= self.params.tuning.velocity_window_rad_s;
             self.device
                 .set_target_reached(reached && self.device.is_operation_enabled());
         }
@@ -510,7 +511,12 @@ impl VirtualDrive {
     }
     /// 0x6076 in N m.
     pub fn rated_torque_nm(&self) -> f64 {
-        f64::from(self.node.od().get_at::<u32>(self.h.rated_torque).unwrap_or(0)) * 1e-3
+        f64::from(
+            self.node
+                .od()
+                .get_at::<u32>(self.h.rated_torque)
+                .unwrap_or(0),
+        ) * 1e-3
     }
 
     // ---- internals -----------------------------------------------------------------------
@@ -608,7 +614,11 @@ impl VirtualDrive {
     fn on_written(&mut self, now: Instant, index: u16, sub: u8, _source: WriteSource) {
         match (index, sub) {
             (0x6040, 0) => {
-                let cw = self.node.od().get_at::<u16>(self.h.controlword).unwrap_or(0);
+                let cw = self
+                    .node
+                    .od()
+                    .get_at::<u16>(self.h.controlword)
+                    .unwrap_or(0);
                 self.device.write_controlword(now, Controlword(cw));
             }
             (0x6060, 0) => {
@@ -630,7 +640,9 @@ impl VirtualDrive {
     /// Step 3: the latched targets take effect; late targets are counted.
     fn on_sync(&mut self, _now: Instant, rpdos: u32) {
         self.syncs += 1;
-        if self.device.is_operation_enabled() && self.device.mode_display().is_cyclic() && rpdos == 0
+        if self.device.is_operation_enabled()
+            && self.device.mode_display().is_cyclic()
+            && rpdos == 0
         {
             self.late_targets += 1;
         }
@@ -686,7 +698,8 @@ impl VirtualDrive {
                 }
                 Mode::CyclicSynchronousTorque | Mode::ProfileTorque => {
                     self.ramp_rad_s = self.actuals.velocity_rad_s;
-                    let max = f64::from(self.node.od().get_at::<u16>(self.h.max_torque).unwrap_or(0));
+                    let max =
+                        f64::from(self.node.od().get_at::<u16>(self.h.max_torque).unwrap_or(0));
                     let t = f64::from(self.targets.torque);
                     let t = if t.abs() > max {
                         limited = true;

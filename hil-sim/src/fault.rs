@@ -201,7 +201,8 @@ impl FaultInjector {
             match self.slots[i].phase {
                 Phase::Waiting
                     if self.slots[i].spec.clock == FaultClock::Protocol
-                        && self.epoch + Duration::from_micros(Self::start_us(&self.slots[i].spec))
+                        && self.epoch
+                            + Duration::from_micros(Self::start_us(&self.slots[i].spec))
                             <= now =>
                 {
                     self.start(i, now, out);

@@ -217,10 +217,14 @@ fn communication_rules(
     let value = le_u32(data);
     match (index, sub) {
         (0x1003, 0) if value != 0 => Err(AbortCode::ValueRange),
-        (0x1005, 0) if value & (1 << 30) != 0 || value & (1 << 29) != 0 || value & 0x1FFF_F800 != 0 => {
+        (0x1005, 0)
+            if value & (1 << 30) != 0 || value & (1 << 29) != 0 || value & 0x1FFF_F800 != 0 =>
+        {
             Err(AbortCode::ValueRange)
         }
-        (0x1014, 0) if value & 0x7FF != 0x80 + u32::from(node.get()) || value & 0x3FFF_F800 != 0 => {
+        (0x1014, 0)
+            if value & 0x7FF != 0x80 + u32::from(node.get()) || value & 0x3FFF_F800 != 0 =>
+        {
             Err(AbortCode::ValueRange)
         }
         (0x1016, n) if n > 0 => {
@@ -377,7 +381,10 @@ impl CanopenNode {
         if let Ok(inhibit) = self.od.get_u16(0x1015, 0) {
             self.emcy.set_inhibit_100us(inhibit);
         }
-        self.emcy_enabled = self.od.get_u32(0x1014, 0).map_or(true, |v| v & (1 << 31) == 0);
+        self.emcy_enabled = self
+            .od
+            .get_u32(0x1014, 0)
+            .map_or(true, |v| v & (1 << 31) == 0);
     }
 
     fn configure_sync(&mut self) {
@@ -903,7 +910,10 @@ impl CanopenNode {
                 }
             }
             0x1014 => {
-                self.emcy_enabled = self.od.get_u32(0x1014, 0).map_or(true, |v| v & (1 << 31) == 0);
+                self.emcy_enabled = self
+                    .od
+                    .get_u32(0x1014, 0)
+                    .map_or(true, |v| v & (1 << 31) == 0);
             }
             _ => {}
         }

@@ -212,8 +212,8 @@ impl Simulator {
             let d = config
                 .drive(chain)
                 .ok_or(SimError::MissingChain { chain })?;
-            let params = DriveParams::from_config(config, d)
-                .ok_or(SimError::BadNodeId { id: d.node_id })?;
+            let params =
+                DriveParams::from_config(config, d).ok_or(SimError::BadNodeId { id: d.node_id })?;
             drives.push(VirtualDrive::new(params)?);
         }
         let vision_params = VisionParams::from_config(config).ok_or(SimError::BadNodeId {

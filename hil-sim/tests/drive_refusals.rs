@@ -20,35 +20,51 @@ fn mapping_write_while_the_pdo_is_valid_is_refused() {
     // TPDO1 exists by default (0x1800:01 bit 31 clear): its mapping is locked.
     let e = m.sdo_write(1, 0x1A00, 0, &[0]).unwrap_err();
     assert_eq!(abort(e), 0x0800_0022, "{e}");
-    let e = m.sdo_write(1, 0x1A00, 1, &0x6041_0010u32.to_le_bytes()).unwrap_err();
+    let e = m
+        .sdo_write(1, 0x1A00, 1, &0x6041_0010u32.to_le_bytes())
+        .unwrap_err();
     assert_eq!(abort(e), 0x0800_0022);
     // The standard order works: destroy, count 0, entries, count, create.
-    m.sdo_write(1, 0x1800, 1, &(0x8000_0181u32).to_le_bytes()).unwrap();
+    m.sdo_write(1, 0x1800, 1, &(0x8000_0181u32).to_le_bytes())
+        .unwrap();
     m.sdo_write(1, 0x1A00, 0, &[0]).unwrap();
-    m.sdo_write(1, 0x1A00, 1, &0x6041_0010u32.to_le_bytes()).unwrap();
+    m.sdo_write(1, 0x1A00, 1, &0x6041_0010u32.to_le_bytes())
+        .unwrap();
     m.sdo_write(1, 0x1A00, 0, &[1]).unwrap();
     // An entry written while the count is not 0 is refused.
-    let e = m.sdo_write(1, 0x1A00, 2, &0x6064_0020u32.to_le_bytes()).unwrap_err();
+    let e = m
+        .sdo_write(1, 0x1A00, 2, &0x6064_0020u32.to_le_bytes())
+        .unwrap_err();
     assert_eq!(abort(e), 0x0800_0022);
-    m.sdo_write(1, 0x1800, 1, &(0x0000_0181u32).to_le_bytes()).unwrap();
+    m.sdo_write(1, 0x1800, 1, &(0x0000_0181u32).to_le_bytes())
+        .unwrap();
 }
 
 #[test]
 fn enabling_an_empty_pdo_is_refused() {
     let mut m = booted();
-    m.sdo_write(2, 0x1800, 1, &(0x8000_0182u32).to_le_bytes()).unwrap();
+    m.sdo_write(2, 0x1800, 1, &(0x8000_0182u32).to_le_bytes())
+        .unwrap();
     m.sdo_write(2, 0x1A00, 0, &[0]).unwrap();
-    let e = m.sdo_write(2, 0x1800, 1, &(0x0000_0182u32).to_le_bytes()).unwrap_err();
+    let e = m
+        .sdo_write(2, 0x1800, 1, &(0x0000_0182u32).to_le_bytes())
+        .unwrap_err();
     assert_eq!(abort(e), 0x0604_0043, "{e}");
     // TPDO4 of the EDS has nothing mapped at all.
-    let e = m.sdo_write(2, 0x1803, 1, &(0x0000_0482u32).to_le_bytes()).unwrap_err();
+    let e = m
+        .sdo_write(2, 0x1803, 1, &(0x0000_0482u32).to_le_bytes())
+        .unwrap_err();
     assert_eq!(abort(e), 0x0604_0043);
 }
 
 #[test]
 fn writing_a_read_only_object_is_refused() {
     let mut m = booted();
-    for (index, data) in [(0x6041u16, vec![0u8, 0]), (0x6064, vec![0; 4]), (0x1018, vec![0; 4])] {
+    for (index, data) in [
+        (0x6041u16, vec![0u8, 0]),
+        (0x6064, vec![0; 4]),
+        (0x1018, vec![0; 4]),
+    ] {
         let sub = if index == 0x1018 { 1 } else { 0 };
         let e = m.sdo_write(3, index, sub, &data).unwrap_err();
         assert_eq!(abort(e), 0x0601_0002, "{index:04X}: {e}");
@@ -67,9 +83,17 @@ fn an_unsupported_mode_is_refused() {
     assert_eq!(abort(e), 0x0609_0030, "{e}");
     let e = m.sdo_write(1, 0x6060, 0, &[6]).unwrap_err();
     assert_eq!(abort(e), 0x0609_0030, "homing");
-    assert_eq!(m.sdo_read(1, 0x6060, 0).unwrap(), vec![0], "0x6060 unchanged");
+    assert_eq!(
+        m.sdo_read(1, 0x6060, 0).unwrap(),
+        vec![0],
+        "0x6060 unchanged"
+    );
     m.sdo_write(1, 0x6060, 0, &[9]).unwrap();
-    assert_eq!(m.sdo_read(1, 0x6061, 0).unwrap(), vec![9], "display follows");
+    assert_eq!(
+        m.sdo_read(1, 0x6061, 0).unwrap(),
+        vec![9],
+        "display follows"
+    );
     m.sdo_write(1, 0x6060, 0, &[10]).unwrap();
     assert_eq!(m.sdo_read(1, 0x6061, 0).unwrap(), vec![10]);
     let e = m.sdo_write(1, 0x605A, 0, &9i16.to_le_bytes()).unwrap_err();
@@ -115,7 +139,8 @@ fn a_target_velocity_without_enable_has_no_effect() {
     assert_eq!(v, 0, "velocity actual stays 0 (brake holds)");
     assert_eq!(m.read_i32(1, 0x6064, 0), before, "position unchanged");
     // Also by SDO in switch on disabled.
-    m.sdo_write(2, 0x60FF, 0, &1_000_000i32.to_le_bytes()).unwrap();
+    m.sdo_write(2, 0x60FF, 0, &1_000_000i32.to_le_bytes())
+        .unwrap();
     let p2 = m.read_i32(2, 0x6064, 0);
     for _ in 0..50 {
         m.advance(Duration::from_millis(2));
@@ -136,11 +161,16 @@ fn communication_objects_follow_cia301() {
     let e = m.sdo_write(1, 0x1019, 0, &[1]).unwrap_err();
     assert_eq!(abort(e), 0x0609_0030, "overflow 1 is invalid");
     // Two consumer entries for the same producer.
-    m.sdo_write(1, 0x1016, 1, &0x007F_012Cu32.to_le_bytes()).unwrap();
-    let e = m.sdo_write(1, 0x1016, 2, &0x007F_0064u32.to_le_bytes()).unwrap_err();
+    m.sdo_write(1, 0x1016, 1, &0x007F_012Cu32.to_le_bytes())
+        .unwrap();
+    let e = m
+        .sdo_write(1, 0x1016, 2, &0x007F_0064u32.to_le_bytes())
+        .unwrap_err();
     assert_eq!(abort(e), 0x0604_0043);
     // This device does not produce SYNC.
-    let e = m.sdo_write(1, 0x1005, 0, &0x4000_0080u32.to_le_bytes()).unwrap_err();
+    let e = m
+        .sdo_write(1, 0x1005, 0, &0x4000_0080u32.to_le_bytes())
+        .unwrap_err();
     assert_eq!(abort(e), 0x0609_0030);
     // The error history may only be cleared.
     let e = m.sdo_write(1, 0x1003, 0, &[3]).unwrap_err();

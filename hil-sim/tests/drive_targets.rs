@@ -27,11 +27,18 @@ fn a_target_after_a_sync_takes_effect_at_the_next_sync() {
     m.send(csv_rpdo(1, 0x0F, 262_144));
     m.advance(Duration::from_micros(1500));
     assert_eq!(velocity_command(&m, 1), 0.0, "latched, not applied");
-    assert_eq!(m.read_i32(1, 0x60FF, 0), 0, "not in the dictionary before the SYNC");
+    assert_eq!(
+        m.read_i32(1, 0x60FF, 0),
+        0,
+        "not in the dictionary before the SYNC"
+    );
     m.advance(Duration::from_micros(500));
     m.sync();
     let w = velocity_command(&m, 1);
-    assert!((w - core::f64::consts::TAU).abs() < 1e-9, "1 rev/s from this SYNC on: {w}");
+    assert!(
+        (w - core::f64::consts::TAU).abs() < 1e-9,
+        "1 rev/s from this SYNC on: {w}"
+    );
 }
 
 #[test]
@@ -46,7 +53,8 @@ fn late_targets_are_counted() {
             .iter()
             .filter(|f| {
                 let n = f.id().raw() - 0x200;
-                !(n == 1 && k % 4 == 0) && !(n == 4 && k < 2)
+                let skip = (n == 1 && k % 4 == 0) || (n == 4 && k < 2);
+                !skip
             })
             .copied()
             .collect();
@@ -66,7 +74,8 @@ fn csp_follows_a_position_ramp() {
     let mut m = Master::new(&config);
     m.boot();
     // RPDO3 of the EDS: controlword + target position.
-    m.sdo_write(1, 0x1402, 1, &0x0000_0401u32.to_le_bytes()).unwrap();
+    m.sdo_write(1, 0x1402, 1, &0x0000_0401u32.to_le_bytes())
+        .unwrap();
     m.sdo_write(1, 0x6060, 0, &[8]).unwrap();
     m.nmt(Command::Start, 1);
     let start = m.read_i32(1, 0x6064, 0);
@@ -118,7 +127,10 @@ fn profile_velocity_ramps_and_halt_stops() {
     }
     assert!((refs[0] - 1.0).abs() < 1e-9, "{refs:?}");
     assert!(refs.windows(2).all(|w| w[1] >= w[0]));
-    assert!((refs[9] - core::f64::consts::TAU).abs() < 1e-9, "reached: {refs:?}");
+    assert!(
+        (refs[9] - core::f64::consts::TAU).abs() < 1e-9,
+        "reached: {refs:?}"
+    );
     // Halt (bit 8): ramps back to zero.
     for _ in 0..10 {
         m.cycle(&[csv_rpdo(1, 0x010F, target)]);
@@ -149,10 +161,16 @@ fn quick_stop_ramps_down_then_switch_on_disabled() {
         m.cycle(&stop);
         k += 1;
     }
-    assert_eq!(m.state(1), State::SwitchOnDisabled, "0x605A = 2: then switch on disabled");
-    assert!(k < 500, "stopped by the ramp, not the 5 s fallback: {k} cycles");
+    assert_eq!(
+        m.state(1),
+        State::SwitchOnDisabled,
+        "0x605A = 2: then switch on disabled"
+    );
+    assert!(
+        k < 500,
+        "stopped by the ramp, not the 5 s fallback: {k} cycles"
+    );
     let frames = m.cycle(&[csv_rpdo(1, 0x00, 0)]);
     let (v, _) = tpdo2(frames.iter().find(|f| f.id() == CanId::std(0x281)).unwrap());
     assert_eq!(v, 0);
 }
-

@@ -107,7 +107,12 @@ fn undamped_energy_drift(dynamics_update_us: u32) -> f64 {
 
 #[test]
 fn undamped_vibration_conserves_energy() {
-    for (update, tolerance) in [(100, 1e-2), (1000, 1e-2)] {
+    // Exact terms at every sub-step: velocity Verlet's bounded energy error, no drift. With
+    // the default window the held terms add a slight numerical dissipation (about 0.5 % of
+    // the vibration energy per second, an equivalent damping ratio of 2e-6 against the
+    // chains' 0.1).
+    let default = config().simulation.dynamics_update_us;
+    for (update, tolerance) in [(100, 5e-3), (default, 2e-2)] {
         let rel = undamped_energy_drift(update);
         assert!(rel < tolerance, "update {update}: {rel}");
     }
@@ -118,7 +123,10 @@ fn modes_and_uncertainty_of_the_default_plant() {
     let plant = Plant::new(&config()).expect("plant");
     let m = plant.modes();
     let ch = plant.chain_compliance();
-    println!("chain stiffness {:.3e} N/m, damping {:.1} N s/m", ch.stiffness, ch.damping);
+    println!(
+        "chain stiffness {:.3e} N/m, damping {:.1} N s/m",
+        ch.stiffness, ch.damping
+    );
     for j in 0..3 {
         println!(
             "slider-side mode {}: {:.1} rad/s ({:.1} Hz), zeta {:.3}, shape (y, z, beta) {:?}",

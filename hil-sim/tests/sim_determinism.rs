@@ -12,8 +12,8 @@ use sim_support::*;
 fn run(config: &Config) -> (Vec<u64>, Vec<Frame>) {
     let mut m = commissioned(config);
     let mut digests = vec![m.sim.state_digest()];
-    for k in 0..400 {
-        let v = (k * 700) as i32;
+    for k in 0..400i32 {
+        let v = k * 700;
         let rpdos = rpdos_for(config, 0x0F, v, (k % 50) as i16);
         m.cycle(&rpdos);
         digests.push(m.sim.state_digest());
@@ -37,7 +37,10 @@ fn same_seed_same_frames_same_state() {
     let (b, fb) = run(&config(7));
     assert_eq!(a, b, "digests after every cycle");
     assert_eq!(fa, fb, "every frame sent");
-    assert!(a.windows(2).all(|w| w[0] != w[1]), "the state moves every cycle");
+    assert!(
+        a.windows(2).all(|w| w[0] != w[1]),
+        "the state moves every cycle"
+    );
 }
 
 #[test]

@@ -36,9 +36,21 @@ fn drive_fault_at_t_raises_emcy_and_fault_state_and_reset_recovers() {
             fault_sync = Some(m.sim.sim_time_us());
         }
     }
-    assert_eq!(fault_sync, Some(100_000), "at simulated t = 0.1 s (SYNC 50)");
-    let e: Vec<_> = m.frames_with_id(mark, 0x082).iter().map(|(_, f)| emcy(f)).collect();
-    assert_eq!(e, vec![(0x2310, 0x03)], "current + generic error register bits");
+    assert_eq!(
+        fault_sync,
+        Some(100_000),
+        "at simulated t = 0.1 s (SYNC 50)"
+    );
+    let e: Vec<_> = m
+        .frames_with_id(mark, 0x082)
+        .iter()
+        .map(|(_, f)| emcy(f))
+        .collect();
+    assert_eq!(
+        e,
+        vec![(0x2310, 0x03)],
+        "current + generic error register bits"
+    );
     assert_eq!(m.state(2), State::Fault);
     let frames = m.cycle(&rpdos);
     let (sw, _) = tpdo1(frames.iter().find(|f| f.id() == CanId::std(0x182)).unwrap());
@@ -54,12 +66,20 @@ fn drive_fault_at_t_raises_emcy_and_fault_state_and_reset_recovers() {
     m.cycle(&[csv_rpdo(2, 0x00, 0)]);
     m.cycle(&[csv_rpdo(2, 0x80, 0)]);
     assert_eq!(m.state(2), State::SwitchOnDisabled);
-    let e: Vec<_> = m.frames_with_id(mark, 0x082).iter().map(|(_, f)| emcy(f)).collect();
+    let e: Vec<_> = m
+        .frames_with_id(mark, 0x082)
+        .iter()
+        .map(|(_, f)| emcy(f))
+        .collect();
     assert_eq!(e, vec![(0x0000, 0x00)]);
     for cw in [0x06, 0x07, 0x0F] {
         m.cycle(&[csv_rpdo(2, cw, 0)]);
     }
-    assert_eq!(m.state(2), State::OperationEnabled, "re-enabled after the reset");
+    assert_eq!(
+        m.state(2),
+        State::OperationEnabled,
+        "re-enabled after the reset"
+    );
 }
 
 #[test]
@@ -87,9 +107,11 @@ fn drive_reboot_sends_boot_up_and_loses_the_pdo_configuration() {
     let mut m = commissioned(&config);
     // A configuration of the master's own: TPDO1 every 2nd SYNC.
     m.nmt(Command::EnterPreOperational, 1);
-    m.sdo_write(1, 0x1800, 1, &0x8000_0181u32.to_le_bytes()).unwrap();
+    m.sdo_write(1, 0x1800, 1, &0x8000_0181u32.to_le_bytes())
+        .unwrap();
     m.sdo_write(1, 0x1800, 2, &[2]).unwrap();
-    m.sdo_write(1, 0x1800, 1, &0x0000_0181u32.to_le_bytes()).unwrap();
+    m.sdo_write(1, 0x1800, 1, &0x0000_0181u32.to_le_bytes())
+        .unwrap();
     m.sdo_write(1, 0x1017, 0, &10u16.to_le_bytes()).unwrap();
     m.nmt(Command::Start, 1);
     let mark = m.mark();
@@ -102,16 +124,27 @@ fn drive_reboot_sends_boot_up_and_loses_the_pdo_configuration() {
     assert_eq!(m.sim.drive(1).unwrap().nmt_state(), NmtState::Initialising);
     m.advance(Duration::from_millis(250));
     let hb = m.frames_with_id(mark, 0x701);
-    let boot = hb.iter().find(|(_, f)| f.data() == [0x00]).expect("boot-up after the reboot");
+    let boot = hb
+        .iter()
+        .find(|(_, f)| f.data() == [0x00])
+        .expect("boot-up after the reboot");
     assert_eq!(boot.0 - rebooted_at, Duration::from_millis(200));
     assert!(
-        hb.iter().all(|(t, f)| f.data() != [0x05] || *t < rebooted_at),
+        hb.iter()
+            .all(|(t, f)| f.data() != [0x05] || *t < rebooted_at),
         "no operational heartbeat after the reboot"
     );
-    assert_eq!(m.sdo_read(1, 0x1800, 2).unwrap(), vec![1], "transmission type back to the EDS default");
+    assert_eq!(
+        m.sdo_read(1, 0x1800, 2).unwrap(),
+        vec![1],
+        "transmission type back to the EDS default"
+    );
     assert_eq!(m.read_u16(1, 0x1017, 0), 0, "heartbeat time back to 0");
     assert_eq!(m.state(1), State::SwitchOnDisabled);
-    assert_eq!(m.sim.drive(1).unwrap().nmt_state(), NmtState::PreOperational);
+    assert_eq!(
+        m.sim.drive(1).unwrap().nmt_state(),
+        NmtState::PreOperational
+    );
     // Pre-operational: no TPDO at a SYNC.
     let frames = m.sync();
     assert!(frames.iter().all(|f| f.id() != CanId::std(0x181)));
@@ -130,14 +163,23 @@ fn frame_loss_drops_a_seeded_fraction() {
         let mut others = 0;
         for _ in 0..200 {
             let frames = m.cycle(&rpdos);
-            got += frames.iter().filter(|f| f.id() == CanId::std(0x183)).count();
-            others += frames.iter().filter(|f| f.id() == CanId::std(0x182)).count();
+            got += frames
+                .iter()
+                .filter(|f| f.id() == CanId::std(0x183))
+                .count();
+            others += frames
+                .iter()
+                .filter(|f| f.id() == CanId::std(0x182))
+                .count();
         }
         assert_eq!(others, 200, "node 2 is not hit");
         (got, m.sim.fault_stats().frames_dropped)
     };
     let (got, dropped) = run("1");
-    assert!((60..=140).contains(&got), "about half of 200 TPDO1s arrive: {got}");
+    assert!(
+        (60..=140).contains(&got),
+        "about half of 200 TPDO1s arrive: {got}"
+    );
     assert!(dropped > 0);
     assert_eq!(run("1"), (got, dropped), "seeded: the same losses again");
     assert_ne!(run("2").1, dropped, "another seed, other losses");
@@ -196,13 +238,21 @@ fn bus_off_silences_the_simulator_then_emcy_0x8140() {
         let frames = m.cycle(&rpdos);
         assert!(frames.is_empty(), "bus-off: nothing sent: {frames:?}");
     }
-    assert_eq!(m.sim.sim_time_us(), frozen, "no SYNC got through: simulated time stood still");
+    assert_eq!(
+        m.sim.sim_time_us(),
+        frozen,
+        "no SYNC got through: simulated time stood still"
+    );
     assert!(m.log.len() == mark);
     for _ in 0..10 {
         m.cycle(&rpdos);
     }
     for n in [1u16, 2, 3, 4, 10] {
-        let e: Vec<_> = m.frames_with_id(mark, 0x080 + n).iter().map(|(_, f)| emcy(f).0).collect();
+        let e: Vec<_> = m
+            .frames_with_id(mark, 0x080 + n)
+            .iter()
+            .map(|(_, f)| emcy(f).0)
+            .collect();
         assert_eq!(e.first(), Some(&0x8140), "node {n}: {e:?}");
     }
     assert!(m.sim.sim_time_us() > frozen);
@@ -234,6 +284,13 @@ fn heartbeat_stop_for_a_while() {
         gap >= Duration::from_millis(200) && gap <= Duration::from_millis(220),
         "one gap of the stop's length: {gap}"
     );
-    assert!(beats.iter().all(|t| *t <= Duration::from_millis(500) || *t >= Duration::from_millis(700)));
-    assert!(*beats.last().unwrap() > Duration::from_millis(900), "heartbeats resumed");
+    assert!(
+        beats
+            .iter()
+            .all(|t| *t <= Duration::from_millis(500) || *t >= Duration::from_millis(700))
+    );
+    assert!(
+        *beats.last().unwrap() > Duration::from_millis(900),
+        "heartbeats resumed"
+    );
 }

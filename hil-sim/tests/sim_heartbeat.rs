@@ -19,7 +19,10 @@ fn heartbeat_producer_follows_0x1017() {
     m.boot();
     let mark = m.mark();
     m.advance(Duration::from_millis(500));
-    assert!(m.frames_with_id(mark, 0x701).is_empty(), "0x1017 = 0: no heartbeat");
+    assert!(
+        m.frames_with_id(mark, 0x701).is_empty(),
+        "0x1017 = 0: no heartbeat"
+    );
 
     m.sdo_write(1, 0x1017, 0, &50u16.to_le_bytes()).unwrap();
     let written = m.now;
@@ -42,7 +45,11 @@ fn heartbeat_producer_follows_0x1017() {
     let beats = m.frames_with_id(mark, 0x701);
     assert!(!beats.is_empty() && beats.iter().all(|(_, f)| f.data() == [0x04]));
     // Other nodes keep their own 0x1017.
-    assert!(m.frames_with_id(0, 0x702).iter().all(|(_, f)| f.data() == [0x00]));
+    assert!(
+        m.frames_with_id(0, 0x702)
+            .iter()
+            .all(|(_, f)| f.data() == [0x00])
+    );
 }
 
 #[test]
@@ -69,7 +76,8 @@ fn lose_master(option: i16) -> (Master, Instant) {
     let config = config_with(&[]);
     let mut m = commissioned(&config);
     m.sdo_write(1, 0x6007, 0, &option.to_le_bytes()).unwrap();
-    m.sdo_write(1, 0x1016, 1, &0x007F_0064u32.to_le_bytes()).unwrap();
+    m.sdo_write(1, 0x1016, 1, &0x007F_0064u32.to_le_bytes())
+        .unwrap();
     let rpdos = rpdos_for(&config, 0x0F, 10_000, 0);
     let mut last = m.now;
     for k in 0..150 {
@@ -109,8 +117,16 @@ fn lost_master_heartbeat_faults_the_drive() {
     );
     assert_eq!(m.state(1), State::Fault);
     assert_eq!(m.read_u16(1, 0x603F, 0), 0x8130);
-    assert_ne!(m.sdo_read(1, 0x1001, 0).unwrap()[0] & 0x10, 0, "communication error bit");
-    assert_eq!(m.state(2), State::OperationEnabled, "drive 2 does not monitor");
+    assert_ne!(
+        m.sdo_read(1, 0x1001, 0).unwrap()[0] & 0x10,
+        0,
+        "communication error bit"
+    );
+    assert_eq!(
+        m.state(2),
+        State::OperationEnabled,
+        "drive 2 does not monitor"
+    );
     // The master comes back, resets the fault.
     m.send(master_heartbeat());
     m.cycle(&[csv_rpdo(1, 0x00, 0)]);
@@ -150,12 +166,16 @@ fn lost_master_heartbeat_ignored_with_option_0() {
 fn monitoring_starts_with_the_first_heartbeat() {
     let config = config_with(&[]);
     let mut m = commissioned(&config);
-    m.sdo_write(1, 0x1016, 1, &0x007F_0064u32.to_le_bytes()).unwrap();
+    m.sdo_write(1, 0x1016, 1, &0x007F_0064u32.to_le_bytes())
+        .unwrap();
     let rpdos = rpdos_for(&config, 0x0F, 0, 0);
     let mark = m.mark();
     for _ in 0..200 {
         m.cycle(&rpdos);
     }
-    assert!(emcys(&m, mark, 1).is_empty(), "no heartbeat yet: nothing to lose");
+    assert!(
+        emcys(&m, mark, 1).is_empty(),
+        "no heartbeat yet: nothing to lose"
+    );
     assert_eq!(m.state(1), State::OperationEnabled);
 }

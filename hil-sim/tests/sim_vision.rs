@@ -31,8 +31,14 @@ fn measured_pose_has_the_configured_bias_and_noise() {
         ("bias_beta_deg = 0.0", "bias_beta_deg = 0.05"),
         ("bus_load_budget_pct = 80.0", "bus_load_budget_pct = 100.0"),
         // A TPDO at every SYNC.
-        ("number = 1\ntransmission = 10", "number = 1\ntransmission = 1"),
-        ("number = 2\ntransmission = 10", "number = 2\ntransmission = 1"),
+        (
+            "number = 1\ntransmission = 10",
+            "number = 1\ntransmission = 1",
+        ),
+        (
+            "number = 2\ntransmission = 10",
+            "number = 2\ntransmission = 1",
+        ),
     ]);
     let mut m = Master::new(&config);
     m.boot();
@@ -84,7 +90,10 @@ fn measured_pose_has_the_configured_bias_and_noise() {
     assert!((mb - 0.05).abs() < 0.002, "mean beta {mb} deg, bias 0.05");
     assert!((sy / 0.04 - 1.0).abs() < 0.08, "std y {sy} mm, noise 0.04");
     assert!((sz / 0.08 - 1.0).abs() < 0.08, "std z {sz} mm, noise 0.08");
-    assert!((sb / 0.02 - 1.0).abs() < 0.08, "std beta {sb} deg, noise 0.02");
+    assert!(
+        (sb / 0.02 - 1.0).abs() < 0.08,
+        "std beta {sb} deg, noise 0.02"
+    );
 }
 
 #[test]
@@ -103,7 +112,11 @@ fn tpdo_rate_follows_the_transmission_type() {
             at.push(k);
         }
     }
-    assert_eq!(at.len(), 10, "transmission type 10: every 10th SYNC: {at:?}");
+    assert_eq!(
+        at.len(),
+        10,
+        "transmission type 10: every 10th SYNC: {at:?}"
+    );
     assert!(at.windows(2).all(|w| w[1] - w[0] == 10));
 }
 
@@ -150,7 +163,8 @@ fn the_pose_is_delayed_by_the_latency() {
     // Event-driven TPDOs (the EDS default 255): one per camera frame, 10 ms after capture.
     assert_eq!(seen.first(), Some(&(10_000, 0)), "{seen:?}");
     assert!(
-        seen.iter().all(|(t, y_um)| i64::from(*y_um) == (*t as i64 - 10_000)),
+        seen.iter()
+            .all(|(t, y_um)| i64::from(*y_um) == (*t as i64 - 10_000)),
         "y (um) = capture time (us) = publication - latency: {seen:?}"
     );
     assert_eq!(seen.len(), 10);

@@ -8,6 +8,7 @@ mod can_cmd;
 mod config_cmd;
 mod error;
 mod kinematics;
+mod run_cmd;
 mod mcap_cmd;
 
 use std::process::ExitCode;
@@ -32,6 +33,8 @@ enum Command {
     /// Commissioning over CANopen: scan, SDO, NMT, dump (`--bus IFACE`).
     #[command(subcommand)]
     Can(can_cmd::CanCmd),
+    /// Run the gateway: the embedded default is the in-process simulator in lockstep.
+    Run(run_cmd::RunArgs),
     /// Inverse and forward kinematics, for checking a calibration on site.
     #[command(subcommand)]
     Kinematics(kinematics::KinematicsCmd),
@@ -54,6 +57,7 @@ pub fn main() -> ExitCode {
         Command::Can(cmd) => can_cmd::run(cmd),
         Command::Config(cmd) => config_cmd::run(cmd),
         Command::Kinematics(cmd) => kinematics::run(cmd),
+        Command::Run(args) => run_cmd::run(args),
         Command::Mcap(cmd) => mcap_cmd::run(cmd),
     };
     match result {

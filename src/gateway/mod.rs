@@ -253,6 +253,8 @@ pub struct Gateway<L: CycleLaw> {
     settings: Settings,
     law: L,
     units: DriveUnits,
+    /// Motor angle of each chain at the home pose (rad): added to the position actual.
+    home_rad: [f64; 4],
     mm_to_rad: f64,
     phase: Phase,
     phase_since: Instant,
@@ -370,8 +372,14 @@ impl<L: CycleLaw> Gateway<L> {
             nmt.track(n.id).map_err(|e| e.to_string())?;
         }
         let hb_tx = HeartbeatProducer::new(settings.master_node, settings.heartbeat_period);
+        let geometry = config.geometry_si();
+        let home = geometry
+            .inverse_kinematics(&config.home_pose())
+            .and_then(|z| geometry.motor_angles(&z))
+            .map_err(|e| format!("home pose: {e}"))?;
         Ok(Gateway {
             units: DriveUnits::from_config(config),
+            home_rad: [home[0], home[1], home[2], home[3]],
             mm_to_rad: std::f64::consts::TAU / config.geometry.pitch_mm,
             settings,
             law,
@@ -879,9 +887,9 @@ impl<L: CycleLaw> Gateway<L> {
             }
         }
         let mut input = LawInput { cycle: self.motion_cycle, vision: self.vision.sample, ..LawInput::default() };
-        for (slot, d) in input.drives.iter_mut().zip(&self.drives) {
+        for ((slot, d), home) in input.drives.iter_mut().zip(&self.drives).zip(self.home_rad) {
             *slot = DriveSample {
-                position_rad: self.units.position_rad(d.position_inc),
+                position_rad: home + self.units.position_rad(d.position_inc),
                 velocity_rad_s: self.units.velocity_rad_s(d.velocity_inc_s),
                 torque_nm: self.units.torque_nm(d.torque_permille),
                 fresh: d.received & d.expected == d.expected,

@@ -133,13 +133,20 @@ impl SimFault {
         if let Some(d) = self.duration_s
             && (!d.is_finite() || d <= 0.0 || d > 1e6)
         {
-            out.push(("duration_s", format!("{d} must be greater than 0 and at most 1e6 s")));
+            out.push((
+                "duration_s",
+                format!("{d} must be greater than 0 and at most 1e6 s"),
+            ));
         }
         let co = &config.canopen;
         let is_drive = |n: u8| co.drive.iter().any(|d| d.node_id == n);
         let is_sim_node = |n: u8| is_drive(n) || co.vision.node_id == n;
         let drives: Vec<String> = co.drive.iter().map(|d| d.node_id.to_string()).collect();
-        let nodes = format!("{} or the vision node {}", drives.join(", "), co.vision.node_id);
+        let nodes = format!(
+            "{} or the vision node {}",
+            drives.join(", "),
+            co.vision.node_id
+        );
         let needs_node = matches!(
             self.kind,
             FaultKind::DriveFault | FaultKind::HeartbeatStop | FaultKind::DriveReboot
@@ -147,11 +154,17 @@ impl SimFault {
         match self.node {
             None if needs_node => out.push((
                 "node",
-                format!("{} needs `node`: one of the simulated nodes {nodes}", self.kind),
+                format!(
+                    "{} needs `node`: one of the simulated nodes {nodes}",
+                    self.kind
+                ),
             )),
             Some(n) if self.kind == FaultKind::DriveFault && !is_drive(n) => out.push((
                 "node",
-                format!("{n} is not a drive; drive_fault hits one of the drives {}", drives.join(", ")),
+                format!(
+                    "{n} is not a drive; drive_fault hits one of the drives {}",
+                    drives.join(", ")
+                ),
             )),
             Some(n) if !is_sim_node(n) => out.push((
                 "node",
@@ -181,7 +194,10 @@ impl SimFault {
             }
         }
         if self.kind == FaultKind::DriveReboot && self.duration_s.is_some() {
-            out.push(("duration_s", "drive_reboot is instantaneous; remove `duration_s`".into()));
+            out.push((
+                "duration_s",
+                "drive_reboot is instantaneous; remove `duration_s`".into(),
+            ));
         }
         if self.kind == FaultKind::DriveFault && self.duration_s.is_some() {
             out.push((
@@ -190,22 +206,33 @@ impl SimFault {
             ));
         }
         if self.kind == FaultKind::BusOff && self.duration_s.is_none() {
-            out.push(("duration_s", "bus_off needs `duration_s` (protocol seconds)".into()));
+            out.push((
+                "duration_s",
+                "bus_off needs `duration_s` (protocol seconds)".into(),
+            ));
         }
         if let Some(0) = self.code {
-            out.push(("code", "0x0000 means \"no error\"; use a CiA 301/402 error code such as 0x2310".into()));
+            out.push((
+                "code",
+                "0x0000 means \"no error\"; use a CiA 301/402 error code such as 0x2310".into(),
+            ));
         }
         match (self.kind, self.fraction) {
-            (FaultKind::FrameLoss, None) => {
-                out.push(("fraction", "frame_loss needs `fraction` (0 < fraction <= 1)".into()))
-            }
-            (_, Some(f)) if !(f > 0.0 && f <= 1.0) => {
-                out.push(("fraction", format!("{f} must be greater than 0 and at most 1")))
-            }
+            (FaultKind::FrameLoss, None) => out.push((
+                "fraction",
+                "frame_loss needs `fraction` (0 < fraction <= 1)".into(),
+            )),
+            (_, Some(f)) if !(f > 0.0 && f <= 1.0) => out.push((
+                "fraction",
+                format!("{f} must be greater than 0 and at most 1"),
+            )),
             _ => {}
         }
         if let Some(0) = self.every {
-            out.push(("every", "0 is no SYNC period; use 1 (every SYNC) or more".into()));
+            out.push((
+                "every",
+                "0 is no SYNC period; use 1 (every SYNC) or more".into(),
+            ));
         }
         if let Some(d) = self.delay_us
             && d > 1_000_000
@@ -253,9 +280,9 @@ impl FromStr for SimFault {
             })?;
         let mut fault = SimFault::new(kind, 0.0);
         for part in parts {
-            let (key, value) = part.split_once('=').ok_or_else(|| {
-                format!("fault `{s}`: `{part}` is not KEY=VALUE (e.g. at_s=2.5)")
-            })?;
+            let (key, value) = part
+                .split_once('=')
+                .ok_or_else(|| format!("fault `{s}`: `{part}` is not KEY=VALUE (e.g. at_s=2.5)"))?;
             let (key, value) = (key.trim(), value.trim());
             let bad = |what: &str| format!("fault `{s}`: {key}=`{value}` is not {what}");
             match key {
@@ -335,12 +362,29 @@ mod tests {
         let f: SimFault = "drive_fault,at_s=2,node=2,code=0x2310".parse().unwrap();
         assert_eq!(f.kind, FaultKind::DriveFault);
         assert_eq!((f.at_s, f.node, f.code), (2.0, Some(2), Some(0x2310)));
-        let f: SimFault = "bus_off,at_s=1.5,duration_s=0.2,clock=protocol".parse().unwrap();
+        let f: SimFault = "bus_off,at_s=1.5,duration_s=0.2,clock=protocol"
+            .parse()
+            .unwrap();
         assert_eq!(f.clock, FaultClock::Protocol);
         assert_eq!(f.duration_s, Some(0.2));
-        assert!("explode,at_s=1".parse::<SimFault>().unwrap_err().contains("unknown kind"));
-        assert!("late_tpdo,evry=3".parse::<SimFault>().unwrap_err().contains("unknown key `evry`"));
-        assert!("frame_loss,fraction".parse::<SimFault>().unwrap_err().contains("KEY=VALUE"));
+        assert!(
+            "explode,at_s=1"
+                .parse::<SimFault>()
+                .unwrap_err()
+                .contains("unknown kind")
+        );
+        assert!(
+            "late_tpdo,evry=3"
+                .parse::<SimFault>()
+                .unwrap_err()
+                .contains("unknown key `evry`")
+        );
+        assert!(
+            "frame_loss,fraction"
+                .parse::<SimFault>()
+                .unwrap_err()
+                .contains("KEY=VALUE")
+        );
     }
 
     #[test]
@@ -367,7 +411,9 @@ mod tests {
             Err(ConfigError::Invalid { issues, .. }) => {
                 let found: Vec<String> = issues.iter().map(ToString::to_string).collect();
                 assert!(
-                    found.iter().any(|m| m.starts_with("simulation.fault[0].node: 42")),
+                    found
+                        .iter()
+                        .any(|m| m.starts_with("simulation.fault[0].node: 42")),
                     "{found:?}"
                 );
             }

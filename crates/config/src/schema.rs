@@ -52,6 +52,10 @@ pub struct GeometryConfig {
     pub L3_mm: f64,
     pub pitch_mm: f64,
     pub screw_efficiency: f64,
+    /// The pose at which every drive's position actual is zero (after homing).
+    pub home_y_mm: f64,
+    pub home_z_mm: f64,
+    pub home_beta_deg: f64,
 }
 
 /// Masses and inertias of the rigid bodies of eq. 11.
@@ -220,6 +224,12 @@ impl Config {
             l3: g.L3_mm * 1e-3,
             pitch: g.pitch_mm * 1e-3,
         }
+    }
+
+    /// The home pose (where every drive reads position zero) in SI units.
+    pub fn home_pose(&self) -> mechanism::Pose {
+        let g = &self.geometry;
+        mechanism::Pose::from_mm_deg(g.home_y_mm, g.home_z_mm, g.home_beta_deg)
     }
 
     /// Masses and inertias for the dynamics of eq. 11.

@@ -130,6 +130,14 @@ fn geometry(c: &mut Checker, config: &Config) {
             );
         }
     }
+    c.range("geometry.home_y_mm", g.home_y_mm, -1000.0, 1000.0);
+    c.range("geometry.home_z_mm", g.home_z_mm, -1000.0, 1000.0);
+    c.range("geometry.home_beta_deg", g.home_beta_deg, -90.0, 90.0);
+    if c.issues.is_empty()
+        && let Err(e) = config.geometry_si().inverse_kinematics(&config.home_pose())
+    {
+        c.push("geometry.home_y_mm", format!("the home pose is outside the workspace: {e}"));
+    }
     // What the ranges above do not catch (e.g. R = r: legs 1 and 2 parallel, singular).
     if c.issues.is_empty()
         && let Err(e) = config.geometry_si().validate()

@@ -70,7 +70,9 @@ fn load(args: &Args) -> Result<Config, Failure> {
         ))
     })?;
     for spec in &args.faults {
-        let fault: SimFault = spec.parse().map_err(|e: String| bad_input(format!("--fault: {e}")))?;
+        let fault: SimFault = spec
+            .parse()
+            .map_err(|e: String| bad_input(format!("--fault: {e}")))?;
         if let Some((key, message)) = fault.problems(&config).into_iter().next() {
             return Err(bad_input(format!("--fault `{spec}`: {key}: {message}")));
         }

@@ -126,8 +126,8 @@ impl Master {
                 let mark = self.log.len();
                 self.sim.handle_frame(self.now, &f);
                 self.drain();
-                for (_, r) in self.log[mark..].to_vec() {
-                    client.handle_frame(self.now, &r);
+                for (_, r) in &self.log[mark..] {
+                    client.handle_frame(self.now, r);
                 }
             }
             if let Some(ev) = client.poll_event() {
@@ -289,7 +289,8 @@ pub fn commissioned(config: &Config) -> Master {
             DriveMode::Csv => 9,
             DriveMode::Cst => 10,
         };
-        m.sdo_write(d.node_id, 0x6060, 0, &mode.to_le_bytes()).unwrap();
+        m.sdo_write(d.node_id, 0x6060, 0, &mode.to_le_bytes())
+            .unwrap();
     }
     m.nmt(Command::Start, 0);
     for cw in [0x06u16, 0x07, 0x0F, 0x0F] {

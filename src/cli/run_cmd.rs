@@ -1,0 +1,134 @@
+//! `hilgate run`: the main job (see `crate::run`).
+
+use std::path::PathBuf;
+
+use clap::Args;
+use hilgate_config::{ControllerKind, TrajectoryKind};
+
+use super::CliError;
+use super::config_cmd;
+use crate::gateway::Pacing;
+use crate::run::{self, RunPlan, Target};
+
+#[derive(Debug, Args)]
+pub(crate) struct RunArgs {
+    /// Configuration file (default: the embedded config/default.toml).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Controller of chains 1-3: bio (default), smc, paper, pd.
+    #[arg(long)]
+    controller: Option<String>,
+    /// circle, table1, or a waypoint file (TOML, [[waypoint]] y_mm z_mm beta_deg dwell_s).
+    #[arg(long, value_name = "circle|table1|FILE")]
+    trajectory: Option<String>,
+    /// Stop (ramped) after this much motion (s); default: the whole trajectory.
+    #[arg(long, value_name = "S")]
+    duration_s: Option<f64>,
+    /// Seed of the simulation (disturbance, noise, faults).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Lockstep: the next SYNC waits for the commands (default without --bus).
+    #[arg(long, conflicts_with = "realtime")]
+    lockstep: bool,
+    /// Paced real time: SYNC strictly every cycle (default with --bus).
+    #[arg(long)]
+    realtime: bool,
+    /// Parent folder of the run folder.
+    #[arg(long, value_name = "DIR", default_value = "runs")]
+    out: PathBuf,
+    /// Name of the run folder (default: controller-trajectory-seed-time).
+    #[arg(long)]
+    name: Option<String>,
+    /// SocketCAN interface with real drives or `hil-sim --bus IFACE`.
+    #[arg(long, value_name = "IFACE")]
+    bus: Option<String>,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    json: bool,
+    /// Start of the steady part of the run for the summary (s after motion starts).
+    #[arg(long, default_value_t = 2.0, value_name = "S")]
+    steady_after_s: f64,
+    /// Do not write run.mcap.
+    #[arg(long)]
+    no_mcap: bool,
+}
+
+pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
+    let mut config = config_cmd::load(args.config.as_deref())?;
+    if let Some(c) = &args.controller {
+        config.controller.kind = c.parse::<ControllerKind>().map_err(|e| CliError::bad_input(format!("--controller: {e}")))?;
+    }
+    let trajectory_name = match args.trajectory.as_deref() {
+        None => format!("{:?}", config.trajectory.kind).to_lowercase(),
+        Some("circle") => {
+            config.trajectory.kind = TrajectoryKind::Circle;
+            "circle".to_string()
+        }
+        Some("table1") => {
+            config.trajectory.kind = TrajectoryKind::Table1;
+            "table1".to_string()
+        }
+        Some(file) => {
+            if !std::path::Path::new(file).is_file() {
+                return Err(CliError::bad_input(format!(
+                    "--trajectory `{file}` is neither circle, table1 nor a readable waypoint file"
+                )));
+            }
+            config.trajectory.kind = TrajectoryKind::Waypoints;
+            config.trajectory.waypoints_file = Some(file.to_string());
+            file.to_string()
+        }
+    };
+    if let Some(seed) = args.seed {
+        config.simulation.seed = seed;
+    }
+    if let Some(d) = args.duration_s {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(CliError::bad_input(format!("--duration-s {d}: give a positive number of seconds")));
+        }
+    }
+    if !(args.steady_after_s.is_finite() && args.steady_after_s >= 0.0) {
+        return Err(CliError::bad_input("--steady-after-s: give a non-negative number of seconds"));
+    }
+    let target = match &args.bus {
+        Some(iface) => Target::Bus(iface.clone()),
+        None => Target::InProcess,
+    };
+    let pacing = match (args.lockstep, args.realtime, &target) {
+        (true, _, _) => Pacing::Lockstep,
+        (_, true, _) => Pacing::RealTime,
+        (_, _, Target::InProcess) => Pacing::Lockstep,
+        (_, _, Target::Bus(_)) => Pacing::RealTime,
+    };
+    let name = args.name.clone().unwrap_or_else(|| {
+        let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+        let traj = std::path::Path::new(&trajectory_name).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        format!("{}-{}-seed{}-{}", config.controller.kind.name(), traj, config.simulation.seed, t)
+    });
+    let plan = RunPlan {
+        target,
+        pacing,
+        duration_s: args.duration_s,
+        steady_after_s: args.steady_after_s,
+        folder: args.out.join(name),
+        mcap: !args.no_mcap,
+        quiet: args.json,
+        trajectory_name,
+        config,
+    };
+    let stop = crate::harness::realtime::stop_flag()
+        .map_err(|e| CliError::failure(format!("cannot install the SIGINT/SIGTERM handler: {e}")))?;
+    let summary = run::execute(&plan, stop).map_err(|e| match e {
+        run::RunError::Setup(m) => CliError::bad_input(m),
+        other => CliError::failure(other.to_string()),
+    })?;
+    if args.json {
+        println!("{}", serde_json::to_string(&summary).unwrap_or_default());
+    } else {
+        print!("{}", run::render(&summary));
+    }
+    match summary.fault {
+        Some(f) => Err(CliError::failure(format!("run faulted: {f}"))),
+        None => Ok(()),
+    }
+}

@@ -1,0 +1,136 @@
+//! The paper's controllers as the gateway's [`CycleLaw`]: the trajectory (stoppable), the
+//! [`CycleController`] (IK, observers, the chain laws, dynamics feed-forward, force
+//! distribution, chain-4 torque), and forward kinematics of the measured sliders for the log.
+
+use std::f64::consts::TAU;
+
+use mechanism::Geometry;
+use mechanism::nalgebra::Vector3;
+
+use crate::control::{CycleController, CycleInput, ReferenceWindow};
+use crate::gateway::{ChainTrace, CycleLaw, LawError, LawInput, LawOutput};
+use crate::trajectory::{Plan, Stoppable, Trajectory};
+
+/// The controller of the configuration, following a planned trajectory.
+#[derive(Debug)]
+pub struct ControlLaw {
+    controller: CycleController,
+    trajectory: Stoppable<Plan>,
+    geometry: Geometry,
+    cycle_s: f64,
+    max_start_offset_m: f64,
+    /// Cycle at which the run is over (a requested stop has come to rest).
+    end_cycle: Option<u64>,
+}
+
+impl ControlLaw {
+    pub fn new(controller: CycleController, plan: Plan, cycle_s: f64, max_start_offset_m: f64) -> ControlLaw {
+        ControlLaw {
+            geometry: *controller.geometry(),
+            controller,
+            trajectory: Stoppable::new(plan),
+            cycle_s,
+            max_start_offset_m,
+            end_cycle: None,
+        }
+    }
+
+    pub fn controller(&self) -> &CycleController {
+        &self.controller
+    }
+
+    /// The pose of the measured motor angles of chains 1-3 (forward kinematics).
+    fn measured_pose(&self, input: &LawInput) -> Result<[f64; 3], LawError> {
+        let p = self.geometry.pitch / TAU;
+        let z = Vector3::new(
+            input.drives[0].position_rad * p,
+            input.drives[1].position_rad * p,
+            input.drives[2].position_rad * p,
+        );
+        let pose = self.geometry.forward_kinematics(&z).map_err(|e| LawError::Pose(e.to_string()))?;
+        Ok([pose.y, pose.z, pose.beta])
+    }
+}
+
+impl CycleLaw for ControlLaw {
+    fn start(&mut self, input: &LawInput) -> Result<(), LawError> {
+        let m = self.measured_pose(input)?;
+        let q0 = self.trajectory.sample(0.0).q;
+        // Offset in the Y-Z plane, with beta counted as the arc of the platform joint r3.
+        let dy = m[0] - q0[0];
+        let dz = m[1] - q0[1];
+        let db = (m[2] - q0[2]) * self.geometry.r3;
+        let offset = (dy * dy + dz * dz + db * db).sqrt();
+        if offset > self.max_start_offset_m {
+            return Err(LawError::StartOffset {
+                actual_mm: [m[0] * 1e3, m[1] * 1e3],
+                actual_beta_deg: m[2].to_degrees(),
+                offset_mm: offset * 1e3,
+                limit_mm: self.max_start_offset_m * 1e3,
+            });
+        }
+        self.controller.reset();
+        self.controller.start_at([input.drives[0].position_rad, input.drives[1].position_rad, input.drives[2].position_rad]);
+        Ok(())
+    }
+
+    fn compute(&mut self, input: &LawInput, out: &mut LawOutput) -> Result<(), LawError> {
+        let k = input.cycle;
+        let t_next = (k + 1) as f64 * self.cycle_s;
+        let reference = ReferenceWindow::sample(&self.trajectory, t_next, self.cycle_s);
+        let theta = [input.drives[0].position_rad, input.drives[1].position_rad, input.drives[2].position_rad];
+        let omega = [input.drives[0].velocity_rad_s, input.drives[1].velocity_rad_s, input.drives[2].velocity_rad_s];
+        let fresh = input.drives[..3].iter().all(|d| d.fresh);
+        let step = self
+            .controller
+            .step(&CycleInput { theta, omega: fresh.then_some(omega) }, &reference)
+            .map_err(|e| LawError::Compute { cycle: k, reason: e.to_string() })?;
+        let to_rad = TAU / self.geometry.pitch;
+        out.velocity_rad_s = step.target_velocity_rad_s;
+        out.torque_nm = step.chain4.torque_nm;
+        for i in 0..3 {
+            out.following_error_rad[i] = step.following_error_m[i] * to_rad;
+        }
+        out.following_error_rad[3] = 0.0; // chain 4 is force-controlled
+        let q = reference.next.q;
+        out.desired_pose = [q[0], q[1], q[2]];
+        out.measured_pose = self.measured_pose(input)?;
+        for i in 0..4 {
+            let r = step.reference[i];
+            let mut trace = ChainTrace { theta_d: r.theta, force_n: step.forces_n[i], ..ChainTrace::default() };
+            if i < 3 {
+                let c = step.chains[i];
+                let e = step.estimate[i];
+                trace.theta = e.theta;
+                trace.theta_dot = e.omega;
+                trace.theta_ddot = e.alpha;
+                trace.u = c.u;
+                trace.s = c.s;
+                trace.dhat = c.dhat;
+                trace.switching = c.switching;
+            } else {
+                trace.theta = input.drives[3].position_rad;
+                trace.theta_dot = input.drives[3].velocity_rad_s;
+                trace.u = step.chain4.torque_nm;
+            }
+            out.chains[i] = trace;
+        }
+        Ok(())
+    }
+
+    fn finished(&self, cycle: u64) -> bool {
+        let t = cycle as f64 * self.cycle_s;
+        match self.end_cycle {
+            Some(end) => cycle >= end,
+            None => t >= self.trajectory.duration(),
+        }
+    }
+
+    fn request_stop(&mut self, cycle: u64, ramp_s: f64) {
+        let t = cycle as f64 * self.cycle_s;
+        self.trajectory.request_stop(t, ramp_s);
+        let rest = self.trajectory.rest_time().unwrap_or(t + ramp_s);
+        // Rest, plus a few cycles for the drives to settle on it.
+        self.end_cycle = Some((rest / self.cycle_s).ceil() as u64 + 10);
+    }
+}

@@ -1,0 +1,368 @@
+//! `hilgate run`: the product's main job.
+//!
+//! With no `--bus` the gateway runs against the in-process hil-sim over the in-memory bus:
+//! in lockstep (the default: simulated time, bit-for-bit reproducible) or paced in real time
+//! (`--realtime`: the gateway on its real-time thread, the simulator on another). With
+//! `--bus IFACE` it runs on SocketCAN against real drives or `hil-sim --bus IFACE`, paced in
+//! real time, or in lockstep with `--lockstep` (the next SYNC waits for the commands).
+//!
+//! Every run writes a folder: `summary.json`, `summary.txt`, `config.toml` (resolved) and
+//! `run.mcap` (docs/mcap.md).
+
+pub mod law;
+mod sink;
+pub mod summary;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use canbus::{Bus, MemoryBus, MonotonicClock};
+use canopen::{Duration, Instant};
+use hilgate_config::Config;
+use serde::Serialize;
+
+use crate::control::CycleController;
+use crate::gateway::{Gateway, GatewayStats, Outcome, Pacing, Settings};
+use crate::harness::{lockstep, realtime};
+pub use law::ControlLaw;
+pub use sink::RunSink;
+use summary::{ChainStats, PoseErrors, SummaryBuilder};
+
+/// Where the drives are.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Target {
+    /// The in-process simulator over the in-memory bus.
+    InProcess,
+    /// A SocketCAN interface.
+    Bus(String),
+}
+
+/// A resolved run request.
+#[derive(Debug, Clone)]
+pub struct RunPlan {
+    pub config: Config,
+    pub target: Target,
+    pub pacing: Pacing,
+    /// Stop (ramped) after this much motion; `None`: the trajectory's own length.
+    pub duration_s: Option<f64>,
+    /// Start of the steady part for the summary (s after motion start).
+    pub steady_after_s: f64,
+    /// The run folder.
+    pub folder: PathBuf,
+    /// Write `run.mcap`.
+    pub mcap: bool,
+    /// No progress lines on stderr.
+    pub quiet: bool,
+    /// The trajectory's name for the summary (circle, table1, a file).
+    pub trajectory_name: String,
+}
+
+/// The run's summary, as `summary.json` and `--json` print it.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub controller: String,
+    pub trajectory: String,
+    pub cycle_us: u32,
+    pub seed: u64,
+    pub pacing: String,
+    pub target: String,
+    pub outcome: String,
+    pub fault: Option<String>,
+    pub motion_s: f64,
+    pub steady_after_s: f64,
+    /// Where the errors below come from: the simulator's truth, or the encoders.
+    pub pose_source: String,
+    /// y, z in mm, beta in deg.
+    pub y: summary::AxisStats,
+    pub z: summary::AxisStats,
+    pub beta: summary::AxisStats,
+    /// The same from forward kinematics of the encoders (identical across transports).
+    pub encoder: PoseErrors,
+    pub chains: [ChainStats; 4],
+    pub syncs: u64,
+    pub missed_tpdos: u64,
+    pub saturations: u64,
+    pub log_records: Option<u64>,
+    pub log_dropped: Option<u64>,
+    pub run_folder: String,
+}
+
+/// Why a run could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("{0}")]
+    Setup(String),
+    #[error("run folder {path}: {source}")]
+    Folder { path: PathBuf, source: std::io::Error },
+    #[error("{0}")]
+    Transport(String),
+}
+
+/// Builds the gateway (controller, trajectory checked against the workspace and limits).
+pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
+    let config = &plan.config;
+    let (trajectory, _report) = crate::trajectory::checked_from_config(config)
+        .map_err(|e| RunError::Setup(format!("trajectory refused before any motion: {e}")))?;
+    let controller = CycleController::from_config(config).map_err(|e| RunError::Setup(e.to_string()))?;
+    let cycle_s = f64::from(config.canopen.cycle_us) * 1e-6;
+    let law = ControlLaw::new(controller, trajectory, cycle_s, config.safety.max_start_offset_mm * 1e-3);
+    let mut settings = Settings::from_config(config, plan.pacing);
+    settings.max_motion_cycles = plan.duration_s.map(|d| (d / cycle_s).round() as u64);
+    Gateway::new(config, settings, law).map_err(RunError::Setup)
+}
+
+fn logger(plan: &RunPlan) -> Result<Option<(runlog::LogProducer, runlog::RunLogger)>, RunError> {
+    if !plan.mcap {
+        return Ok(None);
+    }
+    let meta = runlog::RunMetadata {
+        config_toml: toml::to_string(&plan.config).unwrap_or_default(),
+        controller: plan.config.controller.kind.name().to_string(),
+        seed: Some(plan.config.simulation.seed),
+        git_describe: option_env!("HILGATE_GIT_DESCRIBE").map(str::to_string),
+        hilgate_version: env!("CARGO_PKG_VERSION").to_string(),
+        time_base: match plan.pacing {
+            Pacing::Lockstep if plan.target == Target::InProcess => runlog::TimeBase::Sync,
+            _ => runlog::TimeBase::Monotonic,
+        },
+        extra: [
+            ("pacing".to_string(), format!("{:?}", plan.pacing).to_lowercase()),
+            ("trajectory".to_string(), plan.trajectory_name.clone()),
+        ]
+        .into_iter()
+        .collect(),
+    };
+    let path = plan.folder.join("run.mcap");
+    runlog::RunLogger::create(&path, &meta)
+        .map(Some)
+        .map_err(|e| RunError::Setup(format!("cannot create {}: {e}", path.display())))
+}
+
+/// Runs the plan; the summary is also written to the run folder.
+pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunError> {
+    std::fs::create_dir_all(&plan.folder).map_err(|source| RunError::Folder { path: plan.folder.clone(), source })?;
+    let config_text = toml::to_string(&plan.config).unwrap_or_default();
+    write(&plan.folder.join("config.toml"), &config_text)?;
+    let mut gw = gateway(plan)?;
+    let cycle_s = f64::from(plan.config.canopen.cycle_us) * 1e-6;
+    let (producer, writer) = match logger(plan)? {
+        Some((p, w)) => (Some(p), Some(w)),
+        None => (None, None),
+    };
+    let mut sink = RunSink::new(producer, SummaryBuilder::new(cycle_s, plan.steady_after_s), plan.quiet);
+    match (&plan.target, plan.pacing) {
+        (Target::InProcess, Pacing::Lockstep) => {
+            let mut sim = hil_sim::sim::Simulator::new(&plan.config, Instant::ZERO)
+                .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
+            let limit = Instant::ZERO + Duration::from_secs(24 * 3600);
+            // A stop request in lockstep: checked between cycles by a tiny observer wrapper.
+            let mut obs = StopAware { sink: &mut sink, stop: &stop, requested: false };
+            let run = lockstep::run(&mut gw, &mut StopSim { sim: &mut sim }, limit, &mut obs);
+            if let Err(e) = run {
+                return Err(RunError::Transport(e.to_string()));
+            }
+        }
+        (Target::InProcess, Pacing::RealTime) => {
+            let clock = MonotonicClock::new();
+            let hub = MemoryBus::realtime(clock);
+            let mut gw_bus = hub.endpoint();
+            let sim_bus = hub.endpoint();
+            let mut sim = hil_sim::sim::Simulator::new(&plan.config, clock.now())
+                .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
+            let sim_stop = Arc::new(AtomicBool::new(false));
+            let sim_stop2 = Arc::clone(&sim_stop);
+            let sim_thread = std::thread::Builder::new()
+                .name("hil-sim".into())
+                .spawn(move || sim.run_realtime(sim_bus, &sim_stop2).map(|_| ()))
+                .map_err(|e| RunError::Setup(format!("cannot start the simulator thread: {e}")))?;
+            let result = run_rt(&mut gw, &mut gw_bus, &stop, &mut sink);
+            sim_stop.store(true, Ordering::Relaxed);
+            let _ = sim_thread.join();
+            result?;
+        }
+        (Target::Bus(iface), _) => {
+            let cfg = canbus::SocketCanConfig::new(iface);
+            let mut bus = canbus::SocketCanBus::open(cfg).map_err(|e| {
+                RunError::Setup(format!(
+                    "cannot open CAN interface `{iface}`: {e} (check `ip link show {iface}`)"
+                ))
+            })?;
+            run_rt(&mut gw, &mut bus, &stop, &mut sink)?;
+        }
+    }
+    let mut log_stats = None;
+    if let (Some(p), Some(w)) = (sink.take_log(), writer) {
+        drop(p);
+        log_stats = Some(w.finish().map_err(|e| RunError::Setup(format!("run.mcap: {e}")))?);
+    }
+    let summary = summarize(plan, &sink, gw.stats(), gw.outcome().cloned(), log_stats);
+    let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
+    write(&plan.folder.join("summary.json"), &json)?;
+    write(&plan.folder.join("summary.txt"), &render(&summary))?;
+    Ok(summary)
+}
+
+/// The gateway on a real-time thread over `bus`; events stream to `sink` on this thread.
+fn run_rt<B: Bus + Send>(
+    gw: &mut Gateway<ControlLaw>,
+    bus: &mut B,
+    stop: &Arc<AtomicBool>,
+    sink: &mut RunSink,
+) -> Result<(), RunError> {
+    let (mut tx, mut rx) = rtrb::RingBuffer::new(1 << 14);
+    let counters = realtime::RtCounters::default();
+    let done = AtomicBool::new(false);
+    let mut result = Ok(());
+    std::thread::scope(|s| {
+        let rt = std::thread::Builder::new().name("hilgate-rt".into()).spawn_scoped(s, || {
+            let _setup = realtime::apply(&realtime::RtOptions { fifo_priority: Some(80), cpu: None });
+            let r = realtime::run(gw, bus, stop, &mut tx, &counters);
+            done.store(true, Ordering::Release);
+            r
+        });
+        let rt = match rt {
+            Ok(h) => h,
+            Err(e) => {
+                result = Err(RunError::Setup(format!("cannot start the real-time thread: {e}")));
+                return;
+            }
+        };
+        loop {
+            let finished = done.load(Ordering::Acquire);
+            while let Ok(ev) = rx.pop() {
+                sink.event(&ev, None);
+            }
+            if finished {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+        if let Ok(Err(e)) = rt.join() {
+            result = Err(RunError::Transport(e.to_string()));
+        }
+    });
+    result
+}
+
+struct StopAware<'a> {
+    sink: &'a mut RunSink,
+    stop: &'a AtomicBool,
+    requested: bool,
+}
+
+impl lockstep::Observer for StopAware<'_> {
+    fn frame(&mut self, at: Instant, dir: lockstep::Direction, frame: &canopen::Frame) {
+        self.sink.frame(at, dir, frame);
+    }
+    fn event(&mut self, event: &crate::gateway::GatewayEvent, truth: Option<[f64; 3]>) {
+        self.sink.event(event, truth);
+        if !self.requested && self.stop.load(Ordering::Relaxed) {
+            self.requested = true;
+        }
+    }
+}
+
+struct StopSim<'a> {
+    sim: &'a mut hil_sim::sim::Simulator,
+}
+
+impl lockstep::SimNetwork for StopSim<'_> {
+    fn handle_frame(&mut self, now: Instant, frame: &canopen::Frame) {
+        self.sim.handle_frame(now, frame);
+    }
+    fn handle_timeout(&mut self, now: Instant) {
+        self.sim.handle_timeout(now);
+    }
+    fn poll_transmit(&mut self) -> Option<canopen::Frame> {
+        self.sim.poll_transmit()
+    }
+    fn poll_timeout(&self) -> Option<Instant> {
+        self.sim.poll_timeout()
+    }
+    fn true_pose(&self) -> Option<[f64; 3]> {
+        let p = self.sim.true_pose();
+        Some([p.y, p.z, p.beta])
+    }
+}
+
+fn write(path: &Path, text: &str) -> Result<(), RunError> {
+    std::fs::write(path, text).map_err(|source| RunError::Folder { path: path.to_path_buf(), source })
+}
+
+fn summarize(
+    plan: &RunPlan,
+    sink: &RunSink,
+    stats: GatewayStats,
+    outcome: Option<Outcome>,
+    log: Option<runlog::RunStats>,
+) -> Summary {
+    let (outcome_name, fault) = match &outcome {
+        Some(Outcome::Completed) => ("completed", None),
+        Some(Outcome::Stopped) => ("stopped", None),
+        Some(Outcome::Faulted(f)) => ("faulted", Some(f.to_string())),
+        None => ("unfinished", None),
+    };
+    let encoder = sink.summary.encoder_errors();
+    let (source, errors) = match sink.summary.truth_errors() {
+        Some(t) => ("simulator truth", t),
+        None => ("forward kinematics of the encoders", encoder),
+    };
+    Summary {
+        controller: plan.config.controller.kind.name().to_string(),
+        trajectory: plan.trajectory_name.clone(),
+        cycle_us: plan.config.canopen.cycle_us,
+        seed: plan.config.simulation.seed,
+        pacing: format!("{:?}", plan.pacing).to_lowercase(),
+        target: match &plan.target {
+            Target::InProcess => "in-process hil-sim (in-memory bus)".to_string(),
+            Target::Bus(i) => format!("SocketCAN {i}"),
+        },
+        outcome: outcome_name.to_string(),
+        fault,
+        motion_s: sink.summary.motion_seconds(),
+        steady_after_s: plan.steady_after_s,
+        pose_source: source.to_string(),
+        y: errors.y,
+        z: errors.z,
+        beta: errors.beta,
+        encoder,
+        chains: sink.summary.chains(),
+        syncs: stats.syncs,
+        missed_tpdos: stats.missed_tpdos,
+        saturations: stats.saturations,
+        log_records: log.as_ref().map(|l| l.records),
+        log_dropped: log.as_ref().map(|l| l.dropped),
+        run_folder: plan.folder.display().to_string(),
+    }
+}
+
+/// The human-readable summary.
+pub fn render(s: &Summary) -> String {
+    let mut out = String::new();
+    out += &format!(
+        "hilgate run: controller {}, trajectory {}, {} us cycle, {} on {}, seed {}\n",
+        s.controller, s.trajectory, s.cycle_us, s.pacing, s.target, s.seed
+    );
+    out += &format!("outcome: {}{}\n", s.outcome, s.fault.as_ref().map(|f| format!(" ({f})")).unwrap_or_default());
+    out += &format!("motion {:.3} s, errors from {} (steady part after {} s):\n", s.motion_s, s.pose_source, s.steady_after_s);
+    out += "axis   unit   max |e|     rms e       steady max  steady rms\n";
+    for (name, unit, a) in [("y", "mm", s.y), ("z", "mm", s.z), ("beta", "deg", s.beta)] {
+        out += &format!(
+            "{name:<6} {unit:<5}  {:<10.6}  {:<10.6}  {:<10.6}  {:<10.6}\n",
+            a.max_abs, a.rms, a.steady_max_abs, a.steady_rms
+        );
+    }
+    out += "chain  chattering (per s)  peak command        peak drive command\n";
+    for c in &s.chains {
+        let unit = if c.chain < 4 { "u" } else { "N m" };
+        let dunit = if c.chain < 4 { "inc/s" } else { "per mille" };
+        out += &format!(
+            "{:>5}  {:>18.3}  {:>12.3} {unit:<5}  {:>12.0} {dunit}\n",
+            c.chain, c.chattering_index, c.peak_command, c.peak_drive_command
+        );
+    }
+    out += &format!("SYNCs {}, missed TPDOs {}, saturated commands {}\n", s.syncs, s.missed_tpdos, s.saturations);
+    out += &format!("run folder: {}\n", s.run_folder);
+    out
+}

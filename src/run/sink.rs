@@ -1,0 +1,156 @@
+//! Where a run's frames and events go: the MCAP log (records through the wait-free producer),
+//! the summary figures, and one line per notable event on stderr.
+
+use canopen::{Frame, Instant};
+use runlog::{
+    ChainRecord, CycleRecord as LogCycle, DriveMode as LogMode, FrameRecord, Level, LogProducer, PoseRecord,
+    PoseSource, Record,
+};
+
+use super::summary::SummaryBuilder;
+use crate::gateway::{CycleRecord, GatewayEvent, Outcome};
+use crate::harness::lockstep::Direction;
+
+/// Collects a run.
+#[derive(Debug)]
+pub struct RunSink {
+    log: Option<LogProducer>,
+    pub summary: SummaryBuilder,
+    pub outcome: Option<Outcome>,
+    quiet: bool,
+    warnings: u64,
+    /// Start of motion on the bus clock, for the log's relative stamps.
+    pub motion_started_at: Option<Instant>,
+}
+
+fn us(t: Instant) -> u64 {
+    t.as_micros()
+}
+
+impl RunSink {
+    pub fn new(log: Option<LogProducer>, summary: SummaryBuilder, quiet: bool) -> RunSink {
+        RunSink { log, summary, outcome: None, quiet, warnings: 0, motion_started_at: None }
+    }
+
+    pub fn warnings(&self) -> u64 {
+        self.warnings
+    }
+
+    fn push(&mut self, r: Record) {
+        if let Some(log) = &mut self.log {
+            log.push(r);
+        }
+    }
+
+    /// A frame on the bus.
+    pub fn frame(&mut self, at: Instant, dir: Direction, frame: &Frame) {
+        let dir = match dir {
+            Direction::Tx => runlog::Direction::Tx,
+            Direction::Rx => runlog::Direction::Rx,
+        };
+        self.push(Record::Frame(FrameRecord::from_frame(at, dir, frame)));
+    }
+
+    /// A gateway event; `truth` is the simulated pose at this instant, if known.
+    pub fn event(&mut self, ev: &GatewayEvent, truth: Option<[f64; 3]>) {
+        match ev {
+            GatewayEvent::Cycle(c) => self.cycle(c, truth),
+            GatewayEvent::PhaseChanged { at, phase } => {
+                self.text(*at, Level::Info, 1, &format!("phase {phase:?}"));
+            }
+            GatewayEvent::NodeSeen { at, node } => self.text(*at, Level::Info, 2, &format!("node {node} seen")),
+            GatewayEvent::NodeConfigured { at, node } => {
+                self.text(*at, Level::Info, 3, &format!("node {node} configured"))
+            }
+            GatewayEvent::DriveEnabled { at, chain } => {
+                self.text(*at, Level::Info, 4, &format!("chain {chain} enabled"))
+            }
+            GatewayEvent::Warning { at, text } => {
+                self.warnings += 1;
+                self.text(*at, Level::Warn, 10, text);
+            }
+            GatewayEvent::Finished { at, outcome } => {
+                let (level, text) = match outcome {
+                    Outcome::Completed => (Level::Info, "run completed".to_string()),
+                    Outcome::Stopped => (Level::Info, "run stopped on request".to_string()),
+                    Outcome::Faulted(f) => (Level::Error, format!("fault: {f}")),
+                };
+                self.text(*at, level, 20, &text);
+                self.outcome = Some(outcome.clone());
+            }
+        }
+    }
+
+    fn text(&mut self, at: Instant, level: Level, code: u16, text: &str) {
+        if !self.quiet && !matches!(level, Level::Info) {
+            eprintln!("hilgate: {text}");
+        }
+        self.push(Record::event(us(at), level, code, text));
+    }
+
+    fn cycle(&mut self, c: &CycleRecord, truth: Option<[f64; 3]>) {
+        self.summary.add(c, truth);
+        let t = us(c.sync_at);
+        if c.motion_cycle == Some(0) {
+            self.motion_started_at = Some(c.sync_at);
+        }
+        let compute_ns = c.computed_at.saturating_duration_since(c.sync_at).as_micros() * 1000;
+        self.push(Record::Cycle(LogCycle {
+            t_us: t,
+            cycle: c.sync,
+            wake_latency_ns: 0,
+            compute_ns,
+            sync_to_tx_ns: compute_ns,
+            overrun: c.missed != 0,
+            queue_dropped: 0,
+        }));
+        let Some(_) = c.motion_cycle else { return };
+        let pose = |which, q: [f64; 3]| {
+            Record::Pose(PoseRecord { t_us: t, which, y_mm: q[0] * 1e3, z_mm: q[1] * 1e3, beta_deg: q[2].to_degrees() })
+        };
+        self.push(pose(PoseSource::Desired, c.output.desired_pose));
+        if let Some(tr) = truth {
+            self.push(pose(PoseSource::Actual, tr));
+        }
+        if let Some(v) = c.input.vision.filter(|v| v.cycle + 1 >= c.motion_cycle.unwrap_or(0)) {
+            self.push(pose(PoseSource::Measured, [v.y_m, v.z_m, v.beta_rad]));
+        }
+        for (i, ch) in c.output.chains.iter().enumerate() {
+            let (target, mode) = if i < 3 {
+                (c.target_velocity[i], LogMode::Csv)
+            } else {
+                (i32::from(c.target_torque), LogMode::Cst)
+            };
+            self.push(Record::Chain(ChainRecord {
+                t_us: t,
+                chain: i as u8 + 1,
+                theta_d_rad: ch.theta_d,
+                theta_rad: c.input.drives[i].position_rad,
+                theta_dot_rad_s: ch.theta_dot,
+                theta_ddot_rad_s2: ch.theta_ddot,
+                u: ch.u,
+                s: ch.s,
+                dhat: ch.dhat,
+                switching: ch.switching,
+                force_n: ch.force_n,
+                target,
+                mode,
+                following_error_rad: c.output.following_error_rad[i],
+            }));
+        }
+    }
+
+    /// Hands the log producer back (to finish the file).
+    pub fn take_log(&mut self) -> Option<LogProducer> {
+        self.log.take()
+    }
+}
+
+impl crate::harness::lockstep::Observer for RunSink {
+    fn frame(&mut self, at: Instant, dir: Direction, frame: &Frame) {
+        RunSink::frame(self, at, dir, frame);
+    }
+    fn event(&mut self, event: &GatewayEvent, truth: Option<[f64; 3]>) {
+        RunSink::event(self, event, truth);
+    }
+}
