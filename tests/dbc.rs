@@ -48,6 +48,7 @@ fn the_dbc_describes_the_configured_pdos() {
     let dbc = Dbc::try_from(DBC).expect("dbc/hilgate.dbc parses");
     let c = load_default().unwrap();
     let inc = f64::from(c.motor.encoder_increments_per_rev);
+    let rated4 = f64::from(c.motor_of(4).rated_torque_mnm) * 1e-3;
     let rated = f64::from(c.motor.rated_torque_mnm) * 1e-3;
     let cob = |tx: bool, n: u8, node: u8| (if tx { 0x180 } else { 0x200 }) + 0x100 * (u16::from(n) - 1) + u16::from(node);
     for d in &c.canopen.drive {
@@ -55,6 +56,7 @@ fn the_dbc_describes_the_configured_pdos() {
             DriveMode::Csv => &c.canopen.pdo.csv,
             DriveMode::Cst => &c.canopen.pdo.cst,
         };
+        let rated = if d.chain == 4 { rated4 } else { rated };
         for p in &set.rpdo {
             check_pdo(&dbc, cob(false, p.number, d.node_id), p, inc, rated);
         }

@@ -132,3 +132,97 @@ fn a_wrong_identity_stops_start_up_with_nothing_enabled() {
         assert_ne!(sim.drive_state(chain), Some(canopen::cia402::State::OperationEnabled));
     }
 }
+
+fn with_fault(kind: hilgate_config::FaultKind, at_s: f64, node: u8) -> Config {
+    let mut config = load_default().unwrap();
+    let mut f = hilgate_config::SimFault::new(kind, at_s);
+    f.node = Some(node);
+    config.simulation.fault.push(f);
+    config
+}
+
+fn drives_safe(sim: &hil_sim::sim::Simulator) {
+    for chain in 1..=4 {
+        let s = sim.drive_state(chain).unwrap();
+        assert!(
+            !matches!(s, canopen::cia402::State::OperationEnabled),
+            "chain {chain} still enabled after the fault: {s:?}"
+        );
+    }
+}
+
+#[test]
+fn a_lost_heartbeat_is_detected_within_its_timeout_and_stops_every_drive() {
+    // Node 2 stops its heartbeat 0.3 s into the cycle (simulated SYNC time).
+    let config = with_fault(hilgate_config::FaultKind::HeartbeatStop, 0.3, 2);
+    let (gw, sim, log) = run(&config, Hold { cycles: 2000, ..Hold::default() });
+    let Some(Outcome::Faulted(GatewayFault::HeartbeatLost { node: 2, timeout_ms })) = gw.outcome() else {
+        panic!("expected heartbeat loss of node 2, got {:?}", gw.outcome());
+    };
+    assert_eq!(*timeout_ms, u64::from(config.canopen.heartbeat_consumer_timeout_ms));
+    // Detected within the consumer timeout after the last heartbeat: the run ends well before
+    // the 2000 cycles, no later than fault time + producer period + consumer timeout (+ slack).
+    let last = log.events.iter().rev().find_map(|e| match e {
+        GatewayEvent::Cycle(c) => c.motion_cycle,
+        _ => None,
+    });
+    let stopped_at_s = last.unwrap() as f64 * 0.002;
+    let bound = 0.3 + 0.1 + 0.3 + 0.05;
+    assert!(stopped_at_s <= bound, "detected at {stopped_at_s} s of motion, bound {bound} s");
+    drives_safe(&sim);
+}
+
+#[test]
+fn a_drive_fault_raises_emcy_and_quick_stops_every_drive() {
+    let config = with_fault(hilgate_config::FaultKind::DriveFault, 0.2, 3);
+    let (gw, sim, _log) = run(&config, Hold { cycles: 2000, ..Hold::default() });
+    match gw.outcome() {
+        Some(Outcome::Faulted(GatewayFault::Emergency { node: 3, .. }))
+        | Some(Outcome::Faulted(GatewayFault::DriveLeftOperation { node: 3, .. })) => {}
+        other => panic!("expected a fault of node 3, got {other:?}"),
+    }
+    drives_safe(&sim);
+}
+
+#[test]
+fn a_drive_stuck_in_fault_fails_enabling_and_names_it() {
+    // Node 1 faults at power-on (protocol clock) with a cause that persists: the emulated
+    // drive refuses fault reset, as a real one does, so enabling must fail and name it.
+    let mut config = with_fault(hilgate_config::FaultKind::DriveFault, 0.0, 1);
+    config.simulation.fault[0].clock = hilgate_config::FaultClock::Protocol;
+    config.simulation.fault[0].duration_s = Some(1000.0);
+    config.canopen.enable_timeout_ms = 300;
+    let (gw, sim, _log) = run(&config, Hold { cycles: 100, ..Hold::default() });
+    match gw.outcome() {
+        Some(Outcome::Faulted(f @ GatewayFault::Enable { chain: 1, node: 1, .. })) => {
+            assert!(f.to_string().contains("chain 1"), "{f}");
+        }
+        other => panic!("expected chain 1 stuck, got {other:?}"),
+    }
+    drives_safe(&sim);
+}
+
+#[test]
+fn an_sdo_abort_during_configuration_names_node_and_object() {
+    // A layout without the target velocity is refused before anything is sent.
+    let mut config = load_default().unwrap();
+    config.canopen.pdo.csv.rpdo[0].map[1] = "0x6041:0x00:16".parse().unwrap();
+    let settings = Settings::from_config(&config, Pacing::Lockstep);
+    assert!(Gateway::new(&config, settings, Hold::default()).is_err());
+    // The statusword (read-only) mapped into an RPDO: the drive aborts the mapping write
+    // (0x06040041, cannot map) and the gateway stops start-up naming node and object.
+    let mut config = load_default().unwrap();
+    config.canopen.pdo.csv.rpdo[0].map.push("0x6041:0x00:16".parse().unwrap());
+    let settings = Settings::from_config(&config, Pacing::Lockstep);
+    let mut gw = Gateway::new(&config, settings, Hold::default()).unwrap();
+    let mut sim = hil_sim::sim::Simulator::new(&load_default().unwrap(), Instant::ZERO).unwrap();
+    lockstep::run(&mut gw, &mut sim, Instant::ZERO + Duration::from_secs(10), &mut lockstep::Ignore).unwrap();
+    match gw.outcome() {
+        Some(Outcome::Faulted(f @ GatewayFault::Configure { node: 1, index: 0x1600, .. })) => {
+            let text = f.to_string();
+            assert!(text.contains("node 1") && text.contains("0x1600"), "{text}");
+        }
+        other => panic!("expected an SDO abort from node 1 on 0x1600, got {other:?}"),
+    }
+    drives_safe(&sim);
+}

@@ -179,7 +179,7 @@ impl DriveParams {
             vendor_id: drive.vendor_id,
             product_code: drive.product_code,
             encoder_increments_per_rev: config.simulation.drive.encoder_increments_per_rev,
-            rated_torque_mnm: config.motor.rated_torque_mnm,
+            rated_torque_mnm: config.motor_of(drive.chain).rated_torque_mnm,
             max_motor_speed_rad_s: config.trajectory.limits.max_motor_speed_rpm
                 * core::f64::consts::TAU
                 / 60.0,
@@ -300,6 +300,8 @@ pub struct VirtualDrive {
     /// PV / halt speed reference (rad/s).
     ramp_rad_s: f64,
     faults: Vec<u16>,
+    /// A fault cause that persists until then: fault reset has no effect before.
+    fault_cause_until: Option<Instant>,
     late_targets: u64,
     syncs: u64,
     refusals: u64,
@@ -326,6 +328,7 @@ impl VirtualDrive {
             command: DriveCommand::Disabled,
             ramp_rad_s: 0.0,
             faults: Vec::with_capacity(4),
+            fault_cause_until: None,
             late_targets: 0,
             syncs: 0,
             refusals: 0,
@@ -350,6 +353,13 @@ impl VirtualDrive {
 
     /// Raise a fault with error `code` (0x603F): EMCY, fault reaction, fault.
     pub fn inject_fault(&mut self, now: Instant, code: u16) {
+        self.inject_fault_until(now, code, None);
+    }
+
+    /// [`inject_fault`](Self::inject_fault) with a cause that persists until `until`: like a
+    /// real drive, fault reset is refused while the cause is still there.
+    pub fn inject_fault_until(&mut self, now: Instant, code: u16, until: Option<Instant>) {
+        self.fault_cause_until = until;
         self.fault(now, code, true);
         self.finish(now);
     }
@@ -614,11 +624,15 @@ impl VirtualDrive {
     fn on_written(&mut self, now: Instant, index: u16, sub: u8, _source: WriteSource) {
         match (index, sub) {
             (0x6040, 0) => {
-                let cw = self
+                let mut cw = self
                     .node
                     .od()
                     .get_at::<u16>(self.h.controlword)
                     .unwrap_or(0);
+                if self.fault_cause_until.is_some_and(|t| now < t) {
+                    // The cause persists: a fault reset (bit 7) has no effect.
+                    cw &= !0x0080;
+                }
                 self.device.write_controlword(now, Controlword(cw));
             }
             (0x6060, 0) => {

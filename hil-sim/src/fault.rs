@@ -31,7 +31,8 @@ use crate::rng::{Stream, stream, uniform01};
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FaultAction {
     /// Raise a drive fault with this error code.
-    DriveFault { node: NodeId, code: u16 },
+    /// `until`: the cause persists (fault reset refused) until then; `None`: one-shot.
+    DriveFault { node: NodeId, code: u16, until: Option<Instant> },
     /// Mute (or unmute) the node's heartbeat.
     MuteHeartbeat { node: NodeId, muted: bool },
     /// Power-cycle the node.
@@ -139,6 +140,7 @@ impl FaultInjector {
                 out.push(FaultAction::DriveFault {
                     node,
                     code: spec.code.unwrap_or(crate::drive::DEFAULT_FAULT_CODE),
+                    until: end,
                 });
                 slot.phase = Phase::Done;
             }

@@ -361,9 +361,9 @@ impl Simulator {
     fn apply(&mut self, now: Instant, actions: &[FaultAction]) {
         for &a in actions {
             match a {
-                FaultAction::DriveFault { node, code } => {
+                FaultAction::DriveFault { node, code, until } => {
                     if let Some(d) = self.drives.iter_mut().find(|d| d.node_id() == node) {
-                        d.inject_fault(now, code);
+                        d.inject_fault_until(now, code, until);
                     }
                 }
                 FaultAction::MuteHeartbeat { node, muted } => {

@@ -63,7 +63,7 @@ impl CycleSettings {
             hold_compensation: true,
             disturbance_feedforward: true,
             f4_preload_n: 0.0,
-            rated_torque_nm: f64::from(config.motor.rated_torque_mnm) * 1e-3,
+            rated_torque_nm: f64::from(config.motor_of(4).rated_torque_mnm) * 1e-3,
             max_following_error_m: limits.max_following_error_m,
         }
     }
@@ -214,12 +214,10 @@ impl CycleController {
     pub fn from_config(config: &Config) -> Result<Self, ControlError> {
         let dynamics = Dynamics::new(config.geometry_si(), config.mass_properties())?
             .with_gravity(config.masses.gravity_m_s2)?;
-        Self::new(
-            dynamics,
-            config.motor_params(),
-            config.screw(),
-            CycleSettings::from_config(config),
-        )
+        let settings = CycleSettings::from_config(config);
+        let mut c = Self::new(dynamics, config.motor_params(), config.screw(), settings)?;
+        c.drive4 = RedundantDrive::new(&config.motor_params_of(4), config.screw(), settings.rated_torque_nm)?;
+        Ok(c)
     }
 
     /// The settings.

@@ -71,6 +71,8 @@ pub struct ChainTrace {
     /// The control u of eq. 35 ("Kv-scaled speed"), the sliding surface s (eq. 28), the
     /// adaptive estimate Dhat (eq. 33), the switching term (sgn(s) or the shunting output).
     pub u: f64,
+    /// The model-inverse feed-forward part of u; `u - u_ff` is what the feedback adds.
+    pub u_ff: f64,
     pub s: f64,
     pub dhat: f64,
     pub switching: f64,

@@ -252,7 +252,8 @@ struct OpenCycle {
 pub struct Gateway<L: CycleLaw> {
     settings: Settings,
     law: L,
-    units: DriveUnits,
+    /// Scaling of each chain's drive.
+    units: [DriveUnits; 4],
     /// Motor angle of each chain at the home pose (rad): added to the position actual.
     home_rad: [f64; 4],
     mm_to_rad: f64,
@@ -344,7 +345,7 @@ impl<L: CycleLaw> Gateway<L> {
             nodes.push(NodeSlot::new(
                 node,
                 settings.sdo,
-                plan::drive_plan(config, node, d.mode, d.vendor_id, d.product_code)?,
+                plan::drive_plan(config, chain, node, d.mode, d.vendor_id, d.product_code)?,
             ));
         }
         let v = &config.canopen.vision;
@@ -378,7 +379,7 @@ impl<L: CycleLaw> Gateway<L> {
             .and_then(|z| geometry.motor_angles(&z))
             .map_err(|e| format!("home pose: {e}"))?;
         Ok(Gateway {
-            units: DriveUnits::from_config(config),
+            units: [1, 2, 3, 4].map(|chain| DriveUnits::of_chain(config, chain)),
             home_rad: [home[0], home[1], home[2], home[3]],
             mm_to_rad: std::f64::consts::TAU / config.geometry.pitch_mm,
             settings,
@@ -424,8 +425,9 @@ impl<L: CycleLaw> Gateway<L> {
     pub fn law_mut(&mut self) -> &mut L {
         &mut self.law
     }
-    pub fn units(&self) -> DriveUnits {
-        self.units
+    /// The scaling of the drive of `chain` (1..4).
+    pub fn units(&self, chain: u8) -> DriveUnits {
+        self.units[usize::from(chain.clamp(1, 4) - 1)]
     }
 
     // ----- mutators ------------------------------------------------------------------------
@@ -887,11 +889,11 @@ impl<L: CycleLaw> Gateway<L> {
             }
         }
         let mut input = LawInput { cycle: self.motion_cycle, vision: self.vision.sample, ..LawInput::default() };
-        for ((slot, d), home) in input.drives.iter_mut().zip(&self.drives).zip(self.home_rad) {
+        for (((slot, d), home), units) in input.drives.iter_mut().zip(&self.drives).zip(self.home_rad).zip(self.units) {
             *slot = DriveSample {
-                position_rad: home + self.units.position_rad(d.position_inc),
-                velocity_rad_s: self.units.velocity_rad_s(d.velocity_inc_s),
-                torque_nm: self.units.torque_nm(d.torque_permille),
+                position_rad: home + units.position_rad(d.position_inc),
+                velocity_rad_s: units.velocity_rad_s(d.velocity_inc_s),
+                torque_nm: units.torque_nm(d.torque_permille),
                 fresh: d.received & d.expected == d.expected,
             };
         }
@@ -1031,7 +1033,7 @@ impl<L: CycleLaw> Gateway<L> {
             let target = match d.mode {
                 DriveMode::Csv => {
                     let rad_s = if moving && i < 3 { output.velocity_rad_s[i] } else { 0.0 };
-                    let (v, sat) = self.units.velocity_inc_s(rad_s);
+                    let (v, sat) = self.units[i].velocity_inc_s(rad_s);
                     record.saturated |= sat;
                     if i < 3 {
                         record.target_velocity[i] = v;
@@ -1040,7 +1042,7 @@ impl<L: CycleLaw> Gateway<L> {
                 }
                 DriveMode::Cst => {
                     let nm = if moving { output.torque_nm } else { 0.0 };
-                    let (t, sat) = self.units.torque_permille(nm);
+                    let (t, sat) = self.units[i].torque_permille(nm);
                     record.saturated |= sat;
                     record.target_torque = t;
                     Value::I16(t)

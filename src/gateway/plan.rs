@@ -122,7 +122,14 @@ fn identity(vendor: u32, product: u32, profile: Option<u16>, ops: &mut Vec<SdoOp
 }
 
 /// The start-up plan of one drive.
-pub(crate) fn drive_plan(config: &Config, node: NodeId, mode: DriveMode, vendor: u32, product: u32) -> Result<Vec<SdoOp>, String> {
+pub(crate) fn drive_plan(
+    config: &Config,
+    chain: u8,
+    node: NodeId,
+    mode: DriveMode,
+    vendor: u32,
+    product: u32,
+) -> Result<Vec<SdoOp>, String> {
     let mut ops = Vec::new();
     identity(vendor, product, Some(402), &mut ops);
     let set = match mode {
@@ -138,7 +145,7 @@ pub(crate) fn drive_plan(config: &Config, node: NodeId, mode: DriveMode, vendor:
     let (value, exp) = interpolation_period(config.canopen.cycle_us);
     ops.push(SdoOp::write(0x60C2, 1, &[value], "interpolation period value"));
     ops.push(SdoOp::write(0x60C2, 2, &exp.to_le_bytes(), "interpolation period exponent"));
-    ops.push(SdoOp::write(0x6076, 0, &config.motor.rated_torque_mnm.to_le_bytes(), "motor rated torque"));
+    ops.push(SdoOp::write(0x6076, 0, &config.motor_of(chain).rated_torque_mnm.to_le_bytes(), "motor rated torque"));
     // Abort connection option: quick stop when the gateway's heartbeat is lost.
     ops.push(SdoOp::write(0x6007, 0, &3i16.to_le_bytes(), "abort connection option"));
     heartbeat_writes(config, &mut ops);

@@ -79,10 +79,12 @@ pub struct DriveUnits {
 }
 
 impl DriveUnits {
-    pub fn from_config(c: &Config) -> DriveUnits {
+    /// The units of the drive of `chain` (its motor's rated torque).
+    pub fn of_chain(c: &Config, chain: u8) -> DriveUnits {
+        let m = c.motor_of(chain);
         DriveUnits {
-            inc_per_rad: f64::from(c.motor.encoder_increments_per_rev) / std::f64::consts::TAU,
-            rated_torque_nm: f64::from(c.motor.rated_torque_mnm) * 1e-3,
+            inc_per_rad: f64::from(m.encoder_increments_per_rev) / std::f64::consts::TAU,
+            rated_torque_nm: f64::from(m.rated_torque_mnm) * 1e-3,
         }
     }
     pub fn position_rad(&self, inc: i32) -> f64 {

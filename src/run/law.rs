@@ -39,6 +39,17 @@ impl ControlLaw {
         &self.controller
     }
 
+    /// Where the steady part of the run ends (s after motion start): the start of the final
+    /// move home, or the end of the trajectory.
+    pub fn steady_until_s(&self) -> f64 {
+        let plan = self.trajectory.inner();
+        plan.segments()
+            .iter()
+            .rev()
+            .find(|s| s.label == crate::trajectory::SegmentLabel::Home)
+            .map_or(plan.duration(), |s| s.t0)
+    }
+
     /// The pose of the measured motor angles of chains 1-3 (forward kinematics).
     fn measured_pose(&self, input: &LawInput) -> Result<[f64; 3], LawError> {
         let p = self.geometry.pitch / TAU;
@@ -105,6 +116,7 @@ impl CycleLaw for ControlLaw {
                 trace.theta_dot = e.omega;
                 trace.theta_ddot = e.alpha;
                 trace.u = c.u;
+                trace.u_ff = c.u_ff;
                 trace.s = c.s;
                 trace.dhat = c.dhat;
                 trace.switching = c.switching;

@@ -70,7 +70,10 @@ pub struct Summary {
     pub outcome: String,
     pub fault: Option<String>,
     pub motion_s: f64,
+    /// The steady part: from `steady_after_s` to `steady_until_s` of motion (the start of the
+    /// final move home).
     pub steady_after_s: f64,
+    pub steady_until_s: f64,
     /// Where the errors below come from: the simulator's truth, or the encoders.
     pub pose_source: String,
     /// y, z in mm, beta in deg.
@@ -150,7 +153,9 @@ pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunErro
         Some((p, w)) => (Some(p), Some(w)),
         None => (None, None),
     };
-    let mut sink = RunSink::new(producer, SummaryBuilder::new(cycle_s, plan.steady_after_s), plan.quiet);
+    let steady_until_s = gw.law().steady_until_s();
+    let summary = SummaryBuilder::new(cycle_s, plan.steady_after_s, steady_until_s);
+    let mut sink = RunSink::new(producer, summary, plan.quiet);
     match (&plan.target, plan.pacing) {
         (Target::InProcess, Pacing::Lockstep) => {
             let mut sim = hil_sim::sim::Simulator::new(&plan.config, Instant::ZERO)
@@ -322,6 +327,7 @@ fn summarize(
         fault,
         motion_s: sink.summary.motion_seconds(),
         steady_after_s: plan.steady_after_s,
+        steady_until_s: sink.summary.steady_until_s(),
         pose_source: source.to_string(),
         y: errors.y,
         z: errors.z,
@@ -345,7 +351,10 @@ pub fn render(s: &Summary) -> String {
         s.controller, s.trajectory, s.cycle_us, s.pacing, s.target, s.seed
     );
     out += &format!("outcome: {}{}\n", s.outcome, s.fault.as_ref().map(|f| format!(" ({f})")).unwrap_or_default());
-    out += &format!("motion {:.3} s, errors from {} (steady part after {} s):\n", s.motion_s, s.pose_source, s.steady_after_s);
+    out += &format!(
+        "motion {:.3} s, errors from {} (steady part {} s to {:.3} s):\n",
+        s.motion_s, s.pose_source, s.steady_after_s, s.steady_until_s
+    );
     out += "axis   unit   max |e|     rms e       steady max  steady rms\n";
     for (name, unit, a) in [("y", "mm", s.y), ("z", "mm", s.z), ("beta", "deg", s.beta)] {
         out += &format!(

@@ -64,9 +64,13 @@ pub struct PoseErrors {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct ChainStats {
     pub chain: u8,
-    /// Total variation of the command per second: of u for chains 1-3, of the target torque
-    /// (N m) for chain 4.
+    /// Chattering index: total variation per second of the feedback part of the command,
+    /// u - u_ff (chains 1-3); of the target torque (N m) for chain 4. The model-inverse
+    /// feed-forward u_ff is the same smooth signal for every law on a given trajectory and
+    /// would swamp the comparison (docs/control.md).
     pub chattering_index: f64,
+    /// Total variation of u itself per second (chains 1-3; chain 4: of the torque).
+    pub total_variation_per_s: f64,
     /// Largest |u| (chains 1-3) or |torque| in N m (chain 4).
     pub peak_command: f64,
     /// Largest |target| in drive units: increments/s (1-3) or per mille (4).
@@ -78,28 +82,35 @@ pub struct ChainStats {
 pub struct SummaryBuilder {
     cycle_s: f64,
     steady_after_s: f64,
+    steady_until_s: f64,
     prev_desired: Option<[f64; 3]>,
     truth: [Acc; 3],
     encoder: [Acc; 3],
     have_truth: bool,
     prev_cmd: Option<[f64; 4]>,
+    prev_fb: Option<[f64; 4]>,
     tv: [f64; 4],
+    tv_fb: [f64; 4],
     peak: [f64; 4],
     peak_drive: [f64; 4],
     motion_cycles: u64,
 }
 
 impl SummaryBuilder {
-    pub fn new(cycle_s: f64, steady_after_s: f64) -> SummaryBuilder {
+    /// Figures over the run; the steady part is `[steady_after_s, steady_until_s)` of motion.
+    pub fn new(cycle_s: f64, steady_after_s: f64, steady_until_s: f64) -> SummaryBuilder {
         SummaryBuilder {
             cycle_s,
             steady_after_s,
+            steady_until_s,
             prev_desired: None,
             truth: [Acc::default(); 3],
             encoder: [Acc::default(); 3],
             have_truth: false,
             prev_cmd: None,
+            prev_fb: None,
             tv: [0.0; 4],
+            tv_fb: [0.0; 4],
             peak: [0.0; 4],
             peak_drive: [0.0; 4],
             motion_cycles: 0,
@@ -115,7 +126,7 @@ impl SummaryBuilder {
         // This cycle's measurement is the pose reached at SYNC k, where the previous cycle's
         // reference applied. t = k * Ts from the start of motion.
         let t = k as f64 * self.cycle_s;
-        let steady = t >= self.steady_after_s;
+        let steady = t >= self.steady_after_s && t < self.steady_until_s;
         if let Some(d) = self.prev_desired {
             let m = r.output.measured_pose;
             for i in 0..3 {
@@ -130,12 +141,16 @@ impl SummaryBuilder {
         }
         self.prev_desired = Some(r.output.desired_pose);
         let cmd = [r.output.chains[0].u, r.output.chains[1].u, r.output.chains[2].u, r.output.torque_nm];
-        if let Some(p) = self.prev_cmd {
+        let ch = &r.output.chains;
+        let fb = [ch[0].u - ch[0].u_ff, ch[1].u - ch[1].u_ff, ch[2].u - ch[2].u_ff, r.output.torque_nm];
+        if let (Some(p), Some(q)) = (self.prev_cmd, self.prev_fb) {
             for i in 0..4 {
                 self.tv[i] += (cmd[i] - p[i]).abs();
+                self.tv_fb[i] += (fb[i] - q[i]).abs();
             }
         }
         self.prev_cmd = Some(cmd);
+        self.prev_fb = Some(fb);
         for i in 0..4 {
             self.peak[i] = self.peak[i].max(cmd[i].abs());
         }
@@ -164,10 +179,15 @@ impl SummaryBuilder {
         let secs = (self.motion_cycles as f64 * self.cycle_s).max(self.cycle_s);
         std::array::from_fn(|i| ChainStats {
             chain: i as u8 + 1,
-            chattering_index: self.tv[i] / secs,
+            chattering_index: self.tv_fb[i] / secs,
+            total_variation_per_s: self.tv[i] / secs,
             peak_command: self.peak[i],
             peak_drive_command: self.peak_drive[i],
         })
+    }
+
+    pub fn steady_until_s(&self) -> f64 {
+        self.steady_until_s
     }
 
     pub fn motion_seconds(&self) -> f64 {

@@ -12,6 +12,10 @@ pub struct Config {
     pub geometry: GeometryConfig,
     pub masses: MassConfig,
     pub motor: MotorConfig,
+    /// The redundant chain's drive and motor, in torque mode. Eq. 14 (and so `[motor]`)
+    /// describes the speed-mode drives of chains 1-3; without `[motor4]` chain 4 uses `[motor]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motor4: Option<MotorConfig>,
     pub controller: ControllerConfig,
     pub canopen: CanopenConfig,
     pub simulation: SimulationConfig,
@@ -244,9 +248,27 @@ impl Config {
         }
     }
 
-    /// The motor of eq. 14 (the same model for every chain).
+    /// The motor configuration of `chain` (1..4): `[motor4]` for chain 4 when given.
+    pub fn motor_of(&self, chain: u8) -> &MotorConfig {
+        match (&self.motor4, chain) {
+            (Some(m4), 4) => m4,
+            _ => &self.motor,
+        }
+    }
+
+    /// The motor model of `chain` (eq. 14 block diagram).
+    pub fn motor_params_of(&self, chain: u8) -> mechanism::MotorParams {
+        motor_params(self.motor_of(chain))
+    }
+
+    /// The motor of eq. 14 of the speed-mode chains 1-3.
     pub fn motor_params(&self) -> mechanism::MotorParams {
-        let m = &self.motor;
+        motor_params(&self.motor)
+    }
+}
+
+fn motor_params(m: &MotorConfig) -> mechanism::MotorParams {
+    {
         mechanism::MotorParams {
             k_pre: m.k_pre,
             k_v: m.k_v,
@@ -258,7 +280,9 @@ impl Config {
             j: m.j_kg_m2,
         }
     }
+}
 
+impl Config {
     /// The ball screw of every chain.
     pub fn screw(&self) -> mechanism::Screw {
         mechanism::Screw {

@@ -162,23 +162,48 @@ fn masses(c: &mut Checker, config: &Config) {
 }
 
 fn motor(c: &mut Checker, config: &Config) {
-    let m = &config.motor;
-    c.positive("motor.k_pre", m.k_pre, 1e6);
-    c.positive("motor.k_v", m.k_v, 1e6);
-    c.positive("motor.k_a", m.k_a, 1e6);
-    c.range("motor.k_i", m.k_i, 0.0, 1e6);
-    c.positive("motor.k_tp_nm_per_a", m.k_tp_nm_per_a, 1e3);
-    c.positive("motor.r_p_ohm", m.r_p_ohm, 1e4);
-    c.positive("motor.l_p_h", m.l_p_h, 10.0);
-    c.positive("motor.j_kg_m2", m.j_kg_m2, 1e3);
+    motor_section(c, "motor", &config.motor);
+    let inc = config.motor.encoder_increments_per_rev;
+    c.int_range("motor.encoder_increments_per_rev", inc.into(), 16, 1 << 24);
+    let sim = config.simulation.drive.encoder_increments_per_rev;
+    if sim != inc {
+        c.push(
+            "simulation.drive.encoder_increments_per_rev",
+            format!(
+                "{sim} differs from motor.encoder_increments_per_rev = {inc}: the emulated drives \
+                 must count in the units the gateway reads; set both to the same value"
+            ),
+        );
+    }
+    if let Some(m4) = &config.motor4 {
+        motor_section(c, "motor4", m4);
+        if m4.encoder_increments_per_rev != config.motor.encoder_increments_per_rev {
+            c.push(
+                "motor4.encoder_increments_per_rev",
+                "must equal motor.encoder_increments_per_rev (one resolution for every drive)",
+            );
+        }
+    }
+}
+
+fn motor_section(c: &mut Checker, name: &str, m: &crate::schema::MotorConfig) {
+    let key = |k: &str| format!("{name}.{k}");
+    c.positive(&key("k_pre"), m.k_pre, 1e6);
+    c.positive(&key("k_v"), m.k_v, 1e6);
+    c.positive(&key("k_a"), m.k_a, 1e6);
+    c.range(&key("k_i"), m.k_i, 0.0, 1e6);
+    c.positive(&key("k_tp_nm_per_a"), m.k_tp_nm_per_a, 1e3);
+    c.positive(&key("r_p_ohm"), m.r_p_ohm, 1e4);
+    c.positive(&key("l_p_h"), m.l_p_h, 10.0);
+    c.positive(&key("j_kg_m2"), m.j_kg_m2, 1e3);
     c.int_range(
-        "motor.rated_torque_mnm",
+        &key("rated_torque_mnm"),
         m.rated_torque_mnm.into(),
         1,
         10_000_000,
     );
     c.range(
-        "motor.current_loop_bandwidth_rad_s",
+        &key("current_loop_bandwidth_rad_s"),
         m.current_loop_bandwidth_rad_s,
         10.0,
         1e5,

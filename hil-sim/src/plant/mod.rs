@@ -285,17 +285,24 @@ impl Plant {
             .validate()
             .map_err(|source| PlantError::Motor { chain: 0, source })?;
 
-        let nominal = config.motor_params();
-        let params = DriveMotorParams {
-            nominal,
-            actual: perturbation.actual_motor(&nominal),
-            current_loop: CurrentLoop {
-                bandwidth: config.motor.current_loop_bandwidth_rad_s,
-            },
-            brake_when_disabled: sim.drive.brake_when_disabled,
-            quick_stop_decel_rad_s2: sim.drive.quick_stop_decel_rad_s2,
+        // Chains 1-3: the speed-mode motor of eq. 14 ([motor]); chain 4: [motor4] if given.
+        let drive_of = |chain: u8| -> Result<DriveMotor, PlantError> {
+            let nominal = config.motor_params_of(chain);
+            let params = DriveMotorParams {
+                nominal,
+                actual: perturbation.actual_motor(&nominal),
+                current_loop: CurrentLoop {
+                    bandwidth: config.motor_of(chain).current_loop_bandwidth_rad_s,
+                },
+                brake_when_disabled: sim.drive.brake_when_disabled,
+                quick_stop_decel_rad_s2: sim.drive.quick_stop_decel_rad_s2,
+            };
+            DriveMotor::new(&params, h)
         };
-        let drive = DriveMotor::new(&params, h)?;
+        let drive = drive_of(1)?;
+        let drive4 = drive_of(4)?;
+        // The motor uncertainty of eq. 16-17 is reported for the speed-mode chains.
+        let nominal = config.motor_params();
 
         let k = sim.chain.stiffness_n_per_m;
         if !(k.is_finite() && k > 0.0) {
@@ -354,7 +361,8 @@ impl Plant {
         } else {
             0.0
         };
-        let rotor_inertia = [screw.efficiency * params.actual.j; 4];
+        let rotor_inertia = [1, 2, 3, 4]
+            .map(|chain| screw.efficiency * perturbation.actual_motor(&config.motor_params_of(chain)).j);
         let modes = ModalAnalysis::new(&ModalInputs {
             mass: &rest.m,
             jacobian: &jac0,
@@ -378,7 +386,7 @@ impl Plant {
         let f0 = min_norm(&jac0, &rest.g)?;
         let z0 = cfg0.sliders();
         let drives = [0, 1, 2, 3].map(|i| {
-            let mut d = drive.clone();
+            let mut d = if i == 3 { drive4.clone() } else { drive.clone() };
             let s = z0[i] + chain.geometry_error[i] + f0[i] / k;
             d.place(chain.motor_angle(i, s));
             d
@@ -408,7 +416,7 @@ impl Plant {
             friction,
             increments_per_rev: f64::from(increments),
             modes,
-            uncertainty: MotorUncertainty::new(&params.nominal, &params.actual)
+            uncertainty: MotorUncertainty::new(&nominal, &perturbation.actual_motor(&nominal))
                 .map_err(|source| PlantError::Motor { chain: 0, source })?,
             drives,
             disturbance: Disturbance::new(
