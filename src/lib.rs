@@ -3,8 +3,8 @@
 
 pub mod cli;
 pub mod commission;
+pub mod control;
 pub mod gateway;
 pub mod harness;
 pub mod run;
-pub mod control;
 pub mod trajectory;

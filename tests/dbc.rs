@@ -23,14 +23,39 @@ fn check_pdo(dbc: &Dbc, cob: u16, p: &PdoConfig, inc_per_rev: f64, rated_nm: f64
     let m = message(dbc, cob);
     let bits: u32 = p.map.iter().map(|e| u32::from(e.bits)).sum();
     assert_eq!(m.size, u64::from(bits.div_ceil(8)), "{}: length", m.name);
-    assert_eq!(m.signals.len(), p.map.len(), "{}: one signal per mapped object", m.name);
+    assert_eq!(
+        m.signals.len(),
+        p.map.len(),
+        "{}: one signal per mapped object",
+        m.name
+    );
     let mut start = 0u64;
     for (s, e) in m.signals.iter().zip(&p.map) {
         assert_eq!(s.start_bit, start, "{}.{} start bit", m.name, s.name);
-        assert_eq!(s.size, u64::from(e.bits), "{}.{} length ({e})", m.name, s.name);
-        assert_eq!(s.byte_order, ByteOrder::LittleEndian, "{}.{}", m.name, s.name);
-        let expect = if signed(e.index) { ValueType::Signed } else { ValueType::Unsigned };
-        assert_eq!(s.value_type, expect, "{}.{} signedness ({e})", m.name, s.name);
+        assert_eq!(
+            s.size,
+            u64::from(e.bits),
+            "{}.{} length ({e})",
+            m.name,
+            s.name
+        );
+        assert_eq!(
+            s.byte_order,
+            ByteOrder::LittleEndian,
+            "{}.{}",
+            m.name,
+            s.name
+        );
+        let expect = if signed(e.index) {
+            ValueType::Signed
+        } else {
+            ValueType::Unsigned
+        };
+        assert_eq!(
+            s.value_type, expect,
+            "{}.{} signedness ({e})",
+            m.name, s.name
+        );
         let factor = match e.index {
             0x6064 | 0x606C | 0x60FF => std::f64::consts::TAU / inc_per_rev,
             0x6077 | 0x6071 => rated_nm / 1000.0,
@@ -38,7 +63,13 @@ fn check_pdo(dbc: &Dbc, cob: u16, p: &PdoConfig, inc_per_rev: f64, rated_nm: f64
             0x2000 => 1e-3,
             _ => 1.0,
         };
-        assert!((s.factor - factor).abs() <= 1e-12 * factor, "{}.{} factor {} != {factor}", m.name, s.name, s.factor);
+        assert!(
+            (s.factor - factor).abs() <= 1e-12 * factor,
+            "{}.{} factor {} != {factor}",
+            m.name,
+            s.name,
+            s.factor
+        );
         start += u64::from(e.bits);
     }
 }
@@ -50,7 +81,9 @@ fn the_dbc_describes_the_configured_pdos() {
     let inc = f64::from(c.motor.encoder_increments_per_rev);
     let rated4 = f64::from(c.motor_of(4).rated_torque_mnm) * 1e-3;
     let rated = f64::from(c.motor.rated_torque_mnm) * 1e-3;
-    let cob = |tx: bool, n: u8, node: u8| (if tx { 0x180 } else { 0x200 }) + 0x100 * (u16::from(n) - 1) + u16::from(node);
+    let cob = |tx: bool, n: u8, node: u8| {
+        (if tx { 0x180 } else { 0x200 }) + 0x100 * (u16::from(n) - 1) + u16::from(node)
+    };
     for d in &c.canopen.drive {
         let set = match d.mode {
             DriveMode::Csv => &c.canopen.pdo.csv,
@@ -65,7 +98,13 @@ fn the_dbc_describes_the_configured_pdos() {
         }
     }
     for p in &c.canopen.pdo.vision.tpdo {
-        check_pdo(&dbc, cob(true, p.number, c.canopen.vision.node_id), p, inc, rated);
+        check_pdo(
+            &dbc,
+            cob(true, p.number, c.canopen.vision.node_id),
+            p,
+            inc,
+            rated,
+        );
     }
 }
 
@@ -84,7 +123,11 @@ fn the_dbc_describes_every_other_frame_of_the_network() {
         assert_eq!(message(&dbc, 0x600 + n).size, 8, "SDO request to node {n}");
         assert_eq!(message(&dbc, 0x700 + n).size, 1, "heartbeat of node {n}");
     }
-    assert_eq!(message(&dbc, 0x700 + u16::from(c.canopen.master_node_id)).size, 1, "gateway heartbeat");
+    assert_eq!(
+        message(&dbc, 0x700 + u16::from(c.canopen.master_node_id)).size,
+        1,
+        "gateway heartbeat"
+    );
     let ids: std::collections::HashSet<_> = dbc.messages.iter().map(|m| m.id).collect();
     assert_eq!(ids.len(), dbc.messages.len(), "message IDs are unique");
 }

@@ -2,13 +2,13 @@
 //! end to end (boot, identity, SDO configuration of PDOs/modes/heartbeats, NMT start, CiA 402
 //! enable in CSV x3 and CST x1), the cycle, and the reactions to faulty drives.
 
+use canopen::{Duration, Frame, Instant};
 use hilgate::gateway::{
     CycleLaw, Gateway, GatewayEvent, GatewayFault, LawError, LawInput, LawOutput, Outcome, Pacing,
     Phase, Settings,
 };
 use hilgate::harness::lockstep::{self, Observer};
 use hilgate_config::{Config, load_default};
-use canopen::{Duration, Frame, Instant};
 
 /// Holds still for `cycles` motion cycles: zero velocity, zero torque.
 #[derive(Debug, Default)]
@@ -67,14 +67,32 @@ fn run(config: &Config, law: Hold) -> (Gateway<Hold>, hil_sim::sim::Simulator, L
 #[test]
 fn boots_configures_enables_and_cycles() {
     let config = load_default().unwrap();
-    let (gw, sim, log) = run(&config, Hold { cycles: 200, ..Hold::default() });
-    assert_eq!(gw.outcome(), Some(&Outcome::Completed), "events: {:?}", log.events.iter().rev().take(5).collect::<Vec<_>>());
+    let (gw, sim, log) = run(
+        &config,
+        Hold {
+            cycles: 200,
+            ..Hold::default()
+        },
+    );
+    assert_eq!(
+        gw.outcome(),
+        Some(&Outcome::Completed),
+        "events: {:?}",
+        log.events.iter().rev().take(5).collect::<Vec<_>>()
+    );
     assert_eq!(gw.phase(), Phase::Done);
     let stats = gw.stats();
     assert_eq!(stats.motion_cycles, 200);
     assert_eq!(stats.missed_tpdos, 0);
     // Every drive answered each SYNC with both TPDOs, and got an RPDO back in the same period.
-    let cycles: Vec<_> = log.events.iter().filter_map(|e| match e { GatewayEvent::Cycle(c) => Some(*c), _ => None }).collect();
+    let cycles: Vec<_> = log
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            GatewayEvent::Cycle(c) => Some(*c),
+            _ => None,
+        })
+        .collect();
     assert!(cycles.len() >= 200);
     for c in cycles.iter().filter(|c| c.motion_cycle.is_some()) {
         assert_eq!(c.missed, 0);
@@ -90,7 +108,11 @@ fn boots_configures_enables_and_cycles() {
             "chain {chain} left enabled: {state:?}"
         );
     }
-    let enabled = log.events.iter().filter(|e| matches!(e, GatewayEvent::DriveEnabled { .. })).count();
+    let enabled = log
+        .events
+        .iter()
+        .filter(|e| matches!(e, GatewayEvent::DriveEnabled { .. }))
+        .count();
     assert_eq!(enabled, 4);
     assert_eq!(sim.late_targets(), [0; 4], "no late targets in lockstep");
 }
@@ -106,9 +128,17 @@ fn a_missing_node_is_named() {
     let settings = Settings::from_config(&gw_config, Pacing::Lockstep);
     let mut gw = Gateway::new(&gw_config, settings, Hold::default()).unwrap();
     let mut sim = hil_sim::sim::Simulator::new(&config, Instant::ZERO).unwrap();
-    lockstep::run(&mut gw, &mut sim, Instant::ZERO + Duration::from_secs(10), &mut lockstep::Ignore).unwrap();
+    lockstep::run(
+        &mut gw,
+        &mut sim,
+        Instant::ZERO + Duration::from_secs(10),
+        &mut lockstep::Ignore,
+    )
+    .unwrap();
     match gw.outcome() {
-        Some(Outcome::Faulted(GatewayFault::MissingNodes { nodes, .. })) => assert_eq!(nodes, &vec![9]),
+        Some(Outcome::Faulted(GatewayFault::MissingNodes { nodes, .. })) => {
+            assert_eq!(nodes, &vec![9])
+        }
         other => panic!("expected missing node 9, got {other:?}"),
     }
 }
@@ -121,15 +151,30 @@ fn a_wrong_identity_stops_start_up_with_nothing_enabled() {
     let settings = Settings::from_config(&gw_config, Pacing::Lockstep);
     let mut gw = Gateway::new(&gw_config, settings, Hold::default()).unwrap();
     let mut sim = hil_sim::sim::Simulator::new(&config, Instant::ZERO).unwrap();
-    lockstep::run(&mut gw, &mut sim, Instant::ZERO + Duration::from_secs(10), &mut lockstep::Ignore).unwrap();
+    lockstep::run(
+        &mut gw,
+        &mut sim,
+        Instant::ZERO + Duration::from_secs(10),
+        &mut lockstep::Ignore,
+    )
+    .unwrap();
     match gw.outcome() {
-        Some(Outcome::Faulted(f @ GatewayFault::Identity { node: 2, expected: 0x0004_0999, .. })) => {
+        Some(Outcome::Faulted(
+            f @ GatewayFault::Identity {
+                node: 2,
+                expected: 0x0004_0999,
+                ..
+            },
+        )) => {
             assert!(f.to_string().contains("product code"), "{f}");
         }
         other => panic!("expected an identity fault of node 2, got {other:?}"),
     }
     for chain in 1..=4 {
-        assert_ne!(sim.drive_state(chain), Some(canopen::cia402::State::OperationEnabled));
+        assert_ne!(
+            sim.drive_state(chain),
+            Some(canopen::cia402::State::OperationEnabled)
+        );
     }
 }
 
@@ -155,11 +200,24 @@ fn drives_safe(sim: &hil_sim::sim::Simulator) {
 fn a_lost_heartbeat_is_detected_within_its_timeout_and_stops_every_drive() {
     // Node 2 stops its heartbeat 0.3 s into the cycle (simulated SYNC time).
     let config = with_fault(hilgate_config::FaultKind::HeartbeatStop, 0.3, 2);
-    let (gw, sim, log) = run(&config, Hold { cycles: 2000, ..Hold::default() });
-    let Some(Outcome::Faulted(GatewayFault::HeartbeatLost { node: 2, timeout_ms })) = gw.outcome() else {
+    let (gw, sim, log) = run(
+        &config,
+        Hold {
+            cycles: 2000,
+            ..Hold::default()
+        },
+    );
+    let Some(Outcome::Faulted(GatewayFault::HeartbeatLost {
+        node: 2,
+        timeout_ms,
+    })) = gw.outcome()
+    else {
         panic!("expected heartbeat loss of node 2, got {:?}", gw.outcome());
     };
-    assert_eq!(*timeout_ms, u64::from(config.canopen.heartbeat_consumer_timeout_ms));
+    assert_eq!(
+        *timeout_ms,
+        u64::from(config.canopen.heartbeat_consumer_timeout_ms)
+    );
     // Detected within the consumer timeout after the last heartbeat: the run ends well before
     // the 2000 cycles, no later than fault time + producer period + consumer timeout (+ slack).
     let last = log.events.iter().rev().find_map(|e| match e {
@@ -168,14 +226,23 @@ fn a_lost_heartbeat_is_detected_within_its_timeout_and_stops_every_drive() {
     });
     let stopped_at_s = last.unwrap() as f64 * 0.002;
     let bound = 0.3 + 0.1 + 0.3 + 0.05;
-    assert!(stopped_at_s <= bound, "detected at {stopped_at_s} s of motion, bound {bound} s");
+    assert!(
+        stopped_at_s <= bound,
+        "detected at {stopped_at_s} s of motion, bound {bound} s"
+    );
     drives_safe(&sim);
 }
 
 #[test]
 fn a_drive_fault_raises_emcy_and_quick_stops_every_drive() {
     let config = with_fault(hilgate_config::FaultKind::DriveFault, 0.2, 3);
-    let (gw, sim, _log) = run(&config, Hold { cycles: 2000, ..Hold::default() });
+    let (gw, sim, _log) = run(
+        &config,
+        Hold {
+            cycles: 2000,
+            ..Hold::default()
+        },
+    );
     match gw.outcome() {
         Some(Outcome::Faulted(GatewayFault::Emergency { node: 3, .. }))
         | Some(Outcome::Faulted(GatewayFault::DriveLeftOperation { node: 3, .. })) => {}
@@ -192,9 +259,19 @@ fn a_drive_stuck_in_fault_fails_enabling_and_names_it() {
     config.simulation.fault[0].clock = hilgate_config::FaultClock::Protocol;
     config.simulation.fault[0].duration_s = Some(1000.0);
     config.canopen.enable_timeout_ms = 300;
-    let (gw, sim, _log) = run(&config, Hold { cycles: 100, ..Hold::default() });
+    let (gw, sim, _log) = run(
+        &config,
+        Hold {
+            cycles: 100,
+            ..Hold::default()
+        },
+    );
     match gw.outcome() {
-        Some(Outcome::Faulted(f @ GatewayFault::Enable { chain: 1, node: 1, .. })) => {
+        Some(Outcome::Faulted(
+            f @ GatewayFault::Enable {
+                chain: 1, node: 1, ..
+            },
+        )) => {
             assert!(f.to_string().contains("chain 1"), "{f}");
         }
         other => panic!("expected chain 1 stuck, got {other:?}"),
@@ -212,13 +289,27 @@ fn an_sdo_abort_during_configuration_names_node_and_object() {
     // The statusword (read-only) mapped into an RPDO: the drive aborts the mapping write
     // (0x06040041, cannot map) and the gateway stops start-up naming node and object.
     let mut config = load_default().unwrap();
-    config.canopen.pdo.csv.rpdo[0].map.push("0x6041:0x00:16".parse().unwrap());
+    config.canopen.pdo.csv.rpdo[0]
+        .map
+        .push("0x6041:0x00:16".parse().unwrap());
     let settings = Settings::from_config(&config, Pacing::Lockstep);
     let mut gw = Gateway::new(&config, settings, Hold::default()).unwrap();
     let mut sim = hil_sim::sim::Simulator::new(&load_default().unwrap(), Instant::ZERO).unwrap();
-    lockstep::run(&mut gw, &mut sim, Instant::ZERO + Duration::from_secs(10), &mut lockstep::Ignore).unwrap();
+    lockstep::run(
+        &mut gw,
+        &mut sim,
+        Instant::ZERO + Duration::from_secs(10),
+        &mut lockstep::Ignore,
+    )
+    .unwrap();
     match gw.outcome() {
-        Some(Outcome::Faulted(f @ GatewayFault::Configure { node: 1, index: 0x1600, .. })) => {
+        Some(Outcome::Faulted(
+            f @ GatewayFault::Configure {
+                node: 1,
+                index: 0x1600,
+                ..
+            },
+        )) => {
             let text = f.to_string();
             assert!(text.contains("node 1") && text.contains("0x1600"), "{text}");
         }

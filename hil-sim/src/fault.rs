@@ -32,7 +32,11 @@ use crate::rng::{Stream, stream, uniform01};
 pub enum FaultAction {
     /// Raise a drive fault with this error code.
     /// `until`: the cause persists (fault reset refused) until then; `None`: one-shot.
-    DriveFault { node: NodeId, code: u16, until: Option<Instant> },
+    DriveFault {
+        node: NodeId,
+        code: u16,
+        until: Option<Instant>,
+    },
     /// Mute (or unmute) the node's heartbeat.
     MuteHeartbeat { node: NodeId, muted: bool },
     /// Power-cycle the node.

@@ -9,6 +9,9 @@ use canopen::{CanId, Duration};
 use hil_sim::drive::DriveCommand;
 use sim_support::*;
 
+/// Encoder increments per motor revolution of the default configuration (checked below).
+const REV: i32 = 1 << 20;
+
 fn velocity_command(m: &Master, n: u8) -> f64 {
     match m.sim.drive_by_node(node(n)).unwrap().command() {
         DriveCommand::Velocity { rad_s } => rad_s,
@@ -24,7 +27,7 @@ fn a_target_after_a_sync_takes_effect_at_the_next_sync() {
     m.cycle(&rpdos);
     assert_eq!(velocity_command(&m, 1), 0.0);
     // Just after the SYNC: a new target for drive 1.
-    m.send(csv_rpdo(1, 0x0F, 262_144));
+    m.send(csv_rpdo(1, 0x0F, REV));
     m.advance(Duration::from_micros(1500));
     assert_eq!(velocity_command(&m, 1), 0.0, "latched, not applied");
     assert_eq!(
@@ -90,19 +93,19 @@ fn csp_follows_a_position_ramp() {
     }
     assert_eq!(m.state(1), State::OperationEnabled);
     // 0.5 rev/s ramp for 0.4 s.
-    let step = 262_144 / 2 / 500;
+    let step = REV / 2 / 500;
     let mut target = start;
     for _ in 0..200 {
         target += step;
         m.cycle(&[rpdo(0x0F, target)]);
     }
     let actual = m.read_i32(1, 0x6064, 0);
-    let error = f64::from(target - actual) / 262_144.0;
+    let error = f64::from(target - actual) / f64::from(REV);
     assert!(error.abs() < 0.1, "following error {error} rev");
     assert_eq!(m.state(1), State::OperationEnabled);
     // A jump of one revolution: following error fault.
     for _ in 0..10 {
-        m.cycle(&[rpdo(0x0F, target + 262_144)]);
+        m.cycle(&[rpdo(0x0F, target + REV)]);
     }
     assert_eq!(m.state(1), State::Fault);
     assert_eq!(m.read_u16(1, 0x603F, 0), 0x8611);
@@ -119,7 +122,7 @@ fn profile_velocity_ramps_and_halt_stops() {
     for cw in [0x06, 0x07, 0x0F] {
         m.cycle(&[csv_rpdo(1, cw, 0)]);
     }
-    let target = 262_144; // 1 rev/s = 2 pi rad/s; ramp 500 rad/s^2: 1 rad/s per cycle
+    let target = REV; // 1 rev/s = 2 pi rad/s; ramp 500 rad/s^2: 1 rad/s per cycle
     let mut refs = Vec::new();
     for _ in 0..10 {
         m.cycle(&[csv_rpdo(1, 0x0F, target)]);
@@ -145,10 +148,10 @@ fn quick_stop_ramps_down_then_switch_on_disabled() {
     let config = config_with(&[]);
     let mut m = commissioned(&config);
     for _ in 0..200 {
-        m.cycle(&rpdos_for(&config, 0x0F, 262_144, 0));
+        m.cycle(&rpdos_for(&config, 0x0F, REV, 0));
     }
     // Quick stop on every drive (a drive alone would be dragged along by the others).
-    let stop = rpdos_for(&config, 0x02, 262_144, 0);
+    let stop = rpdos_for(&config, 0x02, REV, 0);
     m.cycle(&stop);
     assert_eq!(m.state(1), State::QuickStopActive);
     assert_eq!(

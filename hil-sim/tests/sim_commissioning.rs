@@ -9,6 +9,9 @@ use canopen::nmt::NmtState;
 use canopen::{CanId, Duration};
 use sim_support::*;
 
+/// Encoder increments per motor revolution of the default configuration (checked below).
+const REV: i32 = 1 << 20;
+
 #[test]
 fn boot_up_frames_come_after_the_boot_delay() {
     let config = config_with(&[]);
@@ -53,10 +56,10 @@ fn identity_comes_from_the_configuration() {
     for n in [1u8, 2, 3, 4] {
         assert_eq!(m.read_u32(n, 0x1018, 1), 0x0000_0A1C);
         assert_eq!(m.read_u32(n, 0x1018, 2), 0x0004_0201);
-        assert_eq!(m.read_u32(n, 0x2000, 0), 262_144, "encoder resolution");
+        assert_eq!(m.read_u32(n, 0x2000, 0), REV as u32, "encoder resolution");
         assert_eq!(
             m.read_u32(n, 0x6076, 0),
-            config.motor.rated_torque_mnm,
+            config.motor_of(n).rated_torque_mnm,
             "rated torque"
         );
     }
@@ -79,8 +82,8 @@ fn full_commissioning_moves_the_motors() {
             NmtState::Operational
         );
     }
-    // 1 rev/s = 262144 inc/s on the CSV drives, 10 % rated torque on the CST drive.
-    let velocity = 262_144;
+    // 1 rev/s = REV inc/s on the CSV drives, 10 % rated torque on the CST drive.
+    let velocity = REV;
     let rpdos = rpdos_for(&config, 0x0F, velocity, 100);
     let mut positions = Vec::new();
     for _ in 0..300 {
@@ -110,7 +113,7 @@ fn full_commissioning_moves_the_motors() {
     );
     let moved = i64::from(positions[299]) - i64::from(positions[0]);
     assert!(
-        moved > 262_144 / 4,
+        moved > i64::from(REV / 4),
         "moved {moved} increments in 0.6 s, expected more than 1/4 rev"
     );
     let frames = m.cycle(&rpdos);
@@ -118,7 +121,7 @@ fn full_commissioning_moves_the_motors() {
     // The plant's speed loop, not the CANopen layer, decides how well it tracks: only
     // check that velocity actual reports a motor turning at about the target speed.
     assert!(
-        (f64::from(v) - 262_144.0).abs() < 262_144.0 * 0.5,
+        (f64::from(v) - f64::from(REV)).abs() < f64::from(REV) * 0.5,
         "velocity actual {v} inc/s"
     );
     let (_, t) = tpdo2(frames.iter().find(|f| f.id() == CanId::std(0x284)).unwrap());

@@ -8,8 +8,8 @@ mod can_cmd;
 mod config_cmd;
 mod error;
 mod kinematics;
-mod run_cmd;
 mod mcap_cmd;
+mod run_cmd;
 
 use std::process::ExitCode;
 

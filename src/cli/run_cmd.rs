@@ -56,7 +56,9 @@ pub(crate) struct RunArgs {
 pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
     let mut config = config_cmd::load(args.config.as_deref())?;
     if let Some(c) = &args.controller {
-        config.controller.kind = c.parse::<ControllerKind>().map_err(|e| CliError::bad_input(format!("--controller: {e}")))?;
+        config.controller.kind = c
+            .parse::<ControllerKind>()
+            .map_err(|e| CliError::bad_input(format!("--controller: {e}")))?;
     }
     let trajectory_name = match args.trajectory.as_deref() {
         None => format!("{:?}", config.trajectory.kind).to_lowercase(),
@@ -82,13 +84,17 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
     if let Some(seed) = args.seed {
         config.simulation.seed = seed;
     }
-    if let Some(d) = args.duration_s {
-        if !(d.is_finite() && d > 0.0) {
-            return Err(CliError::bad_input(format!("--duration-s {d}: give a positive number of seconds")));
-        }
+    if let Some(d) = args.duration_s
+        && !(d.is_finite() && d > 0.0)
+    {
+        return Err(CliError::bad_input(format!(
+            "--duration-s {d}: give a positive number of seconds"
+        )));
     }
     if !(args.steady_after_s.is_finite() && args.steady_after_s >= 0.0) {
-        return Err(CliError::bad_input("--steady-after-s: give a non-negative number of seconds"));
+        return Err(CliError::bad_input(
+            "--steady-after-s: give a non-negative number of seconds",
+        ));
     }
     let target = match &args.bus {
         Some(iface) => Target::Bus(iface.clone()),
@@ -101,9 +107,21 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
         (_, _, Target::Bus(_)) => Pacing::RealTime,
     };
     let name = args.name.clone().unwrap_or_else(|| {
-        let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
-        let traj = std::path::Path::new(&trajectory_name).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-        format!("{}-{}-seed{}-{}", config.controller.kind.name(), traj, config.simulation.seed, t)
+        let t = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0);
+        let traj = std::path::Path::new(&trajectory_name)
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        format!(
+            "{}-{}-seed{}-{}",
+            config.controller.kind.name(),
+            traj,
+            config.simulation.seed,
+            t
+        )
     });
     let plan = RunPlan {
         target,
@@ -116,8 +134,9 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
         trajectory_name,
         config,
     };
-    let stop = crate::harness::realtime::stop_flag()
-        .map_err(|e| CliError::failure(format!("cannot install the SIGINT/SIGTERM handler: {e}")))?;
+    let stop = crate::harness::realtime::stop_flag().map_err(|e| {
+        CliError::failure(format!("cannot install the SIGINT/SIGTERM handler: {e}"))
+    })?;
     let summary = run::execute(&plan, stop).map_err(|e| match e {
         run::RunError::Setup(m) => CliError::bad_input(m),
         other => CliError::failure(other.to_string()),

@@ -216,7 +216,11 @@ impl CycleController {
             .with_gravity(config.masses.gravity_m_s2)?;
         let settings = CycleSettings::from_config(config);
         let mut c = Self::new(dynamics, config.motor_params(), config.screw(), settings)?;
-        c.drive4 = RedundantDrive::new(&config.motor_params_of(4), config.screw(), settings.rated_torque_nm)?;
+        c.drive4 = RedundantDrive::new(
+            &config.motor_params_of(4),
+            config.screw(),
+            settings.rated_torque_nm,
+        )?;
         Ok(c)
     }
 

@@ -14,12 +14,34 @@ pub enum GatewayFault {
          wiring, termination, bit rate and node IDs (canopen.drive[].node_id, canopen.vision.node_id)"
     )]
     MissingNodes { nodes: Vec<u8>, waited_ms: u64 },
-    #[error("node {node}: {what} (0x{index:04X}:{sub:02X}) is 0x{actual:08X}, the configuration expects 0x{expected:08X}")]
-    Identity { node: u8, what: &'static str, index: u16, sub: u8, expected: u32, actual: u32 },
+    #[error(
+        "node {node}: {what} (0x{index:04X}:{sub:02X}) is 0x{actual:08X}, the configuration expects 0x{expected:08X}"
+    )]
+    Identity {
+        node: u8,
+        what: &'static str,
+        index: u16,
+        sub: u8,
+        expected: u32,
+        actual: u32,
+    },
     #[error("node {node}: {what} (0x{index:04X}:{sub:02X}) failed: {error}")]
-    Configure { node: u8, what: &'static str, index: u16, sub: u8, error: SdoError },
-    #[error("node {node}: modes of operation display is {actual}, {expected} was requested (waited {waited_ms} ms)")]
-    ModeDisplay { node: u8, expected: i8, actual: i8, waited_ms: u64 },
+    Configure {
+        node: u8,
+        what: &'static str,
+        index: u16,
+        sub: u8,
+        error: SdoError,
+    },
+    #[error(
+        "node {node}: modes of operation display is {actual}, {expected} was requested (waited {waited_ms} ms)"
+    )]
+    ModeDisplay {
+        node: u8,
+        expected: i8,
+        actual: i8,
+        waited_ms: u64,
+    },
     #[error("node {node} did not become operational after NMT start within {waited_ms} ms")]
     NotOperational { node: u8, waited_ms: u64 },
     #[error("chain {chain} (node {node}) could not be enabled: {reason}")]
@@ -27,13 +49,29 @@ pub enum GatewayFault {
     #[error("heartbeat of node {node} lost (no heartbeat for {timeout_ms} ms)")]
     HeartbeatLost { node: u8, timeout_ms: u64 },
     #[error("emergency from node {node}: 0x{code:04X} {text}")]
-    Emergency { node: u8, code: u16, text: &'static str },
+    Emergency {
+        node: u8,
+        code: u16,
+        text: &'static str,
+    },
     #[error("chain {chain} (node {node}) left operation enabled: it is in {state:?}")]
     DriveLeftOperation { chain: u8, node: u8, state: State },
-    #[error("chain {chain}: following error {error_mm:.3} mm exceeds safety.max_following_error_mm = {limit_mm} mm")]
-    FollowingError { chain: u8, error_mm: f64, limit_mm: f64 },
-    #[error("chain {chain}: slider speed {speed_mm_s:.1} mm/s exceeds safety.max_slider_speed_mm_s = {limit_mm_s} mm/s")]
-    Speed { chain: u8, speed_mm_s: f64, limit_mm_s: f64 },
+    #[error(
+        "chain {chain}: following error {error_mm:.3} mm exceeds safety.max_following_error_mm = {limit_mm} mm"
+    )]
+    FollowingError {
+        chain: u8,
+        error_mm: f64,
+        limit_mm: f64,
+    },
+    #[error(
+        "chain {chain}: slider speed {speed_mm_s:.1} mm/s exceeds safety.max_slider_speed_mm_s = {limit_mm_s} mm/s"
+    )]
+    Speed {
+        chain: u8,
+        speed_mm_s: f64,
+        limit_mm_s: f64,
+    },
     #[error("node {node}: no TPDO for {cycles} consecutive cycles (safety.max_missed_tpdo_cycles)")]
     MissedTpdo { node: u8, cycles: u32 },
     #[error("{0}")]

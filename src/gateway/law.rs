@@ -88,7 +88,12 @@ pub enum LawError {
         "the mechanism is at y = {actual_mm:.3?} mm (y, z) / beta = {actual_beta_deg:.3} deg, but the \
          trajectory starts {offset_mm:.3} mm away (limit {limit_mm} mm): move it to the start pose first"
     )]
-    StartOffset { actual_mm: [f64; 2], actual_beta_deg: f64, offset_mm: f64, limit_mm: f64 },
+    StartOffset {
+        actual_mm: [f64; 2],
+        actual_beta_deg: f64,
+        offset_mm: f64,
+        limit_mm: f64,
+    },
     /// The measured sliders give no pose (forward kinematics failed).
     #[error("no pose for the measured slider positions: {0}")]
     Pose(String),

@@ -43,7 +43,9 @@ pub use fault::GatewayFault;
 pub use law::{ChainTrace, CycleLaw, DriveSample, LawError, LawInput, LawOutput, PoseSample};
 pub use process::DriveUnits;
 
-use canopen::cia402::{Mode, Sequencer, SequencerConfig, SequencerStatus, ShutdownKind, State, Statusword};
+use canopen::cia402::{
+    Mode, Sequencer, SequencerConfig, SequencerStatus, ShutdownKind, State, Statusword,
+};
 use canopen::emcy::{EmcyConsumer, EmcyEvent};
 use canopen::heartbeat::{HeartbeatConsumer, HeartbeatEvent, HeartbeatProducer};
 use canopen::nmt::{NmtMaster, NmtMasterEvent, NmtState, Target};
@@ -115,14 +117,32 @@ pub struct CycleRecord {
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum GatewayEvent {
-    PhaseChanged { at: Instant, phase: Phase },
-    NodeSeen { at: Instant, node: NodeId },
-    NodeConfigured { at: Instant, node: NodeId },
-    DriveEnabled { at: Instant, chain: u8 },
+    PhaseChanged {
+        at: Instant,
+        phase: Phase,
+    },
+    NodeSeen {
+        at: Instant,
+        node: NodeId,
+    },
+    NodeConfigured {
+        at: Instant,
+        node: NodeId,
+    },
+    DriveEnabled {
+        at: Instant,
+        chain: u8,
+    },
     Cycle(CycleRecord),
     /// Something worth a line in the log that does not stop the run.
-    Warning { at: Instant, text: String },
-    Finished { at: Instant, outcome: Outcome },
+    Warning {
+        at: Instant,
+        text: String,
+    },
+    Finished {
+        at: Instant,
+        outcome: Outcome,
+    },
 }
 
 /// Counters of the whole run.
@@ -290,7 +310,9 @@ impl<L: CycleLaw> Gateway<L> {
             ..SequencerConfig::default()
         };
         for chain in 1..=4u8 {
-            let d = config.drive(chain).ok_or_else(|| format!("no drive for chain {chain}"))?;
+            let d = config
+                .drive(chain)
+                .ok_or_else(|| format!("no drive for chain {chain}"))?;
             let node = NodeId::new(d.node_id).ok_or_else(|| format!("node ID {}", d.node_id))?;
             let set = match d.mode {
                 DriveMode::Csv => &config.canopen.pdo.csv,
@@ -307,7 +329,11 @@ impl<L: CycleLaw> Gateway<L> {
                 .collect::<Result<Vec<_>, _>>()?
                 .into_iter()
                 .find(|p| p.field(obj::CONTROLWORD, 0).is_some() && p.field(target, 0).is_some())
-                .ok_or_else(|| format!("chain {chain}: no RPDO maps the controlword and 0x{target:04X} together"))?;
+                .ok_or_else(|| {
+                    format!(
+                        "chain {chain}: no RPDO maps the controlword and 0x{target:04X} together"
+                    )
+                })?;
             let tpdos = set
                 .tpdo
                 .iter()
@@ -367,7 +393,11 @@ impl<L: CycleLaw> Gateway<L> {
             raw: [0; 3],
             sample: None,
         };
-        nodes.push(NodeSlot::new(vnode, settings.sdo, plan::vision_plan(config, vnode)?));
+        nodes.push(NodeSlot::new(
+            vnode,
+            settings.sdo,
+            plan::vision_plan(config, vnode)?,
+        ));
         let mut nmt = NmtMaster::default();
         for n in &nodes {
             nmt.track(n.id).map_err(|e| e.to_string())?;
@@ -443,7 +473,8 @@ impl<L: CycleLaw> Gateway<L> {
             }
             Phase::Enable => self.safe_stop(now, ShutdownKind::DisableOperation, Outcome::Stopped),
             Phase::Run => {
-                self.law.request_stop(self.motion_cycle, self.settings.stop_ramp_s);
+                self.law
+                    .request_stop(self.motion_cycle, self.settings.stop_ramp_s);
                 self.set_phase(now, Phase::Ramp);
             }
             Phase::Ramp | Phase::SafeStop | Phase::Done => {}
@@ -464,7 +495,10 @@ impl<L: CycleLaw> Gateway<L> {
             }
         }
         self.handle_pdo(frame);
-        let complete = self.drives.iter().all(|d| d.received & d.expected == d.expected);
+        let complete = self
+            .drives
+            .iter()
+            .all(|d| d.received & d.expected == d.expected);
         if self.open.is_some() && complete && self.settings.pacing == Pacing::Lockstep {
             self.compute(now);
         }
@@ -541,7 +575,10 @@ impl<L: CycleLaw> Gateway<L> {
         for n in &self.nodes {
             let _ = self.hb.expect_boot(now, n.id, self.settings.boot_timeout);
         }
-        self.emit(GatewayEvent::PhaseChanged { at: now, phase: Phase::Boot });
+        self.emit(GatewayEvent::PhaseChanged {
+            at: now,
+            phase: Phase::Boot,
+        });
     }
 
     fn emit(&mut self, ev: GatewayEvent) {
@@ -580,7 +617,10 @@ impl<L: CycleLaw> Gateway<L> {
         // Leave the network quiet: no SYNC, every node pre-operational (PDOs off).
         self.next_sync = None;
         self.open = None;
-        if matches!(self.phase, Phase::Enable | Phase::Run | Phase::Ramp | Phase::SafeStop | Phase::Start) {
+        if matches!(
+            self.phase,
+            Phase::Enable | Phase::Run | Phase::Ramp | Phase::SafeStop | Phase::Start
+        ) {
             let _ = self.nmt.enter_pre_operational(Target::All);
         }
         self.outcome = Some(outcome.clone());
@@ -592,7 +632,9 @@ impl<L: CycleLaw> Gateway<L> {
     /// stop every drive first.
     fn fault(&mut self, now: Instant, fault: GatewayFault) {
         match self.phase {
-            Phase::Boot | Phase::Configure | Phase::Start => self.finish(now, Outcome::Faulted(fault)),
+            Phase::Boot | Phase::Configure | Phase::Start => {
+                self.finish(now, Outcome::Faulted(fault))
+            }
             Phase::Enable | Phase::Run | Phase::Ramp => {
                 self.safe_stop(now, ShutdownKind::QuickStop, Outcome::Faulted(fault))
             }
@@ -622,7 +664,13 @@ impl<L: CycleLaw> Gateway<L> {
                     if matches!(self.phase, Phase::Boot) {
                         self.mark_present(now, node);
                     } else if self.phase != Phase::Done {
-                        self.fault(now, GatewayFault::HeartbeatLost { node: node.get(), timeout_ms: 0 });
+                        self.fault(
+                            now,
+                            GatewayFault::HeartbeatLost {
+                                node: node.get(),
+                                timeout_ms: 0,
+                            },
+                        );
                         self.warn(now, format!("node {node} rebooted during the run"));
                     }
                 }
@@ -634,7 +682,13 @@ impl<L: CycleLaw> Gateway<L> {
                 HeartbeatEvent::Started { node, .. } => self.mark_present(now, node),
                 HeartbeatEvent::TimedOut { node, timeout, .. } => {
                     if !matches!(self.phase, Phase::Boot | Phase::Configure | Phase::Done) {
-                        self.fault(now, GatewayFault::HeartbeatLost { node: node.get(), timeout_ms: timeout.as_millis() });
+                        self.fault(
+                            now,
+                            GatewayFault::HeartbeatLost {
+                                node: node.get(),
+                                timeout_ms: timeout.as_millis(),
+                            },
+                        );
                     }
                 }
                 HeartbeatEvent::Resumed { .. } | HeartbeatEvent::BootTimeout { .. } => {}
@@ -644,7 +698,14 @@ impl<L: CycleLaw> Gateway<L> {
             if let EmcyEvent::Emergency { emcy, .. } = ev {
                 let code: u16 = emcy.code.into();
                 if matches!(self.phase, Phase::Run | Phase::Ramp) {
-                    self.fault(now, GatewayFault::Emergency { node: emcy.node.get(), code, text: emcy.code.description() });
+                    self.fault(
+                        now,
+                        GatewayFault::Emergency {
+                            node: emcy.node.get(),
+                            code,
+                            text: emcy.code.description(),
+                        },
+                    );
                 } else {
                     self.warn(now, format!("EMCY from node {}: {}", emcy.node, emcy.code));
                 }
@@ -655,14 +716,22 @@ impl<L: CycleLaw> Gateway<L> {
                 if self.nodes.iter().all(|n| n.present) {
                     self.set_phase(now, Phase::Configure);
                 } else if now >= self.phase_since + self.settings.boot_timeout {
-                    let nodes = self.nodes.iter().filter(|n| !n.present).map(|n| n.id.get()).collect();
+                    let nodes = self
+                        .nodes
+                        .iter()
+                        .filter(|n| !n.present)
+                        .map(|n| n.id.get())
+                        .collect();
                     let waited_ms = self.settings.boot_timeout.as_millis();
                     self.fault(now, GatewayFault::MissingNodes { nodes, waited_ms });
                 }
             }
             Phase::Configure => self.configure(now),
             Phase::Start => {
-                let all_op = self.nodes.iter().all(|n| self.nmt.state(n.id) == Some(NmtState::Operational));
+                let all_op = self
+                    .nodes
+                    .iter()
+                    .all(|n| self.nmt.state(n.id) == Some(NmtState::Operational));
                 if all_op {
                     self.set_phase(now, Phase::Enable);
                     for d in &mut self.drives {
@@ -675,23 +744,40 @@ impl<L: CycleLaw> Gateway<L> {
                         .iter()
                         .find(|n| self.nmt.state(n.id) != Some(NmtState::Operational))
                         .map_or(0, |n| n.id.get());
-                    self.fault(now, GatewayFault::NotOperational { node, waited_ms: self.settings.boot_timeout.as_millis() });
+                    self.fault(
+                        now,
+                        GatewayFault::NotOperational {
+                            node,
+                            waited_ms: self.settings.boot_timeout.as_millis(),
+                        },
+                    );
                 }
             }
             Phase::Enable | Phase::Run | Phase::Ramp | Phase::SafeStop | Phase::Done => {}
         }
-        let enable_by = self.phase_since + self.settings.enable_timeout + self.settings.enable_timeout;
+        let enable_by =
+            self.phase_since + self.settings.enable_timeout + self.settings.enable_timeout;
         if self.phase == Phase::Enable
             && now >= enable_by
-            && let Some(d) = self.drives.iter().find(|d| !matches!(d.seq.status(), SequencerStatus::Enabled { .. }))
+            && let Some(d) = self
+                .drives
+                .iter()
+                .find(|d| !matches!(d.seq.status(), SequencerStatus::Enabled { .. }))
         {
             let reason = format!("{:?} (statusword 0x{:04X})", d.seq.status(), d.statusword);
-            let f = GatewayFault::Enable { chain: d.chain, node: d.node.get(), reason };
+            let f = GatewayFault::Enable {
+                chain: d.chain,
+                node: d.node.get(),
+                reason,
+            };
             self.fault(now, f);
         }
         if self.phase == Phase::SafeStop
             && now >= self.phase_since + self.settings.safe_state_timeout
-            && let Some(d) = self.drives.iter().find(|d| !matches!(d.seq.status(), SequencerStatus::Safe { .. }))
+            && let Some(d) = self
+                .drives
+                .iter()
+                .find(|d| !matches!(d.seq.status(), SequencerStatus::Safe { .. }))
         {
             let waited_ms = self.settings.safe_state_timeout.as_millis();
             let node = d.node.get();
@@ -730,7 +816,13 @@ impl<L: CycleLaw> Gateway<L> {
                         n.next += 1;
                     }
                     (ClientEvent::Failed { error, .. }, _) => {
-                        failure = Some(GatewayFault::Configure { node: n.id.get(), what: op.what(), index, sub, error });
+                        failure = Some(GatewayFault::Configure {
+                            node: n.id.get(),
+                            what: op.what(),
+                            index,
+                            sub,
+                            error,
+                        });
                     }
                     (ClientEvent::Uploaded { data, .. }, SdoOp::Check { expect, what, .. }) => {
                         let mut b = [0u8; 4];
@@ -739,16 +831,35 @@ impl<L: CycleLaw> Gateway<L> {
                         let v = u32::from_le_bytes(b);
                         match *expect {
                             Expect::U32(e) if v != e => {
-                                failure = Some(GatewayFault::Identity { node: n.id.get(), what, index, sub, expected: e, actual: v });
+                                failure = Some(GatewayFault::Identity {
+                                    node: n.id.get(),
+                                    what,
+                                    index,
+                                    sub,
+                                    expected: e,
+                                    actual: v,
+                                });
                             }
                             Expect::Profile(p) if (v & 0xFFFF) as u16 != p => {
-                                failure = Some(GatewayFault::Identity { node: n.id.get(), what, index, sub, expected: u32::from(p), actual: v & 0xFFFF });
+                                failure = Some(GatewayFault::Identity {
+                                    node: n.id.get(),
+                                    what,
+                                    index,
+                                    sub,
+                                    expected: u32::from(p),
+                                    actual: v & 0xFFFF,
+                                });
                             }
                             Expect::ModeDisplay(m) if b[0] as i8 != m => {
                                 let first = *n.first_try.get_or_insert(now);
                                 let waited = now.saturating_duration_since(first);
                                 if waited >= self.settings.enable_timeout {
-                                    failure = Some(GatewayFault::ModeDisplay { node: n.id.get(), expected: m, actual: b[0] as i8, waited_ms: waited.as_millis() });
+                                    failure = Some(GatewayFault::ModeDisplay {
+                                        node: n.id.get(),
+                                        expected: m,
+                                        actual: b[0] as i8,
+                                        waited_ms: waited.as_millis(),
+                                    });
                                 } else {
                                     n.retry_at = Some(now + Duration::from_millis(10));
                                     continue;
@@ -775,7 +886,9 @@ impl<L: CycleLaw> Gateway<L> {
                 }
                 let id = match &n.plan[n.next] {
                     SdoOp::Check { index, sub, .. } => n.sdo.upload(now, *index, *sub),
-                    SdoOp::Write { index, sub, data, .. } => n.sdo.download(now, *index, *sub, data),
+                    SdoOp::Write {
+                        index, sub, data, ..
+                    } => n.sdo.download(now, *index, *sub, data),
                 };
                 n.pending = id.ok();
             }
@@ -799,20 +912,28 @@ impl<L: CycleLaw> Gateway<L> {
     }
 
     fn handle_pdo(&mut self, frame: &Frame) {
-        let canopen::CanId::Standard(id) = frame.id() else { return };
+        let canopen::CanId::Standard(id) = frame.id() else {
+            return;
+        };
         if !(0x180..0x580).contains(&id) || frame.is_remote() {
             return;
         }
         let data = frame.data();
         for d in &mut self.drives {
-            let Some(i) = d.tpdos.iter().position(|p| p.cob == id) else { continue };
+            let Some(i) = d.tpdos.iter().position(|p| p.cob == id) else {
+                continue;
+            };
             let p = &d.tpdos[i];
             if data.len() < p.mapping.byte_len() {
                 return; // a short PDO is not processed (CiA 301); counted as missing
             }
             let get = |slot: Slot| -> Option<i64> {
                 let (pi, f) = slot?;
-                if pi == i { process::get_i64(p, data, f) } else { None }
+                if pi == i {
+                    process::get_i64(p, data, f)
+                } else {
+                    None
+                }
             };
             if let Some(v) = get(d.status) {
                 d.statusword = v as u16;
@@ -837,7 +958,11 @@ impl<L: CycleLaw> Gateway<L> {
             }
             let get = |slot: Slot| -> Option<i64> {
                 let (pi, f) = slot?;
-                if pi == i { process::get_i64(p, data, f) } else { None }
+                if pi == i {
+                    process::get_i64(p, data, f)
+                } else {
+                    None
+                }
             };
             for (k, slot) in [v.y, v.z, v.beta].into_iter().enumerate() {
                 if let Some(x) = get(slot) {
@@ -865,10 +990,15 @@ impl<L: CycleLaw> Gateway<L> {
             d.received = 0;
         }
         let compute_by = match self.settings.pacing {
-            Pacing::RealTime => now + Duration::from_micros(self.settings.cycle.as_micros() * 3 / 4),
+            Pacing::RealTime => {
+                now + Duration::from_micros(self.settings.cycle.as_micros() * 3 / 4)
+            }
             Pacing::Lockstep => now + self.settings.lockstep_tpdo_timeout,
         };
-        self.open = Some(OpenCycle { at: now, compute_by });
+        self.open = Some(OpenCycle {
+            at: now,
+            compute_by,
+        });
         self.next_sync = match self.settings.pacing {
             Pacing::RealTime => Some(now + self.settings.cycle),
             Pacing::Lockstep => None,
@@ -888,8 +1018,18 @@ impl<L: CycleLaw> Gateway<L> {
                 self.stats.missed_tpdos += 1;
             }
         }
-        let mut input = LawInput { cycle: self.motion_cycle, vision: self.vision.sample, ..LawInput::default() };
-        for (((slot, d), home), units) in input.drives.iter_mut().zip(&self.drives).zip(self.home_rad).zip(self.units) {
+        let mut input = LawInput {
+            cycle: self.motion_cycle,
+            vision: self.vision.sample,
+            ..LawInput::default()
+        };
+        for (((slot, d), home), units) in input
+            .drives
+            .iter_mut()
+            .zip(&self.drives)
+            .zip(self.home_rad)
+            .zip(self.units)
+        {
             *slot = DriveSample {
                 position_rad: home + units.position_rad(d.position_inc),
                 velocity_rad_s: units.velocity_rad_s(d.velocity_inc_s),
@@ -897,15 +1037,25 @@ impl<L: CycleLaw> Gateway<L> {
                 fresh: d.received & d.expected == d.expected,
             };
         }
-        if let Some(d) = self.drives.iter().find(|d| d.missed > self.settings.max_missed_cycles) {
-            let f = GatewayFault::MissedTpdo { node: d.node.get(), cycles: d.missed };
+        if let Some(d) = self
+            .drives
+            .iter()
+            .find(|d| d.missed > self.settings.max_missed_cycles)
+        {
+            let f = GatewayFault::MissedTpdo {
+                node: d.node.get(),
+                cycles: d.missed,
+            };
             self.fault(now, f);
         }
         self.update_sequencers(now);
         let mut output = LawOutput::default();
         let mut motion_cycle = None;
         if self.phase == Phase::Enable
-            && self.drives.iter().all(|d| matches!(d.seq.status(), SequencerStatus::Enabled { .. }))
+            && self
+                .drives
+                .iter()
+                .all(|d| matches!(d.seq.status(), SequencerStatus::Enabled { .. }))
         {
             match self.law.start(&input) {
                 Ok(()) => {
@@ -927,19 +1077,30 @@ impl<L: CycleLaw> Gateway<L> {
             }
             self.motion_cycle += 1;
             self.stats.motion_cycles += 1;
-            let done_cycles = self.settings.max_motion_cycles.is_some_and(|n| self.motion_cycle >= n);
+            let done_cycles = self
+                .settings
+                .max_motion_cycles
+                .is_some_and(|n| self.motion_cycle >= n);
             if matches!(self.phase, Phase::Run | Phase::Ramp) {
                 if self.law.finished(self.motion_cycle) {
-                    let outcome = if self.stop_requested { Outcome::Stopped } else { Outcome::Completed };
+                    let outcome = if self.stop_requested {
+                        Outcome::Stopped
+                    } else {
+                        Outcome::Completed
+                    };
                     self.safe_stop(now, ShutdownKind::DisableOperation, outcome);
                 } else if done_cycles && self.phase == Phase::Run {
-                    self.law.request_stop(self.motion_cycle, self.settings.stop_ramp_s);
+                    self.law
+                        .request_stop(self.motion_cycle, self.settings.stop_ramp_s);
                     self.set_phase(now, Phase::Ramp);
                 }
             }
         }
         if self.phase == Phase::SafeStop
-            && self.drives.iter().all(|d| matches!(d.seq.status(), SequencerStatus::Safe { .. }))
+            && self
+                .drives
+                .iter()
+                .all(|d| matches!(d.seq.status(), SequencerStatus::Safe { .. }))
         {
             let outcome = self.outcome.take().unwrap_or(Outcome::Stopped);
             self.send_rpdos(&output, motion_cycle, open, now, &input, missed);
@@ -964,11 +1125,19 @@ impl<L: CycleLaw> Gateway<L> {
                 match ev {
                     E::Enabled { .. } => enabled.push(d.chain),
                     E::Failed(e) => {
-                        fault.get_or_insert(GatewayFault::Enable { chain: d.chain, node: d.node.get(), reason: e.to_string() });
+                        fault.get_or_insert(GatewayFault::Enable {
+                            chain: d.chain,
+                            node: d.node.get(),
+                            reason: e.to_string(),
+                        });
                     }
                     E::Lost { state } => {
                         let state = state.unwrap_or(State::NotReadyToSwitchOn);
-                        fault.get_or_insert(GatewayFault::DriveLeftOperation { chain: d.chain, node: d.node.get(), state });
+                        fault.get_or_insert(GatewayFault::DriveLeftOperation {
+                            chain: d.chain,
+                            node: d.node.get(),
+                            state,
+                        });
                     }
                     _ => {}
                 }
@@ -987,18 +1156,33 @@ impl<L: CycleLaw> Gateway<L> {
             let state = Statusword(d.statusword).state();
             if state != Some(State::OperationEnabled) && self.phase != Phase::SafeStop {
                 let state = state.unwrap_or(State::NotReadyToSwitchOn);
-                let f = GatewayFault::DriveLeftOperation { chain: d.chain, node: d.node.get(), state };
+                let f = GatewayFault::DriveLeftOperation {
+                    chain: d.chain,
+                    node: d.node.get(),
+                    state,
+                };
                 self.fault(now, f);
                 return;
             }
             let fe_mm = output.following_error_rad[i].abs() / self.mm_to_rad;
             if fe_mm.is_nan() || fe_mm > self.settings.max_following_error_rad / self.mm_to_rad {
                 let limit_mm = self.settings.max_following_error_rad / self.mm_to_rad;
-                self.fault(now, GatewayFault::FollowingError { chain: d.chain, error_mm: fe_mm, limit_mm });
+                self.fault(
+                    now,
+                    GatewayFault::FollowingError {
+                        chain: d.chain,
+                        error_mm: fe_mm,
+                        limit_mm,
+                    },
+                );
                 return;
             }
             let speed = input.drives[i].velocity_rad_s.abs();
-            let commanded = if i < 3 { output.velocity_rad_s[i].abs() } else { 0.0 };
+            let commanded = if i < 3 {
+                output.velocity_rad_s[i].abs()
+            } else {
+                0.0
+            };
             let worst = speed.max(commanded);
             if worst.is_nan() || worst > self.settings.max_speed_rad_s {
                 let f = GatewayFault::Speed {
@@ -1013,7 +1197,15 @@ impl<L: CycleLaw> Gateway<L> {
     }
 
     /// All four RPDOs of the cycle, and the cycle's record.
-    fn send_rpdos(&mut self, output: &LawOutput, motion_cycle: Option<u64>, open: OpenCycle, now: Instant, input: &LawInput, missed: u8) {
+    fn send_rpdos(
+        &mut self,
+        output: &LawOutput,
+        motion_cycle: Option<u64>,
+        open: OpenCycle,
+        now: Instant,
+        input: &LawInput,
+        missed: u8,
+    ) {
         let moving = matches!(self.phase, Phase::Run | Phase::Ramp);
         let mut record = CycleRecord {
             motion_cycle,
@@ -1032,7 +1224,11 @@ impl<L: CycleLaw> Gateway<L> {
         for (i, d) in self.drives.iter().enumerate() {
             let target = match d.mode {
                 DriveMode::Csv => {
-                    let rad_s = if moving && i < 3 { output.velocity_rad_s[i] } else { 0.0 };
+                    let rad_s = if moving && i < 3 {
+                        output.velocity_rad_s[i]
+                    } else {
+                        0.0
+                    };
                     let (v, sat) = self.units[i].velocity_inc_s(rad_s);
                     record.saturated |= sat;
                     if i < 3 {
@@ -1050,7 +1246,13 @@ impl<L: CycleLaw> Gateway<L> {
             };
             record.controlword[i] = d.controlword;
             record.statusword[i] = d.statusword;
-            let frame = process::encode(&d.rpdo, &[(d.cw_field, Value::U16(d.controlword)), (d.target_field, target)]);
+            let frame = process::encode(
+                &d.rpdo,
+                &[
+                    (d.cw_field, Value::U16(d.controlword)),
+                    (d.target_field, target),
+                ],
+            );
             let _ = self.tx.push_back(frame);
         }
         if record.saturated {

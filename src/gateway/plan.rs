@@ -20,15 +20,31 @@ pub(crate) enum Expect {
 /// One SDO operation of the plan.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub(crate) enum SdoOp {
-    Check { index: u16, sub: u8, expect: Expect, what: &'static str },
-    Write { index: u16, sub: u8, data: heapless::Vec<u8, 4>, what: &'static str },
+    Check {
+        index: u16,
+        sub: u8,
+        expect: Expect,
+        what: &'static str,
+    },
+    Write {
+        index: u16,
+        sub: u8,
+        data: heapless::Vec<u8, 4>,
+        what: &'static str,
+    },
 }
 
 impl SdoOp {
     /// Whether an abort "object does not exist" is fine: disabling a PDO the node does not
     /// have (a sensor without RPDOs) leaves it as disabled as it can be.
     pub(crate) fn absent_ok(&self) -> bool {
-        matches!(self, SdoOp::Write { what: UNUSED_PDO, .. })
+        matches!(
+            self,
+            SdoOp::Write {
+                what: UNUSED_PDO,
+                ..
+            }
+        )
     }
 }
 
@@ -38,7 +54,12 @@ impl SdoOp {
     fn write(index: u16, sub: u8, data: &[u8], what: &'static str) -> SdoOp {
         let mut v = heapless::Vec::new();
         let _ = v.extend_from_slice(&data[..data.len().min(4)]);
-        SdoOp::Write { index, sub, data: v, what }
+        SdoOp::Write {
+            index,
+            sub,
+            data: v,
+            what,
+        }
     }
 
     pub(crate) fn object(&self) -> (u16, u8) {
@@ -54,20 +75,29 @@ impl SdoOp {
     }
 }
 
-/// 0x60C2 interpolation period as (value, exponent): value * 10^exponent s.
+/// 0x60C2 interpolation period as (value, exponent), value * 10^exponent s: the largest
+/// exponent that represents `cycle_us` exactly with a value up to 255 (2000 us -> 2 * 10^-3);
+/// without an exact form, the value rounded at the finest exponent that fits.
 pub(crate) fn interpolation_period(cycle_us: u32) -> (u8, i8) {
-    let mut value = u64::from(cycle_us);
-    let mut exp: i8 = -6;
-    while value > 255 || (value % 10 == 0 && exp < 0 && value > 0) {
-        if value % 10 != 0 && value > 255 {
-            // Not representable exactly: round (documented in docs/canopen.md).
-            value = (value + 5) / 10;
-        } else {
-            value /= 10;
+    let cycle = u64::from(cycle_us);
+    let mut exact = None;
+    for exp in -6i8..=0 {
+        let div = 10u64.pow(u32::from((exp + 6) as u8));
+        if cycle % div == 0 && cycle / div <= 255 {
+            exact = Some((cycle / div, exp));
         }
-        exp += 1;
     }
-    (value as u8, exp)
+    if let Some((v, e)) = exact {
+        return (v as u8, e);
+    }
+    for exp in -6i8..=0 {
+        let div = 10u64.pow(u32::from((exp + 6) as u8));
+        let v = (cycle + div / 2) / div;
+        if v <= 255 {
+            return (v as u8, exp);
+        }
+    }
+    (255, 0)
 }
 
 /// The SDO writes that set up all four RPDOs and TPDOs of a node for `set`: the configured
@@ -75,17 +105,26 @@ pub(crate) fn interpolation_period(cycle_us: u32) -> (u8, i8) {
 fn pdo_writes(node: NodeId, set: &PdoSet, ops: &mut Vec<SdoOp>) -> Result<(), String> {
     for (tx, list) in [(false, &set.rpdo), (true, &set.tpdo)] {
         for number in 1..=4u8 {
-            let id = if tx { PdoId::tpdo(number.into()) } else { PdoId::rpdo(number.into()) };
+            let id = if tx {
+                PdoId::tpdo(number.into())
+            } else {
+                PdoId::rpdo(number.into())
+            };
             // The predefined connection set: TPDOn 0x180 + 0x100 (n - 1) + node, RPDOn 0x200 + ...
             let base: u16 = if tx { 0x180 } else { 0x200 };
-            let can = canopen::CanId::std(base + 0x100 * (u16::from(number) - 1) + u16::from(node.get()));
+            let can =
+                canopen::CanId::std(base + 0x100 * (u16::from(number) - 1) + u16::from(node.get()));
             let cob = PdoCobId::new(can, true);
             match list.iter().find(|p| p.number == number) {
                 Some(p) => {
                     let entries: Vec<MappingEntry> = p
                         .map
                         .iter()
-                        .map(|e| MappingEntry { index: e.index, sub: e.sub, bits: e.bits })
+                        .map(|e| MappingEntry {
+                            index: e.index,
+                            sub: e.sub,
+                            bits: e.bits,
+                        })
                         .collect();
                     let setup = PdoSetup::new(id, cob, TransmissionType::from_u8(p.transmission))
                         .with_mapping(&entries)
@@ -108,17 +147,42 @@ fn pdo_writes(node: NodeId, set: &PdoSet, ops: &mut Vec<SdoOp>) -> Result<(), St
 /// Heartbeat producer time of the node and its consumer entry for the master's heartbeat.
 fn heartbeat_writes(config: &Config, ops: &mut Vec<SdoOp>) {
     let co = &config.canopen;
-    ops.push(SdoOp::write(0x1017, 0, &co.heartbeat_producer_ms.to_le_bytes(), "heartbeat producer time"));
+    ops.push(SdoOp::write(
+        0x1017,
+        0,
+        &co.heartbeat_producer_ms.to_le_bytes(),
+        "heartbeat producer time",
+    ));
     let entry = (u32::from(co.master_node_id) << 16) | u32::from(co.heartbeat_consumer_timeout_ms);
-    ops.push(SdoOp::write(0x1016, 1, &entry.to_le_bytes(), "heartbeat consumer of the gateway"));
+    ops.push(SdoOp::write(
+        0x1016,
+        1,
+        &entry.to_le_bytes(),
+        "heartbeat consumer of the gateway",
+    ));
 }
 
 fn identity(vendor: u32, product: u32, profile: Option<u16>, ops: &mut Vec<SdoOp>) {
     if let Some(p) = profile {
-        ops.push(SdoOp::Check { index: 0x1000, sub: 0, expect: Expect::Profile(p), what: "device type" });
+        ops.push(SdoOp::Check {
+            index: 0x1000,
+            sub: 0,
+            expect: Expect::Profile(p),
+            what: "device type",
+        });
     }
-    ops.push(SdoOp::Check { index: 0x1018, sub: 1, expect: Expect::U32(vendor), what: "vendor ID" });
-    ops.push(SdoOp::Check { index: 0x1018, sub: 2, expect: Expect::U32(product), what: "product code" });
+    ops.push(SdoOp::Check {
+        index: 0x1018,
+        sub: 1,
+        expect: Expect::U32(vendor),
+        what: "vendor ID",
+    });
+    ops.push(SdoOp::Check {
+        index: 0x1018,
+        sub: 2,
+        expect: Expect::U32(product),
+        what: "product code",
+    });
 }
 
 /// The start-up plan of one drive.
@@ -141,15 +205,45 @@ pub(crate) fn drive_plan(
         DriveMode::Csv => 9,
         DriveMode::Cst => 10,
     };
-    ops.push(SdoOp::write(0x6060, 0, &mode_code.to_le_bytes(), "modes of operation"));
+    ops.push(SdoOp::write(
+        0x6060,
+        0,
+        &mode_code.to_le_bytes(),
+        "modes of operation",
+    ));
     let (value, exp) = interpolation_period(config.canopen.cycle_us);
-    ops.push(SdoOp::write(0x60C2, 1, &[value], "interpolation period value"));
-    ops.push(SdoOp::write(0x60C2, 2, &exp.to_le_bytes(), "interpolation period exponent"));
-    ops.push(SdoOp::write(0x6076, 0, &config.motor_of(chain).rated_torque_mnm.to_le_bytes(), "motor rated torque"));
+    ops.push(SdoOp::write(
+        0x60C2,
+        1,
+        &[value],
+        "interpolation period value",
+    ));
+    ops.push(SdoOp::write(
+        0x60C2,
+        2,
+        &exp.to_le_bytes(),
+        "interpolation period exponent",
+    ));
+    ops.push(SdoOp::write(
+        0x6076,
+        0,
+        &config.motor_of(chain).rated_torque_mnm.to_le_bytes(),
+        "motor rated torque",
+    ));
     // Abort connection option: quick stop when the gateway's heartbeat is lost.
-    ops.push(SdoOp::write(0x6007, 0, &3i16.to_le_bytes(), "abort connection option"));
+    ops.push(SdoOp::write(
+        0x6007,
+        0,
+        &3i16.to_le_bytes(),
+        "abort connection option",
+    ));
     heartbeat_writes(config, &mut ops);
-    ops.push(SdoOp::Check { index: 0x6061, sub: 0, expect: Expect::ModeDisplay(mode_code), what: "modes of operation display" });
+    ops.push(SdoOp::Check {
+        index: 0x6061,
+        sub: 0,
+        expect: Expect::ModeDisplay(mode_code),
+        what: "modes of operation display",
+    });
     Ok(ops)
 }
 
@@ -171,7 +265,9 @@ mod tests {
     fn interpolation_periods() {
         assert_eq!(interpolation_period(2000), (2, -3));
         assert_eq!(interpolation_period(2500), (25, -4));
-        assert_eq!(interpolation_period(250), (250, -6));
-        assert_eq!(interpolation_period(100_000), (100, -3));
+        assert_eq!(interpolation_period(250), (25, -5));
+        assert_eq!(interpolation_period(100_000), (1, -1));
+        // 1234 us has no exact form with a value <= 255: 123 * 10^-5 s.
+        assert_eq!(interpolation_period(1234), (123, -5));
     }
 }

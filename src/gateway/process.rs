@@ -47,13 +47,20 @@ impl Pdo {
         let entries: Vec<MappingEntry> = p
             .map
             .iter()
-            .map(|e| MappingEntry { index: e.index, sub: e.sub, bits: e.bits })
+            .map(|e| MappingEntry {
+                index: e.index,
+                sub: e.sub,
+                bits: e.bits,
+            })
             .collect();
-        let mapping = CompiledMapping::from_typed(
-            entries.iter().map(|e| (*e, data_type(e.index, e.sub))),
-        )
-        .map_err(|e| format!("node {node} PDO {}: {e}", p.number))?;
-        Ok(Pdo { cob, transmission: p.transmission, mapping })
+        let mapping =
+            CompiledMapping::from_typed(entries.iter().map(|e| (*e, data_type(e.index, e.sub))))
+                .map_err(|e| format!("node {node} PDO {}: {e}", p.number))?;
+        Ok(Pdo {
+            cob,
+            transmission: p.transmission,
+            mapping,
+        })
     }
 
     /// Field position of `index`, if mapped.
@@ -66,7 +73,9 @@ impl Pdo {
 pub(crate) type Slot = Option<(usize, usize)>;
 
 pub(crate) fn find(pdos: &[Pdo], index: u16, sub: u8) -> Slot {
-    pdos.iter().enumerate().find_map(|(i, p)| p.field(index, sub).map(|f| (i, f)))
+    pdos.iter()
+        .enumerate()
+        .find_map(|(i, p)| p.field(index, sub).map(|f| (i, f)))
 }
 
 /// Scaling between drive units and the motor's SI units.
@@ -143,5 +152,6 @@ pub(crate) fn encode(pdo: &Pdo, values: &[(usize, Value)]) -> Frame {
         let _ = pdo.mapping.set(&mut buf, field, v);
     }
     let len = pdo.mapping.byte_len();
-    Frame::new(CanId::std(pdo.cob), &buf[..len]).unwrap_or_else(|_| Frame::from_array(CanId::std(pdo.cob), buf))
+    Frame::new(CanId::std(pdo.cob), &buf[..len])
+        .unwrap_or_else(|_| Frame::from_array(CanId::std(pdo.cob), buf))
 }

@@ -68,7 +68,9 @@ impl Observer for Ignore {}
 pub enum LockstepError {
     #[error("in-memory bus: {0}")]
     Bus(#[from] BusError),
-    #[error("the run stalled at {at}: neither side has anything to do and the gateway is in {phase:?}")]
+    #[error(
+        "the run stalled at {at}: neither side has anything to do and the gateway is in {phase:?}"
+    )]
     Stalled { at: Instant, phase: Phase },
     #[error("the run reached its time limit at {at} in phase {phase:?}")]
     TimeLimit { at: Instant, phase: Phase },
@@ -121,10 +123,16 @@ pub fn run<L: CycleLaw, S: SimNetwork>(
         }
         let next = canopen::time::earliest(gateway.poll_timeout(), sim.poll_timeout());
         let Some(next) = next else {
-            return Err(LockstepError::Stalled { at: now, phase: gateway.phase() });
+            return Err(LockstepError::Stalled {
+                at: now,
+                phase: gateway.phase(),
+            });
         };
         if next > limit {
-            return Err(LockstepError::TimeLimit { at: now, phase: gateway.phase() });
+            return Err(LockstepError::TimeLimit {
+                at: now,
+                phase: gateway.phase(),
+            });
         }
         if next > now {
             now = clock.set(next);

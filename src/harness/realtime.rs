@@ -54,7 +54,8 @@ fn set_fifo(priority: u8) -> Result<u8, String> {
         RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
         set_thread_priority_and_policy, thread_native_id,
     };
-    let value = ThreadPriorityValue::try_from(priority.clamp(1, 99)).map_err(|e| format!("{e:?}"))?;
+    let value =
+        ThreadPriorityValue::try_from(priority.clamp(1, 99)).map_err(|e| format!("{e:?}"))?;
     set_thread_priority_and_policy(
         thread_native_id(),
         ThreadPriority::Crossplatform(value),
@@ -117,7 +118,9 @@ pub fn run<L: CycleLaw, B: Bus>(
         match gateway.poll_timeout() {
             Some(deadline) if deadline <= now => {
                 let late = now.saturating_duration_since(deadline).as_micros();
-                counters.worst_wake_late_us.fetch_max(late, Ordering::Relaxed);
+                counters
+                    .worst_wake_late_us
+                    .fetch_max(late, Ordering::Relaxed);
                 gateway.handle_timeout(now);
                 continue;
             }
@@ -125,9 +128,7 @@ pub fn run<L: CycleLaw, B: Bus>(
                 let wait = deadline.map(|d| d.saturating_duration_since(now));
                 match bus.recv(wait)? {
                     Some(r) => gateway.handle_frame(r.at, &r.frame),
-                    None => {
-                        while bus.poll_event().is_some() {}
-                    }
+                    None => while bus.poll_event().is_some() {},
                 }
             }
         }

@@ -24,7 +24,12 @@ pub struct ControlLaw {
 }
 
 impl ControlLaw {
-    pub fn new(controller: CycleController, plan: Plan, cycle_s: f64, max_start_offset_m: f64) -> ControlLaw {
+    pub fn new(
+        controller: CycleController,
+        plan: Plan,
+        cycle_s: f64,
+        max_start_offset_m: f64,
+    ) -> ControlLaw {
         ControlLaw {
             geometry: *controller.geometry(),
             controller,
@@ -58,7 +63,10 @@ impl ControlLaw {
             input.drives[1].position_rad * p,
             input.drives[2].position_rad * p,
         );
-        let pose = self.geometry.forward_kinematics(&z).map_err(|e| LawError::Pose(e.to_string()))?;
+        let pose = self
+            .geometry
+            .forward_kinematics(&z)
+            .map_err(|e| LawError::Pose(e.to_string()))?;
         Ok([pose.y, pose.z, pose.beta])
     }
 }
@@ -81,7 +89,11 @@ impl CycleLaw for ControlLaw {
             });
         }
         self.controller.reset();
-        self.controller.start_at([input.drives[0].position_rad, input.drives[1].position_rad, input.drives[2].position_rad]);
+        self.controller.start_at([
+            input.drives[0].position_rad,
+            input.drives[1].position_rad,
+            input.drives[2].position_rad,
+        ]);
         Ok(())
     }
 
@@ -89,13 +101,30 @@ impl CycleLaw for ControlLaw {
         let k = input.cycle;
         let t_next = (k + 1) as f64 * self.cycle_s;
         let reference = ReferenceWindow::sample(&self.trajectory, t_next, self.cycle_s);
-        let theta = [input.drives[0].position_rad, input.drives[1].position_rad, input.drives[2].position_rad];
-        let omega = [input.drives[0].velocity_rad_s, input.drives[1].velocity_rad_s, input.drives[2].velocity_rad_s];
+        let theta = [
+            input.drives[0].position_rad,
+            input.drives[1].position_rad,
+            input.drives[2].position_rad,
+        ];
+        let omega = [
+            input.drives[0].velocity_rad_s,
+            input.drives[1].velocity_rad_s,
+            input.drives[2].velocity_rad_s,
+        ];
         let fresh = input.drives[..3].iter().all(|d| d.fresh);
         let step = self
             .controller
-            .step(&CycleInput { theta, omega: fresh.then_some(omega) }, &reference)
-            .map_err(|e| LawError::Compute { cycle: k, reason: e.to_string() })?;
+            .step(
+                &CycleInput {
+                    theta,
+                    omega: fresh.then_some(omega),
+                },
+                &reference,
+            )
+            .map_err(|e| LawError::Compute {
+                cycle: k,
+                reason: e.to_string(),
+            })?;
         let to_rad = TAU / self.geometry.pitch;
         out.velocity_rad_s = step.target_velocity_rad_s;
         out.torque_nm = step.chain4.torque_nm;
@@ -108,7 +137,11 @@ impl CycleLaw for ControlLaw {
         out.measured_pose = self.measured_pose(input)?;
         for i in 0..4 {
             let r = step.reference[i];
-            let mut trace = ChainTrace { theta_d: r.theta, force_n: step.forces_n[i], ..ChainTrace::default() };
+            let mut trace = ChainTrace {
+                theta_d: r.theta,
+                force_n: step.forces_n[i],
+                ..ChainTrace::default()
+            };
             if i < 3 {
                 let c = step.chains[i];
                 let e = step.estimate[i];

@@ -97,7 +97,10 @@ pub enum RunError {
     #[error("{0}")]
     Setup(String),
     #[error("run folder {path}: {source}")]
-    Folder { path: PathBuf, source: std::io::Error },
+    Folder {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{0}")]
     Transport(String),
 }
@@ -107,9 +110,15 @@ pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
     let config = &plan.config;
     let (trajectory, _report) = crate::trajectory::checked_from_config(config)
         .map_err(|e| RunError::Setup(format!("trajectory refused before any motion: {e}")))?;
-    let controller = CycleController::from_config(config).map_err(|e| RunError::Setup(e.to_string()))?;
+    let controller =
+        CycleController::from_config(config).map_err(|e| RunError::Setup(e.to_string()))?;
     let cycle_s = f64::from(config.canopen.cycle_us) * 1e-6;
-    let law = ControlLaw::new(controller, trajectory, cycle_s, config.safety.max_start_offset_mm * 1e-3);
+    let law = ControlLaw::new(
+        controller,
+        trajectory,
+        cycle_s,
+        config.safety.max_start_offset_mm * 1e-3,
+    );
     let mut settings = Settings::from_config(config, plan.pacing);
     settings.max_motion_cycles = plan.duration_s.map(|d| (d / cycle_s).round() as u64);
     Gateway::new(config, settings, law).map_err(RunError::Setup)
@@ -130,7 +139,10 @@ fn logger(plan: &RunPlan) -> Result<Option<(runlog::LogProducer, runlog::RunLogg
             _ => runlog::TimeBase::Monotonic,
         },
         extra: [
-            ("pacing".to_string(), format!("{:?}", plan.pacing).to_lowercase()),
+            (
+                "pacing".to_string(),
+                format!("{:?}", plan.pacing).to_lowercase(),
+            ),
             ("trajectory".to_string(), plan.trajectory_name.clone()),
         ]
         .into_iter()
@@ -144,7 +156,10 @@ fn logger(plan: &RunPlan) -> Result<Option<(runlog::LogProducer, runlog::RunLogg
 
 /// Runs the plan; the summary is also written to the run folder.
 pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunError> {
-    std::fs::create_dir_all(&plan.folder).map_err(|source| RunError::Folder { path: plan.folder.clone(), source })?;
+    std::fs::create_dir_all(&plan.folder).map_err(|source| RunError::Folder {
+        path: plan.folder.clone(),
+        source,
+    })?;
     let config_text = toml::to_string(&plan.config).unwrap_or_default();
     write(&plan.folder.join("config.toml"), &config_text)?;
     let mut gw = gateway(plan)?;
@@ -162,7 +177,11 @@ pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunErro
                 .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
             let limit = Instant::ZERO + Duration::from_secs(24 * 3600);
             // A stop request in lockstep: checked between cycles by a tiny observer wrapper.
-            let mut obs = StopAware { sink: &mut sink, stop: &stop, requested: false };
+            let mut obs = StopAware {
+                sink: &mut sink,
+                stop: &stop,
+                requested: false,
+            };
             let run = lockstep::run(&mut gw, &mut StopSim { sim: &mut sim }, limit, &mut obs);
             if let Err(e) = run {
                 return Err(RunError::Transport(e.to_string()));
@@ -199,7 +218,10 @@ pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunErro
     let mut log_stats = None;
     if let (Some(p), Some(w)) = (sink.take_log(), writer) {
         drop(p);
-        log_stats = Some(w.finish().map_err(|e| RunError::Setup(format!("run.mcap: {e}")))?);
+        log_stats = Some(
+            w.finish()
+                .map_err(|e| RunError::Setup(format!("run.mcap: {e}")))?,
+        );
     }
     let summary = summarize(plan, &sink, gw.stats(), gw.outcome().cloned(), log_stats);
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
@@ -220,16 +242,23 @@ fn run_rt<B: Bus + Send>(
     let done = AtomicBool::new(false);
     let mut result = Ok(());
     std::thread::scope(|s| {
-        let rt = std::thread::Builder::new().name("hilgate-rt".into()).spawn_scoped(s, || {
-            let _setup = realtime::apply(&realtime::RtOptions { fifo_priority: Some(80), cpu: None });
-            let r = realtime::run(gw, bus, stop, &mut tx, &counters);
-            done.store(true, Ordering::Release);
-            r
-        });
+        let rt = std::thread::Builder::new()
+            .name("hilgate-rt".into())
+            .spawn_scoped(s, || {
+                let _setup = realtime::apply(&realtime::RtOptions {
+                    fifo_priority: Some(80),
+                    cpu: None,
+                });
+                let r = realtime::run(gw, bus, stop, &mut tx, &counters);
+                done.store(true, Ordering::Release);
+                r
+            });
         let rt = match rt {
             Ok(h) => h,
             Err(e) => {
-                result = Err(RunError::Setup(format!("cannot start the real-time thread: {e}")));
+                result = Err(RunError::Setup(format!(
+                    "cannot start the real-time thread: {e}"
+                )));
                 return;
             }
         };
@@ -292,7 +321,10 @@ impl lockstep::SimNetwork for StopSim<'_> {
 }
 
 fn write(path: &Path, text: &str) -> Result<(), RunError> {
-    std::fs::write(path, text).map_err(|source| RunError::Folder { path: path.to_path_buf(), source })
+    std::fs::write(path, text).map_err(|source| RunError::Folder {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 fn summarize(
@@ -350,7 +382,14 @@ pub fn render(s: &Summary) -> String {
         "hilgate run: controller {}, trajectory {}, {} us cycle, {} on {}, seed {}\n",
         s.controller, s.trajectory, s.cycle_us, s.pacing, s.target, s.seed
     );
-    out += &format!("outcome: {}{}\n", s.outcome, s.fault.as_ref().map(|f| format!(" ({f})")).unwrap_or_default());
+    out += &format!(
+        "outcome: {}{}\n",
+        s.outcome,
+        s.fault
+            .as_ref()
+            .map(|f| format!(" ({f})"))
+            .unwrap_or_default()
+    );
     out += &format!(
         "motion {:.3} s, errors from {} (steady part {} s to {:.3} s):\n",
         s.motion_s, s.pose_source, s.steady_after_s, s.steady_until_s
@@ -371,7 +410,10 @@ pub fn render(s: &Summary) -> String {
             c.chain, c.chattering_index, c.peak_command, c.peak_drive_command
         );
     }
-    out += &format!("SYNCs {}, missed TPDOs {}, saturated commands {}\n", s.syncs, s.missed_tpdos, s.saturations);
+    out += &format!(
+        "SYNCs {}, missed TPDOs {}, saturated commands {}\n",
+        s.syncs, s.missed_tpdos, s.saturations
+    );
     out += &format!("run folder: {}\n", s.run_folder);
     out
 }

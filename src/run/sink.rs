@@ -3,8 +3,8 @@
 
 use canopen::{Frame, Instant};
 use runlog::{
-    ChainRecord, CycleRecord as LogCycle, DriveMode as LogMode, FrameRecord, Level, LogProducer, PoseRecord,
-    PoseSource, Record,
+    ChainRecord, CycleRecord as LogCycle, DriveMode as LogMode, FrameRecord, Level, LogProducer,
+    PoseRecord, PoseSource, Record,
 };
 
 use super::summary::SummaryBuilder;
@@ -29,7 +29,14 @@ fn us(t: Instant) -> u64 {
 
 impl RunSink {
     pub fn new(log: Option<LogProducer>, summary: SummaryBuilder, quiet: bool) -> RunSink {
-        RunSink { log, summary, outcome: None, quiet, warnings: 0, motion_started_at: None }
+        RunSink {
+            log,
+            summary,
+            outcome: None,
+            quiet,
+            warnings: 0,
+            motion_started_at: None,
+        }
     }
 
     pub fn warnings(&self) -> u64 {
@@ -58,7 +65,9 @@ impl RunSink {
             GatewayEvent::PhaseChanged { at, phase } => {
                 self.text(*at, Level::Info, 1, &format!("phase {phase:?}"));
             }
-            GatewayEvent::NodeSeen { at, node } => self.text(*at, Level::Info, 2, &format!("node {node} seen")),
+            GatewayEvent::NodeSeen { at, node } => {
+                self.text(*at, Level::Info, 2, &format!("node {node} seen"))
+            }
             GatewayEvent::NodeConfigured { at, node } => {
                 self.text(*at, Level::Info, 3, &format!("node {node} configured"))
             }
@@ -94,7 +103,11 @@ impl RunSink {
         if c.motion_cycle == Some(0) {
             self.motion_started_at = Some(c.sync_at);
         }
-        let compute_ns = c.computed_at.saturating_duration_since(c.sync_at).as_micros() * 1000;
+        let compute_ns = c
+            .computed_at
+            .saturating_duration_since(c.sync_at)
+            .as_micros()
+            * 1000;
         self.push(Record::Cycle(LogCycle {
             t_us: t,
             cycle: c.sync,
@@ -106,13 +119,23 @@ impl RunSink {
         }));
         let Some(_) = c.motion_cycle else { return };
         let pose = |which, q: [f64; 3]| {
-            Record::Pose(PoseRecord { t_us: t, which, y_mm: q[0] * 1e3, z_mm: q[1] * 1e3, beta_deg: q[2].to_degrees() })
+            Record::Pose(PoseRecord {
+                t_us: t,
+                which,
+                y_mm: q[0] * 1e3,
+                z_mm: q[1] * 1e3,
+                beta_deg: q[2].to_degrees(),
+            })
         };
         self.push(pose(PoseSource::Desired, c.output.desired_pose));
         if let Some(tr) = truth {
             self.push(pose(PoseSource::Actual, tr));
         }
-        if let Some(v) = c.input.vision.filter(|v| v.cycle + 1 >= c.motion_cycle.unwrap_or(0)) {
+        if let Some(v) = c
+            .input
+            .vision
+            .filter(|v| v.cycle + 1 >= c.motion_cycle.unwrap_or(0))
+        {
             self.push(pose(PoseSource::Measured, [v.y_m, v.z_m, v.beta_rad]));
         }
         for (i, ch) in c.output.chains.iter().enumerate() {

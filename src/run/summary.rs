@@ -140,9 +140,19 @@ impl SummaryBuilder {
             }
         }
         self.prev_desired = Some(r.output.desired_pose);
-        let cmd = [r.output.chains[0].u, r.output.chains[1].u, r.output.chains[2].u, r.output.torque_nm];
+        let cmd = [
+            r.output.chains[0].u,
+            r.output.chains[1].u,
+            r.output.chains[2].u,
+            r.output.torque_nm,
+        ];
         let ch = &r.output.chains;
-        let fb = [ch[0].u - ch[0].u_ff, ch[1].u - ch[1].u_ff, ch[2].u - ch[2].u_ff, r.output.torque_nm];
+        let fb = [
+            ch[0].u - ch[0].u_ff,
+            ch[1].u - ch[1].u_ff,
+            ch[2].u - ch[2].u_ff,
+            r.output.torque_nm,
+        ];
         if let (Some(p), Some(q)) = (self.prev_cmd, self.prev_fb) {
             for i in 0..4 {
                 self.tv[i] += (cmd[i] - p[i]).abs();
@@ -151,8 +161,8 @@ impl SummaryBuilder {
         }
         self.prev_cmd = Some(cmd);
         self.prev_fb = Some(fb);
-        for i in 0..4 {
-            self.peak[i] = self.peak[i].max(cmd[i].abs());
+        for (peak, c) in self.peak.iter_mut().zip(cmd) {
+            *peak = peak.max(c.abs());
         }
         for i in 0..3 {
             self.peak_drive[i] = self.peak_drive[i].max(f64::from(r.target_velocity[i]).abs());
@@ -162,7 +172,11 @@ impl SummaryBuilder {
     }
 
     fn errors(acc: &[Acc; 3]) -> PoseErrors {
-        PoseErrors { y: acc[0].stats(1e3), z: acc[1].stats(1e3), beta: acc[2].stats(180.0 / std::f64::consts::PI) }
+        PoseErrors {
+            y: acc[0].stats(1e3),
+            z: acc[1].stats(1e3),
+            beta: acc[2].stats(180.0 / std::f64::consts::PI),
+        }
     }
 
     /// Errors against the simulator's truth, if any was given.

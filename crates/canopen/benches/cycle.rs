@@ -13,24 +13,44 @@ use criterion::{Criterion, criterion_group, criterion_main};
 
 fn mapping(entries: &[(u16, u8, DataType)]) -> CompiledMapping {
     CompiledMapping::from_typed(
-        entries.iter().map(|&(i, b, t)| (MappingEntry::new(i, 0, b), t)),
+        entries
+            .iter()
+            .map(|&(i, b, t)| (MappingEntry::new(i, 0, b), t)),
     )
     .expect("valid mapping")
 }
 
 fn cycle(c: &mut Criterion) {
-    let rpdo_csv = mapping(&[(0x6040, 16, DataType::Unsigned16), (0x60FF, 32, DataType::Integer32)]);
-    let rpdo_cst = mapping(&[(0x6040, 16, DataType::Unsigned16), (0x6071, 16, DataType::Integer16)]);
-    let tpdo1 = mapping(&[(0x6041, 16, DataType::Unsigned16), (0x6064, 32, DataType::Integer32)]);
-    let tpdo2 = mapping(&[(0x606C, 32, DataType::Integer32), (0x6077, 16, DataType::Integer16)]);
+    let rpdo_csv = mapping(&[
+        (0x6040, 16, DataType::Unsigned16),
+        (0x60FF, 32, DataType::Integer32),
+    ]);
+    let rpdo_cst = mapping(&[
+        (0x6040, 16, DataType::Unsigned16),
+        (0x6071, 16, DataType::Integer16),
+    ]);
+    let tpdo1 = mapping(&[
+        (0x6041, 16, DataType::Unsigned16),
+        (0x6064, 32, DataType::Integer32),
+    ]);
+    let tpdo2 = mapping(&[
+        (0x606C, 32, DataType::Integer32),
+        (0x6077, 16, DataType::Integer16),
+    ]);
     // What the drives would send: encoded once, decoded every iteration.
     let mut rx = Vec::new();
     for node in 1..=4u16 {
         let t1 = tpdo1
-            .encode_frame(CanId::std(0x180 + node), &[Value::U16(0x1237), Value::I32(123_456 * node as i32)])
+            .encode_frame(
+                CanId::std(0x180 + node),
+                &[Value::U16(0x1237), Value::I32(123_456 * node as i32)],
+            )
             .unwrap();
         let t2 = tpdo2
-            .encode_frame(CanId::std(0x280 + node), &[Value::I32(-40_000), Value::I16(-12)])
+            .encode_frame(
+                CanId::std(0x280 + node),
+                &[Value::I32(-40_000), Value::I16(-12)],
+            )
             .unwrap();
         rx.push(t1);
         rx.push(t2);
@@ -43,11 +63,17 @@ fn cycle(c: &mut Criterion) {
             for node in 1..=3u16 {
                 let v = black_box(250_000i32 * node as i32);
                 frames[node as usize] = rpdo_csv
-                    .encode_frame(CanId::std(0x200 + node), &[Value::U16(0x000F), Value::I32(v)])
+                    .encode_frame(
+                        CanId::std(0x200 + node),
+                        &[Value::U16(0x000F), Value::I32(v)],
+                    )
                     .unwrap();
             }
             frames[4] = rpdo_cst
-                .encode_frame(CanId::std(0x204), &[Value::U16(0x000F), Value::I16(black_box(2_345))])
+                .encode_frame(
+                    CanId::std(0x204),
+                    &[Value::U16(0x000F), Value::I16(black_box(2_345))],
+                )
                 .unwrap();
             let mut acc = 0u64;
             for (i, f) in rx.iter().enumerate() {

@@ -37,7 +37,8 @@ fn drive_eds_loads_with_key_objects() {
     assert_eq!(od.bytes(0x1008, 0).unwrap(), b"hil-sim CiA 402 servo drive");
     assert_eq!(od.get_u32(0x6502, 0), Ok(0x38C));
     assert_eq!(od.get_i8(0x60C2, 2), Ok(-3));
-    assert_eq!(od.get_u32(0x6076, 0), Ok(3000));
+    // As [motor] rated_torque_mnm of config/default.toml (the gateway writes it at start-up).
+    assert_eq!(od.get_u32(0x6076, 0), Ok(100_000));
     let tw = od.entry(0x6071, 0).unwrap();
     assert_eq!(
         (tw.data_type(), tw.access(), tw.pdo_mappable()),

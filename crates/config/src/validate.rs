@@ -136,7 +136,10 @@ fn geometry(c: &mut Checker, config: &Config) {
     if c.issues.is_empty()
         && let Err(e) = config.geometry_si().inverse_kinematics(&config.home_pose())
     {
-        c.push("geometry.home_y_mm", format!("the home pose is outside the workspace: {e}"));
+        c.push(
+            "geometry.home_y_mm",
+            format!("the home pose is outside the workspace: {e}"),
+        );
     }
     // What the ranges above do not catch (e.g. R = r: legs 1 and 2 parallel, singular).
     if c.issues.is_empty()
@@ -450,10 +453,28 @@ fn simulation(c: &mut Checker, config: &Config) {
 
 fn safety(c: &mut Checker, config: &Config) {
     let s = &config.safety;
-    c.positive("safety.max_following_error_mm", s.max_following_error_mm, 1000.0);
-    c.positive("safety.max_slider_speed_mm_s", s.max_slider_speed_mm_s, 10_000.0);
-    c.int_range("safety.max_missed_tpdo_cycles", s.max_missed_tpdo_cycles.into(), 1, 1000);
+    c.positive(
+        "safety.max_following_error_mm",
+        s.max_following_error_mm,
+        1000.0,
+    );
+    c.positive(
+        "safety.max_slider_speed_mm_s",
+        s.max_slider_speed_mm_s,
+        10_000.0,
+    );
+    c.int_range(
+        "safety.max_missed_tpdo_cycles",
+        s.max_missed_tpdo_cycles.into(),
+        1,
+        1000,
+    );
     c.range("safety.stop_ramp_s", s.stop_ramp_s, 0.0, 60.0);
-    c.int_range("safety.safe_state_timeout_ms", s.safe_state_timeout_ms.into(), 1, 60_000);
+    c.int_range(
+        "safety.safe_state_timeout_ms",
+        s.safe_state_timeout_ms.into(),
+        1,
+        60_000,
+    );
     c.positive("safety.max_start_offset_mm", s.max_start_offset_mm, 1000.0);
 }

@@ -361,8 +361,9 @@ impl Plant {
         } else {
             0.0
         };
-        let rotor_inertia = [1, 2, 3, 4]
-            .map(|chain| screw.efficiency * perturbation.actual_motor(&config.motor_params_of(chain)).j);
+        let rotor_inertia = [1, 2, 3, 4].map(|chain| {
+            screw.efficiency * perturbation.actual_motor(&config.motor_params_of(chain)).j
+        });
         let modes = ModalAnalysis::new(&ModalInputs {
             mass: &rest.m,
             jacobian: &jac0,
@@ -386,7 +387,11 @@ impl Plant {
         let f0 = min_norm(&jac0, &rest.g)?;
         let z0 = cfg0.sliders();
         let drives = [0, 1, 2, 3].map(|i| {
-            let mut d = if i == 3 { drive4.clone() } else { drive.clone() };
+            let mut d = if i == 3 {
+                drive4.clone()
+            } else {
+                drive.clone()
+            };
             let s = z0[i] + chain.geometry_error[i] + f0[i] / k;
             d.place(chain.motor_angle(i, s));
             d

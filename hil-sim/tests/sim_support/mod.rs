@@ -19,7 +19,13 @@ pub fn config_with(tweaks: &[(&str, &str)]) -> Config {
         assert!(text.contains(from), "default.toml has no `{from}`");
         text = text.replacen(from, to, 1);
     }
-    hilgate_config::from_toml_str(&text, "test").expect("test configuration")
+    let config = hilgate_config::from_toml_str(&text, "test").expect("test configuration");
+    assert_eq!(
+        config.simulation.drive.encoder_increments_per_rev,
+        1 << 20,
+        "the tests' REV constant follows config/default.toml"
+    );
+    config
 }
 
 pub fn node(n: u8) -> NodeId {
