@@ -317,3 +317,44 @@ fn an_sdo_abort_during_configuration_names_node_and_object() {
     }
     drives_safe(&sim);
 }
+
+#[test]
+fn a_stop_request_ramps_down_and_disables_every_drive() {
+    // SIGINT/SIGTERM set the flag; in lockstep the gateway gets the request at the next step.
+    let config = load_default().unwrap();
+    let settings = Settings::from_config(&config, Pacing::Lockstep);
+    let mut gw = Gateway::new(
+        &config,
+        settings,
+        Hold {
+            cycles: 1_000_000,
+            ..Hold::default()
+        },
+    )
+    .unwrap();
+    let mut sim = hil_sim::sim::Simulator::new(&config, Instant::ZERO).unwrap();
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    struct StopAfter<'a>(&'a std::sync::atomic::AtomicBool, u64);
+    impl Observer for StopAfter<'_> {
+        fn event(&mut self, ev: &GatewayEvent, _truth: Option<[f64; 3]>) {
+            if let GatewayEvent::Cycle(c) = ev
+                && c.motion_cycle == Some(self.1)
+            {
+                self.0.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        }
+    }
+    let limit = Instant::ZERO + Duration::from_secs(60);
+    lockstep::run_until(
+        &mut gw,
+        &mut sim,
+        limit,
+        &mut StopAfter(&stop, 100),
+        Some(&stop),
+    )
+    .unwrap();
+    assert_eq!(gw.outcome(), Some(&Outcome::Stopped));
+    // The law's ramp (10 cycles here) and nothing more ran after the request.
+    assert!(gw.stats().motion_cycles < 120, "{:?}", gw.stats());
+    drives_safe(&sim);
+}

@@ -22,7 +22,7 @@ pub(crate) struct RunArgs {
     #[arg(long, value_name = "circle|table1|FILE")]
     trajectory: Option<String>,
     /// Stop (ramped) after this much motion (s); default: the whole trajectory.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
     duration_s: Option<f64>,
     /// Seed of the simulation (disturbance, noise, faults).
     #[arg(long)]

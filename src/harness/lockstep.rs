@@ -83,6 +83,19 @@ pub fn run<L: CycleLaw, S: SimNetwork>(
     limit: Instant,
     observer: &mut impl Observer,
 ) -> Result<Instant, LockstepError> {
+    run_until(gateway, sim, limit, observer, None)
+}
+
+/// [`run`], with a stop request: once `stop` is set (SIGINT/SIGTERM), the gateway is asked
+/// for a controlled stop at the next step and the run goes on until it is done.
+pub fn run_until<L: CycleLaw, S: SimNetwork>(
+    gateway: &mut Gateway<L>,
+    sim: &mut S,
+    limit: Instant,
+    observer: &mut impl Observer,
+    stop: Option<&std::sync::atomic::AtomicBool>,
+) -> Result<Instant, LockstepError> {
+    let mut stop_sent = false;
     let clock = VirtualClock::new(Instant::ZERO);
     let hub = MemoryBus::lockstep(clock.clone());
     let mut gw_bus = hub.endpoint();
@@ -120,6 +133,11 @@ pub fn run<L: CycleLaw, S: SimNetwork>(
         }
         if gateway.phase() == Phase::Done {
             return Ok(now);
+        }
+        if !stop_sent && stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
+            stop_sent = true;
+            gateway.request_stop(now);
+            continue;
         }
         let next = canopen::time::earliest(gateway.poll_timeout(), sim.poll_timeout());
         let Some(next) = next else {

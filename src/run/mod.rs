@@ -176,13 +176,7 @@ pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunErro
             let mut sim = hil_sim::sim::Simulator::new(&plan.config, Instant::ZERO)
                 .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
             let limit = Instant::ZERO + Duration::from_secs(24 * 3600);
-            // A stop request in lockstep: checked between cycles by a tiny observer wrapper.
-            let mut obs = StopAware {
-                sink: &mut sink,
-                stop: &stop,
-                requested: false,
-            };
-            let run = lockstep::run(&mut gw, &mut StopSim { sim: &mut sim }, limit, &mut obs);
+            let run = lockstep::run_until(&mut gw, &mut sim, limit, &mut sink, Some(&stop));
             if let Err(e) = run {
                 return Err(RunError::Transport(e.to_string()));
             }
@@ -277,47 +271,6 @@ fn run_rt<B: Bus + Send>(
         }
     });
     result
-}
-
-struct StopAware<'a> {
-    sink: &'a mut RunSink,
-    stop: &'a AtomicBool,
-    requested: bool,
-}
-
-impl lockstep::Observer for StopAware<'_> {
-    fn frame(&mut self, at: Instant, dir: lockstep::Direction, frame: &canopen::Frame) {
-        self.sink.frame(at, dir, frame);
-    }
-    fn event(&mut self, event: &crate::gateway::GatewayEvent, truth: Option<[f64; 3]>) {
-        self.sink.event(event, truth);
-        if !self.requested && self.stop.load(Ordering::Relaxed) {
-            self.requested = true;
-        }
-    }
-}
-
-struct StopSim<'a> {
-    sim: &'a mut hil_sim::sim::Simulator,
-}
-
-impl lockstep::SimNetwork for StopSim<'_> {
-    fn handle_frame(&mut self, now: Instant, frame: &canopen::Frame) {
-        self.sim.handle_frame(now, frame);
-    }
-    fn handle_timeout(&mut self, now: Instant) {
-        self.sim.handle_timeout(now);
-    }
-    fn poll_transmit(&mut self) -> Option<canopen::Frame> {
-        self.sim.poll_transmit()
-    }
-    fn poll_timeout(&self) -> Option<Instant> {
-        self.sim.poll_timeout()
-    }
-    fn true_pose(&self) -> Option<[f64; 3]> {
-        let p = self.sim.true_pose();
-        Some([p.y, p.z, p.beta])
-    }
 }
 
 fn write(path: &Path, text: &str) -> Result<(), RunError> {

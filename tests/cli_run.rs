@@ -1,0 +1,163 @@
+//! `hilgate run` end to end on the embedded default (in-process hil-sim, lockstep): the JSON
+//! summary, the run folder with its MCAP log, the safety reaction of a law that cannot track,
+//! and bad input.
+
+use std::process::{Command, Output};
+
+fn hilgate(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_hilgate"))
+        .args(args)
+        .output()
+        .expect("run hilgate")
+}
+
+fn out_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("hilgate-run-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn a_short_circle_writes_the_summary_and_the_log() {
+    let out = out_dir("circle");
+    let o = hilgate(&[
+        "run",
+        "--duration-s",
+        "2",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+        "--name",
+        "c",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    assert_eq!(s["controller"], "bio");
+    assert_eq!(s["cycle_us"], 2000);
+    assert_eq!(s["outcome"], "completed", "{s}");
+    assert!(s["steady_after_s"].is_f64());
+    for axis in ["y", "z", "beta"] {
+        for k in ["max_abs", "rms", "steady_max_abs", "steady_rms"] {
+            assert!(
+                s[axis][k].as_f64().is_some_and(f64::is_finite),
+                "{axis}.{k}: {s}"
+            );
+        }
+    }
+    // Two seconds of a circle that starts with its approach: tracked well within 0.5 mm.
+    assert!(s["y"]["max_abs"].as_f64().unwrap() < 0.5, "{s}");
+    let chains = s["chains"].as_array().unwrap();
+    assert_eq!(chains.len(), 4);
+    for c in chains {
+        assert!(c["chattering_index"].as_f64().is_some());
+        assert!(c["peak_command"].as_f64().unwrap() > 0.0, "{c}");
+    }
+    let folder = std::path::PathBuf::from(s["run_folder"].as_str().unwrap());
+    for f in ["summary.json", "summary.txt", "config.toml", "run.mcap"] {
+        assert!(
+            folder.join(f).is_file(),
+            "{f} missing in {}",
+            folder.display()
+        );
+    }
+    let info = hilgate(&[
+        "mcap",
+        "info",
+        folder.join("run.mcap").to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        info.status.success(),
+        "{}",
+        String::from_utf8_lossy(&info.stderr)
+    );
+    let text = String::from_utf8_lossy(&info.stdout);
+    for topic in [
+        "/can/frames",
+        "/pose/desired",
+        "/pose/actual",
+        "/chain/1",
+        "/chain/4",
+        "/cycle",
+        "/events",
+    ] {
+        assert!(text.contains(topic), "{topic} not in {text}");
+    }
+}
+
+#[test]
+fn a_law_that_cannot_track_is_stopped_by_the_following_error_limit() {
+    let out = out_dir("paper");
+    let o = hilgate(&[
+        "run",
+        "--controller",
+        "paper",
+        "--duration-s",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+        "--no-mcap",
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("following error"), "{err}");
+}
+
+#[test]
+fn bad_run_options_are_bad_input() {
+    for (args, needle) in [
+        (vec!["run", "--controller", "fuzzy"], "--controller"),
+        (
+            vec!["run", "--trajectory", "/nonexistent/path.toml"],
+            "--trajectory",
+        ),
+        (vec!["run", "--duration-s", "-1"], "--duration-s"),
+        (
+            vec!["run", "--lockstep", "--realtime"],
+            "cannot be used with",
+        ),
+    ] {
+        let o = hilgate(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
+
+#[test]
+fn lockstep_runs_are_bit_identical() {
+    let a = hilgate(&[
+        "run",
+        "--duration-s",
+        "1",
+        "--json",
+        "--no-mcap",
+        "--out",
+        out_dir("a").to_str().unwrap(),
+        "--name",
+        "x",
+    ]);
+    let b = hilgate(&[
+        "run",
+        "--duration-s",
+        "1",
+        "--json",
+        "--no-mcap",
+        "--out",
+        out_dir("b").to_str().unwrap(),
+        "--name",
+        "x",
+    ]);
+    let strip = |o: &Output| {
+        let mut v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        v.as_object_mut().unwrap().remove("run_folder");
+        v
+    };
+    assert_eq!(strip(&a), strip(&b));
+}
