@@ -81,9 +81,7 @@ fn the_dbc_describes_the_configured_pdos() {
     let inc = f64::from(c.motor.encoder_increments_per_rev);
     let rated4 = f64::from(c.motor_of(4).rated_torque_mnm) * 1e-3;
     let rated = f64::from(c.motor.rated_torque_mnm) * 1e-3;
-    let cob = |tx: bool, n: u8, node: u8| {
-        (if tx { 0x180 } else { 0x200 }) + 0x100 * (u16::from(n) - 1) + u16::from(node)
-    };
+    let cob = |tx: bool, n: u8, node: u8| hilgate_config::default_cob_id(n, node, tx);
     for d in &c.canopen.drive {
         let set = match d.mode {
             DriveMode::Csv => &c.canopen.pdo.csv,

@@ -68,12 +68,7 @@ impl Decoder {
         eds: &Eds,
     ) {
         for p in pdos {
-            let n = u16::from(p.number - 1);
-            let cob = if tx {
-                0x180 + 0x100 * n
-            } else {
-                0x200 + 0x100 * n
-            } + u16::from(node);
+            let cob = p.cob_id(node, tx);
             let kind = if tx { "TPDO" } else { "RPDO" };
             let fields = p
                 .map

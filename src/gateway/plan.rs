@@ -110,10 +110,7 @@ fn pdo_writes(node: NodeId, set: &PdoSet, ops: &mut Vec<SdoOp>) -> Result<(), St
             } else {
                 PdoId::rpdo(number.into())
             };
-            // The predefined connection set: TPDOn 0x180 + 0x100 (n - 1) + node, RPDOn 0x200 + ...
-            let base: u16 = if tx { 0x180 } else { 0x200 };
-            let can =
-                canopen::CanId::std(base + 0x100 * (u16::from(number) - 1) + u16::from(node.get()));
+            let can = canopen::CanId::std(hilgate_config::default_cob_id(number, node.get(), tx));
             let cob = PdoCobId::new(can, true);
             match list.iter().find(|p| p.number == number) {
                 Some(p) => {

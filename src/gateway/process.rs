@@ -42,8 +42,7 @@ pub(crate) struct Pdo {
 
 impl Pdo {
     pub(crate) fn compile(node: u8, p: &PdoConfig, tx: bool) -> Result<Pdo, String> {
-        let n = u16::from(p.number - 1);
-        let cob = if tx { 0x180 } else { 0x200 } + 0x100 * n + u16::from(node);
+        let cob = p.cob_id(node, tx);
         let entries: Vec<MappingEntry> = p
             .map
             .iter()

@@ -19,7 +19,7 @@ mod validate;
 pub use error::{ConfigError, Issue};
 pub use faults::{FaultClock, FaultKind, SimFault};
 pub use load::{DEFAULT_TOML, from_toml_str, load_default, load_file};
-pub use pdo::{BusLoad, MapEntry, PdoConfig, PdoLayout, PdoSet};
+pub use pdo::{BusLoad, MapEntry, PdoConfig, PdoLayout, PdoSet, default_cob_id};
 pub use schema::*;
 pub use simulation::*;
 pub use trajectory::*;

@@ -90,7 +90,19 @@ pub struct PdoConfig {
     pub map: Vec<MapEntry>,
 }
 
+/// The COB-ID of PDO `number` (1..=4) of `node` in the predefined connection set (CiA 301):
+/// TPDOn = 0x180 + 0x100 (n - 1) + node, RPDOn = 0x200 + 0x100 (n - 1) + node.
+pub fn default_cob_id(number: u8, node: u8, tx: bool) -> u16 {
+    let base: u16 = if tx { 0x180 } else { 0x200 };
+    base + 0x100 * (u16::from(number.clamp(1, 4)) - 1) + u16::from(node)
+}
+
 impl PdoConfig {
+    /// This PDO's COB-ID on `node` ([`default_cob_id`]).
+    pub fn cob_id(&self, node: u8, tx: bool) -> u16 {
+        default_cob_id(self.number, node, tx)
+    }
+
     /// Bytes on the wire.
     pub fn len_bytes(&self) -> usize {
         let bits: usize = self.map.iter().map(|e| usize::from(e.bits)).sum();

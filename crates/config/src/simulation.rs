@@ -15,8 +15,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::Issue;
 use crate::schema::Config;
+use crate::validate::Checker;
 
 /// The simulated plant (hil-sim) and the run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -145,54 +145,17 @@ impl SimulationConfig {
 }
 
 /// Collects issues for the keys of `[simulation]`'s sub-tables and new keys.
-struct Issues<'a>(&'a mut Vec<Issue>);
-
-impl Issues<'_> {
-    fn push(&mut self, key: &str, message: String) {
-        self.0.push(Issue {
-            key: key.to_string(),
-            message,
-        });
-    }
-
-    /// `min <= v <= max` and finite.
-    fn range(&mut self, key: &str, v: f64, min: f64, max: f64) {
-        if !v.is_finite() || v < min || v > max {
-            self.push(
-                key,
-                format!("{v} is outside the allowed range {min} ..= {max}"),
-            );
-        }
-    }
-
-    /// `0 < v <= max` and finite.
-    fn positive(&mut self, key: &str, v: f64, max: f64) {
-        if !v.is_finite() || v <= 0.0 || v > max {
-            self.push(key, format!("{v} must be greater than 0 and at most {max}"));
-        }
-    }
-
-    fn int_range(&mut self, key: &str, v: u64, min: u64, max: u64) {
-        if v < min || v > max {
-            self.push(
-                key,
-                format!("{v} is outside the allowed range {min} ..= {max}"),
-            );
-        }
-    }
-
-    fn each(&mut self, key: &str, values: &[f64; 4], min: f64, max: f64) {
-        for (i, v) in values.iter().enumerate() {
-            self.range(&format!("{key}[{i}]"), *v, min, max);
-        }
+/// `key[i]` in `min ..= max` for each of four values.
+fn each(c: &mut Checker, key: &str, values: &[f64; 4], min: f64, max: f64) {
+    for (i, v) in values.iter().enumerate() {
+        c.range(&format!("{key}[{i}]"), *v, min, max);
     }
 }
 
 /// Checks the keys the simulator added to `[simulation]` (the original four are checked in
 /// `validate.rs`); every message names the key and the allowed range.
-pub(crate) fn check_simulation(config: &Config, issues: &mut Vec<Issue>) {
+pub(crate) fn check_simulation(config: &Config, c: &mut Checker) {
     let s = &config.simulation;
-    let mut c = Issues(issues);
     c.int_range(
         "simulation.dynamics_update_us",
         s.dynamics_update_us.into(),
@@ -271,7 +234,8 @@ pub(crate) fn check_simulation(config: &Config, issues: &mut Vec<Issue>) {
     ] {
         c.range(key, v, -50.0, 100.0);
     }
-    c.each(
+    each(
+        c,
         "simulation.perturbation.geometry_error_mm",
         &p.geometry_error_mm,
         -5.0,
@@ -279,8 +243,9 @@ pub(crate) fn check_simulation(config: &Config, issues: &mut Vec<Issue>) {
     );
 
     let f = &s.friction;
-    c.each("simulation.friction.coulomb_n", &f.coulomb_n, 0.0, 1e4);
-    c.each(
+    each(c, "simulation.friction.coulomb_n", &f.coulomb_n, 0.0, 1e4);
+    each(
+        c,
         "simulation.friction.viscous_n_s_per_m",
         &f.viscous_n_s_per_m,
         0.0,

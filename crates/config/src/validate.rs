@@ -4,13 +4,13 @@
 use crate::error::Issue;
 use crate::schema::{Config, DriveMode};
 
-/// Collects issues with their key paths.
-struct Checker {
-    issues: Vec<Issue>,
+/// Collects issues with their key paths (shared by the section checks of this crate).
+pub(crate) struct Checker {
+    pub(crate) issues: Vec<Issue>,
 }
 
 impl Checker {
-    fn push(&mut self, key: impl Into<String>, message: impl Into<String>) {
+    pub(crate) fn push(&mut self, key: impl Into<String>, message: impl Into<String>) {
         self.issues.push(Issue {
             key: key.into(),
             message: message.into(),
@@ -18,7 +18,7 @@ impl Checker {
     }
 
     /// `min <= v <= max` and finite.
-    fn range(&mut self, key: &str, v: f64, min: f64, max: f64) {
+    pub(crate) fn range(&mut self, key: &str, v: f64, min: f64, max: f64) {
         if !v.is_finite() || v < min || v > max {
             self.push(
                 key,
@@ -28,13 +28,13 @@ impl Checker {
     }
 
     /// `0 < v <= max` and finite.
-    fn positive(&mut self, key: &str, v: f64, max: f64) {
+    pub(crate) fn positive(&mut self, key: &str, v: f64, max: f64) {
         if !v.is_finite() || v <= 0.0 || v > max {
             self.push(key, format!("{v} must be greater than 0 and at most {max}"));
         }
     }
 
-    fn int_range(&mut self, key: &str, v: u64, min: u64, max: u64) {
+    pub(crate) fn int_range(&mut self, key: &str, v: u64, min: u64, max: u64) {
         if v < min || v > max {
             self.push(
                 key,
@@ -425,7 +425,7 @@ fn pdo_layout(c: &mut Checker, config: &Config) {
 }
 
 fn simulation(c: &mut Checker, config: &Config) {
-    crate::simulation::check_simulation(config, &mut c.issues);
+    crate::simulation::check_simulation(config, c);
     let s = &config.simulation;
     c.range(
         "simulation.disturbance_amplitude",
