@@ -358,3 +358,22 @@ fn a_stop_request_ramps_down_and_disables_every_drive() {
     assert!(gw.stats().motion_cycles < 120, "{:?}", gw.stats());
     drives_safe(&sim);
 }
+
+#[test]
+fn a_drive_that_reboots_during_the_run_stops_it() {
+    let config = with_fault(hilgate_config::FaultKind::DriveReboot, 0.2, 4);
+    let (gw, sim, _log) = run(
+        &config,
+        Hold {
+            cycles: 2000,
+            ..Hold::default()
+        },
+    );
+    assert_eq!(
+        gw.outcome(),
+        Some(&Outcome::Faulted(GatewayFault::NodeRebooted { node: 4 })),
+        "{:?}",
+        gw.outcome()
+    );
+    drives_safe(&sim);
+}

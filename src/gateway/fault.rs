@@ -46,6 +46,10 @@ pub enum GatewayFault {
     NotOperational { node: u8, waited_ms: u64 },
     #[error("chain {chain} (node {node}) could not be enabled: {reason}")]
     Enable { chain: u8, node: u8, reason: String },
+    #[error(
+        "node {node} rebooted during the run (boot-up received): its PDO configuration is lost"
+    )]
+    NodeRebooted { node: u8 },
     #[error("heartbeat of node {node} lost (no heartbeat for {timeout_ms} ms)")]
     HeartbeatLost { node: u8, timeout_ms: u64 },
     #[error("emergency from node {node}: 0x{code:04X} {text}")]

@@ -245,6 +245,8 @@ struct DriveIo {
     velocity_inc_s: i32,
     torque_permille: i16,
     missed: u32,
+    /// Rebooted or silent: no TPDOs to wait for, no safe state to wait for.
+    lost: bool,
     seq: Sequencer,
     controlword: u16,
 }
@@ -365,6 +367,7 @@ impl<L: CycleLaw> Gateway<L> {
                 velocity_inc_s: 0,
                 torque_permille: 0,
                 missed: 0,
+                lost: false,
                 seq: Sequencer::new(seq_cfg),
                 controlword: 0,
             });
@@ -498,7 +501,7 @@ impl<L: CycleLaw> Gateway<L> {
         let complete = self
             .drives
             .iter()
-            .all(|d| d.received & d.expected == d.expected);
+            .all(|d| d.lost || d.received & d.expected == d.expected);
         if self.open.is_some() && complete && self.settings.pacing == Pacing::Lockstep {
             self.compute(now);
         }
@@ -654,6 +657,27 @@ impl<L: CycleLaw> Gateway<L> {
         }
         self.outcome = Some(outcome);
         self.set_phase(now, Phase::SafeStop);
+        if kind == ShutdownKind::QuickStop {
+            // Do not wait for the next cycle (its TPDOs may never come): quick stop now, with
+            // every target zero. The sequencers take over from the next cycle on.
+            for d in &mut self.drives {
+                d.controlword = canopen::cia402::Controlword::QUICK_STOP.0;
+                let target = match d.mode {
+                    DriveMode::Csv => Value::I32(0),
+                    DriveMode::Cst => Value::I16(0),
+                };
+                let cw = Value::U16(d.controlword);
+                let frame = process::encode(&d.rpdo, &[(d.cw_field, cw), (d.target_field, target)]);
+                let _ = self.tx.push_back(frame);
+            }
+        }
+    }
+
+    /// Marks the drive on `node` lost (rebooted, or its heartbeat timed out).
+    fn mark_lost(&mut self, node: NodeId) {
+        if let Some(d) = self.drives.iter_mut().find(|d| d.node == node) {
+            d.lost = true;
+        }
     }
 
     /// Drains the services' events and moves the phases on.
@@ -664,14 +688,8 @@ impl<L: CycleLaw> Gateway<L> {
                     if matches!(self.phase, Phase::Boot) {
                         self.mark_present(now, node);
                     } else if self.phase != Phase::Done {
-                        self.fault(
-                            now,
-                            GatewayFault::HeartbeatLost {
-                                node: node.get(),
-                                timeout_ms: 0,
-                            },
-                        );
-                        self.warn(now, format!("node {node} rebooted during the run"));
+                        self.mark_lost(node);
+                        self.fault(now, GatewayFault::NodeRebooted { node: node.get() });
                     }
                 }
                 NmtMasterEvent::StateChanged { .. } | NmtMasterEvent::InvalidState { .. } => {}
@@ -682,6 +700,7 @@ impl<L: CycleLaw> Gateway<L> {
                 HeartbeatEvent::Started { node, .. } => self.mark_present(now, node),
                 HeartbeatEvent::TimedOut { node, timeout, .. } => {
                     if !matches!(self.phase, Phase::Boot | Phase::Configure | Phase::Done) {
+                        self.mark_lost(node);
                         self.fault(
                             now,
                             GatewayFault::HeartbeatLost {
@@ -777,7 +796,7 @@ impl<L: CycleLaw> Gateway<L> {
             && let Some(d) = self
                 .drives
                 .iter()
-                .find(|d| !matches!(d.seq.status(), SequencerStatus::Safe { .. }))
+                .find(|d| !d.lost && !matches!(d.seq.status(), SequencerStatus::Safe { .. }))
         {
             let waited_ms = self.settings.safe_state_timeout.as_millis();
             let node = d.node.get();
@@ -1100,7 +1119,7 @@ impl<L: CycleLaw> Gateway<L> {
             && self
                 .drives
                 .iter()
-                .all(|d| matches!(d.seq.status(), SequencerStatus::Safe { .. }))
+                .all(|d| d.lost || matches!(d.seq.status(), SequencerStatus::Safe { .. }))
         {
             let outcome = self.outcome.take().unwrap_or(Outcome::Stopped);
             self.send_rpdos(&output, motion_cycle, open, now, &input, missed);
