@@ -29,13 +29,8 @@ pub struct SocketCanBus {
 impl SocketCanBus {
     /// Opens and configures the socket; fails if the interface is missing or down.
     pub fn open(cfg: SocketCanConfig) -> Result<Self, BusError> {
-        let mut core = Core::new(cfg)?;
-        let sock = open_socket(&core)?;
-        core.last_at = core.now();
-        Ok(Self {
-            sock: Some(sock),
-            core,
-        })
+        let (sock, core) = super::open_now(cfg, open_socket)?;
+        Ok(Self { sock, core })
     }
 
     /// Like [`open`](Self::open), but an interface that is missing or down is not an error:
@@ -43,38 +38,14 @@ impl SocketCanBus {
     /// (first attempt on first use). Other failures (no CAN support in the kernel, bad
     /// options) are still errors.
     pub fn open_lazy(cfg: SocketCanConfig) -> Result<Self, BusError> {
-        let mut core = Core::new(cfg)?;
-        match open_socket(&core) {
-            Ok(sock) => Ok(Self {
-                sock: Some(sock),
-                core,
-            }),
-            Err(e) if e.is_link_error() => {
-                core.start_down(&e);
-                Ok(Self { sock: None, core })
-            }
-            Err(e) => Err(e),
-        }
+        let (sock, core) = super::open_lazily(cfg, open_socket)?;
+        Ok(Self { sock, core })
     }
 
     /// Closes the socket and opens it again now, whatever the backoff says (and resets a
     /// given-up policy). On failure the bus stays down and automatic attempts resume.
     pub fn reopen(&mut self) -> Result<(), BusError> {
-        self.sock = None;
-        match open_socket(&self.core) {
-            Ok(sock) => {
-                self.sock = Some(sock);
-                self.core.reopened();
-                Ok(())
-            }
-            Err(e) => {
-                if let Some(d) = self.core.down.as_mut() {
-                    d.gave_up = false;
-                    d.attempts = 0;
-                }
-                Err(self.core.reopen_failed(e))
-            }
-        }
+        super::reopen_now(&mut self.sock, &mut self.core, open_socket)
     }
 
     /// Whether the socket is open (not waiting to be reopened).

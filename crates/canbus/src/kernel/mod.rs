@@ -309,6 +309,58 @@ struct Core {
     state: BusState,
 }
 
+/// Opens the socket of a shell now; `open` makes its kind of socket (blocking or tokio).
+fn open_now<S>(
+    cfg: SocketCanConfig,
+    open: impl Fn(&Core) -> Result<S, BusError>,
+) -> Result<(Option<S>, Core), BusError> {
+    let mut core = Core::new(cfg)?;
+    let sock = open(&core)?;
+    core.last_at = core.now();
+    Ok((Some(sock), core))
+}
+
+/// Like [`open_now`], but a missing or down interface starts the shell disconnected (it
+/// connects by its reopen policy); other failures are still errors.
+fn open_lazily<S>(
+    cfg: SocketCanConfig,
+    open: impl Fn(&Core) -> Result<S, BusError>,
+) -> Result<(Option<S>, Core), BusError> {
+    let mut core = Core::new(cfg)?;
+    match open(&core) {
+        Ok(sock) => Ok((Some(sock), core)),
+        Err(e) if e.is_link_error() => {
+            core.start_down(&e);
+            Ok((None, core))
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// Closes `sock` and opens it again now, whatever the backoff says (a given-up policy is
+/// reset); on failure the shell stays down and automatic attempts resume.
+fn reopen_now<S>(
+    sock: &mut Option<S>,
+    core: &mut Core,
+    open: impl Fn(&Core) -> Result<S, BusError>,
+) -> Result<(), BusError> {
+    *sock = None;
+    match open(core) {
+        Ok(s) => {
+            *sock = Some(s);
+            core.reopened();
+            Ok(())
+        }
+        Err(e) => {
+            if let Some(d) = core.down.as_mut() {
+                d.gave_up = false;
+                d.attempts = 0;
+            }
+            Err(core.reopen_failed(e))
+        }
+    }
+}
+
 impl Core {
     fn new(cfg: SocketCanConfig) -> Result<Self, BusError> {
         let iface = IfaceName::new(&cfg.iface).ok_or_else(|| BusError::Io {

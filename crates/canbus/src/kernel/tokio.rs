@@ -63,49 +63,20 @@ fn sleep_for(d: canopen::Duration) -> tokio::time::Sleep {
 impl TokioCanBus {
     /// Opens and configures the socket; must run inside a tokio runtime with I/O enabled.
     pub fn open(cfg: SocketCanConfig) -> Result<Self, BusError> {
-        let mut core = Core::new(cfg)?;
-        let sock = open_socket(&core)?;
-        core.last_at = core.now();
-        Ok(Self {
-            sock: Some(sock),
-            core,
-        })
+        let (sock, core) = super::open_now(cfg, open_socket)?;
+        Ok(Self { sock, core })
     }
 
     /// Like [`open`](Self::open) but starts disconnected if the interface is missing or down
     /// (see [`SocketCanBus::open_lazy`](super::SocketCanBus::open_lazy)).
     pub fn open_lazy(cfg: SocketCanConfig) -> Result<Self, BusError> {
-        let mut core = Core::new(cfg)?;
-        match open_socket(&core) {
-            Ok(sock) => Ok(Self {
-                sock: Some(sock),
-                core,
-            }),
-            Err(e) if e.is_link_error() => {
-                core.start_down(&e);
-                Ok(Self { sock: None, core })
-            }
-            Err(e) => Err(e),
-        }
+        let (sock, core) = super::open_lazily(cfg, open_socket)?;
+        Ok(Self { sock, core })
     }
 
     /// Closes and reopens the socket now, whatever the backoff says.
     pub fn reopen(&mut self) -> Result<(), BusError> {
-        self.sock = None;
-        match open_socket(&self.core) {
-            Ok(sock) => {
-                self.sock = Some(sock);
-                self.core.reopened();
-                Ok(())
-            }
-            Err(e) => {
-                if let Some(d) = self.core.down.as_mut() {
-                    d.gave_up = false;
-                    d.attempts = 0;
-                }
-                Err(self.core.reopen_failed(e))
-            }
-        }
+        super::reopen_now(&mut self.sock, &mut self.core, open_socket)
     }
 
     fn maybe_reopen(&mut self) {
