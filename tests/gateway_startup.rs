@@ -55,9 +55,19 @@ impl Observer for Log {
 }
 
 fn run(config: &Config, law: Hold) -> (Gateway<Hold>, hil_sim::sim::Simulator, Log) {
-    let settings = Settings::from_config(config, Pacing::Lockstep);
-    let mut gw = Gateway::new(config, settings, law).expect("gateway");
-    let mut sim = hil_sim::sim::Simulator::new(config, Instant::ZERO).expect("simulator");
+    run_with(config, config, law)
+}
+
+/// The gateway configured by `gw_config` against a simulator configured by `sim_config` (they
+/// differ where a test makes the network disagree with the gateway's expectations).
+fn run_with(
+    gw_config: &Config,
+    sim_config: &Config,
+    law: Hold,
+) -> (Gateway<Hold>, hil_sim::sim::Simulator, Log) {
+    let settings = Settings::from_config(gw_config, Pacing::Lockstep);
+    let mut gw = Gateway::new(gw_config, settings, law).expect("gateway");
+    let mut sim = hil_sim::sim::Simulator::new(sim_config, Instant::ZERO).expect("simulator");
     let mut log = Log::default();
     let limit = Instant::ZERO + Duration::from_secs(60);
     lockstep::run(&mut gw, &mut sim, limit, &mut log).expect("lockstep run ends");
@@ -125,22 +135,14 @@ fn a_missing_node_is_named() {
     gw_config.canopen.drive[2].node_id = 9;
     config.canopen.boot_timeout_ms = 500;
     gw_config.canopen.boot_timeout_ms = 500;
-    let settings = Settings::from_config(&gw_config, Pacing::Lockstep);
-    let mut gw = Gateway::new(&gw_config, settings, Hold::default()).unwrap();
-    let mut sim = hil_sim::sim::Simulator::new(&config, Instant::ZERO).unwrap();
-    lockstep::run(
-        &mut gw,
-        &mut sim,
-        Instant::ZERO + Duration::from_secs(10),
-        &mut lockstep::Ignore,
-    )
-    .unwrap();
+    let (gw, sim, _log) = run_with(&gw_config, &config, Hold::default());
     match gw.outcome() {
         Some(Outcome::Faulted(GatewayFault::MissingNodes { nodes, .. })) => {
             assert_eq!(nodes, &vec![9])
         }
         other => panic!("expected missing node 9, got {other:?}"),
     }
+    drives_safe(&sim);
 }
 
 #[test]
@@ -148,16 +150,7 @@ fn a_wrong_identity_stops_start_up_with_nothing_enabled() {
     let config = load_default().unwrap();
     let mut gw_config = config.clone();
     gw_config.canopen.drive[1].product_code = 0x0004_0999;
-    let settings = Settings::from_config(&gw_config, Pacing::Lockstep);
-    let mut gw = Gateway::new(&gw_config, settings, Hold::default()).unwrap();
-    let mut sim = hil_sim::sim::Simulator::new(&config, Instant::ZERO).unwrap();
-    lockstep::run(
-        &mut gw,
-        &mut sim,
-        Instant::ZERO + Duration::from_secs(10),
-        &mut lockstep::Ignore,
-    )
-    .unwrap();
+    let (gw, sim, _log) = run_with(&gw_config, &config, Hold::default());
     match gw.outcome() {
         Some(Outcome::Faulted(
             f @ GatewayFault::Identity {
@@ -292,16 +285,7 @@ fn an_sdo_abort_during_configuration_names_node_and_object() {
     config.canopen.pdo.csv.rpdo[0]
         .map
         .push("0x6041:0x00:16".parse().unwrap());
-    let settings = Settings::from_config(&config, Pacing::Lockstep);
-    let mut gw = Gateway::new(&config, settings, Hold::default()).unwrap();
-    let mut sim = hil_sim::sim::Simulator::new(&load_default().unwrap(), Instant::ZERO).unwrap();
-    lockstep::run(
-        &mut gw,
-        &mut sim,
-        Instant::ZERO + Duration::from_secs(10),
-        &mut lockstep::Ignore,
-    )
-    .unwrap();
+    let (gw, sim, _log) = run_with(&config, &load_default().unwrap(), Hold::default());
     match gw.outcome() {
         Some(Outcome::Faulted(
             f @ GatewayFault::Configure {

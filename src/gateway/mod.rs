@@ -293,7 +293,6 @@ pub struct Gateway<L: CycleLaw> {
     open: Option<OpenCycle>,
     sync_count: u64,
     motion_cycle: u64,
-    last_output: LawOutput,
     outcome: Option<Outcome>,
     stop_requested: bool,
     stats: GatewayStats,
@@ -431,7 +430,6 @@ impl<L: CycleLaw> Gateway<L> {
             open: None,
             sync_count: 0,
             motion_cycle: 0,
-            last_output: LawOutput::default(),
             outcome: None,
             stop_requested: false,
             stats: GatewayStats::default(),
@@ -1183,17 +1181,14 @@ impl<L: CycleLaw> Gateway<L> {
                 self.fault(now, f);
                 return;
             }
-            let fe_mm = output.following_error_rad[i].abs() / self.mm_to_rad;
-            if fe_mm.is_nan() || fe_mm > self.settings.max_following_error_rad / self.mm_to_rad {
-                let limit_mm = self.settings.max_following_error_rad / self.mm_to_rad;
-                self.fault(
-                    now,
-                    GatewayFault::FollowingError {
-                        chain: d.chain,
-                        error_mm: fe_mm,
-                        limit_mm,
-                    },
-                );
+            let fe = output.following_error_rad[i].abs();
+            if fe.is_nan() || fe > self.settings.max_following_error_rad {
+                let f = GatewayFault::FollowingError {
+                    chain: d.chain,
+                    error_mm: fe / self.mm_to_rad,
+                    limit_mm: self.settings.max_following_error_rad / self.mm_to_rad,
+                };
+                self.fault(now, f);
                 return;
             }
             let speed = input.drives[i].velocity_rad_s.abs();
@@ -1277,7 +1272,6 @@ impl<L: CycleLaw> Gateway<L> {
         if record.saturated {
             self.stats.saturations += 1;
         }
-        self.last_output = *output;
         self.emit(GatewayEvent::Cycle(record));
     }
 }

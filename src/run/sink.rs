@@ -18,9 +18,6 @@ pub struct RunSink {
     pub summary: SummaryBuilder,
     pub outcome: Option<Outcome>,
     quiet: bool,
-    warnings: u64,
-    /// Start of motion on the bus clock, for the log's relative stamps.
-    pub motion_started_at: Option<Instant>,
 }
 
 fn us(t: Instant) -> u64 {
@@ -34,13 +31,7 @@ impl RunSink {
             summary,
             outcome: None,
             quiet,
-            warnings: 0,
-            motion_started_at: None,
         }
-    }
-
-    pub fn warnings(&self) -> u64 {
-        self.warnings
     }
 
     fn push(&mut self, r: Record) {
@@ -75,7 +66,6 @@ impl RunSink {
                 self.text(*at, Level::Info, 4, &format!("chain {chain} enabled"))
             }
             GatewayEvent::Warning { at, text } => {
-                self.warnings += 1;
                 self.text(*at, Level::Warn, 10, text);
             }
             GatewayEvent::Finished { at, outcome } => {
@@ -100,9 +90,6 @@ impl RunSink {
     fn cycle(&mut self, c: &CycleRecord, truth: Option<[f64; 3]>) {
         self.summary.add(c, truth);
         let t = us(c.sync_at);
-        if c.motion_cycle == Some(0) {
-            self.motion_started_at = Some(c.sync_at);
-        }
         let compute_ns = c
             .computed_at
             .saturating_duration_since(c.sync_at)
