@@ -44,9 +44,9 @@ pub struct CycleSettings {
 }
 
 impl CycleSettings {
-    /// From a configuration: `[controller]`, `[motor]` (rated torque), `[canopen]` (cycle),
-    /// `[trajectory.limits]` (motor speed, following error); default observer, hold
-    /// compensation on, no preload.
+    /// From a configuration: `[controller]` (gains, observer noise model, hold compensation,
+    /// disturbance feed-forward, chain-4 preload), `[motor]` (rated torque), `[canopen]`
+    /// (cycle), `[trajectory.limits]` (motor speed, following error).
     #[must_use]
     pub fn from_config(config: &Config) -> Self {
         let limits = MotionLimits::from_config(&config.trajectory.limits);
@@ -58,11 +58,17 @@ impl CycleSettings {
                 &motor,
                 limits.max_motor_speed_rad_s,
             ),
-            observer: ObserverSettings::default(),
+            observer: ObserverSettings {
+                position_noise_rad: config.controller.observer_position_noise_rad,
+                velocity_noise_rad_s: config.controller.observer_velocity_noise_rad_s,
+                jerk_noise_density: config.controller.observer_jerk_density,
+                disturbance_density: config.controller.observer_disturbance_density,
+                estimate_disturbance: true,
+            },
             cycle_s: f64::from(config.canopen.cycle_us) * 1e-6,
-            hold_compensation: true,
-            disturbance_feedforward: true,
-            f4_preload_n: 0.0,
+            hold_compensation: config.controller.hold_compensation,
+            disturbance_feedforward: config.controller.disturbance_feedforward,
+            f4_preload_n: config.controller.f4_preload_n,
             rated_torque_nm: f64::from(config.motor_of(4).rated_torque_mnm) * 1e-3,
             max_following_error_m: limits.max_following_error_m,
         }

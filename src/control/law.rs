@@ -204,6 +204,9 @@ pub struct ChainInternals {
     pub dhat: f64,
     /// The switching term `h beta w` (rad/s^3, in units of `b u`).
     pub switching: f64,
+    /// `w`, what stands in for `sgn(s)`: `sgn(s)` (smc, paper) or the shunting neuron's output
+    /// `x / B` (bio), in `[-D/B, 1]`; 0 for PD.
+    pub w: f64,
     /// The neuron's activity `x` (bio), or the printed filter's state `u'` (paper).
     pub neuron_x: f64,
     /// `|u|` hit `u_limit`.
@@ -543,6 +546,7 @@ impl ChainController {
             e3,
             dhat,
             switching,
+            w,
             neuron_x,
             saturated,
             dhat_clamped,

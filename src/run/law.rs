@@ -152,7 +152,7 @@ impl CycleLaw for ControlLaw {
                 trace.u_ff = c.u_ff;
                 trace.s = c.s;
                 trace.dhat = c.dhat;
-                trace.switching = c.switching;
+                trace.switching = c.w;
             } else {
                 trace.theta = input.drives[3].position_rad;
                 trace.theta_dot = input.drives[3].velocity_rad_s;

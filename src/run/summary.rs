@@ -8,7 +8,70 @@
 
 use serde::Serialize;
 
+use std::collections::VecDeque;
+
 use crate::gateway::CycleRecord;
+
+/// Width of the centred moving average the chattering index subtracts: 100 ms. Its first
+/// null is at 10 Hz; at the circle's 0.5 Hz it passes 99.6 % of the signal, so what remains
+/// of the trajectory-rate effort is about 0.4 % of it.
+pub const CHATTER_WINDOW_S: f64 = 0.1;
+
+/// The high-frequency part of one signal, streaming: `x(j) - mean(x[j-w ..= j+w])`, available
+/// `w` samples late, and the total variation of that part over the samples marked steady.
+#[derive(Debug, Clone)]
+struct HighPassTv {
+    half: usize,
+    window: VecDeque<(f64, bool)>,
+    sum: f64,
+    prev: Option<f64>,
+    tv: f64,
+    steady_samples: u64,
+}
+
+impl HighPassTv {
+    fn new(half: usize) -> HighPassTv {
+        HighPassTv {
+            half,
+            window: VecDeque::with_capacity(2 * half + 2),
+            sum: 0.0,
+            prev: None,
+            tv: 0.0,
+            steady_samples: 0,
+        }
+    }
+
+    fn push(&mut self, x: f64, steady: bool) {
+        self.window.push_back((x, steady));
+        self.sum += x;
+        if self.window.len() > 2 * self.half + 1 {
+            let (old, _) = self.window.pop_front().unwrap_or_default();
+            self.sum -= old;
+        }
+        if self.window.len() == 2 * self.half + 1 {
+            let (mid, mid_steady) = self.window[self.half];
+            let hf = mid - self.sum / self.window.len() as f64;
+            if mid_steady {
+                if let Some(p) = self.prev {
+                    self.tv += (hf - p).abs();
+                    self.steady_samples += 1;
+                }
+                self.prev = Some(hf);
+            } else {
+                self.prev = None;
+            }
+        }
+    }
+
+    /// Total variation per second of the high-frequency part over the steady samples.
+    fn per_second(&self, cycle_s: f64) -> f64 {
+        if self.steady_samples == 0 {
+            0.0
+        } else {
+            self.tv / (self.steady_samples as f64 * cycle_s)
+        }
+    }
+}
 
 /// Max and RMS of one axis' error.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
@@ -64,12 +127,20 @@ pub struct PoseErrors {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct ChainStats {
     pub chain: u8,
-    /// Chattering index: total variation per second of the feedback part of the command,
-    /// u - u_ff (chains 1-3); of the target torque (N m) for chain 4. The model-inverse
-    /// feed-forward u_ff is the same smooth signal for every law on a given trajectory and
-    /// would swamp the comparison (docs/control.md).
+    /// Chattering index: total variation per second, over the steady part, of the
+    /// high-frequency part of the command: u minus its centred moving average over
+    /// [`CHATTER_WINDOW_S`] (chains 1-3; chain 4: the target torque, N m). The smooth effort
+    /// any law needs to follow the trajectory on the true plant (the feed-forward and the
+    /// compensation of the model mismatch, at the trajectory's own frequencies) is removed;
+    /// what is left is the switching and the noise the law passes on (docs/control.md,
+    /// section 10b).
     pub chattering_index: f64,
-    /// Total variation of u itself per second (chains 1-3; chain 4: of the torque).
+    /// Total variation per second of the feedback part u - u_ff over the whole motion
+    /// (chains 1-3; chain 4: of the torque): the model-inverse feed-forward u_ff removed,
+    /// the mismatch compensation kept.
+    pub feedback_variation_per_s: f64,
+    /// Total variation of u itself per second over the whole motion (chains 1-3; chain 4: of
+    /// the torque).
     pub total_variation_per_s: f64,
     /// Largest |u| (chains 1-3) or |torque| in N m (chain 4).
     pub peak_command: f64,
@@ -91,6 +162,7 @@ pub struct SummaryBuilder {
     prev_fb: Option<[f64; 4]>,
     tv: [f64; 4],
     tv_fb: [f64; 4],
+    chatter: [HighPassTv; 4],
     peak: [f64; 4],
     peak_drive: [f64; 4],
     motion_cycles: u64,
@@ -111,6 +183,9 @@ impl SummaryBuilder {
             prev_fb: None,
             tv: [0.0; 4],
             tv_fb: [0.0; 4],
+            chatter: std::array::from_fn(|_| {
+                HighPassTv::new(((CHATTER_WINDOW_S / cycle_s / 2.0).round() as usize).max(1))
+            }),
             peak: [0.0; 4],
             peak_drive: [0.0; 4],
             motion_cycles: 0,
@@ -159,6 +234,9 @@ impl SummaryBuilder {
                 self.tv_fb[i] += (fb[i] - q[i]).abs();
             }
         }
+        for (c, x) in self.chatter.iter_mut().zip(cmd) {
+            c.push(x, steady);
+        }
         self.prev_cmd = Some(cmd);
         self.prev_fb = Some(fb);
         for (peak, c) in self.peak.iter_mut().zip(cmd) {
@@ -193,7 +271,8 @@ impl SummaryBuilder {
         let secs = (self.motion_cycles as f64 * self.cycle_s).max(self.cycle_s);
         std::array::from_fn(|i| ChainStats {
             chain: i as u8 + 1,
-            chattering_index: self.tv_fb[i] / secs,
+            chattering_index: self.chatter[i].per_second(self.cycle_s),
+            feedback_variation_per_s: self.tv_fb[i] / secs,
             total_variation_per_s: self.tv[i] / secs,
             peak_command: self.peak[i],
             peak_drive_command: self.peak_drive[i],

@@ -151,6 +151,47 @@ pub struct ControllerConfig {
     pub shunting_d: f64,
     pub pd_kp_per_s: f64,
     pub pd_kd: f64,
+    /// Evaluate the feed-forward for the middle of the interval the command is held over
+    /// (docs/control.md section 7).
+    #[serde(default = "default_true")]
+    pub hold_compensation: bool,
+    /// `bio` and `smc` also subtract the observer's estimate of the lumped disturbance D
+    /// (docs/control.md section 6).
+    #[serde(default = "default_true")]
+    pub disturbance_feedforward: bool,
+    /// Preload added to the chain-4 force of the minimum-norm distribution (N).
+    #[serde(default)]
+    pub f4_preload_n: f64,
+    /// Observer noise model (docs/control.md section 6): standard deviation of the measured
+    /// motor angle (rad).
+    #[serde(default = "default_observer_position_noise_rad")]
+    pub observer_position_noise_rad: f64,
+    /// Standard deviation of the drives' velocity actual value (rad/s).
+    #[serde(default = "default_observer_velocity_noise_rad_s")]
+    pub observer_velocity_noise_rad_s: f64,
+    /// Density of the white noise on theta''' ((rad/s^3)^2 s).
+    #[serde(default = "default_observer_jerk_density")]
+    pub observer_jerk_density: f64,
+    /// Density of the random walk of D ((rad/s^3)^2 / s): how fast the lumped disturbance
+    /// may drift.
+    #[serde(default = "default_observer_disturbance_density")]
+    pub observer_disturbance_density: f64,
+}
+
+fn default_true() -> bool {
+    true
+}
+fn default_observer_position_noise_rad() -> f64 {
+    1.4e-5
+}
+fn default_observer_velocity_noise_rad_s() -> f64 {
+    0.05
+}
+fn default_observer_jerk_density() -> f64 {
+    333.0
+}
+fn default_observer_disturbance_density() -> f64 {
+    1e8
 }
 
 /// Operation mode of a drive in the cycle.

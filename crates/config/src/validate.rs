@@ -231,6 +231,29 @@ fn controller(c: &mut Checker, config: &Config) {
     c.positive("controller.shunting_d", k.shunting_d, 1e6);
     c.range("controller.pd_kp_per_s", k.pd_kp_per_s, 0.0, 1e6);
     c.range("controller.pd_kd", k.pd_kd, 0.0, 1e3);
+    c.range("controller.f4_preload_n", k.f4_preload_n, -1e4, 1e4);
+    c.positive(
+        "controller.observer_position_noise_rad",
+        k.observer_position_noise_rad,
+        1.0,
+    );
+    c.positive(
+        "controller.observer_velocity_noise_rad_s",
+        k.observer_velocity_noise_rad_s,
+        1e3,
+    );
+    c.range(
+        "controller.observer_jerk_density",
+        k.observer_jerk_density,
+        0.0,
+        1e12,
+    );
+    c.range(
+        "controller.observer_disturbance_density",
+        k.observer_disturbance_density,
+        0.0,
+        1e16,
+    );
 }
 
 const BITRATES: [u32; 9] = [

@@ -117,3 +117,43 @@ fn bad_mapping_entries_name_the_key() {
         "{found:?}"
     );
 }
+
+#[test]
+fn observer_settings_are_range_checked_and_default_when_absent() {
+    let found = issues(&with(
+        "observer_disturbance_density = 1e8",
+        "observer_disturbance_density = -1.0",
+    ));
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(
+        found[0].starts_with("controller.observer_disturbance_density: -1"),
+        "{found:?}"
+    );
+    let found = issues(&with(
+        "observer_position_noise_rad = 1.4e-5",
+        "observer_position_noise_rad = 0.0",
+    ));
+    assert!(
+        found[0].starts_with("controller.observer_position_noise_rad: 0 must be greater than 0"),
+        "{found:?}"
+    );
+    // A configuration written before these keys existed still loads, with the defaults.
+    let old: String = DEFAULT_TOML
+        .lines()
+        .filter(|l| {
+            ![
+                "hold_compensation",
+                "disturbance_feedforward",
+                "f4_preload_n",
+                "observer_",
+            ]
+            .iter()
+            .any(|k| l.starts_with(k))
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let c = from_toml_str(&old, "old.toml").expect("loads without the new keys");
+    assert!(c.controller.hold_compensation && c.controller.disturbance_feedforward);
+    assert_eq!(c.controller.f4_preload_n, 0.0);
+    assert_eq!(c.controller.observer_disturbance_density, 1e8);
+}
