@@ -46,7 +46,7 @@ pub struct CycleSettings {
 impl CycleSettings {
     /// From a configuration: `[controller]` (gains, observer noise model, hold compensation,
     /// disturbance feed-forward, chain-4 preload), `[motor]` (rated torque), `[canopen]`
-    /// (cycle), `[trajectory.limits]` (motor speed, following error).
+    /// (cycle), `[trajectory.limits]` (motor speed), `[safety]` (following error).
     #[must_use]
     pub fn from_config(config: &Config) -> Self {
         let limits = MotionLimits::from_config(&config.trajectory.limits);
@@ -70,7 +70,7 @@ impl CycleSettings {
             disturbance_feedforward: config.controller.disturbance_feedforward,
             f4_preload_n: config.controller.f4_preload_n,
             rated_torque_nm: f64::from(config.motor_of(4).rated_torque_mnm) * 1e-3,
-            max_following_error_m: limits.max_following_error_m,
+            max_following_error_m: config.safety.max_following_error_mm * 1e-3,
         }
     }
 }

@@ -23,13 +23,11 @@ pub struct MotionLimits {
     pub min_workspace_margin_m: f64,
     /// Largest scaled condition number of `J`.
     pub max_condition: f64,
-    /// Slider following error that stops the motion (m).
-    pub max_following_error_m: f64,
 }
 
 impl Default for MotionLimits {
     /// The paper's experiment (section 5): 6 m/min, 12 deg/s, 1 g per drive; 100 m/s^3 jerk,
-    /// 6000 rpm, 30 mm workspace margin, condition 6, 2 mm following error (the defaults of
+    /// 6000 rpm, 30 mm workspace margin, condition 6 (the defaults of
     /// `config/default.toml`).
     fn default() -> Self {
         Self {
@@ -40,7 +38,6 @@ impl Default for MotionLimits {
             max_motor_speed_rad_s: 6000.0 * 2.0 * PI / 60.0,
             min_workspace_margin_m: 0.030,
             max_condition: 6.0,
-            max_following_error_m: 2e-3,
         }
     }
 }
@@ -57,7 +54,6 @@ impl MotionLimits {
             max_motor_speed_rad_s: c.max_motor_speed_rpm * 2.0 * PI / 60.0,
             min_workspace_margin_m: c.min_workspace_margin_mm * 1e-3,
             max_condition: c.max_condition,
-            max_following_error_m: c.max_following_error_mm * 1e-3,
         }
     }
 
@@ -73,7 +69,6 @@ impl MotionLimits {
             ("max_jerk", self.max_jerk_m_s3),
             ("max_motor_speed", self.max_motor_speed_rad_s),
             ("max_condition", self.max_condition),
-            ("max_following_error", self.max_following_error_m),
         ];
         for (what, value) in positive {
             if !(value.is_finite() && value > 0.0) {

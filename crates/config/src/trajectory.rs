@@ -68,8 +68,6 @@ pub struct MotionLimitsConfig {
     pub min_workspace_margin_mm: f64,
     /// Largest allowed scaled condition number of the Jacobian.
     pub max_condition: f64,
-    /// Slider following error at which the cycle controller stops the motion.
-    pub max_following_error_mm: f64,
 }
 
 /// `[trajectory.circle]`.
@@ -184,12 +182,6 @@ pub(crate) fn check_trajectory(config: &Config, issues: &mut Vec<Issue>) {
         l.max_condition,
         1.0,
         1e6,
-    );
-    positive(
-        issues,
-        "trajectory.limits.max_following_error_mm",
-        l.max_following_error_mm,
-        1000.0,
     );
 
     let c = &t.circle;
