@@ -10,12 +10,15 @@ use hilgate::gateway::{
 use hilgate::harness::lockstep::{self, Observer};
 use hilgate_config::{Config, load_default};
 
-/// Holds still for `cycles` motion cycles: zero velocity, zero torque.
+/// Holds still for `cycles` motion cycles: zero velocity, zero torque (or, from motion cycle
+/// `kick_at`, the `kick` output, to trip a safety limit).
 #[derive(Debug, Default)]
 struct Hold {
     cycles: u64,
     started: Option<LawInput>,
     stop_at: Option<u64>,
+    kick_at: Option<u64>,
+    kick: LawOutput,
 }
 
 impl CycleLaw for Hold {
@@ -23,8 +26,12 @@ impl CycleLaw for Hold {
         self.started = Some(*input);
         Ok(())
     }
-    fn compute(&mut self, _input: &LawInput, out: &mut LawOutput) -> Result<(), LawError> {
-        *out = LawOutput::default();
+    fn compute(&mut self, input: &LawInput, out: &mut LawOutput) -> Result<(), LawError> {
+        *out = if self.kick_at.is_some_and(|k| input.cycle >= k) {
+            self.kick
+        } else {
+            LawOutput::default()
+        };
         Ok(())
     }
     fn finished(&self, cycle: u64) -> bool {
@@ -360,4 +367,65 @@ fn a_drive_that_reboots_during_the_run_stops_it() {
         gw.outcome()
     );
     drives_safe(&sim);
+}
+
+/// A commanded slider speed above `safety.max_slider_speed_mm_s`, or a following error above
+/// `safety.max_following_error_mm`, quick-stops every drive, and the fault names the chain, the
+/// value and the key.
+#[test]
+fn speed_and_following_error_limits_quick_stop_every_drive() {
+    let config = load_default().unwrap();
+    let mm_to_rad = std::f64::consts::TAU / config.geometry.pitch_mm;
+    let mut fast = LawOutput::default();
+    fast.velocity_rad_s[1] = 1.5 * config.safety.max_slider_speed_mm_s * mm_to_rad;
+    let mut lagging = LawOutput::default();
+    lagging.following_error_rad[2] = 1.2 * config.safety.max_following_error_mm * mm_to_rad;
+    for (kick, chain) in [(fast, 2u8), (lagging, 3u8)] {
+        let (gw, sim, log) = run(
+            &config,
+            Hold {
+                cycles: 2000,
+                kick_at: Some(50),
+                kick,
+                ..Hold::default()
+            },
+        );
+        let fault = match gw.outcome() {
+            Some(Outcome::Faulted(f)) => f.clone(),
+            other => panic!("expected a safety fault, got {other:?}"),
+        };
+        match &fault {
+            GatewayFault::Speed {
+                chain: c,
+                speed_mm_s,
+                ..
+            } => {
+                assert_eq!(*c, chain);
+                assert!((speed_mm_s - 600.0).abs() < 1e-6, "{fault}");
+                assert!(fault.to_string().contains("safety.max_slider_speed_mm_s"));
+            }
+            GatewayFault::FollowingError {
+                chain: c, error_mm, ..
+            } => {
+                assert_eq!(*c, chain);
+                assert!((error_mm - 2.4).abs() < 1e-6, "{fault}");
+                assert!(fault.to_string().contains("safety.max_following_error_mm"));
+            }
+            other => panic!("unexpected fault {other}"),
+        }
+        // The offending command itself never reaches the bus: the limits are checked before
+        // the cycle's RPDOs go out. Chain 2's RPDO1 (0x202: controlword, target velocity in
+        // increments/s) never carries more than the limit.
+        let inc_per_mm = config.motor.encoder_increments_per_rev as f64 / config.geometry.pitch_mm;
+        let limit_inc_s = config.safety.max_slider_speed_mm_s * inc_per_mm;
+        let mut rpdos = 0;
+        for f in log.tx.iter().filter(|f| f.id().raw() == 0x202) {
+            let d = f.data();
+            let v = i32::from_le_bytes([d[2], d[3], d[4], d[5]]);
+            assert!(f64::from(v).abs() <= limit_inc_s, "sent {v} inc/s");
+            rpdos += 1;
+        }
+        assert!(rpdos >= 50, "only {rpdos} RPDOs of chain 2");
+        drives_safe(&sim);
+    }
 }
