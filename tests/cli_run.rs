@@ -161,3 +161,49 @@ fn lockstep_runs_are_bit_identical() {
     };
     assert_eq!(strip(&a), strip(&b));
 }
+
+/// SIGINT (and SIGTERM) mid-run: a controlled stop. The drives ramp down on the path and are
+/// disabled, the run counts as stopped (exit 0), and the summary and a finished MCAP log are
+/// written. Lockstep on the 335 s Table 1 path, so the signal always lands mid-motion.
+#[test]
+fn a_signal_stops_the_run_in_a_controlled_way_and_finishes_the_logs() {
+    for signal in ["INT", "TERM"] {
+        let out = out_dir(&format!("signal-{signal}"));
+        let child = Command::new(env!("CARGO_BIN_EXE_hilgate"))
+            .args(["run", "--trajectory", "table1", "--json", "--name", "sig"])
+            .arg("--out")
+            .arg(&out)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("start hilgate");
+        // Wait until the motion is logged: the MCAP grows past its first chunks (a chunk is
+        // closed every 1 MiB or 1 s), however fast this machine runs the lockstep.
+        let mcap = out.join("sig").join("run.mcap");
+        let t0 = std::time::Instant::now();
+        while std::fs::metadata(&mcap).map_or(0, |m| m.len()) < 3 << 20 {
+            assert!(t0.elapsed().as_secs() < 300, "the run never got going");
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        let killed = Command::new("kill")
+            .args([format!("-{signal}"), child.id().to_string()])
+            .status()
+            .expect("kill");
+        assert!(killed.success());
+        let o = child.wait_with_output().expect("hilgate ends");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "SIG{signal}: {err}");
+        let s: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+        assert_eq!(s["outcome"], "stopped", "SIG{signal}: {s}");
+        let motion = s["motion_s"].as_f64().unwrap();
+        assert!(motion > 0.0 && motion < 300.0, "SIG{signal}: {motion} s of motion");
+        let folder = out.join("sig");
+        assert!(folder.join("summary.json").is_file());
+        let info = hilgate(&["mcap", "info", folder.join("run.mcap").to_str().unwrap()]);
+        let text = String::from_utf8_lossy(&info.stdout);
+        assert!(info.status.success(), "{text}");
+        assert!(text.contains("complete"), "{text}");
+        assert!(text.contains("run_stats"), "the log was not finished: {text}");
+        let _ = std::fs::remove_dir_all(&out);
+    }
+}
