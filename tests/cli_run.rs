@@ -196,14 +196,20 @@ fn a_signal_stops_the_run_in_a_controlled_way_and_finishes_the_logs() {
         let s: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
         assert_eq!(s["outcome"], "stopped", "SIG{signal}: {s}");
         let motion = s["motion_s"].as_f64().unwrap();
-        assert!(motion > 0.0 && motion < 300.0, "SIG{signal}: {motion} s of motion");
+        assert!(
+            motion > 0.0 && motion < 300.0,
+            "SIG{signal}: {motion} s of motion"
+        );
         let folder = out.join("sig");
         assert!(folder.join("summary.json").is_file());
         let info = hilgate(&["mcap", "info", folder.join("run.mcap").to_str().unwrap()]);
         let text = String::from_utf8_lossy(&info.stdout);
         assert!(info.status.success(), "{text}");
         assert!(text.contains("complete"), "{text}");
-        assert!(text.contains("run_stats"), "the log was not finished: {text}");
+        assert!(
+            text.contains("run_stats"),
+            "the log was not finished: {text}"
+        );
         let _ = std::fs::remove_dir_all(&out);
     }
 }

@@ -100,6 +100,9 @@ pub enum LawError {
     /// The reference or the model failed (outside the workspace, singular).
     #[error("control law failed at cycle {cycle}: {reason}")]
     Compute { cycle: u64, reason: String },
+    /// The calibration before the motion failed (the message names the key).
+    #[error(transparent)]
+    Calibration(#[from] crate::run::calibrate::CalibrationError),
 }
 
 /// A control law driven by the gateway's cycle.

@@ -7,6 +7,7 @@ use std::f64::consts::TAU;
 use mechanism::Geometry;
 use mechanism::nalgebra::Vector3;
 
+use super::calibrate::{CalibrationSettings, VisionCalibration};
 use crate::control::{CycleController, CycleInput, ReferenceWindow};
 use crate::gateway::{ChainTrace, CycleLaw, LawError, LawInput, LawOutput};
 use crate::trajectory::{Plan, Stoppable, Trajectory};
@@ -19,6 +20,10 @@ pub struct ControlLaw {
     geometry: Geometry,
     cycle_s: f64,
     max_start_offset_m: f64,
+    /// The slider calibration against the vision node before the motion.
+    calibration: VisionCalibration,
+    /// The slider corrections (m) of this cycle, subtracted from the measured sliders 1-3.
+    correction_m: [f64; 3],
     /// Cycle at which the run is over (a requested stop has come to rest).
     end_cycle: Option<u64>,
 }
@@ -29,6 +34,7 @@ impl ControlLaw {
         plan: Plan,
         cycle_s: f64,
         max_start_offset_m: f64,
+        calibration: CalibrationSettings,
     ) -> ControlLaw {
         ControlLaw {
             geometry: *controller.geometry(),
@@ -36,8 +42,27 @@ impl ControlLaw {
             trajectory: Stoppable::new(plan),
             cycle_s,
             max_start_offset_m,
+            calibration: VisionCalibration::new(calibration),
+            correction_m: [0.0; 3],
             end_cycle: None,
         }
+    }
+
+    /// How long the motion waits at the start pose for the calibration (s); the trajectory's
+    /// time is the motion's time minus this.
+    pub fn lead_s(&self) -> f64 {
+        self.calibration.settings().lead_s()
+    }
+
+    /// The calibration: its offsets once the hold is over.
+    pub fn calibration(&self) -> &VisionCalibration {
+        &self.calibration
+    }
+
+    /// The measured motor angles of chains 1-3, corrected by the calibration.
+    fn corrected_theta(&self, input: &LawInput) -> [f64; 3] {
+        let to_rad = TAU / self.geometry.pitch;
+        std::array::from_fn(|i| input.drives[i].position_rad - self.correction_m[i] * to_rad)
     }
 
     pub fn controller(&self) -> &CycleController {
@@ -48,21 +73,21 @@ impl ControlLaw {
     /// move home, or the end of the trajectory.
     pub fn steady_until_s(&self) -> f64 {
         let plan = self.trajectory.inner();
-        plan.segments()
-            .iter()
-            .rev()
-            .find(|s| s.label == crate::trajectory::SegmentLabel::Home)
-            .map_or(plan.duration(), |s| s.t0)
+        self.lead_s()
+            + plan
+                .segments()
+                .iter()
+                .rev()
+                .find(|s| s.label == crate::trajectory::SegmentLabel::Home)
+                .map_or(plan.duration(), |s| s.t0)
     }
 
-    /// The pose of the measured motor angles of chains 1-3 (forward kinematics).
+    /// The pose of the measured motor angles of chains 1-3 (forward kinematics), with the
+    /// calibration's corrections.
     fn measured_pose(&self, input: &LawInput) -> Result<[f64; 3], LawError> {
         let p = self.geometry.pitch / TAU;
-        let z = Vector3::new(
-            input.drives[0].position_rad * p,
-            input.drives[1].position_rad * p,
-            input.drives[2].position_rad * p,
-        );
+        let theta = self.corrected_theta(input);
+        let z = Vector3::new(theta[0] * p, theta[1] * p, theta[2] * p);
         let pose = self
             .geometry
             .forward_kinematics(&z)
@@ -88,6 +113,8 @@ impl CycleLaw for ControlLaw {
                 limit_mm: self.max_start_offset_m * 1e3,
             });
         }
+        self.calibration = VisionCalibration::new(*self.calibration.settings());
+        self.correction_m = [0.0; 3];
         self.controller.reset();
         self.controller.start_at([
             input.drives[0].position_rad,
@@ -99,13 +126,21 @@ impl CycleLaw for ControlLaw {
 
     fn compute(&mut self, input: &LawInput, out: &mut LawOutput) -> Result<(), LawError> {
         let k = input.cycle;
-        let t_next = (k + 1) as f64 * self.cycle_s;
-        let reference = ReferenceWindow::sample(&self.trajectory, t_next, self.cycle_s);
-        let theta = [
+        let raw = [
             input.drives[0].position_rad,
             input.drives[1].position_rad,
             input.drives[2].position_rad,
         ];
+        self.correction_m = self.calibration.update(
+            k as f64 * self.cycle_s,
+            raw,
+            input.vision.as_ref(),
+            &self.geometry,
+        )?;
+        // Before the trajectory's start the plan rests at its start pose.
+        let t_next = (k + 1) as f64 * self.cycle_s - self.lead_s();
+        let reference = ReferenceWindow::sample(&self.trajectory, t_next, self.cycle_s);
+        let theta = self.corrected_theta(input);
         let omega = [
             input.drives[0].velocity_rad_s,
             input.drives[1].velocity_rad_s,
@@ -164,7 +199,7 @@ impl CycleLaw for ControlLaw {
     }
 
     fn finished(&self, cycle: u64) -> bool {
-        let t = cycle as f64 * self.cycle_s;
+        let t = cycle as f64 * self.cycle_s - self.lead_s();
         match self.end_cycle {
             Some(end) => cycle >= end,
             None => t >= self.trajectory.duration(),
@@ -172,10 +207,16 @@ impl CycleLaw for ControlLaw {
     }
 
     fn request_stop(&mut self, cycle: u64, ramp_s: f64) {
-        let t = cycle as f64 * self.cycle_s;
+        let lead = self.lead_s();
+        let t = cycle as f64 * self.cycle_s - lead;
+        if t <= 0.0 {
+            // Still at rest in the calibration hold: stop at once.
+            self.end_cycle = Some(cycle + 10);
+            return;
+        }
         self.trajectory.request_stop(t, ramp_s);
         let rest = self.trajectory.rest_time().unwrap_or(t + ramp_s);
         // Rest, plus a few cycles for the drives to settle on it.
-        self.end_cycle = Some((rest / self.cycle_s).ceil() as u64 + 10);
+        self.end_cycle = Some(((rest + lead) / self.cycle_s).ceil() as u64 + 10);
     }
 }

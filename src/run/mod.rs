@@ -9,6 +9,7 @@
 //! Every run writes a folder: `summary.json`, `summary.txt`, `config.toml` (resolved) and
 //! `run.mcap` (docs/mcap.md).
 
+pub mod calibrate;
 pub mod law;
 mod sink;
 pub mod summary;
@@ -86,6 +87,9 @@ pub struct Summary {
     pub syncs: u64,
     pub missed_tpdos: u64,
     pub saturations: u64,
+    /// The slider offsets of chains 1-3 found by the vision calibration before the motion
+    /// (mm), if it ran (docs/control.md section 10c).
+    pub vision_calibration_mm: Option<[f64; 3]>,
     pub log_records: Option<u64>,
     pub log_dropped: Option<u64>,
     pub run_folder: String,
@@ -105,6 +109,12 @@ pub enum RunError {
     Transport(String),
 }
 
+/// Vision frames of the first 0.25 s of the calibration hold are not used (latency, the drives
+/// settling after enabling).
+const CALIBRATION_SETTLE_S: f64 = 0.25;
+/// The calibrated offsets ramp in over this long, at rest.
+const CALIBRATION_RAMP_S: f64 = 0.5;
+
 /// Builds the gateway (controller, trajectory checked against the workspace and limits).
 pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
     let config = &plan.config;
@@ -113,14 +123,25 @@ pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
     let controller =
         CycleController::from_config(config).map_err(|e| RunError::Setup(e.to_string()))?;
     let cycle_s = f64::from(config.canopen.cycle_us) * 1e-6;
+    let calibration = calibrate::CalibrationSettings {
+        hold_s: config.controller.vision_calibration_s,
+        settle_s: CALIBRATION_SETTLE_S.min(0.5 * config.controller.vision_calibration_s),
+        ramp_s: CALIBRATION_RAMP_S,
+        max_offset_m: config.controller.vision_calibration_max_mm * 1e-3,
+    };
     let law = ControlLaw::new(
         controller,
         trajectory,
         cycle_s,
         config.safety.max_start_offset_mm * 1e-3,
+        calibration,
     );
     let mut settings = Settings::from_config(config, plan.pacing);
-    settings.max_motion_cycles = plan.duration_s.map(|d| (d / cycle_s).round() as u64);
+    // The duration counts trajectory time, after the calibration hold.
+    let lead_s = law.lead_s();
+    settings.max_motion_cycles = plan
+        .duration_s
+        .map(|d| ((d + lead_s) / cycle_s).round() as u64);
     Gateway::new(config, settings, law).map_err(RunError::Setup)
 }
 
@@ -168,8 +189,10 @@ pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunErro
         Some((p, w)) => (Some(p), Some(w)),
         None => (None, None),
     };
+    // Summary times count from the start of the trajectory, after the calibration hold.
+    let lead_s = gw.law().lead_s();
     let steady_until_s = gw.law().steady_until_s();
-    let summary = SummaryBuilder::new(cycle_s, plan.steady_after_s, steady_until_s);
+    let summary = SummaryBuilder::new(cycle_s, plan.steady_after_s + lead_s, steady_until_s);
     let mut sink = RunSink::new(producer, summary, plan.quiet);
     match (&plan.target, plan.pacing) {
         (Target::InProcess, Pacing::Lockstep) => {
@@ -217,7 +240,19 @@ pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunErro
                 .map_err(|e| RunError::Setup(format!("run.mcap: {e}")))?,
         );
     }
-    let summary = summarize(plan, &sink, gw.stats(), gw.outcome().cloned(), log_stats);
+    let calibration = gw
+        .law()
+        .calibration()
+        .offsets_m()
+        .map(|o| o.map(|x| x * 1e3));
+    let summary = summarize(
+        plan,
+        &sink,
+        gw.stats(),
+        gw.outcome().cloned(),
+        log_stats,
+        calibration,
+    );
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     write(&plan.folder.join("summary.json"), &json)?;
     write(&plan.folder.join("summary.txt"), &render(&summary))?;
@@ -286,6 +321,7 @@ fn summarize(
     stats: GatewayStats,
     outcome: Option<Outcome>,
     log: Option<runlog::RunStats>,
+    vision_calibration_mm: Option<[f64; 3]>,
 ) -> Summary {
     let (outcome_name, fault) = match &outcome {
         Some(Outcome::Completed) => ("completed", None),
@@ -322,6 +358,7 @@ fn summarize(
         syncs: stats.syncs,
         missed_tpdos: stats.missed_tpdos,
         saturations: stats.saturations,
+        vision_calibration_mm,
         log_records: log.as_ref().map(|l| l.records),
         log_dropped: log.as_ref().map(|l| l.dropped),
         run_folder: plan.folder.display().to_string(),
@@ -361,6 +398,12 @@ pub fn render(s: &Summary) -> String {
         out += &format!(
             "{:>5}  {:>18.3}  {:>12.3} {unit:<5}  {:>12.0} {dunit}\n",
             c.chain, c.chattering_index, c.peak_command, c.peak_drive_command
+        );
+    }
+    if let Some(c) = s.vision_calibration_mm {
+        out += &format!(
+            "vision calibration: slider offsets {:.4} / {:.4} / {:.4} mm (chains 1-3)\n",
+            c[0], c[1], c[2]
         );
     }
     out += &format!(

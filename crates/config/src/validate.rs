@@ -248,6 +248,19 @@ fn controller(c: &mut Checker, config: &Config) {
         0.0,
         1e12,
     );
+    if k.vision_calibration_s != 0.0 {
+        c.range(
+            "controller.vision_calibration_s",
+            k.vision_calibration_s,
+            0.5,
+            600.0,
+        );
+    }
+    c.positive(
+        "controller.vision_calibration_max_mm",
+        k.vision_calibration_max_mm,
+        100.0,
+    );
     c.range(
         "controller.observer_disturbance_density",
         k.observer_disturbance_density,
