@@ -38,6 +38,7 @@ CONTRACT = {
     "/cycle": "hilgate.Cycle",
     "/events": "hilgate.Event",
     "/log": "foxglove.Log",
+    "/gateway/calls": "hilgate.GatewayCall",
 }
 METADATA = {
     "config": ["toml"],

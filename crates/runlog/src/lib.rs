@@ -13,8 +13,8 @@
 //!   one piece, so a killed run leaves a file readable up to its last whole chunk.
 //!   [`RunLogger::finish`] writes the summary.
 //! - **Reading back**: [`info`] (topics, counts, time range, metadata; from the summary, or
-//!   by a scan of a truncated file) and [`recover`] (rewrite a truncated file as a valid
-//!   one).
+//!   by a scan of a truncated file), [`read_messages`] (every message in file order, for
+//!   replay) and [`recover`] (rewrite a truncated file as a valid one).
 //!
 //! ```no_run
 //! use runlog::{CycleRecord, Record, RunLogger, RunMetadata};
@@ -39,6 +39,7 @@
 
 mod info;
 mod metadata;
+mod read;
 mod record;
 mod recover;
 mod scan;
@@ -48,9 +49,10 @@ mod writer;
 
 pub use info::{Info, MetadataInfo, TopicInfo, info};
 pub use metadata::{META_CONFIG, META_RUN, META_RUN_STATS, RunMetadata, TimeBase};
+pub use read::{Contents, Message, read_messages};
 pub use record::{
-    ChainRecord, CycleRecord, Direction, DriveMode, EVENT_TEXT_CAPACITY, EventRecord, EventText,
-    FrameRecord, Level, PoseRecord, PoseSource, RECORD_SIZE, Record,
+    CallKind, CallRecord, ChainRecord, CycleRecord, Direction, DriveMode, EVENT_TEXT_CAPACITY,
+    EventRecord, EventText, FrameRecord, Level, PoseRecord, PoseSource, RECORD_SIZE, Record,
 };
 pub use recover::{RecoverError, RecoverStats, recover};
 pub use scan::{ReadError, Truncation};

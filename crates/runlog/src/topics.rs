@@ -3,8 +3,8 @@
 use serde_json::Value;
 
 use crate::record::{
-    ChainRecord, CycleRecord, EventRecord, FoxgloveLog, FrameRecord, Payload, PoseRecord,
-    PoseSource, Record, schema_of,
+    CallRecord, ChainRecord, CycleRecord, EventRecord, FoxgloveLog, FrameRecord, Payload,
+    PoseRecord, PoseSource, Record, schema_of,
 };
 
 /// Schema encoding of every channel.
@@ -34,7 +34,7 @@ const fn spec<P: Payload>(topic: &'static str, description: &'static str) -> Top
 /// Every topic a run log has, in channel-id order (channel id = index + 1). All channels are
 /// declared at the start of the file, even those that get no message (e.g. `/pose/actual` on
 /// real hardware).
-pub const TOPICS: [TopicSpec; 11] = [
+pub const TOPICS: [TopicSpec; 12] = [
     spec::<FrameRecord>("/can/frames", "every CAN frame, both directions"),
     spec::<PoseRecord>("/pose/desired", "the reference pose"),
     spec::<PoseRecord>(
@@ -55,6 +55,10 @@ pub const TOPICS: [TopicSpec; 11] = [
         "/log",
         "the events again as foxglove.Log, for the Log panel",
     ),
+    spec::<CallRecord>(
+        "/gateway/calls",
+        "the gateway's inputs other than frames (timeout, stop), for exact replay",
+    ),
 ];
 
 /// Index into [`TOPICS`].
@@ -64,6 +68,7 @@ pub(crate) const CHAIN_1: usize = 4;
 pub(crate) const CYCLE: usize = 8;
 pub(crate) const EVENTS: usize = 9;
 pub(crate) const LOG: usize = 10;
+pub(crate) const GATEWAY_CALLS: usize = 11;
 
 /// The topic index a record goes to; `None` for a chain number outside 1..=4.
 pub(crate) fn topic_of(record: &Record) -> Option<usize> {
@@ -83,6 +88,7 @@ pub(crate) fn topic_of(record: &Record) -> Option<usize> {
         Record::Chain(_) => return None,
         Record::Cycle(_) => CYCLE,
         Record::Event(_) => EVENTS,
+        Record::Call(_) => GATEWAY_CALLS,
     })
 }
 
@@ -95,6 +101,7 @@ pub fn schema(schema_name: &str) -> Option<Value> {
         CycleRecord::SCHEMA_NAME => schema_of::<CycleRecord>(),
         EventRecord::SCHEMA_NAME => schema_of::<EventRecord>(),
         FoxgloveLog::SCHEMA_NAME => schema_of::<FoxgloveLog<'static>>(),
+        CallRecord::SCHEMA_NAME => schema_of::<CallRecord>(),
         _ => return None,
     })
 }
@@ -114,5 +121,6 @@ mod tests {
         assert_eq!(TOPICS[CYCLE].topic, "/cycle");
         assert_eq!(TOPICS[EVENTS].topic, "/events");
         assert_eq!(TOPICS[LOG].topic, "/log");
+        assert_eq!(TOPICS[GATEWAY_CALLS].topic, "/gateway/calls");
     }
 }

@@ -491,6 +491,7 @@ impl Worker {
             Record::Chain(r) => serde_json::to_writer(&mut self.buf, r),
             Record::Cycle(r) => serde_json::to_writer(&mut self.buf, r),
             Record::Event(r) => serde_json::to_writer(&mut self.buf, r),
+            Record::Call(r) => serde_json::to_writer(&mut self.buf, r),
         };
         // Serialising plain structs into a Vec cannot fail; skip the record if it ever does.
         if json.is_err() {

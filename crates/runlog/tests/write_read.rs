@@ -399,3 +399,45 @@ fn a_bad_path_or_configuration_is_an_error_not_a_panic() {
     let err = RunLogger::create_with(dir.path().join("x.mcap"), &metadata(), &bad).unwrap_err();
     assert!(err.to_string().contains("queue_capacity"), "{err}");
 }
+
+#[test]
+fn read_messages_gives_every_message_in_file_order_and_stops_at_a_cut() {
+    let dir = tempdir();
+    let path = dir.path().join("order.mcap");
+    let config = LogConfig {
+        chunk_size: 16 << 10,
+        ..LogConfig::default()
+    };
+    write_log(&path, 200, &config);
+    let want = read_messages(&path);
+    let mut got = Vec::new();
+    let contents = runlog::read_messages(&path, |m| {
+        got.push((
+            m.topic.to_owned(),
+            m.log_time_ns,
+            serde_json::from_slice::<Value>(m.data).unwrap(),
+        ))
+    })
+    .unwrap();
+    assert!(contents.truncated.is_none());
+    assert_eq!(contents.messages, want.len() as u64);
+    assert_eq!(got.len(), want.len());
+    for (g, w) in got.iter().zip(&want) {
+        assert_eq!((&g.0, g.1, &g.2), (&w.topic, w.log_time, &w.json));
+    }
+    assert!(contents.metadata("config").is_some());
+    assert!(contents.metadata("run_stats").is_some());
+    // A cut file: a prefix of the same messages, and where it stops.
+    let cut_path = dir.path().join("cut.mcap");
+    let len = std::fs::metadata(&path).unwrap().len();
+    cut(&path, &cut_path, len / 2);
+    let mut n = 0usize;
+    let contents = runlog::read_messages(&cut_path, |m| {
+        assert_eq!(m.topic, want[n].topic);
+        n += 1;
+    })
+    .unwrap();
+    assert!(contents.truncated.is_some());
+    assert!(n > 0 && n < want.len(), "{n} of {}", want.len());
+    assert!(contents.metadata("run_stats").is_none());
+}

@@ -12,12 +12,14 @@
 //! `_rad_s`, `_rad_s2`, `_n`); the docs say the rest. Non-finite floats (NaN, inf) are
 //! written as JSON `null`, which every schema allows for its number fields.
 
+mod call;
 mod chain;
 mod cycle;
 mod event;
 mod frame;
 mod pose;
 
+pub use call::{CallKind, CallRecord};
 pub use chain::{ChainRecord, DriveMode};
 pub use cycle::CycleRecord;
 pub use event::{EVENT_TEXT_CAPACITY, EventRecord, EventText, Level};
@@ -45,6 +47,8 @@ pub enum Record {
     Cycle(CycleRecord),
     /// Something that happened: `/events` (and `/log` as `foxglove.Log`).
     Event(EventRecord),
+    /// A call on the gateway other than a frame (timeout, stop): `/gateway/calls`.
+    Call(CallRecord),
 }
 
 /// The largest record, in bytes: the cost of one queue slot.
@@ -62,6 +66,7 @@ impl Record {
             Record::Chain(r) => r.t_us,
             Record::Cycle(r) => r.t_us,
             Record::Event(r) => r.t_us,
+            Record::Call(r) => r.t_us,
         }
     }
 
@@ -90,6 +95,11 @@ impl From<ChainRecord> for Record {
 impl From<CycleRecord> for Record {
     fn from(r: CycleRecord) -> Record {
         Record::Cycle(r)
+    }
+}
+impl From<CallRecord> for Record {
+    fn from(r: CallRecord) -> Record {
+        Record::Call(r)
     }
 }
 impl From<EventRecord> for Record {

@@ -7,8 +7,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use runlog::{
-    ChainRecord, CycleRecord, Direction, DriveMode, FrameRecord, Level, LogConfig, LogProducer,
-    PoseRecord, PoseSource, Record, RunLogger, RunMetadata, RunStats, TimeBase,
+    CallKind, CallRecord, ChainRecord, CycleRecord, Direction, DriveMode, FrameRecord, Level,
+    LogConfig, LogProducer, PoseRecord, PoseSource, Record, RunLogger, RunMetadata, RunStats,
+    TimeBase,
 };
 
 pub const CONFIG_TOML: &str = "[simulation]\nseed = 7\n\n[cycle]\nperiod_us = 2000\n";
@@ -92,6 +93,12 @@ pub fn cycle_records(k: u64) -> Vec<Record> {
             &format!("cycle {k} reached"),
         ));
     }
+    // The cycle's SYNC timer: after the cycle's 10 frames and those of the cycles before.
+    v.push(Record::Call(CallRecord {
+        t_us: t,
+        call: CallKind::Timeout,
+        frames_before: 10 * (k + 1),
+    }));
     v
 }
 
