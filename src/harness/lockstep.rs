@@ -51,9 +51,22 @@ pub enum Direction {
     Rx,
 }
 
+/// A call on the gateway other than a received frame, as the shells trace it for the log
+/// (`/gateway/calls`): with the received frames, every input of the run, for exact replay.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Call {
+    /// [`Gateway::handle_timeout`].
+    Timeout,
+    /// [`Gateway::request_stop`].
+    Stop,
+}
+
 /// What the harness reports to its caller as the run goes.
 pub trait Observer {
+    /// A frame the gateway sent (when polled) or is about to handle (before `handle_frame`).
     fn frame(&mut self, _at: Instant, _dir: Direction, _frame: &Frame) {}
+    /// A call the harness is about to make on the gateway, with the `now` it passes.
+    fn call(&mut self, _at: Instant, _call: Call) {}
     /// A gateway event; `truth` is the simulated pose at this instant, if any.
     fn event(&mut self, _event: &GatewayEvent, _truth: Option<[f64; 3]>) {}
 }
@@ -101,6 +114,7 @@ pub fn run_until<L: CycleLaw, S: SimNetwork>(
     let mut gw_bus = hub.endpoint();
     let mut sim_bus = hub.endpoint();
     let mut now = clock.now();
+    observer.call(now, Call::Timeout);
     gateway.handle_timeout(now);
     loop {
         // Move frames until both sides are quiet at this instant.
@@ -136,6 +150,7 @@ pub fn run_until<L: CycleLaw, S: SimNetwork>(
         }
         if !stop_sent && stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
             stop_sent = true;
+            observer.call(now, Call::Stop);
             gateway.request_stop(now);
             continue;
         }
@@ -156,6 +171,7 @@ pub fn run_until<L: CycleLaw, S: SimNetwork>(
             now = clock.set(next);
         }
         if gateway.poll_timeout().is_some_and(|t| t <= now) {
+            observer.call(now, Call::Timeout);
             gateway.handle_timeout(now);
         }
         if sim.poll_timeout().is_some_and(|t| t <= now) {

@@ -6,15 +6,18 @@
 //! the absolute [`Gateway::poll_timeout`], so waits never accumulate drift — wakes early for
 //! frames, and in the cycle neither allocates, locks nor logs: every [`GatewayEvent`] goes out
 //! through a wait-free single-producer queue ([`rtrb`]) to the non-real-time side, which logs,
-//! writes the MCAP file and builds the summary. A full queue drops events and counts them; it
-//! never blocks the cycle.
+//! writes the MCAP file and builds the summary. With [`run_traced`], every frame and every call
+//! on the gateway go out the same way through a second queue ([`TraceProducer`]), so the log
+//! holds every input of the run (`hilgate replay`). A full queue drops items and counts them;
+//! it never blocks the cycle.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use canbus::{Bus, BusError};
-use canopen::Instant;
+use canopen::{Frame, Instant};
 
+use super::lockstep::{Call, Direction, Ignore, Observer};
 use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Phase};
 
 /// How the real-time thread is set up.
@@ -83,6 +86,61 @@ pub enum RtError {
     Bus(#[from] BusError),
 }
 
+/// One item of the real-time loop's trace: a frame or a call, in the order they happened.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TraceItem {
+    Frame {
+        at: Instant,
+        dir: Direction,
+        frame: Frame,
+    },
+    Call {
+        at: Instant,
+        call: Call,
+    },
+}
+
+/// The real-time side of the trace: a wait-free single-producer queue of [`TraceItem`]s to the
+/// non-real-time side, which logs them (`/can/frames`, `/gateway/calls`). A full queue drops
+/// the item and counts it; it never blocks the cycle.
+#[derive(Debug)]
+pub struct TraceProducer {
+    queue: rtrb::Producer<TraceItem>,
+    dropped: u64,
+}
+
+impl TraceProducer {
+    /// A trace queue of `capacity` items: the producer and the consumer to drain.
+    pub fn new(capacity: usize) -> (TraceProducer, rtrb::Consumer<TraceItem>) {
+        let (queue, rx) = rtrb::RingBuffer::new(capacity);
+        (TraceProducer { queue, dropped: 0 }, rx)
+    }
+
+    /// Items dropped because the queue was full.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    fn push(&mut self, item: TraceItem) {
+        if self.queue.push(item).is_err() {
+            self.dropped += 1;
+        }
+    }
+}
+
+impl Observer for TraceProducer {
+    fn frame(&mut self, at: Instant, dir: Direction, frame: &Frame) {
+        self.push(TraceItem::Frame {
+            at,
+            dir,
+            frame: *frame,
+        });
+    }
+    fn call(&mut self, at: Instant, call: Call) {
+        self.push(TraceItem::Call { at, call });
+    }
+}
+
 /// Runs `gateway` on `bus` on the calling thread until the gateway is done. `stop` asks for a
 /// controlled stop (set by the SIGINT/SIGTERM handler); `events` receives every event.
 pub fn run<L: CycleLaw, B: Bus>(
@@ -92,14 +150,34 @@ pub fn run<L: CycleLaw, B: Bus>(
     events: &mut rtrb::Producer<GatewayEvent>,
     counters: &RtCounters,
 ) -> Result<Instant, RtError> {
+    run_traced(gateway, bus, stop, events, counters, &mut Ignore)
+}
+
+/// [`run`], telling `trace` every frame and every call on the gateway with the exact `now`
+/// it was given (a [`TraceProducer`] on the real-time thread), so the run can be replayed.
+pub fn run_traced<L: CycleLaw, B: Bus>(
+    gateway: &mut Gateway<L>,
+    bus: &mut B,
+    stop: &AtomicBool,
+    events: &mut rtrb::Producer<GatewayEvent>,
+    counters: &RtCounters,
+    trace: &mut impl Observer,
+) -> Result<Instant, RtError> {
     let mut stop_sent = false;
-    gateway.handle_timeout(bus.now());
+    let start = bus.now();
+    trace.call(start, Call::Timeout);
+    gateway.handle_timeout(start);
     loop {
         if !stop_sent && stop.load(Ordering::Relaxed) {
             stop_sent = true;
-            gateway.request_stop(bus.now());
+            let now = bus.now();
+            trace.call(now, Call::Stop);
+            gateway.request_stop(now);
         }
+        let mut sent_at = None;
         while let Some(f) = gateway.poll_transmit() {
+            let at = *sent_at.get_or_insert_with(|| bus.now());
+            trace.frame(at, Direction::Tx, &f);
             if bus.send(&f).is_err() {
                 // The gateway's own limits (missed TPDOs, heartbeats) react to a dead bus; the
                 // drives' heartbeat consumers stop them if the gateway cannot be heard.
@@ -121,13 +199,17 @@ pub fn run<L: CycleLaw, B: Bus>(
                 counters
                     .worst_wake_late_us
                     .fetch_max(late, Ordering::Relaxed);
+                trace.call(now, Call::Timeout);
                 gateway.handle_timeout(now);
                 continue;
             }
             deadline => {
                 let wait = deadline.map(|d| d.saturating_duration_since(now));
                 match bus.recv(wait)? {
-                    Some(r) => gateway.handle_frame(r.at, &r.frame),
+                    Some(r) => {
+                        trace.frame(r.at, Direction::Rx, &r.frame);
+                        gateway.handle_frame(r.at, &r.frame);
+                    }
                     None => while bus.poll_event().is_some() {},
                 }
             }

@@ -26,7 +26,7 @@ use crate::control::CycleController;
 use crate::gateway::{Gateway, GatewayStats, Outcome, Pacing, Settings};
 use crate::harness::{lockstep, realtime};
 pub use law::ControlLaw;
-pub use sink::RunSink;
+pub use sink::{RunSink, TRACE_GAP_CODE};
 use summary::{ChainStats, PoseErrors, SummaryBuilder};
 
 /// Where the drives are.
@@ -146,6 +146,7 @@ fn logger(plan: &RunPlan) -> Result<Option<(runlog::LogProducer, runlog::RunLogg
             ("trajectory".to_string(), plan.trajectory_name.clone()),
         ]
         .into_iter()
+        .chain(plan.duration_s.map(|d| ("duration_s".to_string(), d.to_string())))
         .collect(),
     };
     let path = plan.folder.join("run.mcap");
@@ -232,6 +233,8 @@ fn run_rt<B: Bus + Send>(
     sink: &mut RunSink,
 ) -> Result<(), RunError> {
     let (mut tx, mut rx) = rtrb::RingBuffer::new(1 << 14);
+    // About 10 frames and calls per 2 ms cycle: 1 << 16 items is 13 s of slack.
+    let (mut trace, mut trace_rx) = realtime::TraceProducer::new(1 << 16);
     let counters = realtime::RtCounters::default();
     let done = AtomicBool::new(false);
     let mut result = Ok(());
@@ -243,7 +246,7 @@ fn run_rt<B: Bus + Send>(
                     fifo_priority: Some(80),
                     cpu: None,
                 });
-                let r = realtime::run(gw, bus, stop, &mut tx, &counters);
+                let r = realtime::run_traced(gw, bus, stop, &mut tx, &counters, &mut trace);
                 done.store(true, Ordering::Release);
                 r
             });
@@ -258,6 +261,12 @@ fn run_rt<B: Bus + Send>(
         };
         loop {
             let finished = done.load(Ordering::Acquire);
+            while let Ok(item) = trace_rx.pop() {
+                match item {
+                    realtime::TraceItem::Frame { at, dir, frame } => sink.frame(at, dir, &frame),
+                    realtime::TraceItem::Call { at, call } => sink.call(at, call),
+                }
+            }
             while let Ok(ev) = rx.pop() {
                 sink.event(&ev, None);
             }
@@ -270,6 +279,9 @@ fn run_rt<B: Bus + Send>(
             result = Err(RunError::Transport(e.to_string()));
         }
     });
+    if trace.dropped() > 0 {
+        sink.trace_gap(bus.now(), trace.dropped());
+    }
     result
 }
 

@@ -3,13 +3,17 @@
 
 use canopen::{Frame, Instant};
 use runlog::{
-    ChainRecord, CycleRecord as LogCycle, DriveMode as LogMode, FrameRecord, Level, LogProducer,
-    PoseRecord, PoseSource, Record,
+    CallKind, CallRecord, ChainRecord, CycleRecord as LogCycle, DriveMode as LogMode, FrameRecord,
+    Level, LogProducer, PoseRecord, PoseSource, Record,
 };
 
 use super::summary::SummaryBuilder;
 use crate::gateway::{CycleRecord, GatewayEvent, Outcome};
-use crate::harness::lockstep::Direction;
+use crate::harness::lockstep::{Call, Direction};
+
+/// Event code of "the real-time trace queue dropped items": the log misses frames or calls,
+/// so the run cannot be replayed exactly (docs/mcap.md).
+pub const TRACE_GAP_CODE: u16 = 30;
 
 /// Collects a run.
 #[derive(Debug)]
@@ -18,6 +22,8 @@ pub struct RunSink {
     pub summary: SummaryBuilder,
     pub outcome: Option<Outcome>,
     quiet: bool,
+    /// Frame records offered to the log so far (`frames_before` of the next call).
+    frames: u64,
 }
 
 fn us(t: Instant) -> u64 {
@@ -31,6 +37,7 @@ impl RunSink {
             summary,
             outcome: None,
             quiet,
+            frames: 0,
         }
     }
 
@@ -47,6 +54,29 @@ impl RunSink {
             Direction::Rx => runlog::Direction::Rx,
         };
         self.push(Record::Frame(FrameRecord::from_frame(at, dir, frame)));
+        self.frames += 1;
+    }
+
+    /// A call on the gateway (`/gateway/calls`), placed after the frames logged so far.
+    pub fn call(&mut self, at: Instant, call: Call) {
+        let call = match call {
+            Call::Timeout => CallKind::Timeout,
+            Call::Stop => CallKind::Stop,
+        };
+        self.push(Record::Call(CallRecord {
+            t_us: us(at),
+            call,
+            frames_before: self.frames,
+        }));
+    }
+
+    /// The real-time trace queue dropped `items` frames or calls: say so in the log, since a
+    /// replay of it cannot be exact.
+    pub fn trace_gap(&mut self, at: Instant, items: u64) {
+        let text = format!(
+            "the real-time trace queue dropped {items} frames or calls: the log is incomplete"
+        );
+        self.text(at, Level::Error, TRACE_GAP_CODE, &text);
     }
 
     /// A gateway event; `truth` is the simulated pose at this instant, if known.
@@ -159,6 +189,9 @@ impl RunSink {
 impl crate::harness::lockstep::Observer for RunSink {
     fn frame(&mut self, at: Instant, dir: Direction, frame: &Frame) {
         RunSink::frame(self, at, dir, frame);
+    }
+    fn call(&mut self, at: Instant, call: Call) {
+        RunSink::call(self, at, call);
     }
     fn event(&mut self, event: &GatewayEvent, truth: Option<[f64; 3]>) {
         RunSink::event(self, event, truth);
