@@ -9,6 +9,7 @@ mod config_cmd;
 mod error;
 mod kinematics;
 mod mcap_cmd;
+mod replay_cmd;
 mod run_cmd;
 
 use std::process::ExitCode;
@@ -41,6 +42,10 @@ enum Command {
     /// Run logs (MCAP): info on a complete or truncated file, recovery of a truncated one.
     #[command(subcommand)]
     Mcap(mcap_cmd::McapCmd),
+    /// Re-run the gateway on a run log's recorded inputs and compare its commands bit for
+    /// bit (`--config`/`--controller`: what another one would have commanded), or play the
+    /// recorded frames onto a bus (`--to IFACE`).
+    Replay(replay_cmd::ReplayArgs),
 }
 
 /// Parse the arguments, run the command, map the outcome to an exit status.
@@ -59,6 +64,7 @@ pub fn main() -> ExitCode {
         Command::Kinematics(cmd) => kinematics::run(cmd),
         Command::Run(args) => run_cmd::run(args),
         Command::Mcap(cmd) => mcap_cmd::run(cmd),
+        Command::Replay(args) => replay_cmd::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

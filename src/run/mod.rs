@@ -172,6 +172,10 @@ pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunErro
     let steady_until_s = gw.law().steady_until_s();
     let summary = SummaryBuilder::new(cycle_s, plan.steady_after_s, steady_until_s);
     let mut sink = RunSink::new(producer, summary, plan.quiet);
+    if plan.target == Target::InProcess && plan.pacing == Pacing::Lockstep {
+        // No real-time thread here: a full log queue waits rather than loses records.
+        sink = sink.wait_when_full();
+    }
     match (&plan.target, plan.pacing) {
         (Target::InProcess, Pacing::Lockstep) => {
             let mut sim = hil_sim::sim::Simulator::new(&plan.config, Instant::ZERO)

@@ -24,6 +24,8 @@ pub struct RunSink {
     quiet: bool,
     /// Frame records offered to the log so far (`frames_before` of the next call).
     frames: u64,
+    /// Wait for room in a full log queue instead of dropping (no real-time thread pushes).
+    wait_when_full: bool,
 }
 
 fn us(t: Instant) -> u64 {
@@ -38,11 +40,23 @@ impl RunSink {
             outcome: None,
             quiet,
             frames: 0,
+            wait_when_full: false,
         }
+    }
+
+    /// Waits for room when the log queue is full instead of dropping the record: for a sink
+    /// on a thread with no deadline (lockstep, replay), where a dropped record would only
+    /// make the log incomplete.
+    pub fn wait_when_full(mut self) -> RunSink {
+        self.wait_when_full = true;
+        self
     }
 
     fn push(&mut self, r: Record) {
         if let Some(log) = &mut self.log {
+            while self.wait_when_full && log.free_slots() == 0 && !log.is_abandoned() {
+                std::thread::sleep(std::time::Duration::from_micros(50));
+            }
             log.push(r);
         }
     }

@@ -1,0 +1,267 @@
+//! A fresh gateway driven through a recording's steps, with the exact call sequence of the
+//! shell that made the run.
+
+use std::path::PathBuf;
+
+use canopen::{Frame, Instant};
+use hilgate_config::{Config, ControllerKind};
+
+use super::source::{LoggedFrame, Recording, Step};
+use super::ReplayError;
+use crate::gateway::{Gateway, GatewayStats, Outcome, Pacing, Phase};
+use crate::harness::lockstep::{Call, Direction};
+use crate::run::summary::SummaryBuilder;
+use crate::run::{ControlLaw, RunPlan, RunSink, Target};
+
+/// What to change before replaying.
+#[derive(Debug, Clone, Default)]
+pub struct RerunOptions {
+    /// Replaces the recorded configuration (e.g. other gains).
+    pub config: Option<Config>,
+    /// Replaces the controller kind.
+    pub controller: Option<ControllerKind>,
+    /// Write the replayed gateway's frames, calls, cycles and controller state here (MCAP).
+    pub out: Option<PathBuf>,
+}
+
+/// A replayed run.
+#[derive(Debug)]
+pub struct Rerun {
+    /// The configuration the replayed gateway ran.
+    pub config: Config,
+    /// The configuration or the controller differ from the recording's.
+    pub changed: bool,
+    pub pacing: Pacing,
+    /// Every frame the replayed gateway sent, stamped with the recorded time of the drain
+    /// that took it (the `now` of the call before, in lockstep).
+    pub sent: Vec<LoggedFrame>,
+    /// Recorded steps fed to the gateway (received frames and calls).
+    pub inputs: u64,
+    /// The replayed gateway finished before the recorded inputs ran out.
+    pub done_early: bool,
+    pub outcome: Option<Outcome>,
+    pub stats: GatewayStats,
+    /// The `--out` log, if written.
+    pub log: Option<runlog::RunStats>,
+}
+
+/// The recording's configuration, with `options` applied.
+fn configuration(rec: &Recording, options: &RerunOptions) -> Result<Config, ReplayError> {
+    let mut config = match &options.config {
+        Some(c) => c.clone(),
+        None => hilgate_config::from_toml_str(&rec.config_toml, "the run log's `config`")
+            .map_err(|e| ReplayError::Config(e.to_string()))?,
+    };
+    if let Some(kind) = options.controller {
+        config.controller.kind = kind;
+    }
+    Ok(config)
+}
+
+fn metadata_error(rec: &Recording, what: String) -> ReplayError {
+    ReplayError::Metadata {
+        path: rec.path.clone(),
+        what,
+    }
+}
+
+/// The plan the recorded run was made with, as far as the gateway is concerned.
+fn plan(rec: &Recording, config: Config) -> Result<RunPlan, ReplayError> {
+    let pacing = match (rec.run_key("pacing"), rec.run_key("time_base")) {
+        (Some("lockstep"), _) | (None, Some("sync")) => Pacing::Lockstep,
+        (Some("realtime"), _) => Pacing::RealTime,
+        (p, _) => {
+            return Err(metadata_error(
+                rec,
+                format!("pacing {p:?}: expected `lockstep` or `realtime`"),
+            ));
+        }
+    };
+    let duration_s = rec
+        .run_key("duration_s")
+        .map(|d| {
+            d.parse::<f64>()
+                .ok()
+                .filter(|d| d.is_finite() && *d > 0.0)
+                .ok_or_else(|| metadata_error(rec, format!("duration_s `{d}`")))
+        })
+        .transpose()?;
+    Ok(RunPlan {
+        config,
+        target: Target::InProcess,
+        pacing,
+        duration_s,
+        steady_after_s: 2.0,
+        folder: PathBuf::new(),
+        mcap: false,
+        quiet: true,
+        trajectory_name: rec.run_key("trajectory").unwrap_or("").to_string(),
+    })
+}
+
+/// The `--out` log of the replay.
+fn out_log(
+    rec: &Recording,
+    plan: &RunPlan,
+    gw: &Gateway<ControlLaw>,
+    path: &std::path::Path,
+) -> Result<(RunSink, runlog::RunLogger), ReplayError> {
+    let c = &plan.config;
+    let mut extra = rec.run.clone();
+    for k in [
+        "controller",
+        "seed",
+        "git_describe",
+        "hilgate_version",
+        "runlog_version",
+        "time_base",
+        "started_unix_ms",
+    ] {
+        extra.remove(k);
+    }
+    extra.insert("replay_of".into(), rec.path.display().to_string());
+    let meta = runlog::RunMetadata {
+        config_toml: toml::to_string(c).unwrap_or_default(),
+        controller: c.controller.kind.name().to_string(),
+        seed: Some(c.simulation.seed),
+        git_describe: option_env!("HILGATE_GIT_DESCRIBE").map(str::to_string),
+        hilgate_version: env!("CARGO_PKG_VERSION").to_string(),
+        time_base: match rec.run_key("time_base") {
+            Some("sync") => runlog::TimeBase::Sync,
+            _ => runlog::TimeBase::Monotonic,
+        },
+        extra,
+    };
+    let (producer, logger) = runlog::RunLogger::create(path, &meta)
+        .map_err(|e| ReplayError::Out(format!("--out: {e}")))?;
+    let cycle_s = f64::from(c.canopen.cycle_us) * 1e-6;
+    let summary = SummaryBuilder::new(cycle_s, plan.steady_after_s, gw.law().steady_until_s());
+    let sink = RunSink::new(Some(producer), summary, true).wait_when_full();
+    Ok((sink, logger))
+}
+
+/// Replays `rec` on a fresh gateway: every recorded input in order, the transmissions
+/// drained where the recorded shell drained them.
+pub fn rerun(rec: &Recording, options: &RerunOptions) -> Result<Rerun, ReplayError> {
+    let config = configuration(rec, options)?;
+    let changed = options.config.is_some()
+        || options
+            .controller
+            .is_some_and(|k| Some(k.name()) != rec.run_key("controller"));
+    let plan = plan(rec, config)?;
+    let mut gw = crate::run::gateway(&plan).map_err(|e| ReplayError::Setup(e.to_string()))?;
+    let mut out = match &options.out {
+        Some(path) => Some(out_log(rec, &plan, &gw, path)?),
+        None => None,
+    };
+    let mut sent = Vec::new();
+    let mut inputs = 0u64;
+    let mut last = Instant::ZERO;
+    let mut done_early = false;
+    let mut steps = rec.steps().peekable();
+    while let Some(step) = steps.next() {
+        let sink = out.as_mut().map(|(s, _)| s);
+        match step {
+            Step::Frame(f) if f.dir == Direction::Rx => {
+                inputs += 1;
+                if let Some(s) = sink {
+                    s.frame(f.at, Direction::Rx, &f.frame);
+                }
+                gw.handle_frame(f.at, &f.frame);
+                last = f.at;
+            }
+            Step::Frame(f) => {
+                drain(&mut gw, f.at, &mut sent, sink);
+                last = f.at;
+            }
+            Step::Call { at, call } => {
+                inputs += 1;
+                if let Some(s) = sink {
+                    s.call(at, call);
+                }
+                match call {
+                    Call::Timeout => gw.handle_timeout(at),
+                    Call::Stop => gw.request_stop(at),
+                }
+                last = at;
+            }
+        }
+        let sink = out.as_mut().map(|(s, _)| s);
+        drain_events(&mut gw, sink);
+        if gw.phase() == Phase::Done {
+            // As the shells do: nothing more goes to a finished gateway. What it sent last
+            // is taken at the next recorded drain (or now, if the log has none left).
+            let at = steps
+                .find_map(|s| match s {
+                    Step::Frame(f) if f.dir == Direction::Tx => Some(f.at),
+                    _ => None,
+                })
+                .unwrap_or(last);
+            let sink = out.as_mut().map(|(s, _)| s);
+            drain(&mut gw, at, &mut sent, sink);
+            done_early = inputs < recorded_inputs(rec);
+            break;
+        }
+    }
+    let sink = out.as_mut().map(|(s, _)| s);
+    drain(&mut gw, last, &mut sent, sink);
+    let log = match out {
+        Some((mut sink, logger)) => {
+            drop(sink.take_log());
+            Some(
+                logger
+                    .finish()
+                    .map_err(|e| ReplayError::Out(format!("--out: {e}")))?,
+            )
+        }
+        None => None,
+    };
+    Ok(Rerun {
+        config: plan.config,
+        changed,
+        pacing: plan.pacing,
+        sent,
+        inputs,
+        done_early,
+        outcome: gw.outcome().cloned(),
+        stats: gw.stats(),
+        log,
+    })
+}
+
+/// Received frames plus calls in the recording.
+pub fn recorded_inputs(rec: &Recording) -> u64 {
+    let rx = rec.frames.iter().filter(|f| f.dir == Direction::Rx).count();
+    (rx + rec.calls.len()) as u64
+}
+
+fn drain(
+    gw: &mut Gateway<ControlLaw>,
+    at: Instant,
+    sent: &mut Vec<LoggedFrame>,
+    mut sink: Option<&mut RunSink>,
+) {
+    while let Some(frame) = gw.poll_transmit() {
+        if let Some(s) = sink.as_deref_mut() {
+            s.frame(at, Direction::Tx, &frame);
+        }
+        sent.push(tx(at, frame));
+    }
+    drain_events(gw, sink);
+}
+
+fn drain_events(gw: &mut Gateway<ControlLaw>, mut sink: Option<&mut RunSink>) {
+    while let Some(ev) = gw.poll_event() {
+        if let Some(s) = sink.as_deref_mut() {
+            s.event(&ev, None);
+        }
+    }
+}
+
+fn tx(at: Instant, frame: Frame) -> LoggedFrame {
+    LoggedFrame {
+        at,
+        dir: Direction::Tx,
+        frame,
+    }
+}
