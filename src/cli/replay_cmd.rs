@@ -280,7 +280,9 @@ fn render(r: &Report) -> String {
             let side = |f: &Option<replay::FrameView>, cmd: &Option<replay::Command>| {
                 let frame = f.as_ref().map_or("(none)".to_string(), frame_text);
                 match cmd {
-                    Some(cmd) => format!("{frame}: chain {} target {}", cmd.chain, command_text(cmd)),
+                    Some(cmd) => {
+                        format!("{frame}: chain {} target {}", cmd.chain, command_text(cmd))
+                    }
                     None => frame,
                 }
             };

@@ -335,7 +335,10 @@ pub fn compare(
         d.rms_diff += diff * diff;
         d.rms_diff_si += diff_si * diff_si;
     }
-    unpaired += rep_cmds.keys().filter(|k| !rec_cmds.contains_key(k)).count() as u64;
+    unpaired += rep_cmds
+        .keys()
+        .filter(|k| !rec_cmds.contains_key(k))
+        .count() as u64;
     for d in &mut chains {
         if d.commands > 0 {
             let n = d.commands as f64;
@@ -399,7 +402,11 @@ mod tests {
         assert_eq!(v.target_si, u.velocity_rad_s(-123_456));
         let t = layout.decode(&rpdo(&layout, 4, 0x000F, -316)).unwrap();
         assert_eq!((t.chain, t.mode, t.target), (4, "cst", -316));
-        assert!(layout.decode(&Frame::from_array(CanId::std(0x080), [])).is_none());
+        assert!(
+            layout
+                .decode(&Frame::from_array(CanId::std(0x080), []))
+                .is_none()
+        );
     }
 
     #[test]

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use canopen::{Frame, Instant};
 use hilgate_config::{Config, ControllerKind};
 
-use super::source::{LoggedFrame, Recording, Step};
 use super::ReplayError;
+use super::source::{LoggedFrame, Recording, Step};
 use crate::gateway::{Gateway, GatewayStats, Outcome, Pacing, Phase};
 use crate::harness::lockstep::{Call, Direction};
 use crate::run::summary::SummaryBuilder;

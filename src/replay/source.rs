@@ -85,7 +85,11 @@ impl FrameJson {
             Frame::remote(id, self.len)
         } else {
             if usize::from(self.len) != self.data.len() {
-                return Err(format!("len {} with {} data bytes", self.len, self.data.len()));
+                return Err(format!(
+                    "len {} with {} data bytes",
+                    self.len,
+                    self.data.len()
+                ));
             }
             Frame::new(id, &self.data).map_err(|e| e.to_string())?
         };

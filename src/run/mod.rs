@@ -146,7 +146,10 @@ fn logger(plan: &RunPlan) -> Result<Option<(runlog::LogProducer, runlog::RunLogg
             ("trajectory".to_string(), plan.trajectory_name.clone()),
         ]
         .into_iter()
-        .chain(plan.duration_s.map(|d| ("duration_s".to_string(), d.to_string())))
+        .chain(
+            plan.duration_s
+                .map(|d| ("duration_s".to_string(), d.to_string())),
+        )
         .collect(),
     };
     let path = plan.folder.join("run.mcap");

@@ -1,0 +1,379 @@
+//! `hilgate replay`: a lockstep run replayed bit for bit, the differences another gain or
+//! controller makes on the same inputs, a tampered log failing the check, bad input, and
+//! playback onto an in-memory bus at the recorded timing.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+use canbus::{Bus, MemoryBus, MonotonicClock};
+use canopen::{CanId, Frame, Instant};
+use hilgate::harness::lockstep::Direction;
+use hilgate::replay::{FrameSelection, LoggedFrame, PlaybackOptions, play};
+use serde_json::Value;
+
+fn hilgate(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_hilgate"))
+        .args(args)
+        .output()
+        .expect("run hilgate")
+}
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("hilgate-replay-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// One short lockstep run (bio, circle) shared by the tests: its folder.
+fn recorded() -> &'static Path {
+    static RUN: OnceLock<PathBuf> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let out = dir("run");
+        let o = hilgate(&[
+            "run",
+            "--duration-s",
+            "0.4",
+            "--json",
+            "--out",
+            out.to_str().unwrap(),
+            "--name",
+            "bio",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        out.join("bio")
+    })
+}
+
+fn replay_json(args: &[&str]) -> (Option<i32>, Value) {
+    let o = hilgate(args);
+    let v = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+        panic!(
+            "{args:?}: no JSON ({e}): {}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        )
+    });
+    (o.status.code(), v)
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn a_lockstep_run_replays_bit_for_bit_and_so_does_the_replays_own_log() {
+    let mcap = recorded().join("run.mcap");
+    let out = dir("own").join("replayed.mcap");
+    let (code, v) = replay_json(&["replay", s(&mcap), "--json", "--out", s(&out)]);
+    assert_eq!(code, Some(0), "{v}");
+    let c = &v["comparison"];
+    assert_eq!(c["identical"], true, "{v}");
+    assert_eq!(c["differing_frames"], 0);
+    assert_eq!(c["recorded_frames"], c["replayed_frames"]);
+    let cycles = c["cycles"].as_u64().unwrap();
+    assert!(cycles > 200, "{v}");
+    // Every cycle with the drives enabled carries four commands.
+    assert!(c["commands"].as_u64().unwrap() >= 4 * (cycles - 10), "{v}");
+    assert_eq!(v["changed"], false);
+    assert_eq!(v["replay_outcome"], "completed");
+    // The replay's log has every input again: replaying it gives the same frames.
+    let (code, w) = replay_json(&["replay", s(&out), "--json"]);
+    assert_eq!(code, Some(0), "{w}");
+    assert_eq!(w["comparison"]["identical"], true);
+    assert_eq!(
+        w["comparison"]["recorded_frames"],
+        v["comparison"]["replayed_frames"]
+    );
+    // Text report.
+    let o = hilgate(&["replay", s(&mcap)]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("identical bit for bit"), "{text}");
+}
+
+#[test]
+fn other_gains_on_the_same_inputs_are_reported_as_differences() {
+    let run = recorded();
+    let toml = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    let k1 = toml
+        .lines()
+        .find(|l| l.starts_with("k1 = "))
+        .expect("k1 in the configuration");
+    let changed = toml.replace(k1, "k1 = 150.0");
+    assert_ne!(changed, toml);
+    let cfg = dir("gains").join("k1.toml");
+    std::fs::write(&cfg, changed).unwrap();
+    let mcap = run.join("run.mcap");
+    let (code, v) = replay_json(&["replay", s(&mcap), "--config", s(&cfg), "--json"]);
+    assert_eq!(code, Some(0), "informational: {v}");
+    let c = &v["comparison"];
+    assert_eq!(v["changed"], true);
+    assert_eq!(c["identical"], false, "{v}");
+    assert!(c["differing_commands"].as_u64().unwrap() > 100, "{v}");
+    let m = &c["first_mismatch"];
+    let (r, p) = (&m["recorded_command"], &m["replayed_command"]);
+    assert_eq!(r["chain"], p["chain"], "{m}");
+    assert_ne!(r["target"], p["target"], "{m}");
+    // Half the position gain: chains 1-3 command other speeds, by a sensible amount (more
+    // than an increment, less than the slider speed limit).
+    for chain in &c["chains"].as_array().unwrap()[..3] {
+        let max = chain["max_abs_diff_si"].as_f64().unwrap();
+        let rms = chain["rms_diff_si"].as_f64().unwrap();
+        assert_eq!(chain["si_unit"], "rad/s");
+        assert!(max > 1e-3 && max < 100.0, "{chain}");
+        assert!(rms > 0.0 && rms <= max, "{chain}");
+        assert!(chain["differing"].as_u64().unwrap() > 0, "{chain}");
+    }
+}
+
+#[test]
+fn the_smc_law_on_a_bio_run_commands_otherwise() {
+    let mcap = recorded().join("run.mcap");
+    let (code, v) = replay_json(&["replay", s(&mcap), "--controller", "smc", "--json"]);
+    assert_eq!(code, Some(0), "{v}");
+    assert_eq!(v["recorded_controller"], "bio");
+    assert_eq!(v["controller"], "smc");
+    assert_eq!(v["comparison"]["identical"], false, "{v}");
+    assert!(v["comparison"]["differing_commands"].as_u64().unwrap() > 0);
+    // The same controller as recorded is the plain check.
+    let (code, v) = replay_json(&["replay", s(&mcap), "--controller", "bio", "--json"]);
+    assert_eq!(code, Some(0), "{v}");
+    assert_eq!(v["changed"], false);
+    assert_eq!(v["comparison"]["identical"], true);
+}
+
+/// The recording's frames, calls and metadata written anew, with one byte of the `n`-th
+/// recorded RPDO of chain 1 changed.
+fn tampered(src: &Path, dst: &Path, n: usize) {
+    let mut records = Vec::new();
+    let mut rpdo = 0;
+    let contents = runlog::read_messages(src, |m| {
+        let v: Value = serde_json::from_slice(m.data).unwrap();
+        match m.topic {
+            "/can/frames" => {
+                let mut data = [0u8; 8];
+                for (d, b) in data.iter_mut().zip(v["data"].as_array().unwrap()) {
+                    *d = b.as_u64().unwrap() as u8;
+                }
+                let tx = v["dir"] == "tx";
+                if tx && v["id"] == 0x201 {
+                    if rpdo == n {
+                        data[2] ^= 0x01;
+                    }
+                    rpdo += 1;
+                }
+                records.push(runlog::Record::Frame(runlog::FrameRecord {
+                    t_us: v["t_us"].as_u64().unwrap(),
+                    dir: if tx {
+                        runlog::Direction::Tx
+                    } else {
+                        runlog::Direction::Rx
+                    },
+                    id: v["id"].as_u64().unwrap() as u32,
+                    extended: v["extended"].as_bool().unwrap(),
+                    rtr: v["rtr"].as_bool().unwrap(),
+                    len: v["len"].as_u64().unwrap() as u8,
+                    data,
+                }));
+            }
+            "/gateway/calls" => records.push(runlog::Record::Call(runlog::CallRecord {
+                t_us: v["t_us"].as_u64().unwrap(),
+                call: if v["call"] == "stop" {
+                    runlog::CallKind::Stop
+                } else {
+                    runlog::CallKind::Timeout
+                },
+                frames_before: v["frames_before"].as_u64().unwrap(),
+            })),
+            _ => {}
+        }
+    })
+    .unwrap();
+    let run = contents.metadata("run").unwrap();
+    let meta = runlog::RunMetadata {
+        config_toml: contents.metadata("config").unwrap()["toml"].clone(),
+        controller: run["controller"].clone(),
+        time_base: runlog::TimeBase::Sync,
+        extra: run
+            .iter()
+            .filter(|(k, _)| ["pacing", "duration_s", "trajectory"].contains(&k.as_str()))
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect(),
+        ..Default::default()
+    };
+    let (mut p, logger) = runlog::RunLogger::create(dst, &meta).unwrap();
+    for r in records {
+        assert!(p.push(r), "the log queue holds a short run");
+    }
+    drop(p);
+    logger.finish().unwrap();
+}
+
+#[test]
+fn a_log_whose_commands_the_gateway_would_not_send_fails_the_check() {
+    let d = dir("tampered");
+    let bad = d.join("tampered.mcap");
+    tampered(&recorded().join("run.mcap"), &bad, 100);
+    let (code, v) = replay_json(&["replay", s(&bad), "--json"]);
+    assert_eq!(code, Some(1), "{v}");
+    let c = &v["comparison"];
+    assert_eq!(c["identical"], false);
+    assert_eq!(c["differing_frames"], 1, "exactly the changed frame: {v}");
+    let m = &c["first_mismatch"];
+    assert_eq!(m["recorded_command"]["chain"], 1);
+    let (r, p) = (
+        m["recorded_command"]["target"].as_i64().unwrap(),
+        m["replayed_command"]["target"].as_i64().unwrap(),
+    );
+    assert_eq!((r - p).abs(), 1, "one bit of the lowest target byte: {m}");
+    // Untouched, the same rewrite replays identically (the rewrite itself loses nothing).
+    let same = d.join("same.mcap");
+    tampered(&recorded().join("run.mcap"), &same, usize::MAX);
+    let (code, v) = replay_json(&["replay", s(&same), "--json"]);
+    assert_eq!(code, Some(0), "{v}");
+}
+
+#[test]
+fn a_recovered_log_of_a_killed_run_replays_up_to_its_end() {
+    let d = dir("recovered");
+    let full = recorded().join("run.mcap");
+    let bytes = std::fs::read(&full).unwrap();
+    let cut = d.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 3 / 4]).unwrap();
+    let o = hilgate(&["replay", s(&cut)]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("hilgate mcap recover"), "{err}");
+    let fixed = d.join("fixed.mcap");
+    let o = hilgate(&["mcap", "recover", s(&cut), s(&fixed)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (code, v) = replay_json(&["replay", s(&fixed), "--json"]);
+    assert_eq!(code, Some(0), "{v}");
+    assert_eq!(v["log_finished"], false);
+    let c = &v["comparison"];
+    assert_eq!(c["identical"], true, "{v}");
+    assert!(c["recorded_frames"].as_u64().unwrap() > 100, "{v}");
+}
+
+#[test]
+fn bad_input_is_one_line_and_exit_status_2() {
+    let d = dir("bad");
+    let mcap = recorded().join("run.mcap");
+    let not_mcap = recorded().join("config.toml");
+    let no_config = d.join("noconfig.mcap");
+    let (p, logger) = runlog::RunLogger::create(&no_config, &runlog::RunMetadata::default())
+        .expect("create a log");
+    drop(p);
+    logger.finish().unwrap();
+    let missing = d.join("missing.mcap");
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["replay", s(&missing)], "missing.mcap"),
+        (vec!["replay", s(&not_mcap)], "not an MCAP file"),
+        (vec!["replay", s(&no_config)], "no `config` metadata"),
+        (
+            vec!["replay", s(&mcap), "--controller", "fuzzy"],
+            "--controller",
+        ),
+        (
+            vec!["replay", s(&mcap), "--to", "vcan0", "--speed", "0"],
+            "--speed",
+        ),
+        (
+            vec!["replay", s(&mcap), "--to", "vcan0", "--speed", "-2"],
+            "--speed",
+        ),
+        (
+            vec!["replay", s(&mcap), "--to", "vcan0", "--speed", "fast"],
+            "--speed",
+        ),
+        (
+            vec!["replay", s(&mcap), "--to", "vcan0", "--frames", "some"],
+            "--frames",
+        ),
+        (vec!["replay", s(&mcap), "--speed", "2"], "--to"),
+        (
+            vec!["replay", s(&mcap), "--to", "vcan0", "--controller", "smc"],
+            "cannot be used with",
+        ),
+        (
+            vec!["replay", s(&mcap), "--config", s(&missing)],
+            "missing.mcap",
+        ),
+    ];
+    for (args, needle) in cases {
+        let o = hilgate(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        if !err.contains("Usage") {
+            assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
+        }
+    }
+}
+
+fn frame(t_us: u64, dir: Direction, id: u16, data: &[u8]) -> LoggedFrame {
+    LoggedFrame {
+        at: Instant::from_micros(t_us),
+        dir,
+        frame: Frame::new(CanId::std(id), data).unwrap(),
+    }
+}
+
+#[test]
+fn playback_keeps_order_bytes_and_the_recorded_timing_scaled() {
+    // A made-up recording: SYNC, RPDOs and TPDOs with uneven gaps, recorded from t = 1 s.
+    let mut frames = Vec::new();
+    let mut t = 1_000_000;
+    for k in 0..20u8 {
+        frames.push(frame(t, Direction::Tx, 0x080, &[]));
+        frames.push(frame(t + 150, Direction::Rx, 0x181, &[k, 1, 2, 3]));
+        frames.push(frame(t + 400, Direction::Tx, 0x201, &[0x0F, 0, k, 0xFF]));
+        t += 2000 + 500 * u64::from(k % 3);
+    }
+    for (selection, speed) in [(FrameSelection::Tx, 2.0), (FrameSelection::All, 4.0)] {
+        let hub = MemoryBus::realtime(MonotonicClock::new());
+        let mut player = hub.endpoint();
+        let mut listener = hub.endpoint();
+        let before = hub.now();
+        let options = PlaybackOptions {
+            speed,
+            frames: selection,
+        };
+        let stats = play(&frames, &mut player, &options).unwrap();
+        let want: Vec<&LoggedFrame> = frames
+            .iter()
+            .filter(|f| selection == FrameSelection::All || f.dir == Direction::Tx)
+            .collect();
+        let mut got = Vec::new();
+        while let Some(r) = listener.try_recv().unwrap() {
+            got.push(r);
+        }
+        assert_eq!(stats.frames as usize, want.len());
+        assert_eq!(got.len(), want.len(), "{selection:?}");
+        let t0 = want[0].at;
+        for (g, w) in got.iter().zip(&want) {
+            assert_eq!(g.frame, w.frame, "order and bytes");
+            // Never before its scaled recorded instant.
+            let due = w.at.saturating_duration_since(t0).as_micros() as f64 / speed;
+            let sent = g.at.saturating_duration_since(before).as_micros() as f64;
+            assert!(
+                sent + 1.0 >= due,
+                "{selection:?}: sent at {sent} us, due {due} us"
+            );
+        }
+        let span = want
+            .last()
+            .unwrap()
+            .at
+            .saturating_duration_since(t0)
+            .as_micros();
+        assert_eq!(stats.recorded_span_us, span);
+        assert!(stats.played_span_us as f64 + 1.0 >= span as f64 / speed);
+        eprintln!(
+            "playback {selection:?} x{speed}: {} frames, recorded {} us, played {} us, worst lateness {} us",
+            stats.frames, span, stats.played_span_us, stats.worst_late_us
+        );
+    }
+}
