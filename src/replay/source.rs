@@ -140,12 +140,11 @@ impl Recording {
                     }
                     Err(e) => bad = Some(fail(e.to_string())),
                 },
-                "/events" => {
+                "/events"
                     if serde_json::from_slice::<EventJson>(m.data)
-                        .is_ok_and(|e| e.code == crate::run::TRACE_GAP_CODE)
-                    {
-                        trace_gap = true;
-                    }
+                        .is_ok_and(|e| e.code == crate::run::TRACE_GAP_CODE) =>
+                {
+                    trace_gap = true;
                 }
                 _ => {}
             }
