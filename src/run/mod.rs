@@ -27,7 +27,7 @@ use crate::control::CycleController;
 use crate::gateway::{Gateway, GatewayStats, Outcome, Pacing, Settings};
 use crate::harness::{lockstep, realtime};
 pub use law::ControlLaw;
-pub use sink::RunSink;
+pub use sink::{RunSink, TRACE_GAP_CODE};
 use summary::{ChainStats, PoseErrors, SummaryBuilder};
 
 /// Where the drives are.
@@ -167,6 +167,10 @@ fn logger(plan: &RunPlan) -> Result<Option<(runlog::LogProducer, runlog::RunLogg
             ("trajectory".to_string(), plan.trajectory_name.clone()),
         ]
         .into_iter()
+        .chain(
+            plan.duration_s
+                .map(|d| ("duration_s".to_string(), d.to_string())),
+        )
         .collect(),
     };
     let path = plan.folder.join("run.mcap");
@@ -194,6 +198,10 @@ pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunErro
     let steady_until_s = gw.law().steady_until_s();
     let summary = SummaryBuilder::new(cycle_s, plan.steady_after_s + lead_s, steady_until_s);
     let mut sink = RunSink::new(producer, summary, plan.quiet);
+    if plan.target == Target::InProcess && plan.pacing == Pacing::Lockstep {
+        // No real-time thread here: a full log queue waits rather than loses records.
+        sink = sink.wait_when_full();
+    }
     match (&plan.target, plan.pacing) {
         (Target::InProcess, Pacing::Lockstep) => {
             let mut sim = hil_sim::sim::Simulator::new(&plan.config, Instant::ZERO)
@@ -267,6 +275,8 @@ fn run_rt<B: Bus + Send>(
     sink: &mut RunSink,
 ) -> Result<(), RunError> {
     let (mut tx, mut rx) = rtrb::RingBuffer::new(1 << 14);
+    // About 10 frames and calls per 2 ms cycle: 1 << 16 items is 13 s of slack.
+    let (mut trace, mut trace_rx) = realtime::TraceProducer::new(1 << 16);
     let counters = realtime::RtCounters::default();
     let done = AtomicBool::new(false);
     let mut result = Ok(());
@@ -278,7 +288,7 @@ fn run_rt<B: Bus + Send>(
                     fifo_priority: Some(80),
                     cpu: None,
                 });
-                let r = realtime::run(gw, bus, stop, &mut tx, &counters);
+                let r = realtime::run_traced(gw, bus, stop, &mut tx, &counters, &mut trace);
                 done.store(true, Ordering::Release);
                 r
             });
@@ -293,6 +303,12 @@ fn run_rt<B: Bus + Send>(
         };
         loop {
             let finished = done.load(Ordering::Acquire);
+            while let Ok(item) = trace_rx.pop() {
+                match item {
+                    realtime::TraceItem::Frame { at, dir, frame } => sink.frame(at, dir, &frame),
+                    realtime::TraceItem::Call { at, call } => sink.call(at, call),
+                }
+            }
             while let Ok(ev) = rx.pop() {
                 sink.event(&ev, None);
             }
@@ -305,6 +321,9 @@ fn run_rt<B: Bus + Send>(
             result = Err(RunError::Transport(e.to_string()));
         }
     });
+    if trace.dropped() > 0 {
+        sink.trace_gap(bus.now(), trace.dropped());
+    }
     result
 }
 

@@ -3,13 +3,17 @@
 
 use canopen::{Frame, Instant};
 use runlog::{
-    ChainRecord, CycleRecord as LogCycle, DriveMode as LogMode, FrameRecord, Level, LogProducer,
-    PoseRecord, PoseSource, Record,
+    CallKind, CallRecord, ChainRecord, CycleRecord as LogCycle, DriveMode as LogMode, FrameRecord,
+    Level, LogProducer, PoseRecord, PoseSource, Record,
 };
 
 use super::summary::SummaryBuilder;
 use crate::gateway::{CycleRecord, GatewayEvent, Outcome};
-use crate::harness::lockstep::Direction;
+use crate::harness::lockstep::{Call, Direction};
+
+/// Event code of "the real-time trace queue dropped items": the log misses frames or calls,
+/// so the run cannot be replayed exactly (docs/mcap.md).
+pub const TRACE_GAP_CODE: u16 = 30;
 
 /// Collects a run.
 #[derive(Debug)]
@@ -18,6 +22,10 @@ pub struct RunSink {
     pub summary: SummaryBuilder,
     pub outcome: Option<Outcome>,
     quiet: bool,
+    /// Frame records offered to the log so far (`frames_before` of the next call).
+    frames: u64,
+    /// Wait for room in a full log queue instead of dropping (no real-time thread pushes).
+    wait_when_full: bool,
 }
 
 fn us(t: Instant) -> u64 {
@@ -31,11 +39,24 @@ impl RunSink {
             summary,
             outcome: None,
             quiet,
+            frames: 0,
+            wait_when_full: false,
         }
+    }
+
+    /// Waits for room when the log queue is full instead of dropping the record: for a sink
+    /// on a thread with no deadline (lockstep, replay), where a dropped record would only
+    /// make the log incomplete.
+    pub fn wait_when_full(mut self) -> RunSink {
+        self.wait_when_full = true;
+        self
     }
 
     fn push(&mut self, r: Record) {
         if let Some(log) = &mut self.log {
+            while self.wait_when_full && log.free_slots() == 0 && !log.is_abandoned() {
+                std::thread::sleep(std::time::Duration::from_micros(50));
+            }
             log.push(r);
         }
     }
@@ -47,6 +68,29 @@ impl RunSink {
             Direction::Rx => runlog::Direction::Rx,
         };
         self.push(Record::Frame(FrameRecord::from_frame(at, dir, frame)));
+        self.frames += 1;
+    }
+
+    /// A call on the gateway (`/gateway/calls`), placed after the frames logged so far.
+    pub fn call(&mut self, at: Instant, call: Call) {
+        let call = match call {
+            Call::Timeout => CallKind::Timeout,
+            Call::Stop => CallKind::Stop,
+        };
+        self.push(Record::Call(CallRecord {
+            t_us: us(at),
+            call,
+            frames_before: self.frames,
+        }));
+    }
+
+    /// The real-time trace queue dropped `items` frames or calls: say so in the log, since a
+    /// replay of it cannot be exact.
+    pub fn trace_gap(&mut self, at: Instant, items: u64) {
+        let text = format!(
+            "the real-time trace queue dropped {items} frames or calls: the log is incomplete"
+        );
+        self.text(at, Level::Error, TRACE_GAP_CODE, &text);
     }
 
     /// A gateway event; `truth` is the simulated pose at this instant, if known.
@@ -159,6 +203,9 @@ impl RunSink {
 impl crate::harness::lockstep::Observer for RunSink {
     fn frame(&mut self, at: Instant, dir: Direction, frame: &Frame) {
         RunSink::frame(self, at, dir, frame);
+    }
+    fn call(&mut self, at: Instant, call: Call) {
+        RunSink::call(self, at, call);
     }
     fn event(&mut self, event: &GatewayEvent, truth: Option<[f64; 3]>) {
         RunSink::event(self, event, truth);
