@@ -206,3 +206,19 @@ fn config_check_prints_the_resolved_configuration() {
     .expect("the printed configuration parses again");
     assert_eq!(reparsed, hilgate_config::load_default().unwrap());
 }
+
+/// A closed stdout (`hilgate ... | head`) drops the output: no panic, the command succeeds.
+#[test]
+fn a_closed_stdout_is_not_a_panic() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_hilgate"))
+        .args(["config", "check"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start hilgate");
+    drop(child.stdout.take());
+    let o = child.wait_with_output().expect("hilgate ends");
+    let err = stderr(&o);
+    assert!(!err.contains("panicked"), "panic: {err}");
+    assert!(o.status.success(), "{err}");
+}

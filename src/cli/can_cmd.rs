@@ -121,8 +121,8 @@ pub(crate) fn run(cmd: CanCmd) -> Result<(), CliError> {
             let mut b = open(&bus, &filters)?;
             let seen = commission::scan(&mut b, Duration::from_millis(listen_ms), !no_probe)
                 .map_err(|e| CliError::failure(e.to_string()))?;
-            println!("{} node(s) on {}", seen.len(), bus.bus);
-            println!("node  nmt state        boot-up  heartbeat  sdo  device type");
+            say!("{} node(s) on {}", seen.len(), bus.bus);
+            say!("node  nmt state        boot-up  heartbeat  sdo  device type");
             for s in &seen {
                 let state = s
                     .state
@@ -133,7 +133,7 @@ pub(crate) fn run(cmd: CanCmd) -> Result<(), CliError> {
                     .device_type
                     .map(|d| format!("0x{d:08X}"))
                     .unwrap_or_else(|| "-".into());
-                println!(
+                say!(
                     "{:>4}  {:<15}  {:<7}  {:<9}  {:<3}  {dt}",
                     s.node.get(),
                     state,
@@ -158,7 +158,7 @@ pub(crate) fn run(cmd: CanCmd) -> Result<(), CliError> {
             let data = commission::sdo_upload(&mut b, node, index, sub, timeout, sdo.block)
                 .map_err(sdo_error)?;
             let text = commission::format_value(&data, ty).map_err(CliError::bad_input)?;
-            println!("{index:04X}:{sub:02X} = {text}");
+            say!("{index:04X}:{sub:02X} = {text}");
             Ok(())
         }
         CanCmd::Sdo(SdoCmd::Write {
@@ -177,7 +177,7 @@ pub(crate) fn run(cmd: CanCmd) -> Result<(), CliError> {
             let timeout = Duration::from_millis(sdo.timeout_ms);
             commission::sdo_download(&mut b, node, index, sub, &data, timeout, sdo.block)
                 .map_err(sdo_error)?;
-            println!("{index:04X}:{sub:02X} written ({} bytes)", data.len());
+            say!("{index:04X}:{sub:02X} written ({} bytes)", data.len());
             Ok(())
         }
         CanCmd::Nmt { bus, command, node } => {
@@ -199,7 +199,7 @@ pub(crate) fn run(cmd: CanCmd) -> Result<(), CliError> {
             let mut b = open(&bus, &[])?;
             commission::nmt(&mut b, command, target)
                 .map_err(|e| CliError::failure(e.to_string()))?;
-            println!("NMT {command:?} sent to {target:?}");
+            say!("NMT {command:?} sent to {target:?}");
             Ok(())
         }
         CanCmd::Dump {

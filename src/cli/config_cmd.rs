@@ -26,7 +26,7 @@ pub(crate) fn run(cmd: ConfigCmd) -> Result<(), CliError> {
                 .map(|f| f.display().to_string())
                 .unwrap_or_else(|| "embedded config/default.toml".to_string());
             let load = hilgate_config::BusLoad::of(&config);
-            println!(
+            say!(
                 "# {origin}: valid\n# cyclic bus load {:.1} % of {} bit/s at {} us (worst case, budget {} %)\n{text}",
                 load.load_pct,
                 config.canopen.bitrate_bps,

@@ -104,18 +104,18 @@ fn ik(geometry: &Geometry, pose: Pose, json: bool) -> Result<(), CliError> {
             "jacobian": jacobian,
             "condition": condition,
         });
-        println!("{out}");
+        say!("{out}");
         return Ok(());
     }
-    println!(
+    say!(
         "pose y = {:.4} mm, z = {:.4} mm, beta = {:.4} deg",
         pose.y * 1e3,
         pose.z * 1e3,
         pose.beta.to_degrees()
     );
-    println!("chain  slider (mm)    motor (rad)   dz/dy (mm/mm)  dz/dz (mm/mm)  dz/dbeta (mm/rad)");
+    say!("chain  slider (mm)    motor (rad)   dz/dy (mm/mm)  dz/dz (mm/mm)  dz/dbeta (mm/rad)");
     for i in 0..4 {
-        println!(
+        say!(
             "{:>5}  {:>11.4}  {:>13.4}  {:>13.6}  {:>13.6}  {:>17.4}",
             i + 1,
             sliders_mm[i],
@@ -125,7 +125,7 @@ fn ik(geometry: &Geometry, pose: Pose, json: bool) -> Result<(), CliError> {
             jacobian[i][2]
         );
     }
-    println!("condition number (beta column scaled by r3) = {condition:.4}");
+    say!("condition number (beta column scaled by r3) = {condition:.4}");
     Ok(())
 }
 
@@ -135,12 +135,12 @@ fn fk(geometry: &Geometry, sliders: Vector3<f64>, json: bool) -> Result<(), CliE
         .map_err(|e| CliError::bad_input(format!("no pose for these sliders: {e}")))?;
     let (y, z, beta) = (pose.y * 1e3, pose.z * 1e3, pose.beta.to_degrees());
     if json {
-        println!(
+        say!(
             "{}",
             json!({"pose": {"y_mm": y, "z_mm": z, "beta_deg": beta}})
         );
     } else {
-        println!("pose y = {y:.6} mm, z = {z:.6} mm, beta = {beta:.6} deg");
+        say!("pose y = {y:.6} mm, z = {z:.6} mm, beta = {beta:.6} deg");
     }
     Ok(())
 }

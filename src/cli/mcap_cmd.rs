@@ -82,7 +82,7 @@ fn recover_error(e: RecoverError) -> CliError {
 }
 
 fn print_json(v: &serde_json::Value) {
-    println!("{v}");
+    say!("{v}");
 }
 
 fn info_json(info: &Info) -> serde_json::Value {
@@ -103,19 +103,19 @@ fn print_info(info: &Info) {
             t.valid_up_to, t.reason
         ),
     };
-    println!(
+    say!(
         "file      {} ({} bytes, {state})",
         info.path.display(),
         info.file_size
     );
     if !info.library.is_empty() {
-        println!("library   {}", info.library);
+        say!("library   {}", info.library);
     }
     let range = match info.log_time_range_ns {
         Some((a, b)) => format!(", {:.6} s to {:.6} s", seconds(a), seconds(b)),
         None => String::new(),
     };
-    println!(
+    say!(
         "messages  {} in {} chunks, duration {:.6} s{range}",
         info.message_count,
         info.chunk_count,
@@ -128,14 +128,16 @@ fn print_info(info: &Info) {
         .map(|t| t.schema_name.len())
         .max()
         .unwrap_or(0);
-    println!("topics    {}", info.topics.len());
+    say!("topics    {}", info.topics.len());
     for t in &info.topics {
-        println!(
+        say!(
             "  {:width$}  {:swidth$}  {:>9}",
-            t.topic, t.schema_name, t.message_count
+            t.topic,
+            t.schema_name,
+            t.message_count
         );
     }
-    println!("metadata  {}", info.metadata.len());
+    say!("metadata  {}", info.metadata.len());
     for m in &info.metadata {
         let entries = m
             .entries
@@ -149,39 +151,44 @@ fn print_info(info: &Info) {
             })
             .collect::<Vec<_>>()
             .join(", ");
-        println!("  {}: {entries}", m.name);
+        say!("  {}: {entries}", m.name);
     }
     if info.attachment_count > 0 {
-        println!("attachments {}", info.attachment_count);
+        say!("attachments {}", info.attachment_count);
     }
 }
 
 fn print_recover(input: &std::path::Path, output: &std::path::Path, s: &runlog::RecoverStats) {
     match &s.truncated {
-        Some(t) => println!(
+        Some(t) => say!(
             "{}: read {} of {} bytes: {}",
             input.display(),
             t.valid_up_to,
             s.input_bytes,
             t.reason
         ),
-        None => println!(
+        None => say!(
             "{}: the data section was whole ({} bytes)",
             input.display(),
             s.input_bytes
         ),
     }
-    println!(
+    say!(
         "kept {} messages in {} whole chunks, {} schemas, {} channels, {} metadata, {} attachments",
-        s.messages, s.chunks, s.schemas, s.channels, s.metadata, s.attachments
+        s.messages,
+        s.chunks,
+        s.schemas,
+        s.channels,
+        s.metadata,
+        s.attachments
     );
     if s.orphan_messages > 0 {
-        println!(
+        say!(
             "skipped {} messages of undeclared channels",
             s.orphan_messages
         );
     }
-    println!(
+    say!(
         "wrote {} ({} bytes, with summary)",
         output.display(),
         s.output_bytes

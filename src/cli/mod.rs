@@ -3,6 +3,24 @@
 //! Exit status: 0 success, 1 a failure at run time (bus, drive, I/O), 2 bad input (arguments,
 //! configuration, files). Errors print as one line on stderr (plus indented detail lines for
 //! configuration errors, one per key), never as a panic.
+//!
+//! Output goes through [`say!`] and [`say_raw!`]: when stdout is closed (`hilgate ... | head`)
+//! the rest of the output is dropped instead of panicking, and the command still finishes
+//! (a run still brings its drives to a safe state and finishes its logs).
+
+/// `println!` that never panics: a closed or failing stdout drops the output.
+macro_rules! say {
+    ($($arg:tt)*) => {
+        $crate::cli::write_stdout(&format!("{}\n", format_args!($($arg)*)))
+    };
+}
+
+/// `print!` that never panics.
+macro_rules! say_raw {
+    ($($arg:tt)*) => {
+        $crate::cli::write_stdout(&format!($($arg)*))
+    };
+}
 
 mod can_cmd;
 mod config_cmd;
@@ -17,6 +35,13 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub use error::CliError;
+
+/// Writes `text` to stdout; errors (a closed pipe) are ignored: see the module doc.
+pub(crate) fn write_stdout(text: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    let _ = out.write_all(text.as_bytes()).and_then(|()| out.flush());
+}
 
 /// hilgate: CANopen HIL gateway for a redundantly actuated 3-DOF parallel mechanism.
 #[derive(Debug, Parser)]

@@ -107,9 +107,9 @@ pub(crate) fn run(args: ReplayArgs) -> Result<(), CliError> {
         comparison: cmp,
     };
     if args.json {
-        println!("{}", serde_json::to_string(&report).unwrap_or_default());
+        say!("{}", serde_json::to_string(&report).unwrap_or_default());
     } else {
-        print!("{}", render(&report));
+        say_raw!("{}", render(&report));
     }
     if report.comparison.identical || report.changed {
         Ok(())
@@ -171,9 +171,9 @@ fn play(
             speed: options.speed,
             played: stats,
         };
-        println!("{}", serde_json::to_string(&p).unwrap_or_default());
+        say!("{}", serde_json::to_string(&p).unwrap_or_default());
     } else {
-        println!(
+        say!(
             "played {} frames of {} onto {iface} at speed {}: recorded span {:.6} s, played in {:.6} s, worst lateness {} us",
             stats.frames,
             rec.path.display(),

@@ -142,9 +142,9 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
         other => CliError::failure(other.to_string()),
     })?;
     if args.json {
-        println!("{}", serde_json::to_string(&summary).unwrap_or_default());
+        say!("{}", serde_json::to_string(&summary).unwrap_or_default());
     } else {
-        print!("{}", run::render(&summary));
+        say_raw!("{}", run::render(&summary));
     }
     match summary.fault {
         Some(f) => Err(CliError::failure(format!("run faulted: {f}"))),
