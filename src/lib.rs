@@ -6,5 +6,6 @@ pub mod commission;
 pub mod control;
 pub mod gateway;
 pub mod harness;
+pub mod report;
 pub mod run;
 pub mod trajectory;
