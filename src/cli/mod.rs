@@ -9,6 +9,7 @@ mod config_cmd;
 mod error;
 mod kinematics;
 mod mcap_cmd;
+mod plot_cmd;
 mod run_cmd;
 
 use std::process::ExitCode;
@@ -41,6 +42,8 @@ enum Command {
     /// Run logs (MCAP): info on a complete or truncated file, recovery of a truncated one.
     #[command(subcommand)]
     Mcap(mcap_cmd::McapCmd),
+    /// The paper's Figs. 4-12 of a run as SVG (docs/plots.md).
+    Plot(plot_cmd::PlotArgs),
 }
 
 /// Parse the arguments, run the command, map the outcome to an exit status.
@@ -59,6 +62,7 @@ pub fn main() -> ExitCode {
         Command::Kinematics(cmd) => kinematics::run(cmd),
         Command::Run(args) => run_cmd::run(args),
         Command::Mcap(cmd) => mcap_cmd::run(cmd),
+        Command::Plot(args) => plot_cmd::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

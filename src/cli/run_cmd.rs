@@ -1,6 +1,8 @@
 //! `hilgate run`: the main job (see `crate::run`).
 
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::Args;
 use hilgate_config::{ControllerKind, TrajectoryKind};
@@ -48,9 +50,12 @@ pub(crate) struct RunArgs {
     /// Start of the steady part of the run for the summary (s after motion starts).
     #[arg(long, default_value_t = 2.0, value_name = "S")]
     steady_after_s: f64,
-    /// Do not write run.mcap.
+    /// Do not write run.mcap (and so no figures).
     #[arg(long)]
     no_mcap: bool,
+    /// Do not write the figures (SVG, docs/plots.md) or make their comparison run.
+    #[arg(long)]
+    no_plots: bool,
 }
 
 pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
@@ -137,7 +142,7 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
     let stop = crate::harness::realtime::stop_flag().map_err(|e| {
         CliError::failure(format!("cannot install the SIGINT/SIGTERM handler: {e}"))
     })?;
-    let summary = run::execute(&plan, stop).map_err(|e| match e {
+    let summary = run::execute(&plan, Arc::clone(&stop)).map_err(|e| match e {
         run::RunError::Setup(m) => CliError::bad_input(m),
         other => CliError::failure(other.to_string()),
     })?;
@@ -146,8 +151,54 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
     } else {
         print!("{}", run::render(&summary));
     }
+    if plan.mcap && !args.no_plots {
+        figures(&plan, &stop, args.json)?;
+    }
     match summary.fault {
         Some(f) => Err(CliError::failure(format!("run faulted: {f}"))),
         None => Ok(()),
     }
+}
+
+/// The figures of the run (docs/plots.md) into its folder; for bio or smc in-process, first
+/// the comparison run with the other of the two (`run::comparison_plan`), whose log Figs. 4-6
+/// draw too. A comparison run that fails only costs the comparison (a warning).
+fn figures(plan: &RunPlan, stop: &Arc<AtomicBool>, quiet: bool) -> Result<(), CliError> {
+    let started = std::time::Instant::now();
+    let mut compare = None;
+    if let Some(cp) = run::comparison_plan(plan)
+        && !stop.load(Ordering::Relaxed)
+    {
+        match run::execute(&cp, Arc::clone(stop)) {
+            Ok(_) => compare = Some(cp.folder.join("run.mcap")),
+            Err(e) => eprintln!(
+                "hilgate run: warning: comparison run ({}) failed, figures without it: {e}",
+                cp.config.controller.kind.name()
+            ),
+        }
+    }
+    let compare_s = started.elapsed();
+    let log = plan.folder.join("run.mcap");
+    let (files, took) = super::plot_cmd::write(&log, compare.as_deref(), &plan.folder)
+        .map_err(|e| CliError::failure(format!("figures: {e}")))?;
+    if !quiet {
+        let with = match &compare {
+            Some(c) => format!(
+                "; Figs. 4-6 against {} ({:.0} ms)",
+                c.parent()
+                    .and_then(|p| p.file_name())
+                    .map(|f| f.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+                compare_s.as_secs_f64() * 1e3
+            ),
+            None => String::new(),
+        };
+        eprintln!(
+            "figures: {} SVG files in {} ({:.0} ms){with}",
+            files.len(),
+            plan.folder.display(),
+            took.as_secs_f64() * 1e3
+        );
+    }
+    Ok(())
 }

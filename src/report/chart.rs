@@ -462,18 +462,13 @@ impl Chart {
                         ("stroke-dasharray", Val::Str("3 2")),
                     ],
                 );
-                let label = format!(
-                    "zoom: {} to {}",
-                    format_tick(inf.x.lo, inf.x.step / 10.0),
-                    format_tick(inf.x.hi, inf.x.step / 10.0)
-                );
                 svg.text(
                     &[
                         ("x", Val::Px(inf.left)),
                         ("y", Val::Px(inf.top - 8.0)),
                         ("class", Val::Str("inset-label")),
                     ],
-                    &label,
+                    "zoom of the dashed box",
                 );
                 let iid = format!("{pid}-zoom");
                 self.draw_frame(
@@ -1009,7 +1004,7 @@ mod tests {
     /// The points of `M x y L x y x y ...` path data.
     pub(crate) fn parse_path(d: &str) -> Vec<(f64, f64)> {
         let nums: Vec<f64> = d
-            .split(|c: char| c == 'M' || c == 'L' || c == ' ')
+            .split(['M', 'L', ' '])
             .filter(|s| !s.is_empty())
             .map(|s| s.parse().unwrap())
             .collect();

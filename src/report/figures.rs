@@ -208,8 +208,7 @@ fn fig07(run: &RunData) -> Chart {
         TIME,
     )
     .note(note(run, None));
-    for i in 0..3 {
-        let c = &run.chains[i];
+    for (i, (c, color)) in run.chains[..3].iter().zip(PALETTE).enumerate() {
         let scale = |v: &Vec<f64>| v.iter().map(|x| x * k).collect::<Vec<f64>>();
         chart = chart.panel(
             Panel::new(format!("{what} {} ({unit})", i + 1))
@@ -232,7 +231,7 @@ fn fig07(run: &RunData) -> Chart {
                         c.t_s.clone(),
                         scale(&c.theta_rad),
                     )
-                    .color(PALETTE[i])
+                    .color(color)
                     .width(1.2),
                 ),
         );
@@ -243,8 +242,7 @@ fn fig07(run: &RunData) -> Chart {
 fn fig08(run: &RunData) -> Chart {
     let (k, unit) = slider(run);
     let mut panel = Panel::new(format!("following error θd − θ ({unit})")).height(320.0);
-    for i in 0..3 {
-        let c = &run.chains[i];
+    for (i, (c, color)) in run.chains[..3].iter().zip(PALETTE).enumerate() {
         panel = panel.with(
             Series::new(
                 format!("chain{}", i + 1),
@@ -252,7 +250,7 @@ fn fig08(run: &RunData) -> Chart {
                 c.t_s.clone(),
                 c.following_error_rad.iter().map(|x| x * k).collect(),
             )
-            .color(PALETTE[i]),
+            .color(color),
         );
     }
     Chart::new(

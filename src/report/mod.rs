@@ -33,8 +33,8 @@ pub enum ReportError {
     },
     /// The file is not a complete MCAP file.
     #[error(
-        "{} is not a complete MCAP run log ({why}); `hilgate mcap info` says where a log stops, \
-         `hilgate mcap recover` makes a readable copy",
+        "{} is not a complete MCAP run log ({why}); `hilgate mcap info` says where a log \
+         stops, `hilgate mcap recover` makes a readable copy of a cut one",
         path.display()
     )]
     Mcap { path: PathBuf, why: String },

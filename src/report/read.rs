@@ -122,6 +122,9 @@ pub fn read_run(path: &Path) -> Result<RunData, ReportError> {
         path: path.to_path_buf(),
         why,
     };
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(bad("it does not start with the MCAP magic".into()));
+    }
     let reader = mcap::read::ChunkFlattener::new(&bytes).map_err(|e| bad(e.to_string()))?;
     let mut channels: HashMap<u16, Topic> = HashMap::new();
     let mut run_meta: HashMap<String, String> = HashMap::new();

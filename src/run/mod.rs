@@ -154,6 +154,27 @@ fn logger(plan: &RunPlan) -> Result<Option<(runlog::LogProducer, runlog::RunLogg
         .map_err(|e| RunError::Setup(format!("cannot create {}: {e}", path.display())))
 }
 
+/// The comparison run for the figures (Figs. 4-6, docs/plots.md): the other of bio and smc
+/// on the same configuration and seed, in lockstep, quiet, into `compare-<controller>/` in
+/// the run folder. `None` unless the run is in-process with bio or smc and writes its log.
+pub fn comparison_plan(plan: &RunPlan) -> Option<RunPlan> {
+    use hilgate_config::ControllerKind;
+    if plan.target != Target::InProcess || !plan.mcap {
+        return None;
+    }
+    let other = match plan.config.controller.kind {
+        ControllerKind::Bio => ControllerKind::Smc,
+        ControllerKind::Smc => ControllerKind::Bio,
+        ControllerKind::Paper | ControllerKind::Pd => return None,
+    };
+    let mut p = plan.clone();
+    p.config.controller.kind = other;
+    p.pacing = Pacing::Lockstep;
+    p.quiet = true;
+    p.folder = plan.folder.join(format!("compare-{}", other.name()));
+    Some(p)
+}
+
 /// Runs the plan; the summary is also written to the run folder.
 pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunError> {
     std::fs::create_dir_all(&plan.folder).map_err(|source| RunError::Folder {
