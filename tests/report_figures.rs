@@ -94,6 +94,9 @@ fn check_svg(path: &Path, keys: &[&str]) -> BTreeMap<String, Drawn> {
         "{}: no title in {texts:?}",
         path.display()
     );
+    // Pixels are written with one decimal; the XY plot (Fig. 10) is simplified within
+    // 0.25 px, time series keep every extreme.
+    let tol = if fig_no == 10 { 0.25 + 0.06 } else { 0.06 };
     let mut out = BTreeMap::new();
     let mut main_keys: Vec<&str> = Vec::new();
     for plot in doc
@@ -125,13 +128,13 @@ fn check_svg(path: &Path, keys: &[&str]) -> BTreeMap<String, Drawn> {
             let top_row = rows.iter().copied().fold(f64::INFINITY, f64::min);
             let low_row = rows.iter().copied().fold(f64::NEG_INFINITY, f64::max);
             assert!(
-                (top_row - row(hi)).abs() <= 0.06,
+                (top_row - row(hi)).abs() <= tol,
                 "{}: max drawn at {top_row}, not {}",
                 path.display(),
                 row(hi)
             );
             assert!(
-                (low_row - row(lo)).abs() <= 0.06,
+                (low_row - row(lo)).abs() <= tol,
                 "{}: min drawn at {low_row}",
                 path.display()
             );

@@ -695,7 +695,7 @@ impl Chart {
             .map(|(x, y)| (sx.px(x), sy.px(y)));
         let runs = match self.aspect {
             Aspect::Free => decimate::min_max_columns(pts),
-            Aspect::Equal => decimate::by_distance(pts, 0.7),
+            Aspect::Equal => decimate::simplify_xy(pts, 0.25),
         };
         let d = path_data(&runs);
         let (ymin, ymax) = if window.is_some() {

@@ -4,8 +4,8 @@
 //!   ("M4" aggregation). Every extreme survives, so chattering shows as the band it is, and a
 //!   10 s run at 500 Hz (5000 samples) becomes at most 4 points per column (under 3000 for
 //!   a 700 px wide plot, usually far fewer where a curve is smooth).
-//! - XY curves (the YZ circle): a point is kept when it is at least `min_px` from the last
-//!   kept one, plus the last point.
+//! - XY curves (the YZ circle): a streaming line simplification that keeps the curve within
+//!   a fraction of a pixel of the original ([`simplify_xy`]).
 //!
 //! Non-finite samples (NaN: `null` in the log) split a curve into runs; each run is decimated
 //! on its own and drawn as its own sub-path.
@@ -100,39 +100,58 @@ impl Column {
     }
 }
 
-/// Decimates an XY curve in pixels: keeps a point when it is at least `min_px` from the last
-/// kept one, and always the first and last point of each run.
-pub fn by_distance(points: impl IntoIterator<Item = Px>, min_px: f64) -> Vec<Vec<Px>> {
+/// Simplifies an XY curve in pixels: drops every point that lies within `tol_px` of the
+/// segment between the points kept either side of it (a streaming line simplification: the
+/// segment from the last kept point grows while every point since stays within `tol_px`).
+/// Straight moves become their end points, a dwell one point, curves keep the points their
+/// curvature needs; at most [`MAX_SPAN`] points are dropped in a row.
+pub fn simplify_xy(points: impl IntoIterator<Item = Px>, tol_px: f64) -> Vec<Vec<Px>> {
     let mut runs = Vec::new();
     let mut run: Vec<Px> = Vec::new();
-    let mut pending: Option<Px> = None;
-    let flush = |run: &mut Vec<Px>, pending: &mut Option<Px>, runs: &mut Vec<Vec<Px>>| {
-        if let Some(p) = pending.take() {
+    let mut pending: Vec<Px> = Vec::new();
+    let flush = |run: &mut Vec<Px>, pending: &mut Vec<Px>, runs: &mut Vec<Vec<Px>>| {
+        if let Some(&p) = pending.last() {
             run.push(p);
         }
+        pending.clear();
         if !run.is_empty() {
             runs.push(std::mem::take(run));
         }
     };
-    for (x, y) in points {
-        if !(x.is_finite() && y.is_finite()) {
+    for p in points {
+        if !(p.0.is_finite() && p.1.is_finite()) {
             flush(&mut run, &mut pending, &mut runs);
             continue;
         }
-        match run.last() {
-            None => run.push((x, y)),
-            Some(&(lx, ly)) => {
-                if (x - lx).hypot(y - ly) >= min_px {
-                    run.push((x, y));
-                    pending = None;
-                } else {
-                    pending = Some((x, y));
-                }
-            }
+        let Some(&a) = run.last() else {
+            run.push(p);
+            continue;
+        };
+        let fits = pending.len() < MAX_SPAN
+            && pending.iter().all(|&q| segment_distance(q, a, p) <= tol_px);
+        if !fits && let Some(&last) = pending.last() {
+            run.push(last);
+            pending.clear();
         }
+        pending.push(p);
     }
     flush(&mut run, &mut pending, &mut runs);
     runs
+}
+
+/// Longest run of points [`simplify_xy`] drops in a row (bounds its cost per point).
+pub const MAX_SPAN: usize = 256;
+
+/// Distance from `q` to the segment `a`-`b`.
+fn segment_distance(q: Px, a: Px, b: Px) -> f64 {
+    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+    let l2 = dx * dx + dy * dy;
+    let t = if l2 > 0.0 {
+        (((q.0 - a.0) * dx + (q.1 - a.1) * dy) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (q.0 - a.0 - t * dx).hypot(q.1 - a.1 - t * dy)
 }
 
 #[cfg(test)]
@@ -204,12 +223,23 @@ mod tests {
             runs,
             vec![vec![(0.0, 1.0), (1.0, 2.0)], vec![(3.0, 4.0), (4.0, 5.0)]]
         );
-        let runs = by_distance(pts, 0.1);
+        let runs = simplify_xy(pts, 0.1);
         assert_eq!(runs.len(), 2);
     }
 
+    /// Largest distance of any of `pts` from the polyline `kept`.
+    fn deviation(pts: &[Px], kept: &[Px]) -> f64 {
+        pts.iter()
+            .map(|&q| {
+                kept.windows(2)
+                    .map(|w| segment_distance(q, w[0], w[1]))
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .fold(0.0, f64::max)
+    }
+
     #[test]
-    fn xy_curves_keep_points_a_minimum_distance_apart_and_their_ends() {
+    fn xy_curves_keep_their_shape_within_the_tolerance() {
         // A circle of radius 100 px in 5000 steps (0.126 px apart).
         let pts: Vec<Px> = (0..=5000)
             .map(|i| {
@@ -217,14 +247,32 @@ mod tests {
                 (100.0 * a.cos(), 100.0 * a.sin())
             })
             .collect();
-        let runs = by_distance(pts.iter().copied(), 1.0);
+        let runs = simplify_xy(pts.iter().copied(), 0.25);
         assert_eq!(runs.len(), 1);
         let r = &runs[0];
-        assert!(r.len() < 700 && r.len() > 500, "{}", r.len());
+        // Chords with a sagitta of 0.25 px on r = 100 px: about 14 px long, 45 of them.
+        assert!(r.len() > 30 && r.len() < 120, "{}", r.len());
         assert_eq!(r[0], pts[0]);
         assert_eq!(*r.last().unwrap(), pts[5000]);
-        for w in r[..r.len() - 1].windows(2) {
-            assert!((w[1].0 - w[0].0).hypot(w[1].1 - w[0].1) >= 1.0);
-        }
+        assert!(deviation(&pts, r) <= 0.25 + 1e-9, "{}", deviation(&pts, r));
+    }
+
+    #[test]
+    fn straight_moves_and_dwells_shrink_to_their_ends() {
+        // A move, a dwell with sub-pixel noise, a move back at a right angle.
+        let mut pts: Vec<Px> = (0..=1000).map(|i| (i as f64 * 0.3, 50.0)).collect();
+        pts.extend((0..500).map(|i| {
+            (
+                300.0 + 0.05 * (i as f64).sin(),
+                50.0 + 0.05 * (i as f64).cos(),
+            )
+        }));
+        pts.extend((0..=1000).map(|i| (300.0, 50.0 + i as f64 * 0.2)));
+        let runs = simplify_xy(pts.iter().copied(), 0.25);
+        let r = &runs[0];
+        // The ends, the corner, and a point every MAX_SPAN samples at most.
+        assert!(r.len() <= pts.len() / MAX_SPAN + 4, "{r:?}");
+        assert!(deviation(&pts, r) <= 0.25 + 1e-9);
+        assert_eq!(*r.last().unwrap(), (300.0, 250.0));
     }
 }

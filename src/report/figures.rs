@@ -290,7 +290,7 @@ fn fig10(run: &RunData) -> Chart {
     let (p, which) = reached(run);
     let mut c = Chart::new(
         "fig10",
-        "Fig. 10  Circular trajectory tracking in the YZ plane",
+        "Fig. 10  Trajectory tracking in the YZ plane",
         "Y (mm)",
     )
     .note(note(run, None))

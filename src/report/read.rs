@@ -1,13 +1,16 @@
 //! A run log (`run.mcap`, docs/mcap.md) as time series: the chain states, the three poses,
 //! and what the metadata says about the run.
 //!
-//! One pass over the file with the mcap crate's record reader (as `crates/runlog` reads);
-//! CAN frames, cycle records and events are skipped without decoding their JSON.
+//! One pass over the file, one record at a time, decoded with the mcap crate (`parse_record`,
+//! `ChunkReader`), as `crates/runlog` reads; CAN frames, cycle records and events are
+//! skipped without decoding their JSON.
 
 use std::collections::HashMap;
+use std::fs::File;
+use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 
-use mcap::records::Record;
+use mcap::records::{Record, op};
 use serde::Deserialize;
 
 use super::ReportError;
@@ -107,6 +110,39 @@ struct Raw {
     poses: [(Vec<u64>, PoseSeries); 3],
 }
 
+impl Raw {
+    fn add(&mut self, t: Topic, data: &[u8]) -> Result<(), serde_json::Error> {
+        match t {
+            Topic::Chain(i) => {
+                let m: ChainMsg = serde_json::from_slice(data)?;
+                let (ts, c) = &mut self.chains[i];
+                ts.push(m.t_us);
+                c.theta_d_rad.push(nan(m.theta_d_rad));
+                c.theta_rad.push(nan(m.theta_rad));
+                c.u.push(nan(m.u));
+                c.s.push(nan(m.s));
+                c.dhat.push(nan(m.dhat));
+                c.force_n.push(nan(m.force_n));
+                c.following_error_rad.push(nan(m.following_error_rad));
+            }
+            Topic::Desired | Topic::Actual | Topic::Measured => {
+                let m: PoseMsg = serde_json::from_slice(data)?;
+                let i = match t {
+                    Topic::Desired => 0,
+                    Topic::Actual => 1,
+                    _ => 2,
+                };
+                let (ts, p) = &mut self.poses[i];
+                ts.push(m.t_us);
+                p.y_mm.push(nan(m.y_mm));
+                p.z_mm.push(nan(m.z_mm));
+                p.beta_deg.push(nan(m.beta_deg));
+            }
+        }
+        Ok(())
+    }
+}
+
 fn nan(v: Option<f64>) -> f64 {
     v.unwrap_or(f64::NAN)
 }
@@ -114,24 +150,12 @@ fn nan(v: Option<f64>) -> f64 {
 /// Reads the series of `path`. A missing, unreadable, truncated or non-MCAP file, a
 /// message that does not decode, and a log with no chain state are errors.
 pub fn read_run(path: &Path) -> Result<RunData, ReportError> {
-    let bytes = std::fs::read(path).map_err(|source| ReportError::Read {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let bad = |why: String| ReportError::Mcap {
-        path: path.to_path_buf(),
-        why,
-    };
-    if !bytes.starts_with(mcap::MAGIC) {
-        return Err(bad("it does not start with the MCAP magic".into()));
-    }
-    let reader = mcap::read::ChunkFlattener::new(&bytes).map_err(|e| bad(e.to_string()))?;
     let mut channels: HashMap<u16, Topic> = HashMap::new();
     let mut run_meta: HashMap<String, String> = HashMap::new();
     let mut config: Option<String> = None;
     let mut raw = Raw::default();
-    for rec in reader {
-        match rec.map_err(|e| bad(e.to_string()))? {
+    for_each_record(path, |rec| {
+        match rec {
             Record::Channel(c) => {
                 if let Some(t) = topic(&c.topic) {
                     channels.insert(c.id, t);
@@ -143,45 +167,18 @@ pub fn read_run(path: &Path) -> Result<RunData, ReportError> {
                 _ => {}
             },
             Record::Message { header, data } => {
-                let Some(&t) = channels.get(&header.channel_id) else {
-                    continue;
-                };
-                let decode_err = |e: serde_json::Error| ReportError::Message {
-                    path: path.to_path_buf(),
-                    topic: topic_name(t),
-                    why: e.to_string(),
-                };
-                match t {
-                    Topic::Chain(i) => {
-                        let m: ChainMsg = serde_json::from_slice(&data).map_err(decode_err)?;
-                        let (ts, c) = &mut raw.chains[i];
-                        ts.push(m.t_us);
-                        c.theta_d_rad.push(nan(m.theta_d_rad));
-                        c.theta_rad.push(nan(m.theta_rad));
-                        c.u.push(nan(m.u));
-                        c.s.push(nan(m.s));
-                        c.dhat.push(nan(m.dhat));
-                        c.force_n.push(nan(m.force_n));
-                        c.following_error_rad.push(nan(m.following_error_rad));
-                    }
-                    Topic::Desired | Topic::Actual | Topic::Measured => {
-                        let m: PoseMsg = serde_json::from_slice(&data).map_err(decode_err)?;
-                        let i = match t {
-                            Topic::Desired => 0,
-                            Topic::Actual => 1,
-                            _ => 2,
-                        };
-                        let (ts, p) = &mut raw.poses[i];
-                        ts.push(m.t_us);
-                        p.y_mm.push(nan(m.y_mm));
-                        p.z_mm.push(nan(m.z_mm));
-                        p.beta_deg.push(nan(m.beta_deg));
-                    }
+                if let Some(&t) = channels.get(&header.channel_id) {
+                    raw.add(t, &data).map_err(|e| ReportError::Message {
+                        path: path.to_path_buf(),
+                        topic: topic_name(t),
+                        why: e.to_string(),
+                    })?;
                 }
             }
             _ => {}
         }
-    }
+        Ok(())
+    })?;
     if raw.chains[0].0.is_empty() {
         return Err(ReportError::Empty {
             path: path.to_path_buf(),
@@ -226,6 +223,75 @@ pub fn read_run(path: &Path) -> Result<RunData, ReportError> {
         actual,
         measured,
     })
+}
+
+/// Calls `f` with every record of the data section, those inside chunks included, up to the
+/// Data End record. Reads one record (a chunk: at most about 1 MiB) at a time, so a long
+/// run's log is never all in memory; records the figures do not need are skipped unread.
+fn for_each_record(
+    path: &Path,
+    mut f: impl FnMut(Record<'_>) -> Result<(), ReportError>,
+) -> Result<(), ReportError> {
+    let bad = |why: String| ReportError::Mcap {
+        path: path.to_path_buf(),
+        why,
+    };
+    let io = |source: std::io::Error| ReportError::Read {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = File::open(path).map_err(io)?;
+    let len = file.metadata().map_err(io)?.len();
+    let mut r = BufReader::with_capacity(1 << 16, file);
+    let mut magic = [0u8; 8];
+    if len < 8 || r.read_exact(&mut magic).is_err() || magic[..] != *mcap::MAGIC {
+        return Err(bad("it does not start with the MCAP magic".into()));
+    }
+    let mut pos = 8u64;
+    let mut body = Vec::new();
+    loop {
+        let mut prefix = [0u8; 9];
+        if len - pos < 9 {
+            return Err(bad(format!(
+                "it ends at byte {len} with no Data End record"
+            )));
+        }
+        r.read_exact(&mut prefix).map_err(io)?;
+        let op = prefix[0];
+        let n = u64::from_le_bytes(prefix[1..].try_into().unwrap_or([0; 8]));
+        pos += 9;
+        if n > len - pos {
+            return Err(bad(format!(
+                "it ends inside a record at byte {pos} ({} of {n} bytes present)",
+                len - pos
+            )));
+        }
+        let wanted = matches!(
+            op,
+            op::CHUNK | op::CHANNEL | op::METADATA | op::MESSAGE | op::DATA_END
+        );
+        if !wanted {
+            r.seek_relative(n as i64).map_err(io)?;
+            pos += n;
+            continue;
+        }
+        if op == op::DATA_END {
+            return Ok(());
+        }
+        body.resize(n as usize, 0);
+        r.read_exact(&mut body).map_err(io)?;
+        pos += n;
+        match mcap::read::parse_record(op, &body).map_err(|e| bad(e.to_string()))? {
+            Record::Chunk { header, data } => {
+                let chunk = mcap::read::ChunkReader::new(header, &data)
+                    .map_err(|e| bad(format!("chunk at byte {pos}: {e}")))?;
+                for rec in chunk {
+                    f(rec.map_err(|e| bad(format!("chunk at byte {pos}: {e}")))?)?;
+                }
+            }
+            rec => f(rec)?,
+        }
+    }
 }
 
 fn topic_name(t: Topic) -> String {
