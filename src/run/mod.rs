@@ -7,7 +7,8 @@
 //! real time, or in lockstep with `--lockstep` (the next SYNC waits for the commands).
 //!
 //! Every run writes a folder: `summary.json`, `summary.txt`, `config.toml` (resolved) and
-//! `run.mcap` (docs/mcap.md).
+//! `run.mcap` (docs/mcap.md); `hilgate run` then adds the figures (docs/plots.md), for which
+//! [`comparison_plan`] gives the second run.
 
 pub mod law;
 mod sink;
