@@ -373,16 +373,22 @@ impl Chart {
             let h = self.panels.first().map_or(300.0, |p| p.height);
             let pad = 0.05 * (x1 - x0).max(y1 - y0).max(f64::EPSILON);
             let (xs, yspan) = (x1 - x0 + 2.0 * pad, y1 - y0 + 2.0 * pad);
-            let w = main_w(left);
-            let k = (w / xs).min(h / yspan);
             let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
-            let (hx, hy) = (w / k / 2.0, h / k / 2.0);
-            let yr = AxisRange::exact(cy - hy, cy + hy, y_target(h));
-            ys = vec![yr; self.panels.len()];
-            left = 12.0 + FONT + 12.0 + label_w(&ys) + TICK + 4.0;
-            let w = main_w(left);
-            let hx = hx.max(w / k / 2.0);
-            x = AxisRange::exact(cx - hx, cx + hx, ((w / 90.0).round() as usize).max(3));
+            // The y tick labels set the left margin, which sets the width: widen the margin
+            // until the labels fit (a pass or two); the ranges are always those of `left`.
+            for pass in 0..3 {
+                let w = main_w(left);
+                let k = (w / xs).min(h / yspan);
+                let (hx, hy) = (w / k / 2.0, h / k / 2.0);
+                let yr = AxisRange::exact(cy - hy, cy + hy, y_target(h));
+                ys = vec![yr; self.panels.len()];
+                x = AxisRange::exact(cx - hx, cx + hx, ((w / 90.0).round() as usize).max(3));
+                let new_left = 12.0 + FONT + 12.0 + label_w(&ys) + TICK + 4.0;
+                if new_left <= left || pass == 2 {
+                    break;
+                }
+                left = new_left;
+            }
         }
         let width = main_w(left);
         let mut top = self.top();

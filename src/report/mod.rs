@@ -26,7 +26,7 @@ pub use ticks::AxisRange;
 #[non_exhaustive]
 pub enum ReportError {
     /// The run log could not be read (missing, unreadable).
-    #[error("cannot read run log {}: {source}", path.display())]
+    #[error("cannot read run log {}: {source} (give the run.mcap of a run folder)", path.display())]
     Read {
         path: PathBuf,
         source: std::io::Error,
