@@ -7,5 +7,6 @@ pub mod control;
 pub mod gateway;
 pub mod harness;
 pub mod replay;
+pub mod report;
 pub mod run;
 pub mod trajectory;

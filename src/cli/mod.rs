@@ -27,6 +27,7 @@ mod config_cmd;
 mod error;
 mod kinematics;
 mod mcap_cmd;
+mod plot_cmd;
 mod replay_cmd;
 mod run_cmd;
 
@@ -71,6 +72,8 @@ enum Command {
     /// bit (`--config`/`--controller`: what another one would have commanded), or play the
     /// recorded frames onto a bus (`--to IFACE`).
     Replay(replay_cmd::ReplayArgs),
+    /// The paper's Figs. 4-12 of a run as SVG (docs/plots.md).
+    Plot(plot_cmd::PlotArgs),
 }
 
 /// Parse the arguments, run the command, map the outcome to an exit status.
@@ -90,6 +93,7 @@ pub fn main() -> ExitCode {
         Command::Run(args) => run_cmd::run(args),
         Command::Mcap(cmd) => mcap_cmd::run(cmd),
         Command::Replay(args) => replay_cmd::run(args),
+        Command::Plot(args) => plot_cmd::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,7 +7,8 @@
 //! real time, or in lockstep with `--lockstep` (the next SYNC waits for the commands).
 //!
 //! Every run writes a folder: `summary.json`, `summary.txt`, `config.toml` (resolved) and
-//! `run.mcap` (docs/mcap.md).
+//! `run.mcap` (docs/mcap.md); `hilgate run` then adds the figures (docs/plots.md), for which
+//! [`comparison_plan`] gives the second run.
 
 pub mod calibrate;
 pub mod law;
@@ -177,6 +178,27 @@ fn logger(plan: &RunPlan) -> Result<Option<(runlog::LogProducer, runlog::RunLogg
     runlog::RunLogger::create(&path, &meta)
         .map(Some)
         .map_err(|e| RunError::Setup(format!("cannot create {}: {e}", path.display())))
+}
+
+/// The comparison run for the figures (Figs. 4-6, docs/plots.md): the other of bio and smc
+/// on the same configuration and seed, in lockstep, quiet, into `compare-<controller>/` in
+/// the run folder. `None` unless the run is in-process with bio or smc and writes its log.
+pub fn comparison_plan(plan: &RunPlan) -> Option<RunPlan> {
+    use hilgate_config::ControllerKind;
+    if plan.target != Target::InProcess || !plan.mcap {
+        return None;
+    }
+    let other = match plan.config.controller.kind {
+        ControllerKind::Bio => ControllerKind::Smc,
+        ControllerKind::Smc => ControllerKind::Bio,
+        ControllerKind::Paper | ControllerKind::Pd => return None,
+    };
+    let mut p = plan.clone();
+    p.config.controller.kind = other;
+    p.pacing = Pacing::Lockstep;
+    p.quiet = true;
+    p.folder = plan.folder.join(format!("compare-{}", other.name()));
+    Some(p)
 }
 
 /// Runs the plan; the summary is also written to the run folder.
