@@ -4,6 +4,7 @@
 //! configuration, files). Errors print as one line on stderr (plus indented detail lines for
 //! configuration errors, one per key), never as a panic.
 
+mod campaign_cmd;
 mod can_cmd;
 mod config_cmd;
 mod error;
@@ -35,6 +36,8 @@ enum Command {
     Can(can_cmd::CanCmd),
     /// Run the gateway: the embedded default is the in-process simulator in lockstep.
     Run(run_cmd::RunArgs),
+    /// The paper's Table 1 experiment: the P1..P13 path, repeated, per controller.
+    Campaign(campaign_cmd::CampaignArgs),
     /// Inverse and forward kinematics, for checking a calibration on site.
     #[command(subcommand)]
     Kinematics(kinematics::KinematicsCmd),
@@ -58,6 +61,7 @@ pub fn main() -> ExitCode {
         Command::Config(cmd) => config_cmd::run(cmd),
         Command::Kinematics(cmd) => kinematics::run(cmd),
         Command::Run(args) => run_cmd::run(args),
+        Command::Campaign(args) => campaign_cmd::run(args),
         Command::Mcap(cmd) => mcap_cmd::run(cmd),
     };
     match result {

@@ -156,6 +156,17 @@ fn logger(plan: &RunPlan) -> Result<Option<(runlog::LogProducer, runlog::RunLogg
 
 /// Runs the plan; the summary is also written to the run folder.
 pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunError> {
+    execute_observed(plan, stop, &mut lockstep::Ignore)
+}
+
+/// [`execute`], with `extra` seeing every frame and gateway event too (after the run's own
+/// sink; frames only in lockstep, events with the simulator's true pose in lockstep and
+/// without it on the real-time paths). `hilgate campaign` averages the vision samples with it.
+pub fn execute_observed(
+    plan: &RunPlan,
+    stop: Arc<AtomicBool>,
+    extra: &mut dyn lockstep::Observer,
+) -> Result<Summary, RunError> {
     std::fs::create_dir_all(&plan.folder).map_err(|source| RunError::Folder {
         path: plan.folder.clone(),
         source,
@@ -176,7 +187,11 @@ pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunErro
             let mut sim = hil_sim::sim::Simulator::new(&plan.config, Instant::ZERO)
                 .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
             let limit = Instant::ZERO + Duration::from_secs(24 * 3600);
-            let run = lockstep::run_until(&mut gw, &mut sim, limit, &mut sink, Some(&stop));
+            let mut tee = Tee {
+                sink: &mut sink,
+                extra,
+            };
+            let run = lockstep::run_until(&mut gw, &mut sim, limit, &mut tee, Some(&stop));
             if let Err(e) = run {
                 return Err(RunError::Transport(e.to_string()));
             }
@@ -194,7 +209,7 @@ pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunErro
                 .name("hil-sim".into())
                 .spawn(move || sim.run_realtime(sim_bus, &sim_stop2).map(|_| ()))
                 .map_err(|e| RunError::Setup(format!("cannot start the simulator thread: {e}")))?;
-            let result = run_rt(&mut gw, &mut gw_bus, &stop, &mut sink);
+            let result = run_rt(&mut gw, &mut gw_bus, &stop, &mut sink, extra);
             sim_stop.store(true, Ordering::Relaxed);
             let _ = sim_thread.join();
             result?;
@@ -206,7 +221,7 @@ pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunErro
                     "cannot open CAN interface `{iface}`: {e} (check `ip link show {iface}`)"
                 ))
             })?;
-            run_rt(&mut gw, &mut bus, &stop, &mut sink)?;
+            run_rt(&mut gw, &mut bus, &stop, &mut sink, extra)?;
         }
     }
     let mut log_stats = None;
@@ -230,6 +245,7 @@ fn run_rt<B: Bus + Send>(
     bus: &mut B,
     stop: &Arc<AtomicBool>,
     sink: &mut RunSink,
+    extra: &mut dyn lockstep::Observer,
 ) -> Result<(), RunError> {
     let (mut tx, mut rx) = rtrb::RingBuffer::new(1 << 14);
     let counters = realtime::RtCounters::default();
@@ -260,6 +276,7 @@ fn run_rt<B: Bus + Send>(
             let finished = done.load(Ordering::Acquire);
             while let Ok(ev) = rx.pop() {
                 sink.event(&ev, None);
+                extra.event(&ev, None);
             }
             if finished {
                 break;
@@ -271,6 +288,23 @@ fn run_rt<B: Bus + Send>(
         }
     });
     result
+}
+
+/// The run's sink first, then the caller's observer.
+struct Tee<'a> {
+    sink: &'a mut RunSink,
+    extra: &'a mut dyn lockstep::Observer,
+}
+
+impl lockstep::Observer for Tee<'_> {
+    fn frame(&mut self, at: Instant, dir: lockstep::Direction, frame: &canopen::Frame) {
+        self.sink.frame(at, dir, frame);
+        self.extra.frame(at, dir, frame);
+    }
+    fn event(&mut self, event: &crate::gateway::GatewayEvent, truth: Option<[f64; 3]>) {
+        self.sink.event(event, truth);
+        self.extra.event(event, truth);
+    }
 }
 
 fn write(path: &Path, text: &str) -> Result<(), RunError> {

@@ -1,0 +1,324 @@
+//! `hilgate campaign`: the paper's Table 1 experiment (section 5) on the in-process
+//! simulator.
+//!
+//! The platform runs the Table 1 path (P1 .. P13 with a dwell at each,
+//! [`crate::trajectory::table1`]) `reps` times counter-clockwise, once per controller; the
+//! vision node's measurements are averaged over each dwell ([`dwell`]) and the dwell means
+//! over the repetitions ([`stats`]). The result is the paper's table layout with errors,
+//! maxima and spread, next to the paper's own values ([`paper`], print errors corrected),
+//! as Markdown and CSV ([`table`]) and JSON.
+//!
+//! Each controller's run is a [`crate::run::execute_observed`] run (in-process, lockstep,
+//! seeded by `simulation.seed`, the same seed for every controller: the same disturbance and
+//! vision-noise streams), with its own folder (`summary.json`, `config.toml`, `run.mcap`);
+//! the runs go concurrently, one thread each.
+
+pub mod dwell;
+pub mod paper;
+pub mod plan;
+pub mod stats;
+pub mod table;
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Instant as WallInstant;
+
+use hilgate_config::ControllerKind;
+use serde::Serialize;
+
+use crate::run::{self, RunError};
+use crate::trajectory::Trajectory;
+pub use dwell::{DwellAverager, DwellError, Window, Windows};
+pub use paper::{PaperError, PaperTable};
+pub use plan::{CampaignPlan, DEFAULT_SETTLE_S, parse_controllers};
+pub use stats::{EmptyDwell, Maxima, PointResult, PoseError, PoseMm};
+
+/// Why a campaign could not be made or finished.
+#[derive(Debug, thiserror::Error)]
+pub enum CampaignError {
+    #[error("--reps 0: give at least one repetition (the paper: 20)")]
+    Reps,
+    #[error("--settle-s {0}: give a non-negative number of seconds")]
+    Settle(f64),
+    #[error("--controllers: `{name}`: {reason}")]
+    Controller { name: String, reason: String },
+    #[error("{0}")]
+    Dwell(#[from] DwellError),
+    #[error("trajectory refused before any motion: {0}")]
+    Trajectory(String),
+    #[error("{controller}: {source}")]
+    Run {
+        controller: &'static str,
+        source: RunError,
+    },
+    #[error("{controller}: the run did not complete ({outcome}{})", fault.as_ref().map(|f| format!(": {f}")).unwrap_or_default())]
+    Incomplete {
+        controller: &'static str,
+        outcome: String,
+        fault: Option<String>,
+    },
+    #[error("{controller}: {source}")]
+    Empty {
+        controller: &'static str,
+        source: EmptyDwell,
+    },
+    #[error("{0}")]
+    Paper(#[from] PaperError),
+    #[error("campaign folder {path}: {source}")]
+    Folder {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+impl CampaignError {
+    /// Whether the user's input (arguments, configuration) is to blame: exit status 2.
+    #[must_use]
+    pub fn is_bad_input(&self) -> bool {
+        match self {
+            Self::Reps
+            | Self::Settle(_)
+            | Self::Controller { .. }
+            | Self::Dwell(_)
+            | Self::Trajectory(_) => true,
+            Self::Run { source, .. } => matches!(source, RunError::Setup(_)),
+            _ => false,
+        }
+    }
+}
+
+/// One controller's part of the campaign.
+#[derive(Debug, Clone, Serialize)]
+pub struct ControllerResult {
+    pub controller: String,
+    /// P1 .. P13.
+    pub points: Vec<PointResult>,
+    /// Maxima of the measured errors.
+    pub max: Maxima,
+    /// Maxima of the true-pose errors (no vision noise or bias).
+    pub actual_max: Maxima,
+    /// The paper's maxima for this controller, from its table (corrected); none for
+    /// controllers the paper does not have.
+    pub paper_max: Option<Maxima>,
+    pub outcome: String,
+    /// Simulated motion (s).
+    pub motion_s: f64,
+    /// Wall time of the run (s).
+    pub wall_s: f64,
+    pub run_folder: String,
+}
+
+/// The campaign's settings as run.
+#[derive(Debug, Clone, Serialize)]
+pub struct Settings {
+    pub reps: u32,
+    pub dwell_s: f64,
+    pub settle_s: f64,
+    pub vision_rate_hz: f64,
+    pub vision_latency_ms: f64,
+    pub vision_noise_std: PoseMm,
+    pub cycle_us: u32,
+    pub seed: u64,
+    pub mcap: bool,
+}
+
+/// The campaign: what `campaign.json` holds.
+#[derive(Debug, Clone, Serialize)]
+pub struct CampaignResult {
+    pub settings: Settings,
+    /// In the order asked for.
+    pub controllers: Vec<ControllerResult>,
+    /// The paper's Table 1, print errors corrected.
+    pub paper: PaperTable,
+    /// The maxima the paper states in its text (bio-inspired SMC).
+    pub paper_stated_max_yz_mm: f64,
+    pub paper_stated_max_beta_deg: f64,
+    /// Wall time of the whole campaign (s).
+    pub wall_s: f64,
+    pub folder: String,
+}
+
+impl CampaignResult {
+    /// The result of controller `name`.
+    #[must_use]
+    pub fn controller(&self, name: &str) -> Option<&ControllerResult> {
+        self.controllers.iter().find(|c| c.controller == name)
+    }
+}
+
+/// What one run thread hands back.
+type RunOutcome = Result<ControllerResult, CampaignError>;
+
+fn run_one(
+    plan: &CampaignPlan,
+    kind: ControllerKind,
+    mut averager: DwellAverager,
+    stop: Arc<AtomicBool>,
+    paper: &PaperTable,
+) -> RunOutcome {
+    let controller = kind.name();
+    let started = WallInstant::now();
+    let run_plan = plan.run_plan(kind);
+    let summary = run::execute_observed(&run_plan, stop, &mut averager)
+        .map_err(|source| CampaignError::Run { controller, source })?;
+    if summary.outcome != "completed" {
+        return Err(CampaignError::Incomplete {
+            controller,
+            outcome: summary.outcome,
+            fault: summary.fault,
+        });
+    }
+    let (windows, sums) = averager.finish();
+    let points = stats::points(&windows, &sums)
+        .map_err(|source| CampaignError::Empty { controller, source })?;
+    let max = Maxima::of(points.iter().map(|p| (p.point.as_str(), p.error)));
+    let actual_max = Maxima::of(points.iter().map(|p| (p.point.as_str(), p.actual_error)));
+    let (Some(max), Some(actual_max)) = (max, actual_max) else {
+        return Err(CampaignError::Dwell(DwellError::NoDwells));
+    };
+    Ok(ControllerResult {
+        controller: controller.to_string(),
+        points,
+        max,
+        actual_max,
+        paper_max: paper.maxima(controller),
+        outcome: summary.outcome,
+        motion_s: summary.motion_s,
+        wall_s: started.elapsed().as_secs_f64(),
+        run_folder: summary.run_folder,
+    })
+}
+
+/// A progress bar in simulated seconds over all runs, on stderr; hidden when stderr is not
+/// a terminal or `show` is false.
+fn progress_bar(total_s: u64, names: &str, show: bool) -> indicatif::ProgressBar {
+    let target = if show && std::io::stderr().is_terminal() {
+        indicatif::ProgressDrawTarget::stderr()
+    } else {
+        indicatif::ProgressDrawTarget::hidden()
+    };
+    let bar = indicatif::ProgressBar::with_draw_target(Some(total_s), target);
+    let style = indicatif::ProgressStyle::with_template(
+        "campaign {msg} [{bar:30}] {pos}/{len} simulated s, {elapsed} (eta {eta})",
+    )
+    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+    .progress_chars("=> ");
+    bar.set_style(style);
+    bar.set_message(names.to_string());
+    bar
+}
+
+/// Runs the campaign (every controller concurrently) and writes `table.md`, `table.csv` and
+/// `campaign.json` into the campaign folder. `progress`: show the progress bar (when stderr
+/// is a terminal).
+///
+/// # Errors
+/// [`CampaignError`]: bad settings (before any run), or a run that failed or did not complete
+/// (the first in the plan's order).
+pub fn execute(
+    plan: &CampaignPlan,
+    stop: Arc<AtomicBool>,
+    progress: bool,
+) -> Result<CampaignResult, CampaignError> {
+    let started = WallInstant::now();
+    let paper = PaperTable::embedded()?;
+    let cycle_us = u64::from(plan.config.canopen.cycle_us);
+    let latency_us = (plan.config.simulation.vision.latency_ms * 1000.0)
+        .round()
+        .max(0.0) as u64;
+    let mut averagers = Vec::new();
+    let mut total_cycles = 0u64;
+    for &kind in &plan.controllers {
+        let config = plan.controller_config(kind);
+        let trajectory = crate::trajectory::from_config(&config)
+            .map_err(|e| CampaignError::Trajectory(e.to_string()))?;
+        total_cycles += (trajectory.duration() * 1e6 / cycle_us as f64).ceil() as u64;
+        let windows = Windows::from_plan(&trajectory, plan.settle_s)?;
+        averagers.push(DwellAverager::new(windows, cycle_us, latency_us));
+    }
+    std::fs::create_dir_all(&plan.folder).map_err(|source| CampaignError::Folder {
+        path: plan.folder.clone(),
+        source,
+    })?;
+    let counters: Vec<Arc<AtomicU64>> = averagers.iter().map(DwellAverager::progress).collect();
+    let names: Vec<&str> = plan.controllers.iter().map(|k| k.name()).collect();
+    let cycle_s = cycle_us as f64 * 1e-6;
+    let bar = progress_bar(
+        (total_cycles as f64 * cycle_s).ceil() as u64,
+        &names.join(", "),
+        progress,
+    );
+    let outcomes: Vec<RunOutcome> = std::thread::scope(|s| {
+        let handles: Vec<_> = plan
+            .controllers
+            .iter()
+            .zip(averagers)
+            .map(|(&kind, averager)| {
+                let stop = Arc::clone(&stop);
+                let paper = &paper;
+                std::thread::Builder::new()
+                    .name(format!("campaign-{}", kind.name()))
+                    .spawn_scoped(s, move || run_one(plan, kind, averager, stop, paper))
+            })
+            .collect();
+        while handles
+            .iter()
+            .any(|h| h.as_ref().is_ok_and(|h| !h.is_finished()))
+        {
+            let done: u64 = counters.iter().map(|c| c.load(Ordering::Relaxed)).sum();
+            bar.set_position((done as f64 * cycle_s) as u64);
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+        handles
+            .into_iter()
+            .zip(&plan.controllers)
+            .map(|(h, kind)| {
+                let controller = kind.name();
+                let panicked = || CampaignError::Run {
+                    controller,
+                    source: RunError::Setup("the run thread could not start or panicked".into()),
+                };
+                h.map_err(|_| panicked())?.join().map_err(|_| panicked())?
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let controllers = outcomes.into_iter().collect::<Result<Vec<_>, _>>()?;
+    let v = &plan.config.simulation.vision;
+    let result = CampaignResult {
+        settings: Settings {
+            reps: plan.reps,
+            dwell_s: plan.config.trajectory.table1.dwell_s,
+            settle_s: plan.settle_s,
+            vision_rate_hz: v.rate_hz,
+            vision_latency_ms: v.latency_ms,
+            vision_noise_std: PoseMm {
+                y_mm: v.noise_std_y_mm,
+                z_mm: v.noise_std_z_mm,
+                beta_deg: v.noise_std_beta_deg,
+            },
+            cycle_us: plan.config.canopen.cycle_us,
+            seed: plan.config.simulation.seed,
+            mcap: plan.mcap,
+        },
+        controllers,
+        paper,
+        paper_stated_max_yz_mm: paper::PAPER_STATED_MAX_YZ_MM,
+        paper_stated_max_beta_deg: paper::PAPER_STATED_MAX_BETA_DEG,
+        wall_s: started.elapsed().as_secs_f64(),
+        folder: plan.folder.display().to_string(),
+    };
+    let write = |name: &str, text: &str| {
+        let path = plan.folder.join(name);
+        std::fs::write(&path, text).map_err(|source| CampaignError::Folder { path, source })
+    };
+    write("table.md", &table::markdown(&result))?;
+    write("table.csv", &table::csv(&result))?;
+    write(
+        "campaign.json",
+        &serde_json::to_string_pretty(&result).unwrap_or_default(),
+    )?;
+    Ok(result)
+}

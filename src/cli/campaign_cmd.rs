@@ -1,0 +1,85 @@
+//! `hilgate campaign`: the paper's Table 1 experiment (see `crate::campaign`).
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use super::CliError;
+use super::config_cmd;
+use crate::campaign::{self, CampaignPlan};
+
+#[derive(Debug, Args)]
+pub(crate) struct CampaignArgs {
+    /// Repetitions of the path per controller (the paper: 20).
+    #[arg(long, default_value_t = 20, value_name = "N")]
+    reps: u32,
+    /// Controllers, one run each: bio, smc, paper, pd.
+    #[arg(long, default_value = "bio,smc", value_name = "LIST")]
+    controllers: String,
+    /// Configuration file (default: the embedded config/default.toml); its
+    /// [trajectory.table1] dwell_s is the dwell.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Seed of the simulation (disturbance, noise), the same for every controller.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Settling margin skipped at the start of each dwell (s).
+    #[arg(long, default_value_t = campaign::DEFAULT_SETTLE_S, value_name = "S", allow_hyphen_values = true)]
+    settle_s: f64,
+    /// The campaign folder (default: runs/campaign-<unix time>).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Print the result as one JSON object (campaign.json).
+    #[arg(long)]
+    json: bool,
+    /// Do not write the runs' run.mcap (about 680 MB per controller for 20 repetitions).
+    #[arg(long)]
+    no_mcap: bool,
+}
+
+pub(crate) fn run(args: CampaignArgs) -> Result<(), CliError> {
+    let bad = |e: campaign::CampaignError| CliError::bad_input(e.to_string());
+    let controllers = campaign::parse_controllers(&args.controllers).map_err(bad)?;
+    let mut config = config_cmd::load(args.config.as_deref())?;
+    if let Some(seed) = args.seed {
+        config.simulation.seed = seed;
+    }
+    let folder = args.out.clone().unwrap_or_else(|| {
+        let t = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0);
+        PathBuf::from("runs").join(format!("campaign-{t}"))
+    });
+    let plan = CampaignPlan::new(
+        config,
+        controllers,
+        args.reps,
+        args.settle_s,
+        folder,
+        !args.no_mcap,
+    )
+    .map_err(bad)?;
+    let stop = crate::harness::realtime::stop_flag().map_err(|e| {
+        CliError::failure(format!("cannot install the SIGINT/SIGTERM handler: {e}"))
+    })?;
+    let result = campaign::execute(&plan, stop, true).map_err(|e| {
+        if e.is_bad_input() {
+            CliError::bad_input(e.to_string())
+        } else {
+            CliError::failure(e.to_string())
+        }
+    })?;
+    if args.json {
+        println!("{}", serde_json::to_string(&result).unwrap_or_default());
+    } else {
+        print!("{}", campaign::table::markdown(&result));
+        println!(
+            "\ncampaign: {} controllers in {:.1} s; table.md, table.csv, campaign.json in {}",
+            result.controllers.len(),
+            result.wall_s,
+            result.folder
+        );
+    }
+    Ok(())
+}
