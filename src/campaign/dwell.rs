@@ -312,7 +312,10 @@ mod tests {
     #[test]
     fn a_settling_margin_as_long_as_the_dwell_is_refused() {
         let e = Windows::from_plan(&plan(0.2, 1), 0.2).unwrap_err();
-        assert!(matches!(e, DwellError::SettleTooLong { point: 1, .. }), "{e}");
+        assert!(
+            matches!(e, DwellError::SettleTooLong { point: 1, .. }),
+            "{e}"
+        );
         assert!(e.to_string().contains("--settle-s"));
     }
 

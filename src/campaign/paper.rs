@@ -163,7 +163,10 @@ mod tests {
         assert_eq!(t.rows.len(), 13);
         for (i, (r, [y, z])) in t.rows.iter().zip(TABLE1_POINTS_MM).enumerate() {
             assert_eq!(r.point, format!("P{}", i + 1));
-            assert_eq!((r.desired.y_mm, r.desired.z_mm, r.desired.beta_deg), (y, z, 0.0));
+            assert_eq!(
+                (r.desired.y_mm, r.desired.z_mm, r.desired.beta_deg),
+                (y, z, 0.0)
+            );
         }
         assert!(t.row("P13").unwrap().smc.is_none());
         assert!(t.row("P12").unwrap().bio.is_some());
@@ -177,7 +180,11 @@ mod tests {
         for r in &t.rows {
             for c in ["smc", "bio"] {
                 if let Some(e) = r.error(c) {
-                    assert!(e.yz_mm < 2.0 && e.beta_deg.abs() < 1.0, "{} {c}: {e:?}", r.point);
+                    assert!(
+                        e.yz_mm < 2.0 && e.beta_deg.abs() < 1.0,
+                        "{} {c}: {e:?}",
+                        r.point
+                    );
                 }
             }
         }

@@ -181,7 +181,12 @@ pub fn points(windows: &Windows, sums: &[Sums]) -> Result<Vec<PointResult>, Empt
         let mut means = Vec::new();
         let mut truths = Vec::new();
         let mut samples = 0;
-        for (w, s) in windows.windows().iter().zip(sums).filter(|(w, _)| w.point == p) {
+        for (w, s) in windows
+            .windows()
+            .iter()
+            .zip(sums)
+            .filter(|(w, _)| w.point == p)
+        {
             let empty = EmptyDwell {
                 point: p,
                 rep: w.rep,

@@ -97,7 +97,12 @@ pub fn markdown(r: &CampaignResult) -> String {
     let npoints = cs.first().map_or(0, |c| c.points.len());
     for i in 0..npoints {
         let d = cs[0].points[i].desired;
-        let _ = write!(o, "| {} |{}", cs[0].points[i].point, pose_cells(Some(d), 2, 0));
+        let _ = write!(
+            o,
+            "| {} |{}",
+            cs[0].points[i].point,
+            pose_cells(Some(d), 2, 0)
+        );
         for c in &cs {
             o += &pose_cells(Some(c.points[i].measured), 4, 5);
         }
@@ -106,7 +111,12 @@ pub fn markdown(r: &CampaignResult) -> String {
     let _ = writeln!(o, "\n## paper: Table 1 (print errors corrected)\n");
     header(&mut o, &PAPER_CONTROLLERS);
     for row in &r.paper.rows {
-        let _ = write!(o, "| {} |{}", row.point, pose_cells(Some(row.desired), 2, 0));
+        let _ = write!(
+            o,
+            "| {} |{}",
+            row.point,
+            pose_cells(Some(row.desired), 2, 0)
+        );
         for n in PAPER_CONTROLLERS {
             o += &pose_cells(row.of(n), 2, 3);
         }

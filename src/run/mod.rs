@@ -184,6 +184,7 @@ pub fn execute_observed(
     let mut sink = RunSink::new(producer, summary, plan.quiet);
     match (&plan.target, plan.pacing) {
         (Target::InProcess, Pacing::Lockstep) => {
+            sink.set_lossless(true);
             let mut sim = hil_sim::sim::Simulator::new(&plan.config, Instant::ZERO)
                 .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
             let limit = Instant::ZERO + Duration::from_secs(24 * 3600);

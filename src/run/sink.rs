@@ -18,6 +18,8 @@ pub struct RunSink {
     pub summary: SummaryBuilder,
     pub outcome: Option<Outcome>,
     quiet: bool,
+    /// Wait for room in the log queue instead of dropping (lockstep: no deadline to keep).
+    lossless: bool,
 }
 
 fn us(t: Instant) -> u64 {
@@ -31,11 +33,23 @@ impl RunSink {
             summary,
             outcome: None,
             quiet,
+            lossless: false,
         }
+    }
+
+    /// Wait for room in the log queue rather than drop a record. For lockstep runs, where
+    /// simulated time waits for the caller: the simulation outruns the writer thread (two
+    /// concurrent runs on two cores dropped about 30 % of their records), and the log is
+    /// then complete. Never on a real-time thread.
+    pub fn set_lossless(&mut self, lossless: bool) {
+        self.lossless = lossless;
     }
 
     fn push(&mut self, r: Record) {
         if let Some(log) = &mut self.log {
+            while self.lossless && log.free_slots() == 0 && !log.is_abandoned() {
+                std::thread::sleep(std::time::Duration::from_micros(100));
+            }
             log.push(r);
         }
     }
