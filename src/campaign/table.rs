@@ -316,3 +316,125 @@ pub fn csv(r: &CampaignResult) -> String {
     o.push('\n');
     o
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::campaign::paper::PaperTable;
+    use crate::campaign::stats::{PointResult, PoseError};
+    use crate::campaign::{CampaignResult, Settings};
+
+    fn pose(y: f64, z: f64, b: f64) -> PoseMm {
+        PoseMm {
+            y_mm: y,
+            z_mm: z,
+            beta_deg: b,
+        }
+    }
+
+    fn controller(name: &str, offset_mm: f64) -> ControllerResult {
+        let paper = PaperTable::embedded().unwrap();
+        let points: Vec<PointResult> = paper
+            .rows
+            .iter()
+            .map(|r| {
+                let m = pose(r.desired.y_mm + offset_mm, r.desired.z_mm, 0.001);
+                PointResult {
+                    point: r.point.clone(),
+                    desired: r.desired,
+                    measured: m,
+                    error: PoseError::between(&m, &r.desired),
+                    spread: pose(0.01, 0.02, 0.003),
+                    actual: m,
+                    actual_error: PoseError::between(&m, &r.desired),
+                    samples: 70,
+                    dwells: Vec::new(),
+                }
+            })
+            .collect();
+        let max = Maxima::of(points.iter().map(|p| (p.point.as_str(), p.error))).unwrap();
+        ControllerResult {
+            controller: name.to_string(),
+            points,
+            actual_max: max.clone(),
+            max,
+            paper_max: paper.maxima(name),
+            outcome: "completed".to_string(),
+            motion_s: 1.0,
+            wall_s: 1.0,
+            run_folder: String::new(),
+        }
+    }
+
+    fn result(names: &[(&str, f64)]) -> CampaignResult {
+        CampaignResult {
+            settings: Settings {
+                reps: 2,
+                dwell_s: 1.0,
+                settle_s: 0.3,
+                vision_rate_hz: 100.0,
+                vision_latency_ms: 10.0,
+                vision_noise_std: pose(0.05, 0.05, 0.01),
+                cycle_us: 2000,
+                seed: 1,
+                mcap: false,
+            },
+            controllers: names.iter().map(|(n, o)| controller(n, *o)).collect(),
+            paper: PaperTable::embedded().unwrap(),
+            paper_stated_max_yz_mm: 1.2,
+            paper_stated_max_beta_deg: 0.78,
+            wall_s: 1.0,
+            folder: String::new(),
+        }
+    }
+
+    #[test]
+    fn smc_comes_first_as_in_the_paper_whatever_the_order_asked() {
+        let r = result(&[("bio", 0.01), ("smc", 0.02)]);
+        let md = markdown(&r);
+        let head = md.lines().find(|l| l.starts_with("| point | y_d")).unwrap();
+        assert!(head.find("SMC y'").unwrap() < head.find("bio-inspired SMC y").unwrap());
+        let row = md.lines().find(|l| l.starts_with("| P1 | 30.00")).unwrap();
+        // SMC (offset 0.02) before bio (0.01).
+        assert!(
+            row.contains("| 30.0200 | -30.0000 | 0.00100 | 30.0100 |"),
+            "{row}"
+        );
+        let csv = csv(&r);
+        assert!(csv.starts_with("point,yd_mm,zd_mm,betad_deg,smc_y_mm"));
+        assert!(csv.contains(",bio_y_mm,") && csv.contains(",paper_bio_err_beta_deg"));
+    }
+
+    #[test]
+    fn every_csv_row_has_every_column_and_the_max_row_the_maxima() {
+        for names in [&[("pd", 0.03)][..], &[("smc", 0.02), ("bio", 0.01)][..]] {
+            let r = result(names);
+            let text = csv(&r);
+            let lines: Vec<&str> = text.lines().collect();
+            assert_eq!(lines.len(), 15);
+            let header: Vec<&str> = lines[0].split(',').collect();
+            assert_eq!(header.len(), 4 + 11 * names.len() + 10);
+            for l in &lines {
+                assert_eq!(l.split(',').count(), header.len(), "{l}");
+            }
+            let max: Vec<&str> = lines[14].split(',').collect();
+            let first = &r.controllers[0];
+            let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+            let n = &first.controller;
+            let yz: f64 = max[col(&format!("{n}_err_yz_mm"))].parse().unwrap();
+            assert_eq!(yz, first.max.yz_mm);
+            let pb: f64 = max[col("paper_bio_err_beta_deg")].parse().unwrap();
+            assert_eq!(pb, 0.78);
+            assert_eq!(max[col(&format!("{n}_y_mm"))], "");
+        }
+    }
+
+    #[test]
+    fn a_controller_the_paper_lacks_gets_its_columns_with_the_papers_beside() {
+        let md = markdown(&result(&[("pd", 0.03)]));
+        let max = md.lines().find(|l| l.starts_with("| **max** |")).unwrap();
+        assert!(max.contains("**0.0300**"), "{max}");
+        assert!(max.contains("**1.2261**"), "{max}");
+        assert!(md.contains("- PD: max e_YZ 0.0300 mm"));
+    }
+}
