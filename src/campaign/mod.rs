@@ -64,6 +64,8 @@ pub enum CampaignError {
         controller: &'static str,
         source: EmptyDwell,
     },
+    #[error("{controller}: the run thread could not start or panicked")]
+    Thread { controller: &'static str },
     #[error("{0}")]
     Paper(#[from] PaperError),
     #[error("campaign folder {path}: {source}")]
@@ -201,7 +203,7 @@ fn progress_bar(total_s: u64, names: &str, show: bool) -> indicatif::ProgressBar
     };
     let bar = indicatif::ProgressBar::with_draw_target(Some(total_s), target);
     let style = indicatif::ProgressStyle::with_template(
-        "campaign {msg} [{bar:30}] {pos}/{len} simulated s, {elapsed} (eta {eta})",
+        "campaign {msg} [{bar:24}] {pos}/{len} simulated s, eta {eta}",
     )
     .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
     .progress_chars("=> ");
@@ -245,11 +247,8 @@ pub fn execute(
     let counters: Vec<Arc<AtomicU64>> = averagers.iter().map(DwellAverager::progress).collect();
     let names: Vec<&str> = plan.controllers.iter().map(|k| k.name()).collect();
     let cycle_s = cycle_us as f64 * 1e-6;
-    let bar = progress_bar(
-        (total_cycles as f64 * cycle_s).ceil() as u64,
-        &names.join(", "),
-        progress,
-    );
+    let total_s = (total_cycles as f64 * cycle_s).ceil() as u64;
+    let bar = progress_bar(total_s, &names.join(", "), progress);
     let outcomes: Vec<RunOutcome> = std::thread::scope(|s| {
         let handles: Vec<_> = plan
             .controllers
@@ -268,7 +267,7 @@ pub fn execute(
             .any(|h| h.as_ref().is_ok_and(|h| !h.is_finished()))
         {
             let done: u64 = counters.iter().map(|c| c.load(Ordering::Relaxed)).sum();
-            bar.set_position((done as f64 * cycle_s) as u64);
+            bar.set_position(((done as f64 * cycle_s) as u64).min(total_s));
             std::thread::sleep(std::time::Duration::from_millis(100));
         }
         handles
@@ -276,10 +275,7 @@ pub fn execute(
             .zip(&plan.controllers)
             .map(|(h, kind)| {
                 let controller = kind.name();
-                let panicked = || CampaignError::Run {
-                    controller,
-                    source: RunError::Setup("the run thread could not start or panicked".into()),
-                };
+                let panicked = || CampaignError::Thread { controller };
                 h.map_err(|_| panicked())?.join().map_err(|_| panicked())?
             })
             .collect()
