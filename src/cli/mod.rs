@@ -22,6 +22,7 @@ macro_rules! say_raw {
     };
 }
 
+mod campaign_cmd;
 mod can_cmd;
 mod config_cmd;
 mod error;
@@ -62,6 +63,8 @@ enum Command {
     Can(can_cmd::CanCmd),
     /// Run the gateway: the embedded default is the in-process simulator in lockstep.
     Run(run_cmd::RunArgs),
+    /// The paper's Table 1 experiment: the P1..P13 path, repeated, per controller.
+    Campaign(campaign_cmd::CampaignArgs),
     /// Inverse and forward kinematics, for checking a calibration on site.
     #[command(subcommand)]
     Kinematics(kinematics::KinematicsCmd),
@@ -91,6 +94,7 @@ pub fn main() -> ExitCode {
         Command::Config(cmd) => config_cmd::run(cmd),
         Command::Kinematics(cmd) => kinematics::run(cmd),
         Command::Run(args) => run_cmd::run(args),
+        Command::Campaign(args) => campaign_cmd::run(args),
         Command::Mcap(cmd) => mcap_cmd::run(cmd),
         Command::Replay(args) => replay_cmd::run(args),
         Command::Plot(args) => plot_cmd::run(args),

@@ -10,7 +10,6 @@ use super::ReplayError;
 use super::source::{LoggedFrame, Recording, Step};
 use crate::gateway::{Gateway, GatewayStats, Outcome, Pacing, Phase};
 use crate::harness::lockstep::{Call, Direction};
-use crate::run::summary::SummaryBuilder;
 use crate::run::{ControlLaw, RunPlan, RunSink, Target};
 
 /// What to change before replaying.
@@ -86,12 +85,20 @@ fn plan(rec: &Recording, config: Config) -> Result<RunPlan, ReplayError> {
                 .ok_or_else(|| metadata_error(rec, format!("duration_s `{d}`")))
         })
         .transpose()?;
+    let steady_after_s = match rec.run_key("steady_after_s") {
+        Some(v) => v
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite() && *v >= 0.0)
+            .ok_or_else(|| metadata_error(rec, format!("steady_after_s `{v}`")))?,
+        None => 2.0,
+    };
     Ok(RunPlan {
         config,
         target: Target::InProcess,
         pacing,
         duration_s,
-        steady_after_s: 2.0,
+        steady_after_s,
         folder: PathBuf::new(),
         mcap: false,
         quiet: true,
@@ -134,8 +141,7 @@ fn out_log(
     };
     let (producer, logger) = runlog::RunLogger::create(path, &meta)
         .map_err(|e| ReplayError::Out(format!("--out: {e}")))?;
-    let cycle_s = f64::from(c.canopen.cycle_us) * 1e-6;
-    let summary = SummaryBuilder::new(cycle_s, plan.steady_after_s, gw.law().steady_until_s());
+    let summary = crate::run::summary_builder(plan, gw.law());
     let sink = RunSink::new(Some(producer), summary, true).wait_when_full();
     Ok((sink, logger))
 }

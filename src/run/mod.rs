@@ -116,6 +116,16 @@ const CALIBRATION_SETTLE_S: f64 = 0.25;
 /// The calibrated offsets ramp in over this long, at rest.
 const CALIBRATION_RAMP_S: f64 = 0.5;
 
+/// The vision calibration before the motion, as `config` asks for it.
+pub fn calibration_settings(config: &Config) -> calibrate::CalibrationSettings {
+    calibrate::CalibrationSettings {
+        hold_s: config.controller.vision_calibration_s,
+        settle_s: CALIBRATION_SETTLE_S.min(0.5 * config.controller.vision_calibration_s),
+        ramp_s: CALIBRATION_RAMP_S,
+        max_offset_m: config.controller.vision_calibration_max_mm * 1e-3,
+    }
+}
+
 /// Builds the gateway (controller, trajectory checked against the workspace and limits).
 pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
     let config = &plan.config;
@@ -124,12 +134,7 @@ pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
     let controller =
         CycleController::from_config(config).map_err(|e| RunError::Setup(e.to_string()))?;
     let cycle_s = f64::from(config.canopen.cycle_us) * 1e-6;
-    let calibration = calibrate::CalibrationSettings {
-        hold_s: config.controller.vision_calibration_s,
-        settle_s: CALIBRATION_SETTLE_S.min(0.5 * config.controller.vision_calibration_s),
-        ramp_s: CALIBRATION_RAMP_S,
-        max_offset_m: config.controller.vision_calibration_max_mm * 1e-3,
-    };
+    let calibration = calibration_settings(config);
     let law = ControlLaw::new(
         controller,
         trajectory,
@@ -172,6 +177,10 @@ fn logger(plan: &RunPlan) -> Result<Option<(runlog::LogProducer, runlog::RunLogg
             plan.duration_s
                 .map(|d| ("duration_s".to_string(), d.to_string())),
         )
+        .chain(std::iter::once((
+            "steady_after_s".to_string(),
+            plan.steady_after_s.to_string(),
+        )))
         .collect(),
     };
     let path = plan.folder.join("run.mcap");
@@ -201,8 +210,30 @@ pub fn comparison_plan(plan: &RunPlan) -> Option<RunPlan> {
     Some(p)
 }
 
+/// The summary's accumulator for a run of `plan` with `law`. Its times count from the start
+/// of the trajectory, after the calibration hold.
+pub fn summary_builder(plan: &RunPlan, law: &ControlLaw) -> SummaryBuilder {
+    let cycle_s = f64::from(plan.config.canopen.cycle_us) * 1e-6;
+    SummaryBuilder::new(
+        cycle_s,
+        plan.steady_after_s + law.lead_s(),
+        law.steady_until_s(),
+    )
+}
+
 /// Runs the plan; the summary is also written to the run folder.
 pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunError> {
+    execute_observed(plan, stop, &mut lockstep::Ignore)
+}
+
+/// [`execute`], with `extra` seeing every frame and gateway event too (after the run's own
+/// sink; frames only in lockstep, events with the simulator's true pose in lockstep and
+/// without it on the real-time paths). `hilgate campaign` averages the vision samples with it.
+pub fn execute_observed(
+    plan: &RunPlan,
+    stop: Arc<AtomicBool>,
+    extra: &mut dyn lockstep::Observer,
+) -> Result<Summary, RunError> {
     std::fs::create_dir_all(&plan.folder).map_err(|source| RunError::Folder {
         path: plan.folder.clone(),
         source,
@@ -210,16 +241,11 @@ pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunErro
     let config_text = toml::to_string(&plan.config).unwrap_or_default();
     write(&plan.folder.join("config.toml"), &config_text)?;
     let mut gw = gateway(plan)?;
-    let cycle_s = f64::from(plan.config.canopen.cycle_us) * 1e-6;
     let (producer, writer) = match logger(plan)? {
         Some((p, w)) => (Some(p), Some(w)),
         None => (None, None),
     };
-    // Summary times count from the start of the trajectory, after the calibration hold.
-    let lead_s = gw.law().lead_s();
-    let steady_until_s = gw.law().steady_until_s();
-    let summary = SummaryBuilder::new(cycle_s, plan.steady_after_s + lead_s, steady_until_s);
-    let mut sink = RunSink::new(producer, summary, plan.quiet);
+    let mut sink = RunSink::new(producer, summary_builder(plan, gw.law()), plan.quiet);
     if plan.target == Target::InProcess && plan.pacing == Pacing::Lockstep {
         // No real-time thread here: a full log queue waits rather than loses records.
         sink = sink.wait_when_full();
@@ -229,7 +255,11 @@ pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunErro
             let mut sim = hil_sim::sim::Simulator::new(&plan.config, Instant::ZERO)
                 .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
             let limit = Instant::ZERO + Duration::from_secs(24 * 3600);
-            let run = lockstep::run_until(&mut gw, &mut sim, limit, &mut sink, Some(&stop));
+            let mut tee = Tee {
+                sink: &mut sink,
+                extra,
+            };
+            let run = lockstep::run_until(&mut gw, &mut sim, limit, &mut tee, Some(&stop));
             if let Err(e) = run {
                 return Err(RunError::Transport(e.to_string()));
             }
@@ -247,7 +277,7 @@ pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunErro
                 .name("hil-sim".into())
                 .spawn(move || sim.run_realtime(sim_bus, &sim_stop2).map(|_| ()))
                 .map_err(|e| RunError::Setup(format!("cannot start the simulator thread: {e}")))?;
-            let result = run_rt(&mut gw, &mut gw_bus, &stop, &mut sink);
+            let result = run_rt(&mut gw, &mut gw_bus, &stop, &mut sink, extra);
             sim_stop.store(true, Ordering::Relaxed);
             let _ = sim_thread.join();
             result?;
@@ -259,7 +289,7 @@ pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunErro
                     "cannot open CAN interface `{iface}`: {e} (check `ip link show {iface}`)"
                 ))
             })?;
-            run_rt(&mut gw, &mut bus, &stop, &mut sink)?;
+            run_rt(&mut gw, &mut bus, &stop, &mut sink, extra)?;
         }
     }
     let mut log_stats = None;
@@ -295,6 +325,7 @@ fn run_rt<B: Bus + Send>(
     bus: &mut B,
     stop: &Arc<AtomicBool>,
     sink: &mut RunSink,
+    extra: &mut dyn lockstep::Observer,
 ) -> Result<(), RunError> {
     let (mut tx, mut rx) = rtrb::RingBuffer::new(1 << 14);
     // About 10 frames and calls per 2 ms cycle: 1 << 16 items is 13 s of slack.
@@ -333,6 +364,7 @@ fn run_rt<B: Bus + Send>(
             }
             while let Ok(ev) = rx.pop() {
                 sink.event(&ev, None);
+                extra.event(&ev, None);
             }
             if finished {
                 break;
@@ -347,6 +379,23 @@ fn run_rt<B: Bus + Send>(
         sink.trace_gap(bus.now(), trace.dropped());
     }
     result
+}
+
+/// The run's sink first, then the caller's observer.
+struct Tee<'a> {
+    sink: &'a mut RunSink,
+    extra: &'a mut dyn lockstep::Observer,
+}
+
+impl lockstep::Observer for Tee<'_> {
+    fn frame(&mut self, at: Instant, dir: lockstep::Direction, frame: &canopen::Frame) {
+        self.sink.frame(at, dir, frame);
+        self.extra.frame(at, dir, frame);
+    }
+    fn event(&mut self, event: &crate::gateway::GatewayEvent, truth: Option<[f64; 3]>) {
+        self.sink.event(event, truth);
+        self.extra.event(event, truth);
+    }
 }
 
 fn write(path: &Path, text: &str) -> Result<(), RunError> {
