@@ -35,6 +35,10 @@ pub(crate) struct CampaignArgs {
     /// Do not write the runs' run.mcap (about 680 MB per controller for 20 repetitions).
     #[arg(long)]
     no_mcap: bool,
+    /// Do not write the figures (SVG, docs/plots.md) of the first controller's run (against
+    /// the second's) into the campaign folder.
+    #[arg(long)]
+    no_plots: bool,
 }
 
 pub(crate) fn run(args: CampaignArgs) -> Result<(), CliError> {
@@ -53,7 +57,7 @@ pub(crate) fn run(args: CampaignArgs) -> Result<(), CliError> {
     });
     let plan = CampaignPlan::new(
         config,
-        controllers,
+        controllers.clone(),
         args.reps,
         args.settle_s,
         folder,
@@ -70,11 +74,30 @@ pub(crate) fn run(args: CampaignArgs) -> Result<(), CliError> {
             CliError::failure(e.to_string())
         }
     })?;
+    if !(args.no_mcap || args.no_plots) {
+        let folder = std::path::Path::new(&result.folder);
+        let log = |k: &hilgate_config::ControllerKind| folder.join(k.name()).join("run.mcap");
+        let main = log(&controllers[0]);
+        let compare = controllers.get(1).map(log);
+        let (files, took) = super::plot_cmd::write(&main, compare.as_deref(), folder)
+            .map_err(|e| CliError::failure(format!("figures: {e}")))?;
+        eprintln!(
+            "figures: {} SVG files of the {} run{} in {} ({:.1} s)",
+            files.len(),
+            controllers[0].name(),
+            controllers
+                .get(1)
+                .map(|k| format!(" against {}", k.name()))
+                .unwrap_or_default(),
+            folder.display(),
+            took.as_secs_f64()
+        );
+    }
     if args.json {
-        println!("{}", serde_json::to_string(&result).unwrap_or_default());
+        say!("{}", serde_json::to_string(&result).unwrap_or_default());
     } else {
-        print!("{}", campaign::table::markdown(&result));
-        println!(
+        say_raw!("{}", campaign::table::markdown(&result));
+        say!(
             "\ncampaign: {} controllers in {:.1} s; table.md, table.csv, campaign.json in {}",
             result.controllers.len(),
             result.wall_s,
