@@ -377,3 +377,84 @@ fn playback_keeps_order_bytes_and_the_recorded_timing_scaled() {
         );
     }
 }
+
+fn close(a: &Value, b: &Value, what: &str) {
+    let (x, y) = (a.as_f64().unwrap(), b.as_f64().unwrap());
+    assert!(
+        (x - y).abs() <= 1e-12 * x.abs().max(1e-9),
+        "{what}: run {x} vs report {y}"
+    );
+}
+
+/// `--report` regenerates the summary (the same figures as the run's own, to the last digits
+/// of the mm/deg round trip of the logged truth) and Figs. 4-12 from the log alone; for a
+/// Table 1 run also the Table 1 of its dwells.
+#[test]
+fn report_regenerates_the_summary_the_figures_and_table1() {
+    let base = dir("report");
+    // A Table 1 run, one repetition with short dwells, and its comparison-free figures.
+    let cfg = base.join("t1.toml");
+    let text = hilgate_config::DEFAULT_TOML
+        .replacen("dwell_s = 1.0", "dwell_s = 0.5", 1)
+        .replacen("repetitions = 20", "repetitions = 1", 1);
+    std::fs::write(&cfg, text).unwrap();
+    let o = hilgate(&[
+        "run",
+        "--config",
+        s(&cfg),
+        "--trajectory",
+        "table1",
+        "--no-plots",
+        "--json",
+        "--out",
+        s(&base),
+        "--name",
+        "t1",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let run: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let mcap = base.join("t1").join("run.mcap");
+    let out = base.join("regenerated");
+    let (code, v) = replay_json(&[
+        "replay",
+        s(&mcap),
+        "--report",
+        "--report-dir",
+        s(&out),
+        "--json",
+    ]);
+    assert_eq!(code, Some(0), "{v}");
+    assert_eq!(v["identical"], true);
+    let rep = &v["summary"];
+    for axis in ["y", "z", "beta"] {
+        for k in ["max_abs", "rms", "steady_max_abs", "steady_rms"] {
+            close(&run[axis][k], &rep[axis][k], &format!("{axis}.{k}"));
+        }
+    }
+    for i in 0..4 {
+        for k in ["chattering_index", "peak_command", "total_variation_per_s"] {
+            close(
+                &run["chains"][i][k],
+                &rep["chains"][i][k],
+                &format!("chain {i} {k}"),
+            );
+        }
+    }
+    assert_eq!(run["vision_calibration_mm"], rep["vision_calibration_mm"]);
+    assert_eq!(run["syncs"], rep["syncs"]);
+    for f in [
+        "summary.json",
+        "summary.txt",
+        "table.md",
+        "table.csv",
+        "campaign.json",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    assert_eq!(v["figures"].as_array().unwrap().len(), 9, "{v}");
+    // Table 1: 13 points, each averaged over its one dwell's vision frames, errors small.
+    let points = v["table"]["controllers"][0]["points"].as_array().unwrap();
+    assert_eq!(points.len(), 13);
+    let max = &v["table"]["controllers"][0]["max"];
+    assert!(max["yz_mm"].as_f64().unwrap() < 0.1, "{max}");
+}

@@ -200,6 +200,12 @@ impl DwellAverager {
         }
     }
 
+    /// The end of the last window (us of motion time): about the run's length, for progress.
+    #[must_use]
+    pub fn windows_end_us(&self) -> u64 {
+        self.windows.windows().last().map_or(0, |w| w.to_us)
+    }
+
     /// The count of motion cycles seen so far (updated as the run goes).
     #[must_use]
     pub fn progress(&self) -> Arc<AtomicU64> {

@@ -29,7 +29,6 @@ use hilgate_config::ControllerKind;
 use serde::Serialize;
 
 use crate::run::{self, RunError};
-use crate::trajectory::Trajectory;
 pub use dwell::{DwellAverager, DwellError, Window, Windows};
 pub use paper::{PaperError, PaperTable};
 pub use plan::{CampaignPlan, DEFAULT_SETTLE_S, parse_controllers};
@@ -172,6 +171,26 @@ fn run_one(
             fault: summary.fault,
         });
     }
+    controller_result(
+        controller,
+        averager,
+        paper,
+        &summary,
+        started.elapsed().as_secs_f64(),
+    )
+}
+
+/// One controller's figures from its run's dwell averages (`summary`: the run's summary).
+///
+/// # Errors
+/// [`CampaignError::Empty`] or [`CampaignError::Dwell`] when a dwell has no sample.
+pub fn controller_result(
+    controller: &'static str,
+    averager: DwellAverager,
+    paper: &PaperTable,
+    summary: &run::Summary,
+    wall_s: f64,
+) -> RunOutcome {
     let (windows, sums) = averager.finish();
     let points = stats::points(&windows, &sums)
         .map_err(|source| CampaignError::Empty { controller, source })?;
@@ -186,11 +205,74 @@ fn run_one(
         max,
         actual_max,
         paper_max: paper.maxima(controller),
-        outcome: summary.outcome,
+        outcome: summary.outcome.clone(),
         motion_s: summary.motion_s,
-        wall_s: started.elapsed().as_secs_f64(),
-        run_folder: summary.run_folder,
+        wall_s,
+        run_folder: summary.run_folder.clone(),
     })
+}
+
+/// The averager of a Table 1 run of `config` (its trajectory, vision latency, cycle).
+///
+/// # Errors
+/// [`CampaignError::Trajectory`], [`CampaignError::Dwell`].
+pub fn averager(
+    config: &hilgate_config::Config,
+    settle_s: f64,
+) -> Result<DwellAverager, CampaignError> {
+    let trajectory = crate::trajectory::from_config(config)
+        .map_err(|e| CampaignError::Trajectory(e.to_string()))?;
+    let lead_s = crate::run::calibration_settings(config).lead_s();
+    let windows = Windows::from_plan(&trajectory, settle_s, lead_s)?;
+    let latency_us = (config.simulation.vision.latency_ms * 1000.0)
+        .round()
+        .max(0.0) as u64;
+    Ok(DwellAverager::new(
+        windows,
+        u64::from(config.canopen.cycle_us),
+        latency_us,
+    ))
+}
+
+/// The campaign's settings for `config`.
+#[must_use]
+pub fn settings(config: &hilgate_config::Config, reps: u32, settle_s: f64, mcap: bool) -> Settings {
+    let v = &config.simulation.vision;
+    Settings {
+        reps,
+        dwell_s: config.trajectory.table1.dwell_s,
+        settle_s,
+        vision_rate_hz: v.rate_hz,
+        vision_latency_ms: v.latency_ms,
+        vision_noise_std: PoseMm {
+            y_mm: v.noise_std_y_mm,
+            z_mm: v.noise_std_z_mm,
+            beta_deg: v.noise_std_beta_deg,
+        },
+        cycle_us: config.canopen.cycle_us,
+        seed: config.simulation.seed,
+        mcap,
+    }
+}
+
+/// Writes `table.md`, `table.csv` and `campaign.json` of `result` into `folder`.
+///
+/// # Errors
+/// [`CampaignError::Folder`].
+pub fn write_tables(
+    result: &CampaignResult,
+    folder: &std::path::Path,
+) -> Result<(), CampaignError> {
+    let write = |name: &str, text: &str| {
+        let path = folder.join(name);
+        std::fs::write(&path, text).map_err(|source| CampaignError::Folder { path, source })
+    };
+    write("table.md", &table::markdown(result))?;
+    write("table.csv", &table::csv(result))?;
+    write(
+        "campaign.json",
+        &serde_json::to_string_pretty(result).unwrap_or_default(),
+    )
 }
 
 /// A progress bar in simulated seconds over all runs, on stderr; hidden when stderr is not
@@ -227,19 +309,13 @@ pub fn execute(
     let started = WallInstant::now();
     let paper = PaperTable::embedded()?;
     let cycle_us = u64::from(plan.config.canopen.cycle_us);
-    let latency_us = (plan.config.simulation.vision.latency_ms * 1000.0)
-        .round()
-        .max(0.0) as u64;
     let mut averagers = Vec::new();
     let mut total_cycles = 0u64;
     for &kind in &plan.controllers {
         let config = plan.controller_config(kind);
-        let trajectory = crate::trajectory::from_config(&config)
-            .map_err(|e| CampaignError::Trajectory(e.to_string()))?;
-        let lead_s = crate::run::calibration_settings(&config).lead_s();
-        total_cycles += ((lead_s + trajectory.duration()) * 1e6 / cycle_us as f64).ceil() as u64;
-        let windows = Windows::from_plan(&trajectory, plan.settle_s, lead_s)?;
-        averagers.push(DwellAverager::new(windows, cycle_us, latency_us));
+        let averager = averager(&config, plan.settle_s)?;
+        total_cycles += averager.windows_end_us() / cycle_us;
+        averagers.push(averager);
     }
     std::fs::create_dir_all(&plan.folder).map_err(|source| CampaignError::Folder {
         path: plan.folder.clone(),
@@ -283,23 +359,8 @@ pub fn execute(
     });
     bar.finish_and_clear();
     let controllers = outcomes.into_iter().collect::<Result<Vec<_>, _>>()?;
-    let v = &plan.config.simulation.vision;
     let result = CampaignResult {
-        settings: Settings {
-            reps: plan.reps,
-            dwell_s: plan.config.trajectory.table1.dwell_s,
-            settle_s: plan.settle_s,
-            vision_rate_hz: v.rate_hz,
-            vision_latency_ms: v.latency_ms,
-            vision_noise_std: PoseMm {
-                y_mm: v.noise_std_y_mm,
-                z_mm: v.noise_std_z_mm,
-                beta_deg: v.noise_std_beta_deg,
-            },
-            cycle_us: plan.config.canopen.cycle_us,
-            seed: plan.config.simulation.seed,
-            mcap: plan.mcap,
-        },
+        settings: settings(&plan.config, plan.reps, plan.settle_s, plan.mcap),
         controllers,
         paper,
         paper_stated_max_yz_mm: paper::PAPER_STATED_MAX_YZ_MM,
@@ -307,15 +368,6 @@ pub fn execute(
         wall_s: started.elapsed().as_secs_f64(),
         folder: plan.folder.display().to_string(),
     };
-    let write = |name: &str, text: &str| {
-        let path = plan.folder.join(name);
-        std::fs::write(&path, text).map_err(|source| CampaignError::Folder { path, source })
-    };
-    write("table.md", &table::markdown(&result))?;
-    write("table.csv", &table::csv(&result))?;
-    write(
-        "campaign.json",
-        &serde_json::to_string_pretty(&result).unwrap_or_default(),
-    )?;
+    write_tables(&result, &plan.folder)?;
     Ok(result)
 }

@@ -42,6 +42,13 @@ pub(crate) struct ReplayArgs {
     /// Which recorded frames to play: tx (what the gateway sent, default), rx, all.
     #[arg(long, value_name = "tx|rx|all", requires = "to")]
     frames: Option<String>,
+    /// Regenerate the run's tables (summary; Table 1 for a table1 run) and figures from the
+    /// log, into `--report-dir` (default: `report/` next to the log).
+    #[arg(long, conflicts_with_all = ["to", "config", "controller", "out"])]
+    report: bool,
+    /// Where `--report` writes.
+    #[arg(long, value_name = "DIR", requires = "report")]
+    report_dir: Option<PathBuf>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -76,6 +83,9 @@ pub(crate) fn run(args: ReplayArgs) -> Result<(), CliError> {
     let rec = Recording::open(&args.file).map_err(replay_error)?;
     if let (Some(iface), Some(options)) = (&args.to, playback) {
         return play(&rec, iface, &options, args.json);
+    }
+    if args.report {
+        return report(&rec, &args);
     }
     let options = RerunOptions {
         config,
@@ -117,6 +127,60 @@ pub(crate) fn run(args: ReplayArgs) -> Result<(), CliError> {
         Err(CliError::failure(format!(
             "the replay's commands differ from the recorded ones ({} of {} frames)",
             report.comparison.differing_frames, report.comparison.frames_compared
+        )))
+    }
+}
+
+/// `--report`: the tables and figures regenerated; the replay must be identical, or the
+/// regenerated figures would not be the run's.
+fn report(rec: &Recording, args: &ReplayArgs) -> Result<(), CliError> {
+    let folder = args.report_dir.clone().unwrap_or_else(|| {
+        args.file
+            .parent()
+            .map_or_else(|| PathBuf::from("report"), |p| p.join("report"))
+    });
+    let files = replay::report(rec, &folder).map_err(replay_error)?;
+    let layout = RpdoLayout::of(&files.rerun.config).map_err(CliError::bad_input)?;
+    let recorded: Vec<_> = rec.sent().copied().collect();
+    let cmp = replay::compare(&recorded, &files.rerun.sent, &layout, rec.finished);
+    if args.json {
+        let v = serde_json::json!({
+            "file": args.file.display().to_string(),
+            "folder": folder.display().to_string(),
+            "identical": cmp.identical,
+            "summary": files.summary,
+            "table": files.table,
+            "figures": files.figures.iter().map(|f| f.display().to_string()).collect::<Vec<_>>(),
+        });
+        say!("{v}");
+    } else {
+        say_raw!("{}", crate::run::render(&files.summary));
+        if let Some(t) = &files.table {
+            say_raw!("{}", crate::campaign::table::markdown(t));
+        }
+        say!(
+            "report: summary.json, summary.txt{}, {} figures in {}; the replay is {}",
+            if files.table.is_some() {
+                ", table.md, table.csv, campaign.json"
+            } else {
+                ""
+            },
+            files.figures.len(),
+            folder.display(),
+            if cmp.identical {
+                "identical bit for bit"
+            } else {
+                "NOT identical"
+            }
+        );
+    }
+    if cmp.identical {
+        Ok(())
+    } else {
+        Err(CliError::failure(format!(
+            "the replay's commands differ from the recorded ones ({} of {} frames): the report is \
+             not the run's",
+            cmp.differing_frames, cmp.frames_compared
         )))
     }
 }

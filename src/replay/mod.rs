@@ -22,6 +22,7 @@
 
 pub mod compare;
 pub mod playback;
+pub mod report;
 pub mod rerun;
 pub mod source;
 
@@ -29,7 +30,8 @@ use std::path::PathBuf;
 
 pub use compare::{ChainDiff, Command, Comparison, FrameView, Mismatch, RpdoLayout, compare};
 pub use playback::{FrameSelection, PlaybackOptions, PlaybackStats, play};
-pub use rerun::{Rerun, RerunOptions, rerun};
+pub use report::{ReportFiles, report};
+pub use rerun::{Rerun, RerunOptions, rerun, rerun_observed};
 pub use source::{LoggedFrame, Recording, Step};
 
 /// Why a replay could not be made.

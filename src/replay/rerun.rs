@@ -8,8 +8,9 @@ use hilgate_config::{Config, ControllerKind};
 
 use super::ReplayError;
 use super::source::{LoggedFrame, Recording, Step};
+use crate::gateway::GatewayEvent;
 use crate::gateway::{Gateway, GatewayStats, Outcome, Pacing, Phase};
-use crate::harness::lockstep::{Call, Direction};
+use crate::harness::lockstep::{Call, Direction, Ignore, Observer};
 use crate::run::{ControlLaw, RunPlan, RunSink, Target};
 
 /// What to change before replaying.
@@ -42,6 +43,8 @@ pub struct Rerun {
     pub stats: GatewayStats,
     /// The `--out` log, if written.
     pub log: Option<runlog::RunStats>,
+    /// The slider offsets the replayed vision calibration found (mm), if it ran.
+    pub vision_calibration_mm: Option<[f64; 3]>,
 }
 
 /// The recording's configuration, with `options` applied.
@@ -65,7 +68,7 @@ fn metadata_error(rec: &Recording, what: String) -> ReplayError {
 }
 
 /// The plan the recorded run was made with, as far as the gateway is concerned.
-fn plan(rec: &Recording, config: Config) -> Result<RunPlan, ReplayError> {
+pub(crate) fn plan(rec: &Recording, config: Config) -> Result<RunPlan, ReplayError> {
     let pacing = match (rec.run_key("pacing"), rec.run_key("time_base")) {
         (Some("lockstep"), _) | (None, Some("sync")) => Pacing::Lockstep,
         (Some("realtime"), _) => Pacing::RealTime,
@@ -149,6 +152,17 @@ fn out_log(
 /// Replays `rec` on a fresh gateway: every recorded input in order, the transmissions
 /// drained where the recorded shell drained them.
 pub fn rerun(rec: &Recording, options: &RerunOptions) -> Result<Rerun, ReplayError> {
+    rerun_observed(rec, options, |_, _| Ignore).map(|(r, _)| r)
+}
+
+/// [`rerun`], with an observer made from the replayed run's plan and gateway: it gets every
+/// event of the replayed gateway, with the true pose the recording logged at that cycle's
+/// SYNC (`/pose/actual`), as the run's own observers got it.
+pub fn rerun_observed<O: Observer>(
+    rec: &Recording,
+    options: &RerunOptions,
+    make: impl FnOnce(&RunPlan, &Gateway<ControlLaw>) -> O,
+) -> Result<(Rerun, O), ReplayError> {
     let config = configuration(rec, options)?;
     let changed = options.config.is_some()
         || options
@@ -160,6 +174,8 @@ pub fn rerun(rec: &Recording, options: &RerunOptions) -> Result<Rerun, ReplayErr
         Some(path) => Some(out_log(rec, &plan, &gw, path)?),
         None => None,
     };
+    let mut obs = make(&plan, &gw);
+    let mut hub = Events { rec, obs: &mut obs };
     let mut sent = Vec::new();
     let mut inputs = 0u64;
     let mut last = Instant::ZERO;
@@ -177,7 +193,7 @@ pub fn rerun(rec: &Recording, options: &RerunOptions) -> Result<Rerun, ReplayErr
                 last = f.at;
             }
             Step::Frame(f) => {
-                drain(&mut gw, f.at, &mut sent, sink);
+                drain(&mut gw, f.at, &mut sent, sink, &mut hub);
                 last = f.at;
             }
             Step::Call { at, call } => {
@@ -193,7 +209,7 @@ pub fn rerun(rec: &Recording, options: &RerunOptions) -> Result<Rerun, ReplayErr
             }
         }
         let sink = out.as_mut().map(|(s, _)| s);
-        drain_events(&mut gw, sink);
+        drain_events(&mut gw, sink, &mut hub);
         if gw.phase() == Phase::Done {
             // As the shells do: nothing more goes to a finished gateway. What it sent last
             // is taken at the next recorded drain (or now, if the log has none left).
@@ -204,13 +220,13 @@ pub fn rerun(rec: &Recording, options: &RerunOptions) -> Result<Rerun, ReplayErr
                 })
                 .unwrap_or(last);
             let sink = out.as_mut().map(|(s, _)| s);
-            drain(&mut gw, at, &mut sent, sink);
+            drain(&mut gw, at, &mut sent, sink, &mut hub);
             done_early = inputs < recorded_inputs(rec);
             break;
         }
     }
     let sink = out.as_mut().map(|(s, _)| s);
-    drain(&mut gw, last, &mut sent, sink);
+    drain(&mut gw, last, &mut sent, sink, &mut hub);
     let log = match out {
         Some((mut sink, logger)) => {
             drop(sink.take_log());
@@ -222,7 +238,8 @@ pub fn rerun(rec: &Recording, options: &RerunOptions) -> Result<Rerun, ReplayErr
         }
         None => None,
     };
-    Ok(Rerun {
+    drop(hub);
+    let rerun = Rerun {
         config: plan.config,
         changed,
         pacing: plan.pacing,
@@ -232,7 +249,28 @@ pub fn rerun(rec: &Recording, options: &RerunOptions) -> Result<Rerun, ReplayErr
         outcome: gw.outcome().cloned(),
         stats: gw.stats(),
         log,
-    })
+        vision_calibration_mm: gw
+            .law()
+            .calibration()
+            .offsets_m()
+            .map(|o| o.map(|x| x * 1e3)),
+    };
+    Ok((rerun, obs))
+}
+
+/// The replayed gateway's events, to the caller's observer with the recorded truth.
+struct Events<'a, O> {
+    rec: &'a Recording,
+    obs: &'a mut O,
+}
+
+impl<O: Observer> Events<'_, O> {
+    fn truth(&self, ev: &GatewayEvent) -> Option<[f64; 3]> {
+        match ev {
+            GatewayEvent::Cycle(c) => self.rec.truth_at(c.sync_at.as_micros()),
+            _ => None,
+        }
+    }
 }
 
 /// Received frames plus calls in the recording.
@@ -241,11 +279,12 @@ pub fn recorded_inputs(rec: &Recording) -> u64 {
     (rx + rec.calls.len()) as u64
 }
 
-fn drain(
+fn drain<O: Observer>(
     gw: &mut Gateway<ControlLaw>,
     at: Instant,
     sent: &mut Vec<LoggedFrame>,
     mut sink: Option<&mut RunSink>,
+    hub: &mut Events<'_, O>,
 ) {
     while let Some(frame) = gw.poll_transmit() {
         if let Some(s) = sink.as_deref_mut() {
@@ -253,14 +292,20 @@ fn drain(
         }
         sent.push(tx(at, frame));
     }
-    drain_events(gw, sink);
+    drain_events(gw, sink, hub);
 }
 
-fn drain_events(gw: &mut Gateway<ControlLaw>, mut sink: Option<&mut RunSink>) {
+fn drain_events<O: Observer>(
+    gw: &mut Gateway<ControlLaw>,
+    mut sink: Option<&mut RunSink>,
+    hub: &mut Events<'_, O>,
+) {
     while let Some(ev) = gw.poll_event() {
+        let truth = hub.truth(&ev);
         if let Some(s) = sink.as_deref_mut() {
-            s.event(&ev, None);
+            s.event(&ev, truth);
         }
+        hub.obs.event(&ev, truth);
     }
 }
 

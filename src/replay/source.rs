@@ -43,6 +43,17 @@ pub struct Recording {
     pub frames: Vec<LoggedFrame>,
     /// Calls with the number of frames logged before each.
     pub calls: Vec<(u64, Instant, Call)>,
+    /// The simulator's true pose at each cycle's SYNC (`/pose/actual`: t_us; y, z in m, beta
+    /// in rad), in time order; empty for runs on real drives.
+    pub truth: Vec<(u64, [f64; 3])>,
+}
+
+#[derive(Deserialize)]
+struct PoseJson {
+    t_us: u64,
+    y_mm: Option<f64>,
+    z_mm: Option<f64>,
+    beta_deg: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -102,11 +113,20 @@ impl FrameJson {
 }
 
 impl Recording {
+    /// The simulator's true pose logged at `t_us`, if any.
+    pub fn truth_at(&self, t_us: u64) -> Option<[f64; 3]> {
+        self.truth
+            .binary_search_by_key(&t_us, |(t, _)| *t)
+            .ok()
+            .map(|i| self.truth[i].1)
+    }
+
     /// Reads `path`. Refuses what cannot be replayed exactly: a cut file (recover it first),
     /// a log with no configuration or no gateway calls, a log that lost records.
     pub fn open(path: &Path) -> Result<Recording, ReplayError> {
         let mut frames = Vec::new();
         let mut calls = Vec::new();
+        let mut truth = Vec::new();
         let mut trace_gap = false;
         let mut bad: Option<ReplayError> = None;
         let contents = runlog::read_messages(path, |m| {
@@ -138,6 +158,17 @@ impl Recording {
                         };
                         calls.push((c.frames_before, Instant::from_micros(c.t_us), call));
                     }
+                    Err(e) => bad = Some(fail(e.to_string())),
+                },
+                "/pose/actual" => match serde_json::from_slice::<PoseJson>(m.data) {
+                    Ok(p) => truth.push((
+                        p.t_us,
+                        [
+                            p.y_mm.unwrap_or(f64::NAN) * 1e-3,
+                            p.z_mm.unwrap_or(f64::NAN) * 1e-3,
+                            p.beta_deg.unwrap_or(f64::NAN).to_radians(),
+                        ],
+                    )),
                     Err(e) => bad = Some(fail(e.to_string())),
                 },
                 "/events"
@@ -200,6 +231,7 @@ impl Recording {
                 why: format!("frames_before goes back from {} to {}", w[0].0, w[1].0),
             });
         }
+        truth.sort_by_key(|(t, _)| *t);
         Ok(Recording {
             path: path.to_path_buf(),
             config_toml,
@@ -207,6 +239,7 @@ impl Recording {
             finished: stats.is_some(),
             frames,
             calls,
+            truth,
         })
     }
 

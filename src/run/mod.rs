@@ -307,7 +307,7 @@ pub fn execute_observed(
         .map(|o| o.map(|x| x * 1e3));
     let summary = summarize(
         plan,
-        &sink,
+        &sink.summary,
         gw.stats(),
         gw.outcome().cloned(),
         log_stats,
@@ -396,6 +396,10 @@ impl lockstep::Observer for Tee<'_> {
         self.sink.event(event, truth);
         self.extra.event(event, truth);
     }
+    fn call(&mut self, at: Instant, call: lockstep::Call) {
+        lockstep::Observer::call(self.sink, at, call);
+        self.extra.call(at, call);
+    }
 }
 
 fn write(path: &Path, text: &str) -> Result<(), RunError> {
@@ -405,9 +409,10 @@ fn write(path: &Path, text: &str) -> Result<(), RunError> {
     })
 }
 
-fn summarize(
+/// The run's summary from its accumulated figures.
+pub(crate) fn summarize(
     plan: &RunPlan,
-    sink: &RunSink,
+    figures: &SummaryBuilder,
     stats: GatewayStats,
     outcome: Option<Outcome>,
     log: Option<runlog::RunStats>,
@@ -419,8 +424,8 @@ fn summarize(
         Some(Outcome::Faulted(f)) => ("faulted", Some(f.to_string())),
         None => ("unfinished", None),
     };
-    let encoder = sink.summary.encoder_errors();
-    let (source, errors) = match sink.summary.truth_errors() {
+    let encoder = figures.encoder_errors();
+    let (source, errors) = match figures.truth_errors() {
         Some(t) => ("simulator truth", t),
         None => ("forward kinematics of the encoders", encoder),
     };
@@ -436,15 +441,15 @@ fn summarize(
         },
         outcome: outcome_name.to_string(),
         fault,
-        motion_s: sink.summary.motion_seconds(),
+        motion_s: figures.motion_seconds(),
         steady_after_s: plan.steady_after_s,
-        steady_until_s: sink.summary.steady_until_s(),
+        steady_until_s: figures.steady_until_s(),
         pose_source: source.to_string(),
         y: errors.y,
         z: errors.z,
         beta: errors.beta,
         encoder,
-        chains: sink.summary.chains(),
+        chains: figures.chains(),
         syncs: stats.syncs,
         missed_tpdos: stats.missed_tpdos,
         saturations: stats.saturations,
