@@ -238,7 +238,6 @@ pub fn rerun_observed<O: Observer>(
         }
         None => None,
     };
-    drop(hub);
     let rerun = Rerun {
         config: plan.config,
         changed,
