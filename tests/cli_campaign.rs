@@ -81,15 +81,18 @@ fn close(a: [f64; 3], b: [f64; 3], tol: f64) -> bool {
 
 /// Recomputes one controller's table from its run log: the windows of campaign.json are
 /// checked against the logged reference (inside a dwell at the point, starting `settle` after
-/// it), the vision samples are taken from `/pose/measured` (each logged once or twice: the
-/// repeats are dropped) and averaged by capture time `t - latency`.
+/// it), the vision samples are taken from `/pose/measured` (each frame logged once) and
+/// averaged by capture time `t - latency`.
 fn check_against_log(c: &Value, latency_us: u64, settle_us: u64, cycle_us: u64) {
     let folder = PathBuf::from(c["run_folder"].as_str().unwrap());
     let log = read_log(&folder.join("run.mcap"));
     let desired = poses(&log, "/pose/desired");
     let t0 = desired[0].0;
-    let mut measured = poses(&log, "/pose/measured");
-    measured.dedup_by(|b, a| b.1 == a.1);
+    let measured = poses(&log, "/pose/measured");
+    assert!(
+        measured.windows(2).all(|w| w[0].1 != w[1].1),
+        "a vision frame logged twice"
+    );
     let points = c["points"].as_array().unwrap();
     assert_eq!(points.len(), 13);
     let mut errors = Vec::new();

@@ -26,6 +26,8 @@ pub struct RunSink {
     frames: u64,
     /// Wait for room in a full log queue instead of dropping (no real-time thread pushes).
     wait_when_full: bool,
+    /// Frame counter of the last vision sample logged on `/pose/measured`.
+    last_vision_frame: Option<u16>,
 }
 
 fn us(t: Instant) -> u64 {
@@ -41,6 +43,7 @@ impl RunSink {
             quiet,
             frames: 0,
             wait_when_full: false,
+            last_vision_frame: None,
         }
     }
 
@@ -162,11 +165,13 @@ impl RunSink {
         if let Some(tr) = truth {
             self.push(pose(PoseSource::Actual, tr));
         }
+        // Once per vision frame: the law sees the latest sample every cycle.
         if let Some(v) = c
             .input
             .vision
-            .filter(|v| v.cycle + 1 >= c.motion_cycle.unwrap_or(0))
+            .filter(|v| self.last_vision_frame != Some(v.frame))
         {
+            self.last_vision_frame = Some(v.frame);
             self.push(pose(PoseSource::Measured, [v.y_m, v.z_m, v.beta_rad]));
         }
         for (i, ch) in c.output.chains.iter().enumerate() {
