@@ -1,6 +1,7 @@
 //! hilgate: a hardware-in-the-loop gateway for a redundantly actuated 3-DOF parallel
 //! mechanism over CANopen (see README.md and docs/).
 
+pub mod bench;
 pub mod cli;
 pub mod commission;
 pub mod control;

@@ -4,6 +4,7 @@
 //! configuration, files). Errors print as one line on stderr (plus indented detail lines for
 //! configuration errors, one per key), never as a panic.
 
+mod bench_cmd;
 mod can_cmd;
 mod config_cmd;
 mod error;
@@ -41,6 +42,9 @@ enum Command {
     /// Run logs (MCAP): info on a complete or truncated file, recovery of a truncated one.
     #[command(subcommand)]
     Mcap(mcap_cmd::McapCmd),
+    /// Measurements: `bench logging` (cycle timing with and without MCAP logging).
+    #[command(subcommand)]
+    Bench(bench_cmd::BenchCmd),
 }
 
 /// Parse the arguments, run the command, map the outcome to an exit status.
@@ -59,6 +63,7 @@ pub fn main() -> ExitCode {
         Command::Kinematics(cmd) => kinematics::run(cmd),
         Command::Run(args) => run_cmd::run(args),
         Command::Mcap(cmd) => mcap_cmd::run(cmd),
+        Command::Bench(cmd) => bench_cmd::run(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,7 +3,10 @@
 //! - [`lockstep`]: the gateway and a simulated network in one thread over the in-memory bus on
 //!   a virtual clock; time jumps to the earliest deadline; bit-for-bit reproducible.
 //! - [`realtime`]: the gateway on a dedicated real-time thread that owns the bus (SocketCAN,
-//!   or the in-memory bus on the monotonic clock), events out through a wait-free queue.
+//!   or the in-memory bus on the monotonic clock), events out through a wait-free queue;
+//! - [`tap`]: a bus wrapper that copies every frame it moves into a wait-free queue (the
+//!   real-time shell's `/can/frames`).
 
 pub mod lockstep;
 pub mod realtime;
+pub mod tap;

@@ -24,6 +24,7 @@ use serde::Serialize;
 
 use crate::control::CycleController;
 use crate::gateway::{Gateway, GatewayStats, Outcome, Pacing, Settings};
+use crate::harness::tap::TapBus;
 use crate::harness::{lockstep, realtime};
 pub use law::ControlLaw;
 pub use sink::RunSink;
@@ -124,7 +125,9 @@ pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
     Gateway::new(config, settings, law).map_err(RunError::Setup)
 }
 
-fn logger(plan: &RunPlan) -> Result<Option<(runlog::LogProducer, runlog::RunLogger)>, RunError> {
+pub(crate) fn logger(
+    plan: &RunPlan,
+) -> Result<Option<(runlog::LogProducer, runlog::RunLogger)>, RunError> {
     if !plan.mcap {
         return Ok(None);
     }
@@ -224,14 +227,18 @@ pub fn execute(plan: &RunPlan, stop: Arc<AtomicBool>) -> Result<Summary, RunErro
     Ok(summary)
 }
 
-/// The gateway on a real-time thread over `bus`; events stream to `sink` on this thread.
-fn run_rt<B: Bus + Send>(
+/// The gateway on a real-time thread over `bus`; events and the frames it moves (through a
+/// [`TapBus`](crate::harness::tap::TapBus), for `/can/frames`) stream to `sink` on this thread.
+pub(crate) fn run_rt<B: Bus + Send>(
     gw: &mut Gateway<ControlLaw>,
     bus: &mut B,
     stop: &Arc<AtomicBool>,
     sink: &mut RunSink,
 ) -> Result<(), RunError> {
     let (mut tx, mut rx) = rtrb::RingBuffer::new(1 << 14);
+    // About 12 frames per 2 ms cycle: 16 Ki frames is over 2 s of slack for the drain below.
+    let (frames_tx, mut frames_rx) = rtrb::RingBuffer::new(1 << 14);
+    let frames_dropped = std::sync::atomic::AtomicU64::new(0);
     let counters = realtime::RtCounters::default();
     let done = AtomicBool::new(false);
     let mut result = Ok(());
@@ -243,7 +250,8 @@ fn run_rt<B: Bus + Send>(
                     fifo_priority: Some(80),
                     cpu: None,
                 });
-                let r = realtime::run(gw, bus, stop, &mut tx, &counters);
+                let mut bus = TapBus::new(&mut *bus, frames_tx, &frames_dropped);
+                let r = realtime::run(gw, &mut bus, stop, &mut tx, &counters);
                 done.store(true, Ordering::Release);
                 r
             });
@@ -258,6 +266,9 @@ fn run_rt<B: Bus + Send>(
         };
         loop {
             let finished = done.load(Ordering::Acquire);
+            while let Ok(f) = frames_rx.pop() {
+                sink.frame(f.at, f.dir, &f.frame);
+            }
             while let Ok(ev) = rx.pop() {
                 sink.event(&ev, None);
             }
@@ -270,6 +281,12 @@ fn run_rt<B: Bus + Send>(
             result = Err(RunError::Transport(e.to_string()));
         }
     });
+    let lost = frames_dropped.load(Ordering::Relaxed);
+    if lost > 0 {
+        let text = format!("{lost} frames missing from /can/frames: the frame queue was full");
+        let at = bus.now();
+        sink.event(&crate::gateway::GatewayEvent::Warning { at, text }, None);
+    }
     result
 }
 

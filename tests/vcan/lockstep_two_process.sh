@@ -3,6 +3,11 @@
 # lockstep: `hilgate run --bus vcan0 --lockstep` against `hil-sim --bus vcan0` completes a
 # short circle from a cold start, and its figures (from the encoders: identical by design
 # whatever the transport) equal those of the same run over the in-memory bus.
+#
+# candump -L records vcan0 during the vcan run, which writes its run.mcap: the log, the MCAP
+# and the summary are copied to $HILGATE_CANDUMP_OUT (default $HILGATE_VM_OUT/candump-dbc,
+# the guest's writable share) for tests/python/check_candump_dbc.py, which scripts/test-all
+# runs on the host after the guest (the DBC against a real log and the run's MCAP).
 # Run by scripts/test-all's vcan phase (exit 0 passes, 77 skips).
 set -uo pipefail
 
@@ -15,20 +20,42 @@ for b in "$SIM" "$GW"; do
 done
 [ -e /sys/class/net/$IFACE ] || { echo "SKIP: no $IFACE here"; exit 77; }
 
+CANDUMP_OUT=${HILGATE_CANDUMP_OUT:-${HILGATE_VM_OUT:+$HILGATE_VM_OUT/candump-dbc}}
+command -v candump >/dev/null || echo "NOTE: candump not found (Debian package can-utils): no bus log for the DBC check"
+
 tmp=$(mktemp -d)
-sim_pid=
-cleanup() { [ -n "$sim_pid" ] && kill "$sim_pid" 2>/dev/null; rm -rf "$tmp"; }
+sim_pid= dump_pid=
+cleanup() {
+    [ -n "$sim_pid" ] && kill "$sim_pid" 2>/dev/null
+    [ -n "$dump_pid" ] && kill "$dump_pid" 2>/dev/null
+    rm -rf "$tmp"
+}
 trap cleanup EXIT
 
+if command -v candump >/dev/null; then
+    candump -L "$IFACE" >"$tmp/bus.log" 2>"$tmp/candump.err" &
+    dump_pid=$!
+    sleep 0.5
+fi
 "$SIM" --bus "$IFACE" >"$tmp/sim.log" 2>&1 &
 sim_pid=$!
 sleep 1
-args=(run --lockstep --duration-s 1 --json --no-mcap --out "$tmp")
+args=(run --lockstep --duration-s 1 --json --out "$tmp")
 if ! "$GW" "${args[@]}" --bus "$IFACE" --name vcan >"$tmp/vcan.json" 2>"$tmp/vcan.err"; then
     echo "FAIL: the run over $IFACE failed:"; cat "$tmp/vcan.err" "$tmp/sim.log"; exit 1
 fi
 kill "$sim_pid" 2>/dev/null; wait "$sim_pid" 2>/dev/null; sim_pid=
-if ! "$GW" "${args[@]}" --name memory >"$tmp/memory.json" 2>"$tmp/memory.err"; then
+if [ -n "$dump_pid" ]; then
+    sleep 0.2
+    kill "$dump_pid" 2>/dev/null; wait "$dump_pid" 2>/dev/null; dump_pid=
+    echo "candump logged $(wc -l <"$tmp/bus.log") frames"
+    if [ -n "$CANDUMP_OUT" ]; then
+        mkdir -p "$CANDUMP_OUT"
+        cp "$tmp/bus.log" "$tmp/vcan/run.mcap" "$tmp/vcan/summary.json" "$CANDUMP_OUT/"
+        echo "bus log, run.mcap and summary.json copied to $CANDUMP_OUT"
+    fi
+fi
+if ! "$GW" "${args[@]}" --no-mcap --name memory >"$tmp/memory.json" 2>"$tmp/memory.err"; then
     echo "FAIL: the in-memory run failed:"; cat "$tmp/memory.err"; exit 1
 fi
 python3 - "$tmp/vcan.json" "$tmp/memory.json" <<'PY'

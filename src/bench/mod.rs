@@ -1,0 +1,8 @@
+//! Measurements the product prints (`hilgate bench ...`), as opposed to the criterion benches
+//! under `benches/`: they need a whole run, so they live here.
+//!
+//! - [`logging`]: the real-time cycle's timing with and without MCAP logging, same run.
+//! - [`timing_bus`]: the bus wrapper that times cycles from the gateway's side.
+
+pub mod logging;
+pub mod timing_bus;
