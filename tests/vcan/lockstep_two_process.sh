@@ -37,10 +37,14 @@ if command -v candump >/dev/null; then
     dump_pid=$!
     sleep 0.5
 fi
-"$SIM" --bus "$IFACE" >"$tmp/sim.log" 2>&1 &
+# Heartbeats supervise wall-clock time: a TCG guest on a loaded host stalls for longer than the
+# default 300 ms consumer timeout. The lockstep figures do not depend on it; 5 s here.
+sed 's/^heartbeat_consumer_timeout_ms = .*/heartbeat_consumer_timeout_ms = 5000/' \
+    config/default.toml >"$tmp/config.toml"
+"$SIM" --bus "$IFACE" --config "$tmp/config.toml" >"$tmp/sim.log" 2>&1 &
 sim_pid=$!
 sleep 1
-args=(run --lockstep --duration-s 1 --json --out "$tmp")
+args=(run --lockstep --duration-s 1 --json --config "$tmp/config.toml" --out "$tmp")
 if ! "$GW" "${args[@]}" --bus "$IFACE" --name vcan >"$tmp/vcan.json" 2>"$tmp/vcan.err"; then
     echo "FAIL: the run over $IFACE failed:"; cat "$tmp/vcan.err" "$tmp/sim.log"; exit 1
 fi
