@@ -5,7 +5,7 @@
 //! the in-memory bus (paced: SYNC every cycle), once without logging and once with it; the
 //! order alternates between rounds so slow drift of the machine's load hits both alike.
 //! A [`TimingBus`] under the run times every cycle (wake latency, SYNC to the last RPDO, last
-//! input to the last RPDO); the figures of all rounds of one mode are pooled.
+//! wake-up to the last RPDO); the figures of all rounds of one mode are pooled.
 //!
 //! With logging, the real-time thread pushes the same events and frame copies as without
 //! (both go through wait-free queues either way); what differs is the non-real-time side
@@ -254,7 +254,7 @@ pub fn render(r: &Report) -> String {
     let rows = [
         ("wake latency", r.without.wake_latency, r.with.wake_latency),
         ("SYNC to last RPDO", r.without.sync_to_tx, r.with.sync_to_tx),
-        ("last input to last RPDO", r.without.compute, r.with.compute),
+        ("wake-up to last RPDO", r.without.compute, r.with.compute),
     ];
     for (i, (name, a, b)) in rows.into_iter().enumerate() {
         out += &format!(

@@ -1,8 +1,8 @@
 //! A bus wrapper that times the real-time cycle from the gateway's side of the bus.
 //!
 //! The real-time thread talks to the world only through its [`Bus`], so the bus sees the
-//! cycle's edges: the SYNC going out, the last received frame before the commands, the last
-//! RPDO going out, and every timed wait. [`TimingBus`] stamps those edges with the
+//! cycle's edges: the SYNC going out, the end of the last wait before the commands (a frame
+//! or a deadline woke the thread), the last RPDO going out, and every timed wait. [`TimingBus`] stamps those edges with the
 //! nanosecond monotonic clock and keeps one [`CycleTiming`] per cycle in storage allocated
 //! up front (no allocation on the real-time thread; cycles beyond the capacity are counted,
 //! not kept).
@@ -20,8 +20,9 @@ pub struct CycleTiming {
     pub wake_latency_ns: i64,
     /// SYNC handed to the bus to the last RPDO handed to the bus.
     pub sync_to_tx_ns: i64,
-    /// Last frame received before the RPDOs (the input that completed the cycle) to the last
-    /// RPDO handed to the bus: the gateway's own work for the cycle.
+    /// End of the last wait before the RPDOs (paced: the wake-up at the compute deadline;
+    /// lockstep: the TPDO that completed the inputs) to the last RPDO handed to the bus: the
+    /// gateway's own work for the cycle.
     pub compute_ns: i64,
 }
 
@@ -43,7 +44,7 @@ pub struct TimingBus<B> {
 struct Open {
     sync: StdInstant,
     wake_latency_ns: i64,
-    last_rx: Option<StdInstant>,
+    last_wake: Option<StdInstant>,
     last_rpdo: Option<(StdInstant, Option<StdInstant>)>,
 }
 
@@ -79,7 +80,7 @@ impl<B: Bus> TimingBus<B> {
         let t = CycleTiming {
             wake_latency_ns: o.wake_latency_ns,
             sync_to_tx_ns: ns(o.sync, tx),
-            compute_ns: rx.map_or(ns(o.sync, tx), |rx| ns(rx, tx)),
+            compute_ns: rx.map_or(ns(o.sync, tx), |w| ns(w, tx)),
         };
         if self.samples.len() < self.samples.capacity() {
             self.samples.push(t);
@@ -88,11 +89,9 @@ impl<B: Bus> TimingBus<B> {
         }
     }
 
-    fn saw_rx(&mut self, r: &Option<Received>) {
-        if r.is_some()
-            && let Some(o) = &mut self.open
-        {
-            o.last_rx = Some(StdInstant::now());
+    fn woke(&mut self) {
+        if let Some(o) = &mut self.open {
+            o.last_wake = Some(StdInstant::now());
         }
     }
 }
@@ -107,7 +106,7 @@ impl<B: Bus> Bus for TimingBus<B> {
             self.open = Some(Open {
                 sync,
                 wake_latency_ns: self.last_wake_latency_ns,
-                last_rx: None,
+                last_wake: None,
                 last_rpdo: None,
             });
             return Ok(());
@@ -116,7 +115,7 @@ impl<B: Bus> Bus for TimingBus<B> {
         if self.rpdo_cobs.contains(&cob)
             && let Some(o) = &mut self.open
         {
-            o.last_rpdo = Some((StdInstant::now(), o.last_rx));
+            o.last_rpdo = Some((StdInstant::now(), o.last_wake));
         }
         Ok(())
     }
@@ -130,13 +129,13 @@ impl<B: Bus> Bus for TimingBus<B> {
             let slept = t0.elapsed().as_nanos() as i64;
             self.last_wake_latency_ns = slept - (wait.as_micros() as i64) * 1000;
         }
-        self.saw_rx(&r);
+        self.woke();
         Ok(r)
     }
 
     fn try_recv(&mut self) -> Result<Option<Received>, BusError> {
         let r = self.inner.try_recv()?;
-        self.saw_rx(&r);
+        self.woke();
         Ok(r)
     }
 

@@ -11,7 +11,7 @@ use crate::bench::logging;
 
 #[derive(Debug, Subcommand)]
 pub(crate) enum BenchCmd {
-    /// Cycle timing (wake latency, SYNC to last RPDO, last input to last RPDO) of paced
+    /// Cycle timing (wake latency, SYNC to last RPDO, wake-up to last RPDO) of paced
     /// in-process runs with and without run.mcap, measured in the same invocation.
     Logging {
         /// Configuration file (default: the embedded config/default.toml).
