@@ -1,0 +1,48 @@
+//! A paced run (`hilgate run --realtime`: the gateway on its real-time thread) logs the frames
+//! it moves on `/can/frames`, through the tap on its bus: every SYNC, RPDO and heartbeat it
+//! sends and every frame it receives. Nothing here is timed: a loaded machine may fault the
+//! run (late TPDOs), and the frames up to the fault are logged all the same.
+
+use std::process::Command;
+
+#[test]
+fn a_paced_run_logs_its_frames_on_can_frames() {
+    let out = std::env::temp_dir().join(format!("hilgate-rt-frames-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let o = Command::new(env!("CARGO_BIN_EXE_hilgate"))
+        .args([
+            "run",
+            "--realtime",
+            "--duration-s",
+            "0.2",
+            "--json",
+            "--name",
+            "rt",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("run hilgate");
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+        panic!(
+            "one JSON object ({e}): {}",
+            String::from_utf8_lossy(&o.stderr)
+        )
+    });
+    let syncs = s["syncs"].as_u64().expect("syncs");
+    assert!(syncs > 0, "{s}");
+    let info = runlog::info(out.join("rt").join("run.mcap")).expect("run.mcap reads");
+    let count = |topic: &str| {
+        info.topics
+            .iter()
+            .find(|t| t.topic == topic)
+            .map_or(0, |t| t.message_count)
+    };
+    // Each cycle sends a SYNC and four RPDOs; start-up adds NMT, SDO and the boot-ups.
+    let frames = count("/can/frames");
+    assert!(
+        frames >= 5 * syncs,
+        "{frames} frames on /can/frames for {syncs} SYNCs"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
