@@ -22,6 +22,7 @@ macro_rules! say_raw {
     };
 }
 
+mod bench_cmd;
 mod campaign_cmd;
 mod can_cmd;
 mod config_cmd;
@@ -77,6 +78,9 @@ enum Command {
     Replay(replay_cmd::ReplayArgs),
     /// The paper's Figs. 4-12 of a run as SVG (docs/plots.md).
     Plot(plot_cmd::PlotArgs),
+    /// Measurements: `bench logging` (cycle timing with and without MCAP logging).
+    #[command(subcommand)]
+    Bench(bench_cmd::BenchCmd),
 }
 
 /// Parse the arguments, run the command, map the outcome to an exit status.
@@ -98,6 +102,7 @@ pub fn main() -> ExitCode {
         Command::Mcap(cmd) => mcap_cmd::run(cmd),
         Command::Replay(args) => replay_cmd::run(args),
         Command::Plot(args) => plot_cmd::run(args),
+        Command::Bench(cmd) => bench_cmd::run(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

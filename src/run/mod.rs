@@ -151,7 +151,9 @@ pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
     Gateway::new(config, settings, law).map_err(RunError::Setup)
 }
 
-fn logger(plan: &RunPlan) -> Result<Option<(runlog::LogProducer, runlog::RunLogger)>, RunError> {
+pub(crate) fn logger(
+    plan: &RunPlan,
+) -> Result<Option<(runlog::LogProducer, runlog::RunLogger)>, RunError> {
     if !plan.mcap {
         return Ok(None);
     }
@@ -319,8 +321,10 @@ pub fn execute_observed(
     Ok(summary)
 }
 
-/// The gateway on a real-time thread over `bus`; events stream to `sink` on this thread.
-fn run_rt<B: Bus + Send>(
+/// The gateway on a real-time thread over `bus`; its events, and the frames and calls it
+/// traces (`realtime::run_traced`, for `/can/frames` and `/gateway/calls`), stream to `sink`
+/// on this thread.
+pub(crate) fn run_rt<B: Bus + Send>(
     gw: &mut Gateway<ControlLaw>,
     bus: &mut B,
     stop: &Arc<AtomicBool>,
