@@ -14,7 +14,7 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 
 use canbus::{MemoryBus, MonotonicClock};
 use hilgate_config::{Config, DriveMode};
@@ -121,9 +121,7 @@ fn one_run(opts: &Options, logging: bool, name: String) -> Result<RunTimings, Ru
 
     let clock = MonotonicClock::new();
     let hub = MemoryBus::realtime(clock);
-    let sim_bus = hub.endpoint();
-    let mut sim = hil_sim::sim::Simulator::new(&plan.config, clock.now())
-        .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
+    let sim = run::SimThread::start(&plan.config, hub.endpoint())?;
     let rpdo_cobs: Vec<u32> = plan
         .config
         .canopen
@@ -143,12 +141,6 @@ fn one_run(opts: &Options, logging: bool, name: String) -> Result<RunTimings, Ru
     let capacity = ((opts.duration_s + 60.0) / cycle_s) as usize;
     let mut bus = TimingBus::new(hub.endpoint(), 0x080, &rpdo_cobs, capacity);
 
-    let sim_stop = Arc::new(AtomicBool::new(false));
-    let sim_stop2 = Arc::clone(&sim_stop);
-    let sim_thread = std::thread::Builder::new()
-        .name("hil-sim".into())
-        .spawn(move || sim.run_realtime(sim_bus, &sim_stop2).map(|_| ()))
-        .map_err(|e| RunError::Setup(format!("cannot start the simulator thread: {e}")))?;
     let stop = Arc::new(AtomicBool::new(false));
     let result = run::run_rt(
         &mut gw,
@@ -157,8 +149,7 @@ fn one_run(opts: &Options, logging: bool, name: String) -> Result<RunTimings, Ru
         &mut sink,
         &mut crate::harness::lockstep::Ignore,
     );
-    sim_stop.store(true, Ordering::Relaxed);
-    let _ = sim_thread.join();
+    sim.stop();
     result?;
     // A faulted run (on a loaded machine: TPDOs late past the safety limit) still timed the
     // cycles up to its fault; it is counted and said.

@@ -271,17 +271,9 @@ pub fn execute_observed(
             let hub = MemoryBus::realtime(clock);
             let mut gw_bus = hub.endpoint();
             let sim_bus = hub.endpoint();
-            let mut sim = hil_sim::sim::Simulator::new(&plan.config, clock.now())
-                .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
-            let sim_stop = Arc::new(AtomicBool::new(false));
-            let sim_stop2 = Arc::clone(&sim_stop);
-            let sim_thread = std::thread::Builder::new()
-                .name("hil-sim".into())
-                .spawn(move || sim.run_realtime(sim_bus, &sim_stop2).map(|_| ()))
-                .map_err(|e| RunError::Setup(format!("cannot start the simulator thread: {e}")))?;
+            let sim = SimThread::start(&plan.config, sim_bus)?;
             let result = run_rt(&mut gw, &mut gw_bus, &stop, &mut sink, extra);
-            sim_stop.store(true, Ordering::Relaxed);
-            let _ = sim_thread.join();
+            sim.stop();
             result?;
         }
         (Target::Bus(iface), _) => {
@@ -319,6 +311,35 @@ pub fn execute_observed(
     write(&plan.folder.join("summary.json"), &json)?;
     write(&plan.folder.join("summary.txt"), &render(&summary))?;
     Ok(summary)
+}
+
+/// hil-sim paced in real time on its own thread, on an endpoint of a real-time in-memory bus.
+pub(crate) struct SimThread {
+    stop: Arc<AtomicBool>,
+    thread: std::thread::JoinHandle<()>,
+}
+
+impl SimThread {
+    /// Builds the simulator of `config` and starts it on `bus`.
+    pub(crate) fn start(config: &Config, bus: canbus::MemoryEndpoint) -> Result<Self, RunError> {
+        let mut sim = hil_sim::sim::Simulator::new(config, bus.now())
+            .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = Arc::clone(&stop);
+        let thread = std::thread::Builder::new()
+            .name("hil-sim".into())
+            .spawn(move || {
+                let _ = sim.run_realtime(bus, &flag);
+            })
+            .map_err(|e| RunError::Setup(format!("cannot start the simulator thread: {e}")))?;
+        Ok(Self { stop, thread })
+    }
+
+    /// Stops the simulator and waits for its thread.
+    pub(crate) fn stop(self) {
+        self.stop.store(true, Ordering::Relaxed);
+        let _ = self.thread.join();
+    }
 }
 
 /// The gateway on a real-time thread over `bus`; its events, and the frames and calls it
