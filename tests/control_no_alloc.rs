@@ -3,7 +3,7 @@
 //! force distribution, chain-4 torque), for every law.
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::cell::Cell;
 
 use hilgate::control::{ControllerKind, CycleController, CycleInput, CycleSettings};
 use hilgate::trajectory::{self, CircleSpec, MotionLimits, Trajectory};
@@ -11,15 +11,36 @@ use mechanism::{Dynamics, MassProperties, MotorParams, Screw};
 
 struct Counting;
 
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    /// Counting on this thread (the tests run on several threads at once: each counts its own).
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+    /// This thread's allocations while counting.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn counting() -> bool {
+    COUNTING.with(Cell::get)
+}
+
+fn count() {
+    ALLOCATIONS.with(|a| a.set(a.get() + 1));
+}
+
+/// Runs `f` with this thread's allocations counted; their number.
+fn allocations_in(f: impl FnOnce()) -> usize {
+    ALLOCATIONS.with(|a| a.set(0));
+    COUNTING.with(|c| c.set(true));
+    f();
+    COUNTING.with(|c| c.set(false));
+    ALLOCATIONS.with(Cell::get)
+}
 
 // SAFETY: forwards to the system allocator; only counts.
 #[allow(unsafe_code)]
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        if counting() {
+            count();
         }
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(layout) }
@@ -31,8 +52,8 @@ unsafe impl GlobalAlloc for Counting {
     }
 
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        if counting() {
+            count();
         }
         // SAFETY: same contract as the caller's.
         unsafe { System.realloc(ptr, layout, new_size) }
@@ -60,28 +81,89 @@ fn cycle_controller_never_allocates() {
         let dt = settings.cycle_s;
         let pitch = geometry.pitch;
         let mut faults = 0u32;
-        ALLOCATIONS.store(0, Ordering::SeqCst);
-        COUNTING.store(true, Ordering::SeqCst);
-        for k in 0..2000u32 {
-            let t = f64::from(k) * dt;
-            // "Measured" angles: the reference with a small offset.
-            let th = trajectory::slider_jets(&geometry, &plan.sample(t))
-                .map(|s| s.motor_angles(pitch))
-                .unwrap_or_default();
-            let input = CycleInput {
-                theta: [th.z[0] + 1e-3, th.z[1] - 1e-3, th.z[2]],
-                omega: (k % 2 == 0).then_some([th.zd[0], th.zd[1], th.zd[2]]),
-            };
-            if ctl.step_trajectory(&input, &plan, t + dt).is_err() {
-                faults += 1; // errors are Copy values: no allocation either
+        let n = allocations_in(|| {
+            for k in 0..2000u32 {
+                let t = f64::from(k) * dt;
+                // "Measured" angles: the reference with a small offset.
+                let th = trajectory::slider_jets(&geometry, &plan.sample(t))
+                    .map(|s| s.motor_angles(pitch))
+                    .unwrap_or_default();
+                let input = CycleInput {
+                    theta: [th.z[0] + 1e-3, th.z[1] - 1e-3, th.z[2]],
+                    omega: (k % 2 == 0).then_some([th.zd[0], th.zd[1], th.zd[2]]),
+                };
+                if ctl.step_trajectory(&input, &plan, t + dt).is_err() {
+                    faults += 1; // errors are Copy values: no allocation either
+                }
             }
-        }
-        COUNTING.store(false, Ordering::SeqCst);
-        let n = ALLOCATIONS.load(Ordering::SeqCst);
+        });
         assert_eq!(n, 0, "{} allocated {n} times in 2000 cycles", kind.name());
         // The printed law cannot follow (its output is bounded to ~15); the others do.
         if kind != ControllerKind::Paper {
             assert_eq!(faults, 0, "{}", kind.name());
         }
     }
+}
+
+/// The law the gateway runs, `run::ControlLaw` (trajectory, vision calibration, the cycle
+/// controller, forward kinematics for the log), allocates nothing per cycle either: through the
+/// calibration hold with a new vision frame every 10th cycle, the ramp, and the motion.
+#[test]
+fn the_gateways_law_never_allocates() {
+    use hilgate::gateway::{CycleLaw, DriveSample, LawInput, LawOutput, PoseSample};
+    let config = hilgate_config::load_default().unwrap();
+    let plan = hilgate::run::RunPlan {
+        config: config.clone(),
+        target: hilgate::run::Target::InProcess,
+        pacing: hilgate::gateway::Pacing::Lockstep,
+        duration_s: None,
+        steady_after_s: 2.0,
+        folder: std::env::temp_dir(),
+        mcap: false,
+        quiet: true,
+        trajectory_name: "circle".into(),
+    };
+    let mut gw = hilgate::run::gateway(&plan).expect("gateway");
+    let law = gw.law_mut();
+    let geometry = config.geometry_si();
+    let home = geometry
+        .inverse_kinematics(&mechanism::Pose::new(0.0, 0.0, 0.0))
+        .unwrap();
+    let to_rad = std::f64::consts::TAU / geometry.pitch;
+    let mut theta: [f64; 4] = std::array::from_fn(|i| home[i] * to_rad);
+    let input = |k: u64, theta: &[f64; 4]| LawInput {
+        cycle: k,
+        drives: std::array::from_fn(|i| DriveSample {
+            position_rad: theta[i],
+            fresh: true,
+            ..DriveSample::default()
+        }),
+        vision: Some(PoseSample {
+            frame: (k / 10) as u16,
+            cycle: k,
+            ..PoseSample::default()
+        }),
+    };
+    law.start(&input(0, &theta)).expect("start");
+    let mut out = LawOutput::default();
+    // 2.5 s of calibration, then 2.5 s of the circle's approach and run-in.
+    let cycles = 2500u64;
+    let mut failed = None;
+    let n = allocations_in(|| {
+        for k in 0..cycles {
+            if let Err(e) = law.compute(&input(k, &theta), &mut out) {
+                failed = Some((k, e));
+                break;
+            }
+            // The drives follow perfectly: next cycle they are where the law wanted them.
+            for (t, c) in theta.iter_mut().zip(out.chains.iter()) {
+                *t = c.theta_d;
+            }
+        }
+    });
+    assert!(failed.is_none(), "{failed:?}");
+    assert_eq!(n, 0, "ControlLaw allocated {n} times in {cycles} cycles");
+    assert!(law.calibration().offsets_m().is_some(), "the hold ended");
+    let moved = out.desired_pose[0].hypot(out.desired_pose[1]);
+    assert!(moved > 1e-3, "in motion by the end: {:?}", out.desired_pose);
 }
