@@ -208,16 +208,17 @@ fn config_check_prints_the_resolved_configuration() {
 }
 
 /// A closed stdout (`hilgate ... | head`) drops the output: no panic, the command succeeds.
+/// The pipe's read end is closed before hilgate starts, so every write fails with EPIPE.
 #[test]
 fn a_closed_stdout_is_not_a_panic() {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_hilgate"))
+    let (reader, writer) = std::io::pipe().expect("pipe");
+    drop(reader);
+    let o = Command::new(env!("CARGO_BIN_EXE_hilgate"))
         .args(["config", "check"])
-        .stdout(std::process::Stdio::piped())
+        .stdout(writer)
         .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("start hilgate");
-    drop(child.stdout.take());
-    let o = child.wait_with_output().expect("hilgate ends");
+        .output()
+        .expect("run hilgate");
     let err = stderr(&o);
     assert!(!err.contains("panicked"), "panic: {err}");
     assert!(o.status.success(), "{err}");

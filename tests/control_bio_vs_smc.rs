@@ -41,14 +41,21 @@ fn chatter(s: &Value, chain: usize) -> f64 {
     s["chains"][chain]["chattering_index"].as_f64().unwrap()
 }
 
-/// Replaces `key = ...` lines of the default configuration.
+/// Replaces `key = ...` lines of the default configuration; every key must be there.
 fn with(changes: &[(&str, &str)]) -> String {
+    let key_of = |l: &str| l.split('=').next().map(str::trim).unwrap_or("").to_string();
+    for (k, _) in changes {
+        assert!(
+            DEFAULT.lines().any(|l| key_of(l) == *k),
+            "default.toml has no `{k} = ` line"
+        );
+    }
     DEFAULT
         .lines()
         .map(|l| {
             changes
                 .iter()
-                .find(|(k, _)| l.split('=').next().is_some_and(|lhs| lhs.trim() == *k))
+                .find(|(k, _)| key_of(l) == *k)
                 .map_or(l.to_string(), |(k, v)| format!("{k} = {v}"))
         })
         .collect::<Vec<_>>()
@@ -127,6 +134,7 @@ fn without_the_calibration_the_slider_errors_limit_beta() {
         ("geometry_error_mm", "[0.0, 0.0, 0.0, 0.0]"),
     ]);
     let paper = with(&[
+        ("vision_calibration_s", "0.0"),
         ("r_p_pct", "0.0"),
         ("l_p_pct", "0.0"),
         ("j_pct", "0.0"),

@@ -1,7 +1,8 @@
 //! A paced run (`hilgate run --realtime`: the gateway on its real-time thread) logs the frames
-//! it moves on `/can/frames`, through the tap on its bus: every SYNC, RPDO and heartbeat it
-//! sends and every frame it receives. Nothing here is timed: a loaded machine may fault the
-//! run (late TPDOs), and the frames up to the fault are logged all the same.
+//! it moves on `/can/frames` and its calls on `/gateway/calls`, through the real-time thread's
+//! trace queue: every SYNC, RPDO and heartbeat it sends and every frame it receives; and its
+//! log replays bit for bit. Nothing here is timed: a loaded machine may fault the run (late
+//! TPDOs), and the frames up to the fault are logged, and replayed, all the same.
 
 use std::process::Command;
 
@@ -44,5 +45,16 @@ fn a_paced_run_logs_its_frames_on_can_frames() {
         frames >= 5 * syncs,
         "{frames} frames on /can/frames for {syncs} SYNCs"
     );
+    // The real-time run replays exactly: its trace holds every input with its `now`.
+    let r = Command::new(env!("CARGO_BIN_EXE_hilgate"))
+        .args(["replay", "--json"])
+        .arg(out.join("rt").join("run.mcap"))
+        .output()
+        .expect("run hilgate replay");
+    let v: serde_json::Value = serde_json::from_slice(&r.stdout)
+        .unwrap_or_else(|e| panic!("replay JSON ({e}): {}", String::from_utf8_lossy(&r.stderr)));
+    assert_eq!(v["pacing"], "realtime", "{v}");
+    assert_eq!(v["comparison"]["identical"], true, "{v}");
+    assert_eq!(r.status.code(), Some(0));
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -65,6 +65,8 @@ impl Spread {
 pub struct ModeFigures {
     pub logging: bool,
     pub cycles: u64,
+    /// Cycles past the timing buffer's capacity (not in the figures); 0 normally.
+    pub untimed_cycles: u64,
     pub wake_latency: Spread,
     pub sync_to_tx: Spread,
     pub compute: Spread,
@@ -90,6 +92,8 @@ pub struct Report {
 
 struct RunTimings {
     cycles: Vec<CycleTiming>,
+    /// Cycles past the timing buffer's capacity, not timed.
+    untimed: u64,
     log: Option<runlog::RunStats>,
     fault: Option<String>,
 }
@@ -165,8 +169,13 @@ fn one_run(opts: &Options, logging: bool, name: String) -> Result<RunTimings, Ru
                 .map_err(|e| RunError::Setup(format!("run.mcap: {e}")))?,
         );
     }
-    let (cycles, _overflow) = bus.finish();
-    Ok(RunTimings { cycles, log, fault })
+    let (cycles, untimed) = bus.finish();
+    Ok(RunTimings {
+        cycles,
+        untimed,
+        log,
+        fault,
+    })
 }
 
 fn figures(logging: bool, runs: &[RunTimings]) -> ModeFigures {
@@ -174,6 +183,7 @@ fn figures(logging: bool, runs: &[RunTimings]) -> ModeFigures {
     ModeFigures {
         logging,
         cycles: all().count() as u64,
+        untimed_cycles: runs.iter().map(|r| r.untimed).sum(),
         wake_latency: Spread::of(all().map(|c| c.wake_latency_ns).collect()),
         sync_to_tx: Spread::of(all().map(|c| c.sync_to_tx_ns).collect()),
         compute: Spread::of(all().map(|c| c.compute_ns).collect()),

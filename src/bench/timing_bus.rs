@@ -62,11 +62,6 @@ impl<B: Bus> TimingBus<B> {
         }
     }
 
-    /// The cycles timed so far (a cycle counts once its next SYNC, or [`Self::finish`], closes it).
-    pub fn samples(&self) -> &[CycleTiming] {
-        &self.samples
-    }
-
     /// Closes the last cycle; returns the samples.
     pub fn finish(mut self) -> (Vec<CycleTiming>, u64) {
         self.close();

@@ -2,11 +2,11 @@
 //!
 //! The Table 1 path ([`crate::trajectory::table1`]) is a sequence of moves and holds; each
 //! hold segment, labelled `Dwell { at, run }`, is the platform's stay at point `P{at}` in
-//! repetition `run`. A dwell of length `d` starting at trajectory time `t0` gives the
-//! averaging window
+//! repetition `run`. A dwell of length `d` starting at trajectory time `t0`, i.e. motion time
+//! `lead + t0` after the calibration hold, gives the averaging window
 //!
 //! ```text
-//!     [t0 + settle, t0 + d)      in capture time of the vision frame
+//!     [lead + t0 + settle, lead + t0 + d)      in capture time of the vision frame
 //! ```
 //!
 //! * The settling margin skips the end of the move's transient: the platform stops at `t0`
@@ -212,7 +212,7 @@ impl DwellAverager {
         Arc::clone(&self.progress)
     }
 
-    /// A vision sample that arrived at `arrival_us` (trajectory time): counted in the window
+    /// A vision sample that arrived at `arrival_us` (motion time): counted in the window
     /// that holds its capture time `arrival_us - latency`.
     pub fn add_measured(&mut self, arrival_us: u64, pose: [f64; 3]) {
         let Some(capture) = arrival_us.checked_sub(self.latency_us) else {
@@ -227,7 +227,7 @@ impl DwellAverager {
         }
     }
 
-    /// The simulator's true pose at the SYNC at `t_us` (trajectory time).
+    /// The simulator's true pose at the SYNC at `t_us` (motion time).
     pub fn add_truth(&mut self, t_us: u64, pose: [f64; 3]) {
         if let Some(i) = self.windows.find(t_us) {
             let s = &mut self.sums[i];

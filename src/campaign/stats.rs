@@ -67,7 +67,7 @@ impl PoseError {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct DwellMean {
     pub rep: u32,
-    /// The averaging window in trajectory time (us since motion cycle 0), capture time of
+    /// The averaging window in motion time (us since motion cycle 0), capture time of
     /// the vision frames: `[from_us, to_us)`.
     pub from_us: u64,
     pub to_us: u64,

@@ -20,7 +20,7 @@ pub(crate) enum BenchCmd {
         /// Rounds; each runs once without and once with logging (alternating order).
         #[arg(long, default_value_t = 3)]
         rounds: u32,
-        /// Motion per run (s).
+        /// Motion per run (s), at most 3600.
         #[arg(long, default_value_t = 4.0, value_name = "S")]
         duration_s: f64,
         /// Folder for the runs (round-N-off, round-N-on).
@@ -43,9 +43,9 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<(), CliError> {
     if rounds == 0 {
         return Err(CliError::bad_input("--rounds 0: give at least one round"));
     }
-    if !(duration_s.is_finite() && duration_s > 0.0) {
+    if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= 3600.0) {
         return Err(CliError::bad_input(format!(
-            "--duration-s {duration_s}: give a positive number of seconds"
+            "--duration-s {duration_s}: give a positive number of seconds, at most 3600"
         )));
     }
     let opts = logging::Options {
@@ -68,9 +68,9 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<(), CliError> {
         other => CliError::failure(other.to_string()),
     })?;
     if json {
-        println!("{}", serde_json::to_string(&report).unwrap_or_default());
+        say!("{}", serde_json::to_string(&report).unwrap_or_default());
     } else {
-        print!("{}", logging::render(&report));
+        say_raw!("{}", logging::render(&report));
     }
     Ok(())
 }

@@ -131,8 +131,8 @@ pub(crate) fn run(args: ReplayArgs) -> Result<(), CliError> {
     }
 }
 
-/// `--report`: the tables and figures regenerated; the replay must be identical, or the
-/// regenerated figures would not be the run's.
+/// `--report`: the tables and figures regenerated, once the replay is identical (otherwise
+/// they would not be the run's, and nothing is written: exit 1).
 fn report(rec: &Recording, args: &ReplayArgs) -> Result<(), CliError> {
     let folder = args.report_dir.clone().unwrap_or_else(|| {
         args.file
@@ -140,14 +140,11 @@ fn report(rec: &Recording, args: &ReplayArgs) -> Result<(), CliError> {
             .map_or_else(|| PathBuf::from("report"), |p| p.join("report"))
     });
     let files = replay::report(rec, &folder).map_err(replay_error)?;
-    let layout = RpdoLayout::of(&files.rerun.config).map_err(CliError::bad_input)?;
-    let recorded: Vec<_> = rec.sent().copied().collect();
-    let cmp = replay::compare(&recorded, &files.rerun.sent, &layout, rec.finished);
     if args.json {
         let v = serde_json::json!({
             "file": args.file.display().to_string(),
             "folder": folder.display().to_string(),
-            "identical": cmp.identical,
+            "identical": true,
             "summary": files.summary,
             "table": files.table,
             "figures": files.figures.iter().map(|f| f.display().to_string()).collect::<Vec<_>>(),
@@ -159,7 +156,7 @@ fn report(rec: &Recording, args: &ReplayArgs) -> Result<(), CliError> {
             say_raw!("{}", crate::campaign::table::markdown(t));
         }
         say!(
-            "report: summary.json, summary.txt{}, {} figures in {}; the replay is {}",
+            "report: summary.json, summary.txt{}, {} figures in {}; the replay is identical bit for bit",
             if files.table.is_some() {
                 ", table.md, table.csv, campaign.json"
             } else {
@@ -167,22 +164,9 @@ fn report(rec: &Recording, args: &ReplayArgs) -> Result<(), CliError> {
             },
             files.figures.len(),
             folder.display(),
-            if cmp.identical {
-                "identical bit for bit"
-            } else {
-                "NOT identical"
-            }
         );
     }
-    if cmp.identical {
-        Ok(())
-    } else {
-        Err(CliError::failure(format!(
-            "the replay's commands differ from the recorded ones ({} of {} frames): the report is \
-             not the run's",
-            cmp.differing_frames, cmp.frames_compared
-        )))
-    }
+    Ok(())
 }
 
 fn playback_options(args: &ReplayArgs) -> Result<PlaybackOptions, CliError> {

@@ -69,7 +69,8 @@ pub struct ChainTrace {
     pub theta_dot: f64,
     pub theta_ddot: f64,
     /// The control u of eq. 35 ("Kv-scaled speed"), the sliding surface s (eq. 28), the
-    /// adaptive estimate Dhat (eq. 33), the switching term (sgn(s) or the shunting output).
+    /// adaptive estimate Dhat (eq. 33), and `switching`: w, what stands in for sgn(s)
+    /// (sgn(s) for smc and paper, the shunting neuron's output x/B for bio, 0 for pd).
     pub u: f64,
     /// The model-inverse feed-forward part of u; `u - u_ff` is what the feedback adds.
     pub u_ff: f64,

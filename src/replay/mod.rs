@@ -88,11 +88,20 @@ pub enum ReplayError {
     /// The bus refused a frame during playback.
     #[error("CAN bus: {0}")]
     Bus(#[from] canbus::BusError),
+    /// `--report`: the replay does not reproduce the run, so its figures would not be the
+    /// run's; nothing was written.
+    #[error(
+        "the replay's frames differ from the recorded ones ({differing} of {compared}): no report written; `hilgate replay FILE` shows where"
+    )]
+    NotIdentical { differing: usize, compared: usize },
 }
 
 impl ReplayError {
     /// The user's input is at fault (file, arguments, configuration): exit status 2.
     pub fn is_bad_input(&self) -> bool {
-        !matches!(self, ReplayError::Bus(_) | ReplayError::Out(_))
+        !matches!(
+            self,
+            ReplayError::Bus(_) | ReplayError::Out(_) | ReplayError::NotIdentical { .. }
+        )
     }
 }

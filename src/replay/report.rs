@@ -3,9 +3,9 @@
 //! The recorded inputs go through a fresh gateway ([`rerun_observed`]), bit for bit the
 //! recorded run, and its events, with the true pose the log holds for each cycle
 //! (`/pose/actual`), feed the same accumulators the run itself fed: the summary (tracking
-//! errors, chattering, peaks: `summary.json`, `summary.txt`) and, for a Table 1 run, the dwell
-//! averages of the vision measurements (`table.md`, `table.csv`, `campaign.json`, one
-//! controller against the paper). The figures (docs/plots.md) are drawn from the log itself,
+//! errors, chattering, peaks: `summary.json`, `summary.txt`) and, for a simulated Table 1 run,
+//! the dwell averages of the vision measurements (`table.md`, `table.csv`, `campaign.json`, one
+//! controller against the paper, with the campaign's default settling margin). The figures (docs/plots.md) are drawn from the log itself,
 //! against the comparison run's log when the run folder has one (`compare-*/run.mcap`).
 
 use std::path::{Path, PathBuf};
@@ -74,17 +74,17 @@ fn write(path: &Path, text: &str) -> Result<(), ReplayError> {
 /// # Errors
 /// The replay's errors; [`ReplayError::Out`] when the folder or a file cannot be written.
 pub fn report(rec: &Recording, folder: &Path) -> Result<ReportFiles, ReplayError> {
-    std::fs::create_dir_all(folder)
-        .map_err(|e| ReplayError::Out(format!("--report-dir {}: {e}", folder.display())))?;
     let mut dwell_error = None;
     let (rerun, acc) = rerun_observed(rec, &RerunOptions::default(), |plan, gw| {
-        let dwell = if plan.config.trajectory.kind == TrajectoryKind::Table1 {
-            campaign::averager(&plan.config, campaign::DEFAULT_SETTLE_S)
-                .map_err(|e| dwell_error = Some(e))
-                .ok()
-        } else {
-            None
-        };
+        // The Table 1 figures include the true pose at the dwells: simulated runs only.
+        let dwell =
+            if plan.config.trajectory.kind == TrajectoryKind::Table1 && !rec.truth.is_empty() {
+                campaign::averager(&plan.config, campaign::DEFAULT_SETTLE_S)
+                    .map_err(|e| dwell_error = Some(e))
+                    .ok()
+            } else {
+                None
+            };
         Accumulators {
             summary: crate::run::summary_builder(plan, gw.law()),
             dwell,
@@ -93,6 +93,17 @@ pub fn report(rec: &Recording, folder: &Path) -> Result<ReportFiles, ReplayError
     if let Some(e) = dwell_error {
         return Err(ReplayError::Setup(format!("Table 1 windows: {e}")));
     }
+    let layout = super::RpdoLayout::of(&rerun.config).map_err(ReplayError::Config)?;
+    let recorded: Vec<_> = rec.sent().copied().collect();
+    let cmp = super::compare(&recorded, &rerun.sent, &layout, rec.finished);
+    if !cmp.identical {
+        return Err(ReplayError::NotIdentical {
+            differing: cmp.differing_frames,
+            compared: cmp.frames_compared,
+        });
+    }
+    std::fs::create_dir_all(folder)
+        .map_err(|e| ReplayError::Out(format!("--report-dir {}: {e}", folder.display())))?;
     let mut plan = super::rerun::plan(rec, rerun.config.clone())?;
     plan.folder = folder.to_path_buf();
     let summary = crate::run::summarize(

@@ -112,12 +112,6 @@ impl VisionCalibration {
         &self.settings
     }
 
-    /// Frames used so far.
-    #[must_use]
-    pub fn frames(&self) -> u32 {
-        self.frames
-    }
-
     /// The offsets (m) of chains 1-3 once the hold is over.
     #[must_use]
     pub fn offsets_m(&self) -> Option<[f64; 3]> {
@@ -237,7 +231,7 @@ mod tests {
         let err = [20e-6, -20e-6, 10e-6];
         let (c, out) = run(err, 10);
         // Frames every 10 cycles from 0.2 s to 1 s: 40.
-        assert_eq!(c.frames(), 40);
+        assert_eq!(c.frames, 40);
         let o = c.offsets_m().unwrap();
         for i in 0..3 {
             assert!((o[i] - err[i]).abs() < 1e-12, "{o:?}");

@@ -178,14 +178,17 @@ pub struct ControllerConfig {
     pub observer_disturbance_density: f64,
     /// Hold at the start pose before the motion while the vision node's measurements
     /// calibrate the slider offsets of chains 1-3 (s); 0: no calibration
-    /// (docs/control.md section 10c).
-    #[serde(default)]
+    /// (docs/control.md section 10c). Default 2 s.
+    #[serde(default = "default_vision_calibration_s")]
     pub vision_calibration_s: f64,
     /// Largest slider offset the calibration accepts (mm).
     #[serde(default = "default_vision_calibration_max_mm")]
     pub vision_calibration_max_mm: f64,
 }
 
+fn default_vision_calibration_s() -> f64 {
+    2.0
+}
 fn default_vision_calibration_max_mm() -> f64 {
     0.5
 }

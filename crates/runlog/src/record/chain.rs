@@ -46,8 +46,8 @@ pub struct ChainRecord {
     pub s: f64,
     /// Adaptive estimate of the lumped disturbance D (rad/s^3).
     pub dhat: f64,
-    /// The switching term used in place of sgn(s): the shunting neuron's output divided by
-    /// its bound B, dimensionless in [-1, 1] (or sgn(s) itself).
+    /// w, what stands in for sgn(s): sgn(s) for smc and paper, the shunting neuron's output
+    /// x/B for bio (in [-D/B, 1]), 0 for pd; dimensionless.
     pub switching: f64,
     /// Slider force of this chain from the force distribution (eq. 12) (N).
     pub force_n: f64,
@@ -80,7 +80,7 @@ impl Payload for ChainRecord {
             "u": number("control input u (Kv-scaled speed, u = Kv w_ref) [controller units]"),
             "s": number("sliding variable s = k1 e1 + k2 e2 + e3 [rad/s^2]"),
             "dhat": number("adaptive disturbance estimate [rad/s^3]"),
-            "switching": number("switching term in place of sgn(s) [1], in [-1, 1]"),
+            "switching": number("w, the term in place of sgn(s): sgn(s) (smc, paper), shunting output x/B (bio), 0 (pd) [1]"),
             "force_n": number("slider force from the force distribution [N]"),
             "target": integer(
                 "sent to the drive: csv target velocity 0x60FF [drive units] or cst target \
