@@ -3,21 +3,14 @@
 //! computation from the runs' MCAP logs; bad input exits 2 with a clear message.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use serde_json::Value;
 
-fn hilgate(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_hilgate"))
-        .args(args)
-        .output()
-        .expect("run hilgate")
-}
+mod support;
+use support::hilgate;
 
 fn out_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("hilgate-campaign-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+    support::scratch("campaign", name)
 }
 
 /// The default configuration with a 0.4 s dwell (the experiment's layout, shorter).

@@ -4,12 +4,8 @@
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
-fn hilgate(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_hilgate"))
-        .args(args)
-        .output()
-        .expect("run hilgate")
-}
+mod support;
+use support::hilgate;
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

@@ -4,17 +4,11 @@
 
 use std::process::{Command, Output};
 
-fn hilgate(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_hilgate"))
-        .args(args)
-        .output()
-        .expect("run hilgate")
-}
+mod support;
+use support::hilgate;
 
 fn out_dir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("hilgate-run-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+    support::scratch("run", name)
 }
 
 #[test]

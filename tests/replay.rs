@@ -3,7 +3,6 @@
 //! playback onto an in-memory bus at the recorded timing.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use std::sync::OnceLock;
 
 use canbus::{Bus, MemoryBus, MonotonicClock};
@@ -12,16 +11,11 @@ use hilgate::harness::lockstep::Direction;
 use hilgate::replay::{FrameSelection, LoggedFrame, PlaybackOptions, play};
 use serde_json::Value;
 
-fn hilgate(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_hilgate"))
-        .args(args)
-        .output()
-        .expect("run hilgate")
-}
+mod support;
+use support::hilgate;
 
 fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("hilgate-replay-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
+    let d = support::scratch("replay", name);
     std::fs::create_dir_all(&d).unwrap();
     d
 }

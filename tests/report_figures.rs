@@ -4,19 +4,12 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn hilgate(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_hilgate"))
-        .args(args)
-        .output()
-        .expect("run hilgate")
-}
+mod support;
+use support::hilgate;
 
 fn out_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("hilgate-report-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+    support::scratch("report", name)
 }
 
 const FILES: [(&str, &[&str]); 9] = [
