@@ -98,7 +98,11 @@ pub(crate) fn plan(rec: &Recording, config: Config) -> Result<RunPlan, ReplayErr
     };
     Ok(RunPlan {
         config,
-        target: Target::InProcess,
+        // Where the run's drives were (the summary says it); the replay itself opens no bus.
+        target: match rec.run_key("target").and_then(|t| t.strip_prefix("bus:")) {
+            Some(iface) => Target::Bus(iface.to_string()),
+            None => Target::InProcess,
+        },
         pacing,
         duration_s,
         steady_after_s,

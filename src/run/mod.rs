@@ -173,6 +173,13 @@ pub(crate) fn logger(
                 format!("{:?}", plan.pacing).to_lowercase(),
             ),
             ("trajectory".to_string(), plan.trajectory_name.clone()),
+            (
+                "target".to_string(),
+                match &plan.target {
+                    Target::InProcess => "in-process".to_string(),
+                    Target::Bus(iface) => format!("bus:{iface}"),
+                },
+            ),
         ]
         .into_iter()
         .chain(

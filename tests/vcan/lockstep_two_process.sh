@@ -2,7 +2,8 @@
 # tests/vcan/lockstep_two_process.sh — the gateway and hil-sim as two processes on vcan0, in
 # lockstep: `hilgate run --bus vcan0 --lockstep` against `hil-sim --bus vcan0` completes a
 # short circle from a cold start, and its figures (from the encoders: identical by design
-# whatever the transport) equal those of the same run over the in-memory bus.
+# whatever the transport) equal those of the same run over the in-memory bus; its run.mcap
+# replays bit for bit (`hilgate replay`).
 #
 # candump -L records vcan0 during the vcan run, which writes its run.mcap: the log, the MCAP
 # and the summary are copied to $HILGATE_CANDUMP_OUT (default $HILGATE_VM_OUT/candump-dbc,
@@ -81,4 +82,19 @@ for cv, cm in zip(v["chains"], m["chains"]):
     same(f"chain {cv['chain']} peak command", cv["peak_drive_command"], cm["peak_drive_command"])
 same("missed TPDOs", v["missed_tpdos"], 0)
 sys.exit(1 if fails else 0)
+PY
+[ $? -eq 0 ] || exit 1
+# The vcan run's log replays bit for bit: the same gateway, fed the recorded frames and calls.
+if ! "$GW" replay "$tmp/vcan/run.mcap" --json >"$tmp/replay.json" 2>"$tmp/replay.err"; then
+    echo "FAIL: the replay of the vcan run differs or failed:"; cat "$tmp/replay.err"
+    head -c 2000 "$tmp/replay.json"; exit 1
+fi
+python3 - "$tmp/replay.json" <<'PY'
+import json, sys
+r = json.load(open(sys.argv[1]))
+c = r["comparison"]
+ok = c["identical"] and r["pacing"] == "lockstep" and c["frames_compared"] > 1000
+print(("PASS: " if ok else "FAIL: ")
+      + f"replay of the vcan run: {c['frames_compared']} frames, identical {c['identical']}")
+sys.exit(0 if ok else 1)
 PY
