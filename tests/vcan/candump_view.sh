@@ -24,8 +24,10 @@ trap 'kill $(jobs -p) 2>/dev/null; rm -rf "$tmp"' EXIT
 fails=0
 check() { if eval "$2"; then echo "PASS: $1"; else echo "FAIL: $1"; fails=$((fails + 1)); fi; }
 
+. tests/vcan/lib/listening.bash
+
 candump -L "$IFACE" >"$tmp/bus.log" &
-sleep 0.5
+wait_listening $!
 "$GW" can nmt --bus "$IFACE" start all >/dev/null
 "$GW" can nmt --bus "$IFACE" preop 5 >/dev/null
 "$GW" can nmt --bus "$IFACE" reset-comm all >/dev/null
@@ -44,7 +46,8 @@ check "stamps are in order" 'awk "{gsub(/[()]/,\"\",\$1); if (\$1 < last) bad=1;
 
 "$GW" can dump --bus "$IFACE" --count 3 --duration-ms 5000 >"$tmp/dump.out" &
 dump=$!
-sleep 0.5
+# Send only once `can dump` listens (a loaded TCG guest can take seconds to start it).
+wait_listening $dump
 cansend "$IFACE" 080#
 cansend "$IFACE" 701#05
 cansend "$IFACE" 081#1023010000000000

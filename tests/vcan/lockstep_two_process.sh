@@ -24,6 +24,7 @@ done
 CANDUMP_OUT=${HILGATE_CANDUMP_OUT:-${HILGATE_VM_OUT:+$HILGATE_VM_OUT/candump-dbc}}
 command -v candump >/dev/null || echo "NOTE: candump not found (Debian package can-utils): no bus log for the DBC check"
 
+. tests/vcan/lib/listening.bash
 tmp=$(mktemp -d)
 sim_pid= dump_pid=
 cleanup() {
@@ -36,7 +37,7 @@ trap cleanup EXIT
 if command -v candump >/dev/null; then
     candump -L "$IFACE" >"$tmp/bus.log" 2>"$tmp/candump.err" &
     dump_pid=$!
-    sleep 0.5
+    wait_listening "$dump_pid"
 fi
 # Heartbeats supervise wall-clock time: a TCG guest on a loaded host stalls for longer than the
 # default 300 ms consumer timeout. The lockstep figures do not depend on it; 5 s here.

@@ -17,6 +17,7 @@ SPEED=2
 command -v candump >/dev/null || { echo "SKIP: candump not found (Debian package can-utils)"; exit 77; }
 python3 -c 'import mcap' 2>/dev/null || { echo "SKIP: python3 has no mcap package (target/venv)"; exit 77; }
 
+. tests/vcan/lib/listening.bash
 tmp=$(mktemp -d)
 trap 'kill $(jobs -p) 2>/dev/null; rm -rf "$tmp"' EXIT
 
@@ -30,7 +31,7 @@ mcap=$tmp/rec/run.mcap
 # must not overflow its socket.
 candump -L -r 4000000 "$IFACE" >"$tmp/bus.log" &
 dump=$!
-sleep 0.5
+wait_listening $dump
 if ! "$GW" replay "$mcap" --to "$IFACE" --speed $SPEED --json >"$tmp/play.json" 2>"$tmp/play.err"; then
     echo "FAIL: playback failed:"; cat "$tmp/play.err"; exit 1
 fi
