@@ -246,6 +246,7 @@ pub struct VisionConfig {
 #[serde(deny_unknown_fields)]
 pub struct CanopenConfig {
     pub bitrate_bps: u32,
+    /// The SYNC period (us); use [`CanopenConfig::cycle`] for it as a duration.
     pub cycle_us: u32,
     pub bus_load_budget_pct: f64,
     pub heartbeat_producer_ms: u16,
@@ -260,6 +261,14 @@ pub struct CanopenConfig {
     pub vision: VisionConfig,
     /// The PDO mappings the gateway configures by SDO at start-up.
     pub pdo: crate::pdo::PdoLayout,
+}
+
+impl CanopenConfig {
+    /// The SYNC period, the control cycle (`cycle_us`).
+    #[must_use]
+    pub fn cycle(&self) -> canopen::Duration {
+        canopen::Duration::from_micros(u64::from(self.cycle_us))
+    }
 }
 
 /// The simulated plant (hil-sim) and the run: defined in `simulation.rs` with its sub-tables.

@@ -120,12 +120,19 @@ impl Geometry {
         self.r3
     }
 
+    /// Motor radians per metre of slider travel, `2 pi / p` (eq. 9): the one factor between
+    /// a slider's position, speed or acceleration and its motor's.
+    #[must_use]
+    pub fn rad_per_m(&self) -> f64 {
+        2.0 * PI / self.pitch
+    }
+
     /// Motor angles `theta_i = 2 pi z_i / p` (rad) for slider positions `z_i` (m), eq. 9.
     ///
     /// # Errors
     /// [`KinematicsError::NonFinite`] for non-finite positions or an invalid pitch.
     pub fn motor_angles(&self, sliders: &Vector4<f64>) -> Result<Vector4<f64>, KinematicsError> {
-        self.scale(sliders, 2.0 * PI / self.pitch)
+        self.scale(sliders, self.rad_per_m())
     }
 
     /// Slider positions `z_i = p theta_i / (2 pi)` (m) for motor angles `theta_i` (rad), the

@@ -49,6 +49,13 @@ impl Screw {
         Self::new(geometry.pitch, efficiency)
     }
 
+    /// Motor radians per metre of slider travel, `2 pi / p` (eq. 9), as
+    /// [`Geometry::rad_per_m`].
+    #[must_use]
+    pub fn rad_per_m(&self) -> f64 {
+        2.0 * PI / self.pitch
+    }
+
     /// Checks the parameters.
     ///
     /// # Errors
