@@ -1,71 +1,19 @@
-//! The per-cycle path allocates nothing: a counting global allocator around 2000 cycles of
+//! The per-cycle path allocates nothing: the counting global allocator of `testkit` around
 //! `CycleController::step_trajectory` (trajectory sampling, IK, observers, laws, dynamics,
 //! force distribution, chain-4 torque), for every law.
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 
 use hilgate::control::{ControllerKind, CycleController, CycleInput, CycleSettings};
 use hilgate::trajectory::{self, CircleSpec, MotionLimits, Trajectory};
 use mechanism::{Dynamics, MassProperties, MotorParams, Screw};
-
-struct Counting;
-
-thread_local! {
-    /// Counting on this thread (the tests run on several threads at once: each counts its own).
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-    /// This thread's allocations while counting.
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn counting() -> bool {
-    COUNTING.with(Cell::get)
-}
-
-fn count() {
-    ALLOCATIONS.with(|a| a.set(a.get() + 1));
-}
-
-/// Runs `f` with this thread's allocations counted; their number.
-fn allocations_in(f: impl FnOnce()) -> usize {
-    ALLOCATIONS.with(|a| a.set(0));
-    COUNTING.with(|c| c.set(true));
-    f();
-    COUNTING.with(|c| c.set(false));
-    ALLOCATIONS.with(Cell::get)
-}
-
-// SAFETY: forwards to the system allocator; only counts.
-#[allow(unsafe_code)]
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if counting() {
-            count();
-        }
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if counting() {
-            count();
-        }
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use testkit::alloc::{Counting, allocations_in, installed};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
 #[test]
 fn cycle_controller_never_allocates() {
-    let config = hilgate_config::load_default().unwrap();
+    assert!(installed(), "the counting allocator counts");
+    let config = testkit::lockstep::config();
     let geometry = config.geometry_si();
     let plan = trajectory::circle(&geometry, &MotionLimits::default(), &CircleSpec::paper())
         .expect("plan");
@@ -111,18 +59,8 @@ fn cycle_controller_never_allocates() {
 #[test]
 fn the_gateways_law_never_allocates() {
     use hilgate::gateway::{CycleLaw, DriveSample, LawInput, LawOutput, PoseSample};
-    let config = hilgate_config::load_default().unwrap();
-    let plan = hilgate::run::RunPlan {
-        config: config.clone(),
-        target: hilgate::run::Target::InProcess,
-        pacing: hilgate::gateway::Pacing::Lockstep,
-        duration_s: None,
-        steady_after_s: 2.0,
-        folder: std::env::temp_dir(),
-        mcap: false,
-        quiet: true,
-        trajectory_name: "circle".into(),
-    };
+    let config = testkit::lockstep::config();
+    let plan = testkit::lockstep::in_process_plan(config.clone(), "circle", 2.0);
     let mut gw = hilgate::run::gateway(&plan).expect("gateway");
     let law = gw.law_mut();
     let geometry = config.geometry_si();

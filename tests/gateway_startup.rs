@@ -2,13 +2,14 @@
 //! end to end (boot, identity, SDO configuration of PDOs/modes/heartbeats, NMT start, CiA 402
 //! enable in CSV x3 and CST x1), the cycle, and the reactions to faulty drives.
 
-use canopen::{Duration, Frame, Instant};
+use canopen::Instant;
 use hilgate::gateway::{
     CycleLaw, Gateway, GatewayEvent, GatewayFault, LawError, LawInput, LawOutput, Outcome, Pacing,
     Phase, Settings,
 };
 use hilgate::harness::lockstep::{self, Observer};
-use hilgate_config::{Config, load_default};
+use hilgate_config::Config;
+use testkit::lockstep::{self as kit, Recorder};
 
 /// Holds still for `cycles` motion cycles: zero velocity, zero torque (or, from motion cycle
 /// `kick_at`, the `kick` output, to trip a safety limit).
@@ -42,48 +43,22 @@ impl CycleLaw for Hold {
     }
 }
 
-#[derive(Debug, Default)]
-struct Log {
-    events: Vec<GatewayEvent>,
-    rx: Vec<Frame>,
-    tx: Vec<Frame>,
+fn run(config: &Config, law: Hold) -> (Gateway<Hold>, hil_sim::sim::Simulator, Recorder) {
+    kit::run(config, law)
 }
 
-impl Observer for Log {
-    fn frame(&mut self, _at: Instant, dir: lockstep::Direction, f: &Frame) {
-        match dir {
-            lockstep::Direction::Tx => self.tx.push(*f),
-            lockstep::Direction::Rx => self.rx.push(*f),
-        }
-    }
-    fn event(&mut self, ev: &GatewayEvent, _truth: Option<[f64; 3]>) {
-        self.events.push(ev.clone());
-    }
-}
-
-fn run(config: &Config, law: Hold) -> (Gateway<Hold>, hil_sim::sim::Simulator, Log) {
-    run_with(config, config, law)
-}
-
-/// The gateway configured by `gw_config` against a simulator configured by `sim_config` (they
-/// differ where a test makes the network disagree with the gateway's expectations).
+/// The gateway configured by `gw_config` against a simulator configured by `sim_config`.
 fn run_with(
     gw_config: &Config,
     sim_config: &Config,
     law: Hold,
-) -> (Gateway<Hold>, hil_sim::sim::Simulator, Log) {
-    let settings = Settings::from_config(gw_config, Pacing::Lockstep);
-    let mut gw = Gateway::new(gw_config, settings, law).expect("gateway");
-    let mut sim = hil_sim::sim::Simulator::new(sim_config, Instant::ZERO).expect("simulator");
-    let mut log = Log::default();
-    let limit = Instant::ZERO + Duration::from_secs(60);
-    lockstep::run(&mut gw, &mut sim, limit, &mut log).expect("lockstep run ends");
-    (gw, sim, log)
+) -> (Gateway<Hold>, hil_sim::sim::Simulator, Recorder) {
+    kit::run_with(gw_config, sim_config, law)
 }
 
 #[test]
 fn boots_configures_enables_and_cycles() {
-    let config = load_default().unwrap();
+    let config = kit::config();
     let (gw, sim, log) = run(
         &config,
         Hold {
@@ -136,7 +111,7 @@ fn boots_configures_enables_and_cycles() {
 
 #[test]
 fn a_missing_node_is_named() {
-    let mut config = load_default().unwrap();
+    let mut config = kit::config();
     // The gateway expects node 9 for chain 3; the simulator has it at 3.
     let mut gw_config = config.clone();
     gw_config.canopen.drive[2].node_id = 9;
@@ -154,7 +129,7 @@ fn a_missing_node_is_named() {
 
 #[test]
 fn a_wrong_identity_stops_start_up_with_nothing_enabled() {
-    let config = load_default().unwrap();
+    let config = kit::config();
     let mut gw_config = config.clone();
     gw_config.canopen.drive[1].product_code = 0x0004_0999;
     let (gw, sim, _log) = run_with(&gw_config, &config, Hold::default());
@@ -179,7 +154,7 @@ fn a_wrong_identity_stops_start_up_with_nothing_enabled() {
 }
 
 fn with_fault(kind: hilgate_config::FaultKind, at_s: f64, node: u8) -> Config {
-    let mut config = load_default().unwrap();
+    let mut config = kit::config();
     let mut f = hilgate_config::SimFault::new(kind, at_s);
     f.node = Some(node);
     config.simulation.fault.push(f);
@@ -282,17 +257,17 @@ fn a_drive_stuck_in_fault_fails_enabling_and_names_it() {
 #[test]
 fn an_sdo_abort_during_configuration_names_node_and_object() {
     // A layout without the target velocity is refused before anything is sent.
-    let mut config = load_default().unwrap();
+    let mut config = kit::config();
     config.canopen.pdo.csv.rpdo[0].map[1] = "0x6041:0x00:16".parse().unwrap();
     let settings = Settings::from_config(&config, Pacing::Lockstep);
     assert!(Gateway::new(&config, settings, Hold::default()).is_err());
     // The statusword (read-only) mapped into an RPDO: the drive aborts the mapping write
     // (0x06040041, cannot map) and the gateway stops start-up naming node and object.
-    let mut config = load_default().unwrap();
+    let mut config = kit::config();
     config.canopen.pdo.csv.rpdo[0]
         .map
         .push("0x6041:0x00:16".parse().unwrap());
-    let (gw, sim, _log) = run_with(&config, &load_default().unwrap(), Hold::default());
+    let (gw, sim, _log) = run_with(&config, &kit::config(), Hold::default());
     match gw.outcome() {
         Some(Outcome::Faulted(
             f @ GatewayFault::Configure {
@@ -312,18 +287,15 @@ fn an_sdo_abort_during_configuration_names_node_and_object() {
 #[test]
 fn a_stop_request_ramps_down_and_disables_every_drive() {
     // SIGINT/SIGTERM set the flag; in lockstep the gateway gets the request at the next step.
-    let config = load_default().unwrap();
-    let settings = Settings::from_config(&config, Pacing::Lockstep);
-    let mut gw = Gateway::new(
+    let config = kit::config();
+    let mut gw = kit::gateway(
         &config,
-        settings,
         Hold {
             cycles: 1_000_000,
             ..Hold::default()
         },
-    )
-    .unwrap();
-    let mut sim = hil_sim::sim::Simulator::new(&config, Instant::ZERO).unwrap();
+    );
+    let mut sim = kit::simulator(&config);
     let stop = std::sync::atomic::AtomicBool::new(false);
     struct StopAfter<'a>(&'a std::sync::atomic::AtomicBool, u64);
     impl Observer for StopAfter<'_> {
@@ -335,7 +307,7 @@ fn a_stop_request_ramps_down_and_disables_every_drive() {
             }
         }
     }
-    let limit = Instant::ZERO + Duration::from_secs(60);
+    let limit = Instant::ZERO + kit::LIMIT;
     lockstep::run_until(
         &mut gw,
         &mut sim,
@@ -374,7 +346,7 @@ fn a_drive_that_reboots_during_the_run_stops_it() {
 /// value and the key.
 #[test]
 fn speed_and_following_error_limits_quick_stop_every_drive() {
-    let config = load_default().unwrap();
+    let config = kit::config();
     let mm_to_rad = std::f64::consts::TAU / config.geometry.pitch_mm;
     let mut fast = LawOutput::default();
     fast.velocity_rad_s[1] = 1.5 * config.safety.max_slider_speed_mm_s * mm_to_rad;

@@ -1,12 +1,6 @@
 //! The per-cycle paths allocate nothing: object dictionary access (application and SDO), the
 //! PDO engine's SYNC / RPDO / TPDO cycle, SDO-driven reconfiguration, and the master-side
-//! codec. Checked with a counting global allocator (this test binary only).
-
-// A counting wrapper around the system allocator needs `unsafe impl GlobalAlloc`.
-#![allow(unsafe_code)]
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+//! codec. Checked with the counting global allocator of `testkit` (this test binary only).
 
 use canopen::od::{ObjectDictionary, Value};
 use canopen::pdo::{
@@ -14,28 +8,10 @@ use canopen::pdo::{
 };
 use canopen::{CanId, Frame, Instant, NodeId, ObjectAccess};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` came from `System.alloc` with this layout.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+use testkit::alloc::{Counting, allocations_in, installed};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
-
-fn allocations() -> usize {
-    ALLOCATIONS.load(Ordering::Relaxed)
-}
 
 #[test]
 fn cyclic_paths_do_not_allocate() {
@@ -63,40 +39,41 @@ fn cyclic_paths_do_not_allocate() {
     let mut values = [Value::U8(0); 2];
     let mut buf = [0u8; 64];
 
-    let before = allocations();
-    for cycle in 0..100u64 {
-        let now = Instant::from_micros(cycle * 2000);
-        od.set_at(h_pos, cycle as i32).unwrap();
-        od.set_i32(0x606C, 0, -(cycle as i32)).unwrap();
-        od.set_u16(0x6041, 0, 0x0637).unwrap();
-        engine.handle_frame(now, &rpdo, &mut od);
-        engine.handle_sync(now, None, &mut od);
-        while let Some(f) = engine.poll_transmit(now, &od) {
+    assert!(installed(), "the counting allocator counts");
+    let n = allocations_in(|| {
+        for cycle in 0..100u64 {
+            let now = Instant::from_micros(cycle * 2000);
+            od.set_at(h_pos, cycle as i32).unwrap();
+            od.set_i32(0x606C, 0, -(cycle as i32)).unwrap();
+            od.set_u16(0x6041, 0, 0x0637).unwrap();
+            engine.handle_frame(now, &rpdo, &mut od);
+            engine.handle_sync(now, None, &mut od);
+            while let Some(f) = engine.poll_transmit(now, &od) {
+                if f.id() == CanId::std(0x181) {
+                    default_tpdo1.decode(f.data(), &mut values).unwrap();
+                }
+            }
+            engine.handle_timeout(now, &od);
+            let _ = engine.poll_timeout();
+            while engine.poll_event().is_some() {}
+            // SDO traffic, including refused writes and a string read.
+            od.write(0x1017, 0, &[100, 0]).unwrap();
+            let _ = od.write(0x1A00, 1, &[0; 4]);
+            od.read(0x1008, 0, &mut buf).unwrap();
+            od.read(0x6064, 0, &mut buf).unwrap();
+        }
+        // Reconfiguration through the SDO path, then the engine recompiles.
+        for w in cfg.writes() {
+            od.write(w.index, w.sub, w.data()).unwrap();
+        }
+        assert_eq!(values[1], Value::I32(99));
+        engine.handle_sync(Instant::from_millis(500), None, &mut od);
+        while let Some(f) = engine.poll_transmit(Instant::from_millis(500), &od) {
             if f.id() == CanId::std(0x181) {
-                default_tpdo1.decode(f.data(), &mut values).unwrap();
+                master_tpdo1.decode(f.data(), &mut values).unwrap();
             }
         }
-        engine.handle_timeout(now, &od);
-        let _ = engine.poll_timeout();
-        while engine.poll_event().is_some() {}
-        // SDO traffic, including refused writes and a string read.
-        od.write(0x1017, 0, &[100, 0]).unwrap();
-        let _ = od.write(0x1A00, 1, &[0; 4]);
-        od.read(0x1008, 0, &mut buf).unwrap();
-        od.read(0x6064, 0, &mut buf).unwrap();
-    }
-    // Reconfiguration through the SDO path, then the engine recompiles.
-    for w in cfg.writes() {
-        od.write(w.index, w.sub, w.data()).unwrap();
-    }
-    assert_eq!(values[1], Value::I32(99));
-    engine.handle_sync(Instant::from_millis(500), None, &mut od);
-    while let Some(f) = engine.poll_transmit(Instant::from_millis(500), &od) {
-        if f.id() == CanId::std(0x181) {
-            master_tpdo1.decode(f.data(), &mut values).unwrap();
-        }
-    }
-    let after = allocations();
-    assert_eq!(after - before, 0, "allocations on the cyclic path");
+    });
+    assert_eq!(n, 0, "allocations on the cyclic path");
     assert_eq!(values[1], Value::I32(-99));
 }
