@@ -12,19 +12,10 @@
 # Run by scripts/test-all's vcan phase (exit 0 passes, 77 skips).
 set -uo pipefail
 
-BIN=${HILGATE_BIN_DIR:-target/debug}
-GW=$BIN/hilgate
-IFACE=vcan0
-[ -x "$GW" ] || { echo "FAIL: $GW not found: build it on the host first"; exit 1; }
-[ -e /sys/class/net/$IFACE ] || { echo "SKIP: no $IFACE here"; exit 77; }
-command -v candump >/dev/null || { echo "SKIP: candump not found (Debian package can-utils)"; exit 77; }
-
-tmp=$(mktemp -d)
-trap 'kill $(jobs -p) 2>/dev/null; rm -rf "$tmp"' EXIT
-fails=0
-check() { if eval "$2"; then echo "PASS: $1"; else echo "FAIL: $1"; fails=$((fails + 1)); fi; }
-
-. tests/vcan/lib/listening.bash
+. tests/vcan/lib/common.bash
+need_bins "$GW"
+need_iface "$IFACE"
+need_tool candump cansend
 
 candump -L "$IFACE" >"$tmp/bus.log" &
 wait_listening $!
@@ -56,5 +47,4 @@ cat "$tmp/dump.out"
 check "dump decodes SYNC" 'grep -q "080#  *SYNC" "$tmp/dump.out"'
 check "dump decodes the heartbeat" 'grep -q "heartbeat node 1 Operational" "$tmp/dump.out"'
 check "dump decodes the EMCY with its text" 'grep -qi "EMCY node 1 0x2310" "$tmp/dump.out"'
-[ $fails -eq 0 ] || { echo "$fails check(s) failed"; exit 1; }
-echo "all checks passed"
+finish

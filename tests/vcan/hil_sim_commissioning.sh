@@ -17,31 +17,11 @@
 # $HILGATE_BIN_DIR). By hand: hil-sim/vm/run -- bash tests/vcan/hil_sim_commissioning.sh
 set -uo pipefail
 
-BIN=${HILGATE_BIN_DIR:-target/debug}
-SIM=$BIN/hil-sim
-GW=$BIN/hilgate
-IFACE=vcan0
-
-for b in "$SIM" "$GW"; do
-    if [ ! -x "$b" ]; then
-        echo "FAIL: $b not found: build it on the host first (cargo build --workspace --bins)"
-        exit 1
-    fi
-done
-[ -e /sys/class/net/$IFACE ] || { echo "SKIP: no $IFACE here"; exit 77; }
-command -v cansend >/dev/null || { echo "SKIP: cansend not found (Debian package can-utils)"; exit 77; }
-
-tmp=$(mktemp -d)
+. tests/vcan/lib/common.bash
+need_bins "$SIM" "$GW"
+need_iface "$IFACE"
+need_tool cansend
 sim_pid=
-fails=0
-cleanup() {
-    [ -n "$sim_pid" ] && kill "$sim_pid" 2>/dev/null
-    rm -rf "$tmp"
-}
-trap cleanup EXIT
-
-pass() { echo "PASS: $*"; }
-fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
 
 # Wait until N more sockets are bound on the interface (the kernel's receive list).
 sockets() {
@@ -177,9 +157,4 @@ echo "-- hil-sim (stderr):"
 sed 's/^/   /' "$tmp/sim.log"
 if [ $rc = 0 ]; then pass "hil-sim stopped cleanly on SIGTERM"; else fail "hil-sim exited $rc on SIGTERM"; fi
 
-if [ $fails = 0 ]; then
-    echo "hil_sim_commissioning: PASS"
-    exit 0
-fi
-echo "hil_sim_commissioning: FAIL ($fails check(s))"
-exit 1
+finish

@@ -12,27 +12,14 @@
 # Run by scripts/test-all's vcan phase (exit 0 passes, 77 skips).
 set -uo pipefail
 
-BIN=${HILGATE_BIN_DIR:-target/debug}
-SIM=$BIN/hil-sim
-GW=$BIN/hilgate
-IFACE=vcan0
-for b in "$SIM" "$GW"; do
-    [ -x "$b" ] || { echo "FAIL: $b not found: build it on the host first"; exit 1; }
-done
-[ -e /sys/class/net/$IFACE ] || { echo "SKIP: no $IFACE here"; exit 77; }
+. tests/vcan/lib/common.bash
+need_bins "$SIM" "$GW"
+need_iface "$IFACE"
 
 CANDUMP_OUT=${HILGATE_CANDUMP_OUT:-${HILGATE_VM_OUT:+$HILGATE_VM_OUT/candump-dbc}}
 command -v candump >/dev/null || echo "NOTE: candump not found (Debian package can-utils): no bus log for the DBC check"
 
-. tests/vcan/lib/listening.bash
-tmp=$(mktemp -d)
 sim_pid= dump_pid=
-cleanup() {
-    [ -n "$sim_pid" ] && kill "$sim_pid" 2>/dev/null
-    [ -n "$dump_pid" ] && kill "$dump_pid" 2>/dev/null
-    rm -rf "$tmp"
-}
-trap cleanup EXIT
 
 if command -v candump >/dev/null; then
     candump -L "$IFACE" >"$tmp/bus.log" 2>"$tmp/candump.err" &

@@ -8,18 +8,12 @@
 # Run by scripts/test-all's vcan phase (exit 0 passes, 77 skips).
 set -uo pipefail
 
-BIN=${HILGATE_BIN_DIR:-target/debug}
-GW=$BIN/hilgate
-IFACE=vcan0
+. tests/vcan/lib/common.bash
 SPEED=2
-[ -x "$GW" ] || { echo "FAIL: $GW not found: build it on the host first"; exit 1; }
-[ -e /sys/class/net/$IFACE ] || { echo "SKIP: no $IFACE here"; exit 77; }
-command -v candump >/dev/null || { echo "SKIP: candump not found (Debian package can-utils)"; exit 77; }
-python3 -c 'import mcap' 2>/dev/null || { echo "SKIP: python3 has no mcap package (target/venv)"; exit 77; }
-
-. tests/vcan/lib/listening.bash
-tmp=$(mktemp -d)
-trap 'kill $(jobs -p) 2>/dev/null; rm -rf "$tmp"' EXIT
+need_bins "$GW"
+need_iface "$IFACE"
+need_tool candump
+need_python_module mcap
 
 # A short lockstep run in-process: its log is what gets played.
 if ! "$GW" run --duration-s 0.2 --json --out "$tmp" --name rec >"$tmp/run.json" 2>"$tmp/run.err"; then
@@ -79,6 +73,5 @@ if got and want:
     check("candump stamps in order", all(b[0] >= a[0] for a, b in zip(got, got[1:])))
 sys.exit(1 if fails else 0)
 PY
-rc=$?
-[ $rc -eq 0 ] && echo "all checks passed"
-exit $rc
+check "candump's view of the playback (the python checks above)" "[ $? -eq 0 ]"
+finish

@@ -8,16 +8,10 @@
 # vcan0); by hand: hil-sim/vm/run -- bash tests/vcan/smoke.sh
 set -euo pipefail
 
-for t in candump cansend; do
-    command -v "$t" >/dev/null || { echo "smoke: $t not found (Debian package can-utils): skipped"; exit 77; }
-done
-for i in vcan0 vcan1; do
-    [ -e "/sys/class/net/$i" ] || { echo "smoke: no $i here: skipped"; exit 77; }
-done
-
-tmp=$(mktemp -d)
+. tests/vcan/lib/common.bash
+need_tool candump cansend
+need_iface vcan0 vcan1
 pids=()
-trap 'kill "${pids[@]}" 2>/dev/null || true; rm -rf "$tmp"' EXIT
 
 # candump exits by itself: after N frames (-n) or 10 s of silence (-T).
 candump -L -n 4 -T 10000 vcan0 >"$tmp/vcan0.log" &
@@ -36,25 +30,14 @@ wait "${pids[0]}" || true
 
 echo "vcan0 received:"
 sed 's/^/  /' "$tmp/vcan0.log"
-fail=0
 for f in "${frames[@]}"; do
     # CAN FD: candump may print more flag bits (FDF) than were given: ignore the flags digit
     re=$(printf '%s' "$f" | sed -E 's/##[0-9A-F]/##[0-9A-F]/')
-    if grep -qE " vcan0 $re\$" "$tmp/vcan0.log"; then
-        echo "ok   $f"
-    else
-        echo "FAIL $f not received on vcan0"
-        fail=1
-    fi
+    check "$f received on vcan0" 'grep -qE " vcan0 $re\$" "$tmp/vcan0.log"'
 done
 sleep 0.3 # vcan delivers synchronously; give a stray frame time anyway
 kill "${pids[1]}" 2>/dev/null || true
 wait "${pids[1]}" 2>/dev/null || true
-if [ -s "$tmp/vcan1.log" ]; then
-    echo "FAIL vcan1 saw frames sent on vcan0:"
-    cat "$tmp/vcan1.log"
-    fail=1
-else
-    echo "ok   vcan1 is a separate bus"
-fi
-exit $fail
+check "vcan1 is a separate bus (it saw none of vcan0's frames)" '[ ! -s "$tmp/vcan1.log" ]'
+if [ -s "$tmp/vcan1.log" ]; then cat "$tmp/vcan1.log"; fi
+finish
