@@ -38,12 +38,24 @@ fn a_short_circle_writes_the_summary_and_the_log() {
             );
         }
     }
-    // Two seconds of a circle that starts with its approach: tracked well within 0.5 mm.
-    assert!(s["y"]["max_abs"].as_f64().unwrap() < 0.5, "{s}");
+    // Two seconds of a circle that starts with its approach. Measured (simulator truth): max
+    // |e| y 0.218 mm, z 0.0203 mm, beta 0.0114 deg; in the steady part (from 2 s) y 0.0210 mm,
+    // z 0.0196 mm, beta 0.00084 deg. Bounds: 2x each.
+    for (axis, max_abs, steady_max_abs) in [
+        ("y", 0.44, 0.042),
+        ("z", 0.041, 0.040),
+        ("beta", 0.023, 0.0017),
+    ] {
+        let got = s[axis]["max_abs"].as_f64().unwrap();
+        assert!(got < max_abs, "{axis} max |e| {got}: {s}");
+        let got = s[axis]["steady_max_abs"].as_f64().unwrap();
+        assert!(got > 0.0 && got < steady_max_abs, "{axis} steady max |e| {got}: {s}");
+    }
     let chains = s["chains"].as_array().unwrap();
     assert_eq!(chains.len(), 4);
     for c in chains {
-        assert!(c["chattering_index"].as_f64().is_some());
+        // Measured 85.9, 59.6, 70.5, 0.046 (chains 1-4): the steady window is not empty.
+        assert!(c["chattering_index"].as_f64().unwrap() > 0.0, "{c}");
         assert!(c["peak_command"].as_f64().unwrap() > 0.0, "{c}");
     }
     let folder = std::path::PathBuf::from(s["run_folder"].as_str().unwrap());
@@ -124,36 +136,96 @@ fn bad_run_options_are_bad_input() {
     }
 }
 
+/// Two lockstep runs give the same summary, to the last bit, and the summary has something in
+/// it to compare: `--steady-after-s 0.5` opens a steady window inside the 1 s of motion (the
+/// default 2 s would leave it empty and every chattering index 0 against 0).
 #[test]
 fn lockstep_runs_are_bit_identical() {
-    let a = hilgate(&[
-        "run",
-        "--duration-s",
-        "1",
-        "--json",
-        "--no-mcap",
-        "--out",
-        out_dir("a").to_str().unwrap(),
-        "--name",
-        "x",
-    ]);
-    let b = hilgate(&[
-        "run",
-        "--duration-s",
-        "1",
-        "--json",
-        "--no-mcap",
-        "--out",
-        out_dir("b").to_str().unwrap(),
-        "--name",
-        "x",
-    ]);
+    let run = |dir: &str| {
+        hilgate(&[
+            "run",
+            "--duration-s",
+            "1",
+            "--steady-after-s",
+            "0.5",
+            "--json",
+            "--no-mcap",
+            "--out",
+            out_dir(dir).to_str().unwrap(),
+            "--name",
+            "x",
+        ])
+    };
+    let (a, b) = (run("a"), run("b"));
     let strip = |o: &Output| {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let mut v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         v.as_object_mut().unwrap().remove("run_folder");
         v
     };
-    assert_eq!(strip(&a), strip(&b));
+    let (a, b) = (strip(&a), strip(&b));
+    assert_eq!(a, b);
+    // Measured: chattering indices 1699, 687, 41.2 and 1.69 for chains 1-4; steady max |e_y|
+    // 0.197 mm. Non-zero is the claim here (equality above is the bit-for-bit one).
+    for c in a["chains"].as_array().unwrap() {
+        let ci = c["chattering_index"].as_f64().unwrap();
+        assert!(ci > 0.0 && ci.is_finite(), "chain {}: {ci}", c["chain"]);
+    }
+    for axis in ["y", "z", "beta"] {
+        let m = a[axis]["steady_max_abs"].as_f64().unwrap();
+        assert!(m > 0.0, "{axis}: an empty steady window: {a}");
+    }
+}
+
+/// The exit-status policy (src/cli/mod.rs): a CAN interface the user named that cannot be
+/// opened is bad input (2), for a run and for the commissioning tools alike.
+#[test]
+fn a_missing_interface_is_bad_input() {
+    let out = out_dir("no-iface");
+    for args in [
+        vec![
+            "run",
+            "--bus",
+            "hgnosuch0",
+            "--duration-s",
+            "1",
+            "--no-mcap",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        vec!["can", "scan", "--bus", "hgnosuch0"],
+    ] {
+        let o = hilgate(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("hgnosuch0"),
+            "{args:?}: names the interface: {err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
+
+/// The exit-status policy: a log that cannot be written is a failure at run time (1), not bad
+/// input. `run.mcap` is taken by a directory, so the log cannot be created.
+#[test]
+fn a_failed_log_write_is_a_run_time_failure() {
+    let out = out_dir("log-fails");
+    std::fs::create_dir_all(out.join("x").join("run.mcap")).unwrap();
+    let o = hilgate(&[
+        "run",
+        "--duration-s",
+        "0.2",
+        "--out",
+        out.to_str().unwrap(),
+        "--name",
+        "x",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("run.mcap"), "names the log: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let _ = std::fs::remove_dir_all(&out);
 }
 
 /// SIGINT (and SIGTERM) mid-run: a controlled stop. The drives ramp down on the path and are

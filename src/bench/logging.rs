@@ -166,7 +166,7 @@ fn one_run(opts: &Options, logging: bool, name: String) -> Result<RunTimings, Ru
         drop(p);
         log = Some(
             w.finish()
-                .map_err(|e| RunError::Setup(format!("run.mcap: {e}")))?,
+                .map_err(|e| RunError::Log(format!("run.mcap: {e}")))?,
         );
     }
     let (cycles, untimed) = bus.finish();

@@ -1,5 +1,7 @@
-//! The CLI's error: what went wrong, and whether it was the user's input (exit 2) or the
-//! world (exit 1).
+//! The CLI's error: what went wrong, and whether it was the user's input (exit 2: arguments,
+//! configuration, input files, a named CAN interface that cannot be opened) or the world at
+//! run time (exit 1: bus errors once open, drive faults, failed writes of the run folder or
+//! its log). The policy is the module doc of [`crate::cli`].
 
 use std::fmt;
 
@@ -17,7 +19,8 @@ enum Kind {
 }
 
 impl CliError {
-    /// Bad arguments, configuration or input files: exit status 2.
+    /// Bad arguments, configuration or input files, or a named CAN interface that cannot be
+    /// opened: exit status 2.
     pub fn bad_input(message: impl Into<String>) -> CliError {
         CliError {
             kind: Kind::BadInput,
@@ -25,7 +28,8 @@ impl CliError {
         }
     }
 
-    /// A failure while running (bus, drives, I/O): exit status 1.
+    /// A failure while running (bus errors once open, drive faults, failed writes of the run
+    /// folder or its log): exit status 1.
     pub fn failure(message: impl Into<String>) -> CliError {
         CliError {
             kind: Kind::Failure,

@@ -1,7 +1,9 @@
 //! The command line: argument parsing, dispatch, and the error-to-exit-status policy.
 //!
-//! Exit status: 0 success, 1 a failure at run time (bus, drive, I/O), 2 bad input (arguments,
-//! configuration, files). Errors print as one line on stderr (plus indented detail lines for
+//! Exit status: 0 success; 2 bad input: arguments, configuration, input files, and a CAN
+//! interface the user named that cannot be opened (`--bus vcan9` with no vcan9); 1 a failure at
+//! run time: a bus error once open, a drive fault, a failed write of the run folder or its
+//! MCAP log. `tests/cli_run.rs` checks both sides with the binary. Errors print as one line on stderr (plus indented detail lines for
 //! configuration errors, one per key), never as a panic.
 //!
 //! Output goes through [`say!`] and [`say_raw!`]: when stdout is closed (`hilgate ... | head`)

@@ -108,6 +108,10 @@ pub enum RunError {
     },
     #[error("{0}")]
     Transport(String),
+    /// The MCAP log could not be created or finished: a failure at run time (exit 1), not
+    /// bad input.
+    #[error("{0}")]
+    Log(String),
 }
 
 /// Vision frames of the first 0.25 s of the calibration hold are not used (latency, the drives
@@ -195,7 +199,7 @@ pub(crate) fn logger(
     let path = plan.folder.join("run.mcap");
     runlog::RunLogger::create(&path, &meta)
         .map(Some)
-        .map_err(|e| RunError::Setup(format!("cannot create {}: {e}", path.display())))
+        .map_err(|e| RunError::Log(format!("cannot create {}: {e}", path.display())))
 }
 
 /// The comparison run for the figures (Figs. 4-6, docs/plots.md): the other of bio and smc
@@ -298,7 +302,7 @@ pub fn execute_observed(
         drop(p);
         log_stats = Some(
             w.finish()
-                .map_err(|e| RunError::Setup(format!("run.mcap: {e}")))?,
+                .map_err(|e| RunError::Log(format!("run.mcap: {e}")))?,
         );
     }
     let calibration = gw
