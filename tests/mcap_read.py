@@ -1,7 +1,12 @@
 #!/usr/bin/env python3
 """Check a hilgate run log with the python `mcap` reader (the pip package `mcap`).
 
-Usage: python3 tests/mcap_read.py FILE.mcap
+Usage: python3 tests/mcap_read.py FILE.mcap [FILE.mcap ...]
+
+scripts/test-all's python phase passes three logs: a short run's run.mcap, the edge-case
+sample of crates/runlog/tests/sample.rs (a non-finite number written as null, a cut UTF-8
+text, an error event, an extended RTR frame) and a log rebuilt by `hilgate mcap recover` from
+a truncated copy of the run's. Each file is checked on its own.
 
 Checks the documented contract (docs/mcap.md):
   - the file has a summary, and every topic of the contract is there with its schema
@@ -18,7 +23,7 @@ Checks the documented contract (docs/mcap.md):
     (a finished run log has; a file rebuilt by `hilgate mcap recover` has not).
 
 Needs only `mcap` (no compression extra: hilgate writes uncompressed chunks).
-Exit status: 0 if every check passes, 1 otherwise (each failure is printed).
+Exit status: 0 if every check of every file passes, 1 otherwise (each failure is printed).
 """
 
 import json
@@ -214,26 +219,34 @@ def check(path):
     return c, n
 
 
-def main(argv):
-    if len(argv) != 2 or argv[1].startswith("-"):
-        print(__doc__.strip().splitlines()[2], file=sys.stderr)
-        return 1
-    path = argv[1]
+def check_file(path):
+    """Checks one file and prints its verdict: True if it passed."""
     try:
         c, n = check(path)
     except Exception as e:  # a reader error is a failed check, not a traceback
         print("mcap_read: %s: cannot read: %s: %s" % (path, type(e).__name__, e), file=sys.stderr)
-        return 1
+        return False
     if c.failures:
         for msg in c.failures[:MAX_REPORTED]:
-            print("mcap_read: FAIL: %s" % msg, file=sys.stderr)
+            print("mcap_read: FAIL: %s: %s" % (path, msg), file=sys.stderr)
         more = len(c.failures) - MAX_REPORTED
         if more > 0:
             print("mcap_read: ... and %d more" % more, file=sys.stderr)
         print("mcap_read: %s: %d failures" % (path, len(c.failures)), file=sys.stderr)
-        return 1
+        return False
+    if n == 0:
+        print("mcap_read: %s: FAIL: no message at all" % path, file=sys.stderr)
+        return False
     print("mcap_read: %s: ok: %d messages on %d topics, schemas and metadata as documented" % (path, n, len(CONTRACT)))
-    return 0
+    return True
+
+
+def main(argv):
+    if len(argv) < 2 or any(a.startswith("-") for a in argv[1:]):
+        print(__doc__.strip().splitlines()[2], file=sys.stderr)
+        return 1
+    ok = [check_file(path) for path in argv[1:]]
+    return 0 if all(ok) else 1
 
 
 if __name__ == "__main__":
