@@ -186,7 +186,14 @@ fn a_short_campaign_writes_the_table_and_agrees_with_its_logs() {
             assert_eq!(p["point"], format!("P{}", i + 1));
             assert_eq!(p["dwells"].as_array().unwrap().len(), 2);
         }
-        assert!(c["max"]["yz_mm"].as_f64().unwrap() < 0.5, "{}", c["max"]);
+        // Measured (bio and smc alike): max yz 0.0195 mm (P3), y 0.0168 mm, beta 0.0027 deg
+        // (P6). Bounds: 2x.
+        assert!(c["max"]["yz_mm"].as_f64().unwrap() < 0.039, "{}", c["max"]);
+        assert!(
+            c["max"]["beta_deg"].as_f64().unwrap() < 0.0055,
+            "{}",
+            c["max"]
+        );
         assert!(c["wall_s"].as_f64().unwrap() > 0.0);
         check_against_log(c, 10_000, 100_000, 2_000);
     }

@@ -411,6 +411,29 @@ fn three_chains(kind: ControllerKind) -> (Result<(), ControlError>, Vector3<f64>
 
 #[test]
 fn three_chains_track_the_circle_through_the_cycle_controller() {
+    // Bounds 2x (rounded up) what was measured, per law and axis: pose y, z [m], beta [deg],
+    // slider [m]. bio: y 0.586 um, z 0.742 um, beta 1.35e-4 deg, slider 0.781 um; smc: y
+    // 0.925 um, z 0.705 um, beta 2.61e-4 deg, slider 0.756 um.
+    let bounds = |kind| match kind {
+        ControllerKind::Bio => Some(([1.2e-6, 1.5e-6, 2.7e-4], 1.6e-6)),
+        ControllerKind::Smc => Some(([1.9e-6, 1.5e-6, 5.3e-4], 1.6e-6)),
+        _ => None,
+    };
+    let check = |kind: ControllerKind, pose: Vector3<f64>, slider: f64| {
+        let Some(([y, z, beta_deg], max_slider)) = bounds(kind) else {
+            return;
+        };
+        let name = kind.name();
+        assert!(pose[0] < y, "{name}: max pose error y {} um", pose[0] * 1e6);
+        assert!(pose[1] < z, "{name}: max pose error z {} um", pose[1] * 1e6);
+        let beta = pose[2].to_degrees();
+        assert!(beta < beta_deg, "{name}: max beta error {beta:.2e} deg");
+        assert!(
+            slider < max_slider,
+            "{name}: max slider error {} um",
+            slider * 1e6
+        );
+    };
     for kind in [ControllerKind::Smc, ControllerKind::Pd] {
         let (result, pose, slider) = three_chains(kind);
         println!(
@@ -422,6 +445,10 @@ fn three_chains_track_the_circle_through_the_cycle_controller() {
             pose[2].to_degrees(),
             slider * 1e6
         );
+        if kind == ControllerKind::Smc {
+            result.expect("smc: no fault");
+            check(kind, pose, slider);
+        }
     }
     let (result, pose, slider) = three_chains(ControllerKind::Bio);
     println!(
@@ -433,8 +460,7 @@ fn three_chains_track_the_circle_through_the_cycle_controller() {
         slider * 1e6
     );
     result.expect("no fault");
-    assert!(pose[0] < 0.05e-3 && pose[1] < 0.05e-3, "{pose:?}");
-    assert!(slider < 5e-6, "{slider}");
+    check(ControllerKind::Bio, pose, slider);
 }
 
 /// The printed law (eq. 35/40) cannot track; the cycle controller stops it with a typed

@@ -450,5 +450,7 @@ fn report_regenerates_the_summary_the_figures_and_table1() {
     let points = v["table"]["controllers"][0]["points"].as_array().unwrap();
     assert_eq!(points.len(), 13);
     let max = &v["table"]["controllers"][0]["max"];
-    assert!(max["yz_mm"].as_f64().unwrap() < 0.1, "{max}");
+    // Measured: max yz 0.0385 mm (P2), beta 0.0061 deg (P12). Bounds: 2x.
+    assert!(max["yz_mm"].as_f64().unwrap() < 0.077, "{max}");
+    assert!(max["beta_deg"].as_f64().unwrap() < 0.0122, "{max}");
 }

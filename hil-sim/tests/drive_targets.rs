@@ -101,7 +101,8 @@ fn csp_follows_a_position_ramp() {
     }
     let actual = m.read_i32(1, 0x6064, 0);
     let error = f64::from(target - actual) / f64::from(REV);
-    assert!(error.abs() < 0.1, "following error {error} rev");
+    // Measured: 0.00056 rev behind on the 0.2 rev ramp. Bound: 2x, rounded up.
+    assert!(error.abs() < 0.0012, "following error {error} rev");
     assert_eq!(m.state(1), State::OperationEnabled);
     // A jump of one revolution: following error fault.
     for _ in 0..10 {
