@@ -49,7 +49,10 @@ fn a_short_circle_writes_the_summary_and_the_log() {
         let got = s[axis]["max_abs"].as_f64().unwrap();
         assert!(got < max_abs, "{axis} max |e| {got}: {s}");
         let got = s[axis]["steady_max_abs"].as_f64().unwrap();
-        assert!(got > 0.0 && got < steady_max_abs, "{axis} steady max |e| {got}: {s}");
+        assert!(
+            got > 0.0 && got < steady_max_abs,
+            "{axis} steady max |e| {got}: {s}"
+        );
     }
     let chains = s["chains"].as_array().unwrap();
     assert_eq!(chains.len(), 4);
