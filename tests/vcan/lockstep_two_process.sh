@@ -33,7 +33,10 @@ sed 's/^heartbeat_consumer_timeout_ms = .*/heartbeat_consumer_timeout_ms = 5000/
 "$SIM" --bus "$IFACE" --config "$tmp/config.toml" >"$tmp/sim.log" 2>&1 &
 sim_pid=$!
 sleep 1
-args=(run --lockstep --duration-s 1 --json --config "$tmp/config.toml" --out "$tmp")
+# 1 s of motion (the TCG guest runs it in about 190 s); --steady-after-s 0.5 puts a steady
+# window inside it, so the chattering indices compared below are figures, not 0 against 0.
+args=(run --lockstep --duration-s 1 --steady-after-s 0.5 --json --config "$tmp/config.toml"
+    --out "$tmp")
 if ! "$GW" "${args[@]}" --bus "$IFACE" --name vcan >"$tmp/vcan.json" 2>"$tmp/vcan.err"; then
     echo "FAIL: the run over $IFACE failed:"; cat "$tmp/vcan.err" "$tmp/sim.log"; exit 1
 fi
@@ -60,18 +63,27 @@ def same(what, a, b):
     print(("PASS: " if ok else "FAIL: ") + f"{what}: vcan {a} / in-memory {b}")
     if not ok:
         fails.append(what)
+def nonzero(what, a):
+    ok = a is not None and a > 0
+    print(("PASS: " if ok else "FAIL: ") + f"{what} is non-zero (a steady window exists): {a}")
+    if not ok:
+        fails.append(what)
 same("outcome", v["outcome"], m["outcome"])
+same("steady window start", v["steady_after_s"], 0.5)
 same("motion seconds", v["motion_s"], m["motion_s"])
 for axis in ("y", "z", "beta"):
-    for k in ("max_abs", "rms"):
+    for k in ("max_abs", "rms", "steady_max_abs", "steady_rms"):
         same(f"encoder {axis} {k}", v["encoder"][axis][k], m["encoder"][axis][k])
+    nonzero(f"encoder {axis} steady_rms", v["encoder"][axis]["steady_rms"])
+same("chains", len(v["chains"]), 4)
 for cv, cm in zip(v["chains"], m["chains"]):
     same(f"chain {cv['chain']} chattering index", cv["chattering_index"], cm["chattering_index"])
+    nonzero(f"chain {cv['chain']} chattering index", cv["chattering_index"])
     same(f"chain {cv['chain']} peak command", cv["peak_drive_command"], cm["peak_drive_command"])
 same("missed TPDOs", v["missed_tpdos"], 0)
 sys.exit(1 if fails else 0)
 PY
-[ $? -eq 0 ] || exit 1
+check "the vcan run's figures equal the in-memory run's, and are non-zero (above)" "[ $? -eq 0 ]"
 # The vcan run's log replays bit for bit: the same gateway, fed the recorded frames and calls.
 if ! "$GW" replay "$tmp/vcan/run.mcap" --json >"$tmp/replay.json" 2>"$tmp/replay.err"; then
     echo "FAIL: the replay of the vcan run differs or failed:"; cat "$tmp/replay.err"
@@ -86,3 +98,5 @@ print(("PASS: " if ok else "FAIL: ")
       + f"replay of the vcan run: {c['frames_compared']} frames, identical {c['identical']}")
 sys.exit(0 if ok else 1)
 PY
+check "the vcan run's log replays bit for bit (above)" "[ $? -eq 0 ]"
+finish
