@@ -157,7 +157,8 @@ pub(crate) fn run(cmd: CanCmd) -> Result<(), CliError> {
             let timeout = Duration::from_millis(sdo.timeout_ms);
             let data = commission::sdo_upload(&mut b, node, index, sub, timeout, sdo.block)
                 .map_err(sdo_error)?;
-            let text = commission::format_value(&data, ty).map_err(CliError::bad_input)?;
+            let text = commission::format_value(&data, ty)
+                .map_err(|e| CliError::bad_input(e.to_string()))?;
             say!("{index:04X}:{sub:02X} = {text}");
             Ok(())
         }

@@ -13,7 +13,7 @@ mod value;
 pub use decode::Decoder;
 pub use scan::{NodeSeen, SeenBy, scan};
 pub use sdo::{SdoFailure, sdo_download, sdo_upload};
-pub use value::{ValueType, format_value, parse_value};
+pub use value::{ValueError, ValueType, format_value, parse_value};
 
 use canbus::{Bus, BusError};
 use canopen::nmt::{Command, Target};

@@ -34,9 +34,40 @@ impl ValueType {
     }
 }
 
+/// Why a VALUE on the command line is not a value of its `--type`, or a read value not one of
+/// the `--type` asked for.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ValueError {
+    #[error("`{text}` is not an integer")]
+    NotInteger { text: String },
+    #[error("`{text}` is outside {min} ..= {max} for {ty:?}")]
+    OutOfRange {
+        text: String,
+        min: i128,
+        max: i128,
+        ty: ValueType,
+    },
+    #[error("`{text}` is not a number")]
+    NotNumber { text: String },
+    #[error("`{text}` has an odd number of hex digits")]
+    OddHexDigits { text: String },
+    #[error("`{text}` is not hex bytes")]
+    NotHex { text: String },
+    #[error("the object holds {len} bytes ({hex}); {ty:?} needs {size}: pick another --type")]
+    SizeMismatch {
+        len: usize,
+        hex: String,
+        ty: ValueType,
+        size: usize,
+    },
+}
+
 /// VALUE as little-endian bytes of `ty`. Integers take decimal or `0x` hex.
-pub fn parse_value(text: &str, ty: ValueType) -> Result<Vec<u8>, String> {
-    let int = |min: i128, max: i128| -> Result<i128, String> {
+///
+/// # Errors
+/// A [`ValueError`] naming the text and what it should be.
+pub fn parse_value(text: &str, ty: ValueType) -> Result<Vec<u8>, ValueError> {
+    let int = |min: i128, max: i128| -> Result<i128, ValueError> {
         let t = text.trim();
         let (neg, digits) = match t.strip_prefix('-') {
             Some(rest) => (true, rest),
@@ -49,10 +80,15 @@ pub fn parse_value(text: &str, ty: ValueType) -> Result<Vec<u8>, String> {
             Some(hex) => i128::from_str_radix(hex, 16),
             None => digits.parse::<i128>(),
         }
-        .map_err(|_| format!("`{text}` is not an integer"))?;
+        .map_err(|_| ValueError::NotInteger { text: text.into() })?;
         let v = if neg { -v } else { v };
         if v < min || v > max {
-            return Err(format!("`{text}` is outside {min} ..= {max} for {ty:?}"));
+            return Err(ValueError::OutOfRange {
+                text: text.into(),
+                min,
+                max,
+                ty,
+            });
         }
         Ok(v)
     };
@@ -77,14 +113,14 @@ pub fn parse_value(text: &str, ty: ValueType) -> Result<Vec<u8>, String> {
             let v: f32 = text
                 .trim()
                 .parse()
-                .map_err(|_| format!("`{text}` is not a number"))?;
+                .map_err(|_| ValueError::NotNumber { text: text.into() })?;
             v.to_le_bytes().to_vec()
         }
         ValueType::F64 => {
             let v: f64 = text
                 .trim()
                 .parse()
-                .map_err(|_| format!("`{text}` is not a number"))?;
+                .map_err(|_| ValueError::NotNumber { text: text.into() })?;
             v.to_le_bytes().to_vec()
         }
         ValueType::Str => text.as_bytes().to_vec(),
@@ -94,20 +130,23 @@ pub fn parse_value(text: &str, ty: ValueType) -> Result<Vec<u8>, String> {
                 .filter(|c| !matches!(c, ':' | ' ' | '-'))
                 .collect();
             if !clean.len().is_multiple_of(2) {
-                return Err(format!("`{text}` has an odd number of hex digits"));
+                return Err(ValueError::OddHexDigits { text: text.into() });
             }
             (0..clean.len())
                 .step_by(2)
                 .map(|i| u8::from_str_radix(&clean[i..i + 2], 16))
                 .collect::<Result<_, _>>()
-                .map_err(|_| format!("`{text}` is not hex bytes"))?
+                .map_err(|_| ValueError::NotHex { text: text.into() })?
         }
     })
 }
 
 /// A read value: as `ty` when given (its size must match), otherwise hex bytes plus, for up
 /// to 8 bytes, the unsigned little-endian reading.
-pub fn format_value(data: &[u8], ty: Option<ValueType>) -> Result<String, String> {
+///
+/// # Errors
+/// [`ValueError::SizeMismatch`] when `ty` has a size other than `data`'s.
+pub fn format_value(data: &[u8], ty: Option<ValueType>) -> Result<String, ValueError> {
     let hex = hex_bytes(data);
     let Some(ty) = ty else {
         if data.is_empty() {
@@ -127,10 +166,12 @@ pub fn format_value(data: &[u8], ty: Option<ValueType>) -> Result<String, String
     if let Some(size) = ty.size()
         && data.len() != size
     {
-        return Err(format!(
-            "the object holds {} bytes ({hex}); {ty:?} needs {size}: pick another --type",
-            data.len()
-        ));
+        return Err(ValueError::SizeMismatch {
+            len: data.len(),
+            hex,
+            ty,
+            size,
+        });
     }
     let mut b = [0u8; 8];
     b[..data.len().min(8)].copy_from_slice(&data[..data.len().min(8)]);
@@ -182,16 +223,18 @@ mod tests {
             vec![0x00, 0x1A]
         );
         assert_eq!(parse_value("-2", ValueType::I8).unwrap(), vec![0xFE]);
-        assert!(
-            parse_value("256", ValueType::U8)
-                .unwrap_err()
-                .contains("outside")
+        assert_eq!(
+            parse_value("256", ValueType::U8).unwrap_err().to_string(),
+            "`256` is outside 0 ..= 255 for U8"
         );
-        assert!(
-            parse_value("x", ValueType::U32)
-                .unwrap_err()
-                .contains("not an integer")
+        assert_eq!(
+            parse_value("x", ValueType::U32).unwrap_err(),
+            ValueError::NotInteger { text: "x".into() }
         );
+        assert!(matches!(
+            parse_value("abc", ValueType::Hex),
+            Err(ValueError::OddHexDigits { .. })
+        ));
         assert_eq!(
             parse_value("de:ad", ValueType::Hex).unwrap(),
             vec![0xDE, 0xAD]
@@ -207,6 +250,7 @@ mod tests {
         assert!(
             format_value(&[1, 2], Some(ValueType::U32))
                 .unwrap_err()
+                .to_string()
                 .contains("holds 2 bytes")
         );
         assert_eq!(

@@ -260,12 +260,40 @@ fn parse_int(text: &str) -> Option<u64> {
     }
 }
 
+/// Why a text is not a fault specification `KIND,KEY=VALUE,...`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SimFaultParseError {
+    #[error(
+        "fault `{spec}`: unknown kind `{kind}`; write KIND,KEY=VALUE,... with KIND one of {known}"
+    )]
+    UnknownKind {
+        spec: String,
+        kind: String,
+        /// The kinds there are, comma-separated.
+        known: String,
+    },
+    #[error("fault `{spec}`: `{part}` is not KEY=VALUE (e.g. at_s=2.5)")]
+    NotKeyValue { spec: String, part: String },
+    #[error("fault `{spec}`: {key}=`{value}` is not {expected}")]
+    BadValue {
+        spec: String,
+        key: String,
+        value: String,
+        expected: &'static str,
+    },
+    #[error(
+        "fault `{spec}`: unknown key `{key}`; use at_s, clock, node, duration_s, code, \
+         fraction, every, delay_us"
+    )]
+    UnknownKey { spec: String, key: String },
+}
+
 impl FromStr for SimFault {
-    type Err = String;
+    type Err = SimFaultParseError;
 
     /// `KIND,KEY=VALUE,...`, e.g. `drive_fault,at_s=2,node=2,code=0x2310`. `at_s` defaults
     /// to 0. Range checks against a configuration are [`SimFault::problems`].
-    fn from_str(s: &str) -> Result<Self, String> {
+    fn from_str(s: &str) -> Result<Self, SimFaultParseError> {
         let mut parts = s.split(',');
         let kind_text = parts.next().unwrap_or("").trim();
         let kind = FaultKind::ALL
@@ -273,18 +301,27 @@ impl FromStr for SimFault {
             .find(|k| k.name() == kind_text)
             .ok_or_else(|| {
                 let names: Vec<&str> = FaultKind::ALL.iter().map(|k| k.name()).collect();
-                format!(
-                    "fault `{s}`: unknown kind `{kind_text}`; write KIND,KEY=VALUE,... with KIND one of {}",
-                    names.join(", ")
-                )
+                SimFaultParseError::UnknownKind {
+                    spec: s.to_owned(),
+                    kind: kind_text.to_owned(),
+                    known: names.join(", "),
+                }
             })?;
         let mut fault = SimFault::new(kind, 0.0);
         for part in parts {
-            let (key, value) = part
-                .split_once('=')
-                .ok_or_else(|| format!("fault `{s}`: `{part}` is not KEY=VALUE (e.g. at_s=2.5)"))?;
+            let (key, value) =
+                part.split_once('=')
+                    .ok_or_else(|| SimFaultParseError::NotKeyValue {
+                        spec: s.to_owned(),
+                        part: part.to_owned(),
+                    })?;
             let (key, value) = (key.trim(), value.trim());
-            let bad = |what: &str| format!("fault `{s}`: {key}=`{value}` is not {what}");
+            let bad = |expected: &'static str| SimFaultParseError::BadValue {
+                spec: s.to_owned(),
+                key: key.to_owned(),
+                value: value.to_owned(),
+                expected,
+            };
             match key {
                 "at_s" => fault.at_s = value.parse().map_err(|_| bad("a number of seconds"))?,
                 "duration_s" => {
@@ -329,10 +366,10 @@ impl FromStr for SimFault {
                     )
                 }
                 _ => {
-                    return Err(format!(
-                        "fault `{s}`: unknown key `{key}`; use at_s, clock, node, duration_s, code, \
-                         fraction, every, delay_us"
-                    ));
+                    return Err(SimFaultParseError::UnknownKey {
+                        spec: s.to_owned(),
+                        key: key.to_owned(),
+                    });
                 }
             }
         }
@@ -367,23 +404,37 @@ mod tests {
             .unwrap();
         assert_eq!(f.clock, FaultClock::Protocol);
         assert_eq!(f.duration_s, Some(0.2));
-        assert!(
-            "explode,at_s=1"
-                .parse::<SimFault>()
-                .unwrap_err()
-                .contains("unknown kind")
+        let err = |spec: &str| spec.parse::<SimFault>().unwrap_err();
+        assert!(matches!(
+            err("explode,at_s=1"),
+            SimFaultParseError::UnknownKind { ref kind, .. } if kind == "explode"
+        ));
+        assert!(err("explode,at_s=1").to_string().contains("unknown kind"));
+        assert_eq!(
+            err("late_tpdo,evry=3"),
+            SimFaultParseError::UnknownKey {
+                spec: "late_tpdo,evry=3".into(),
+                key: "evry".into()
+            }
         );
         assert!(
-            "late_tpdo,evry=3"
-                .parse::<SimFault>()
-                .unwrap_err()
+            err("late_tpdo,evry=3")
+                .to_string()
                 .contains("unknown key `evry`")
         );
-        assert!(
-            "frame_loss,fraction"
-                .parse::<SimFault>()
-                .unwrap_err()
-                .contains("KEY=VALUE")
+        assert!(matches!(
+            err("frame_loss,fraction"),
+            SimFaultParseError::NotKeyValue { ref part, .. } if part == "fraction"
+        ));
+        assert!(err("frame_loss,fraction").to_string().contains("KEY=VALUE"));
+        assert_eq!(
+            err("drive_fault,node=300"),
+            SimFaultParseError::BadValue {
+                spec: "drive_fault,node=300".into(),
+                key: "node".into(),
+                value: "300".into(),
+                expected: "a node ID 1 ..= 127"
+            }
         );
     }
 

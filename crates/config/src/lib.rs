@@ -17,9 +17,11 @@ mod trajectory;
 mod validate;
 
 pub use error::{ConfigError, Issue};
-pub use faults::{FaultClock, FaultKind, SimFault};
+pub use faults::{FaultClock, FaultKind, SimFault, SimFaultParseError};
 pub use load::{DEFAULT_TOML, from_toml_str, load_default, load_file};
-pub use pdo::{BusLoad, MapEntry, PdoConfig, PdoLayout, PdoSet, default_cob_id};
+pub use pdo::{
+    BusLoad, MapEntry, MapEntryError, MapEntryProblem, PdoConfig, PdoLayout, PdoSet, default_cob_id,
+};
 pub use schema::*;
 pub use simulation::*;
 pub use trajectory::*;

@@ -29,17 +29,39 @@ impl fmt::Display for MapEntry {
     }
 }
 
+/// Why a text is not a PDO mapping entry `INDEX:SUB:BITS`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{text}` {problem}; write a mapped object as \"INDEX:SUB:BITS\", e.g. \"0x6040:0x00:16\"")]
+pub struct MapEntryError {
+    /// The text as given.
+    pub text: String,
+    /// Which part of it is wrong.
+    pub problem: MapEntryProblem,
+}
+
+/// The part of a mapping entry that is wrong.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum MapEntryProblem {
+    #[error("is not INDEX:SUB:BITS")]
+    Fields,
+    #[error("has a bad index")]
+    Index,
+    #[error("has a bad sub-index")]
+    SubIndex,
+    #[error("has a bad bit length (1 ..= 64)")]
+    Bits,
+}
+
 impl FromStr for MapEntry {
-    type Err = String;
-    fn from_str(s: &str) -> Result<MapEntry, String> {
-        let bad = |why: &str| {
-            format!(
-                "`{s}` {why}; write a mapped object as \"INDEX:SUB:BITS\", e.g. \"0x6040:0x00:16\""
-            )
+    type Err = MapEntryError;
+    fn from_str(s: &str) -> Result<MapEntry, MapEntryError> {
+        let bad = |problem| MapEntryError {
+            text: s.to_owned(),
+            problem,
         };
         let parts: Vec<&str> = s.split(':').collect();
         if parts.len() != 3 {
-            return Err(bad("is not INDEX:SUB:BITS"));
+            return Err(bad(MapEntryProblem::Fields));
         }
         let num = |p: &str| -> Option<u32> {
             let p = p.trim();
@@ -50,13 +72,13 @@ impl FromStr for MapEntry {
         };
         let index = num(parts[0])
             .filter(|v| *v <= 0xFFFF)
-            .ok_or_else(|| bad("has a bad index"))?;
+            .ok_or_else(|| bad(MapEntryProblem::Index))?;
         let sub = num(parts[1])
             .filter(|v| *v <= 0xFF)
-            .ok_or_else(|| bad("has a bad sub-index"))?;
+            .ok_or_else(|| bad(MapEntryProblem::SubIndex))?;
         let bits = num(parts[2])
             .filter(|v| (1..=64).contains(v))
-            .ok_or_else(|| bad("has a bad bit length (1 ..= 64)"))?;
+            .ok_or_else(|| bad(MapEntryProblem::Bits))?;
         Ok(MapEntry {
             index: index as u16,
             sub: sub as u8,
@@ -181,6 +203,28 @@ impl BusLoad {
             items,
             bits_per_cycle,
             load_pct,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_mapping_entry_parses_and_its_errors_say_which_part_is_wrong() {
+        let e: MapEntry = "0x6040:0x00:16".parse().unwrap();
+        assert_eq!(e.raw(), 0x6040_0010);
+        for (text, problem) in [
+            ("0x6040:16", MapEntryProblem::Fields),
+            ("0x16040:0:16", MapEntryProblem::Index),
+            ("0x6040:0x100:16", MapEntryProblem::SubIndex),
+            ("0x6040:0:65", MapEntryProblem::Bits),
+        ] {
+            let err = text.parse::<MapEntry>().unwrap_err();
+            assert_eq!(err.problem, problem, "{text}");
+            assert!(err.to_string().starts_with(&format!("`{text}` ")), "{err}");
+            assert!(err.to_string().contains("INDEX:SUB:BITS"), "{err}");
         }
     }
 }

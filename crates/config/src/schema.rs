@@ -124,13 +124,21 @@ impl ControllerKind {
     }
 }
 
+/// A controller name that is none of [`ControllerKind::ALL`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown controller `{name}`: use one of bio, smc, paper, pd")]
+pub struct UnknownController {
+    /// The name as given.
+    pub name: String,
+}
+
 impl std::str::FromStr for ControllerKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownController;
+    fn from_str(s: &str) -> Result<Self, UnknownController> {
         ControllerKind::ALL
             .into_iter()
             .find(|k| k.name() == s)
-            .ok_or_else(|| format!("unknown controller `{s}`: use one of bio, smc, paper, pd"))
+            .ok_or_else(|| UnknownController { name: s.to_owned() })
     }
 }
 
@@ -354,5 +362,21 @@ impl Config {
             pitch: self.geometry.pitch_mm * 1e-3,
             efficiency: self.geometry.screw_efficiency,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_unknown_controller_name_is_a_typed_error_that_lists_the_names() {
+        assert_eq!("smc".parse::<ControllerKind>(), Ok(ControllerKind::Smc));
+        let err = "pid".parse::<ControllerKind>().unwrap_err();
+        assert_eq!(err.name, "pid");
+        assert_eq!(
+            err.to_string(),
+            "unknown controller `pid`: use one of bio, smc, paper, pd"
+        );
     }
 }

@@ -72,7 +72,7 @@ fn load(args: &Args) -> Result<Config, Failure> {
     for spec in &args.faults {
         let fault: SimFault = spec
             .parse()
-            .map_err(|e: String| bad_input(format!("--fault: {e}")))?;
+            .map_err(|e: hilgate_config::SimFaultParseError| bad_input(format!("--fault: {e}")))?;
         if let Some((key, message)) = fault.problems(&config).into_iter().next() {
             return Err(bad_input(format!("--fault `{spec}`: {key}: {message}")));
         }
