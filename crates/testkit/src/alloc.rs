@@ -3,7 +3,7 @@
 //!
 //! A test binary installs it with
 //!
-//! ```ignore
+//! ```text
 //! #[global_allocator]
 //! static GLOBAL: hilgate_testkit::alloc::Counting = hilgate_testkit::alloc::Counting;
 //! ```
