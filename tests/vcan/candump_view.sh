@@ -23,6 +23,7 @@ wait_listening $!
 "$GW" can nmt --bus "$IFACE" preop 5 >/dev/null
 "$GW" can nmt --bus "$IFACE" reset-comm all >/dev/null
 "$GW" can sdo read --bus "$IFACE" 5 1018:01 --timeout-ms 100 >"$tmp/sdo.out" 2>"$tmp/sdo.err"
+# shellcheck disable=SC2034 # read by the check below (eval)
 sdo_rc=$?
 sleep 0.3
 kill %1 2>/dev/null

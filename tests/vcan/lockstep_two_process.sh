@@ -19,7 +19,7 @@ need_iface "$IFACE"
 CANDUMP_OUT=${HILGATE_CANDUMP_OUT:-${HILGATE_VM_OUT:+$HILGATE_VM_OUT/candump-dbc}}
 command -v candump >/dev/null || echo "NOTE: candump not found (Debian package can-utils): no bus log for the DBC check"
 
-sim_pid= dump_pid=
+sim_pid='' dump_pid=''
 
 if command -v candump >/dev/null; then
     candump -L "$IFACE" >"$tmp/bus.log" 2>"$tmp/candump.err" &

@@ -32,6 +32,7 @@ echo "vcan0 received:"
 sed 's/^/  /' "$tmp/vcan0.log"
 for f in "${frames[@]}"; do
     # CAN FD: candump may print more flag bits (FDF) than were given: ignore the flags digit
+    # shellcheck disable=SC2034 # read by the check below (eval)
     re=$(printf '%s' "$f" | sed -E 's/##[0-9A-F]/##[0-9A-F]/')
     check "$f received on vcan0" 'grep -qE " vcan0 $re\$" "$tmp/vcan0.log"'
 done

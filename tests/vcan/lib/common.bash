@@ -18,7 +18,9 @@
 # and exits 0 when nothing failed, 1 otherwise.
 
 BIN=${HILGATE_BIN_DIR:-target/debug}
+# shellcheck disable=SC2034 # used by the scripts that source this file
 SIM=$BIN/hil-sim
+# shellcheck disable=SC2034
 GW=$BIN/hilgate
 IFACE=${IFACE:-vcan0}
 VCAN_TEST=$(basename "$0" .sh)

@@ -6,6 +6,7 @@
 wait_listening() {
     local _
     for _ in $(seq 100); do
+        # shellcheck disable=SC2010 # /proc/PID/fd links, not file names
         ls -l /proc/"$1"/fd 2>/dev/null | grep -q 'socket:' && break
         sleep 0.1
     done
