@@ -16,6 +16,7 @@
 pub mod abort;
 pub mod access;
 pub mod cia402;
+pub mod eds;
 pub mod emcy;
 pub mod frame;
 pub mod heartbeat;

@@ -1,7 +1,7 @@
 //! EDS loader: the project's EDS files, and errors that name line, section and key.
 
 use canopen::NodeId;
-use canopen::od::eds::{Eds, EdsErrorKind, ObjectList};
+use canopen::eds::{Eds, EdsErrorKind, ObjectList};
 use canopen::od::{AccessType, DataType, ObjectDictionary, ObjectKind, Value};
 use canopen::pdo::{CompiledMapping, MappingEntry, MappingError, PdoId};
 
@@ -106,7 +106,7 @@ fn minimal(extra: &str) -> String {
     )
 }
 
-fn err(text: &str) -> canopen::od::eds::EdsError {
+fn err(text: &str) -> canopen::eds::EdsError {
     match Eds::parse(text) {
         Err(e) => e,
         Ok(eds) => ObjectDictionary::from_eds(&eds, node(1)).expect_err("expected an error"),

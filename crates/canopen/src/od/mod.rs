@@ -14,9 +14,11 @@
 //!
 //! - **The network** ([`ObjectAccess`], used by the SDO server) is subject to the CiA 301
 //!   rules: existence (0x06020000, 0x06090011), access rights (0x06010001, 0x06010002), length
-//!   (0x06070012, 0x06070013), value range (0x06090030/31/32), the PDO parameter rules for
-//!   0x1400..=0x1BFF ([`crate::pdo::rules`]) and finally an optional application
-//!   [`WriteGuard`] (state-dependent refusals, write notifications).
+//!   (0x06070012, 0x06070013), value range (0x06090030/31/32), then the
+//!   [`WriteValidator`]s a higher layer registered for the written index (the PDO module
+//!   registers its parameter rules for 0x1400..=0x1BFF; a dictionary loaded from an EDS has
+//!   them), and finally an optional application [`WriteGuard`] (state-dependent refusals,
+//!   write notifications).
 //! - **The device application** ([`get`](ObjectDictionary::get),
 //!   [`set`](ObjectDictionary::set) and the typed `get_u16`/`set_i32`... helpers) is
 //!   trusted: it may update read-only objects such as the statusword. Only the type is checked;
@@ -43,9 +45,13 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
-pub mod eds;
 mod entry;
 mod types;
+
+/// The EDS loader's old path. It lives in [`crate::eds`], above this module and the PDO
+/// module; this alias keeps `canopen::od::eds::Eds` imports compiling until they move.
+#[doc(hidden)]
+pub use crate::eds;
 
 pub use entry::{
     DEFAULT_BYTES_CAPACITY, DefaultValue, EntryHandle, ObjectDef, ObjectRef, SubObjectDef,
@@ -157,8 +163,8 @@ pub enum OdBuildError {
     },
 }
 
-/// A write as the network requested it, shown to a [`WriteGuard`] after the object
-/// dictionary accepted it.
+/// A write as the network requested it, shown to the [`WriteValidator`]s and then to a
+/// [`WriteGuard`] after the object dictionary accepted it.
 #[derive(Clone, Copy, Debug)]
 pub struct WriteRequest<'a> {
     pub index: u16,
@@ -169,12 +175,26 @@ pub struct WriteRequest<'a> {
     pub value: Option<Value>,
 }
 
+/// A rule of a higher layer on network writes to a range of objects, registered with
+/// [`ObjectDictionary::add_validator`]. It runs after the dictionary's own checks
+/// (existence, access, length, range) and before the application's [`WriteGuard`], and
+/// sees the dictionary as it is before the write. The PDO parameter rules are one
+/// (`canopen::pdo::rules::VALIDATOR`).
+#[derive(Clone, Debug)]
+pub struct WriteValidator {
+    /// The objects the rule applies to.
+    pub indices: RangeInclusive<u16>,
+    /// Accept the write, or refuse it with the abort code the SDO server answers.
+    pub check: fn(&ObjectDictionary, &WriteRequest<'_>) -> Result<(), AbortCode>,
+}
+
 /// The device application's say on network writes (CiA 301 allows a device to refuse a
 /// write "because of the present device state", 0x08000022, or "because of local control",
 /// 0x08000021), and its notification of accepted writes.
 ///
-/// The guard is consulted last, after existence, access, length, range and PDO rules, so it
-/// only sees writes the object dictionary itself would accept.
+/// The guard is consulted last, after existence, access, length, range and the registered
+/// [`WriteValidator`]s (such as the PDO rules), so it only sees writes the object dictionary
+/// itself would accept.
 pub trait WriteGuard {
     /// Accept or refuse a write the object dictionary has validated.
     fn check_write(&mut self, request: &WriteRequest<'_>) -> Result<(), AbortCode> {
@@ -241,6 +261,7 @@ pub struct ObjectDictionary {
     entries: Vec<Entry>,
     dummies: u16,
     pdo_generation: u32,
+    validators: Vec<WriteValidator>,
 }
 
 impl fmt::Debug for ObjectDictionary {
@@ -249,6 +270,7 @@ impl fmt::Debug for ObjectDictionary {
             .field("objects", &self.slots.len())
             .field("entries", &self.entries.len())
             .field("pdo_generation", &self.pdo_generation)
+            .field("validators", &self.validators.len())
             .finish()
     }
 }
@@ -332,6 +354,7 @@ impl ObjectDictionary {
             entries,
             dummies: 0,
             pdo_generation: 0,
+            validators: Vec::new(),
         })
     }
 
@@ -681,10 +704,22 @@ impl ObjectDictionary {
                 None
             }
         };
-        if is_pdo_parameter(index) {
-            crate::pdo::rules::check_write(self, index, sub, value)?;
+        let request = WriteRequest {
+            index,
+            sub,
+            data,
+            value,
+        };
+        for v in self.validators.iter().filter(|v| v.indices.contains(&index)) {
+            (v.check)(self, &request)?;
         }
         Ok((i, value))
+    }
+
+    /// Add a rule on network writes to `validator.indices` (at set-up: the list grows).
+    /// Validators run in the order they were added; the first refusal wins.
+    pub fn add_validator(&mut self, validator: WriteValidator) {
+        self.validators.push(validator);
     }
 
     /// A network write (what an SDO download does), consulting `guard` last.

@@ -1,5 +1,7 @@
 //! The server side of PDO configuration: what the object dictionary's write path enforces
-//! for 0x1400..=0x1BFF, i.e. exactly what an SDO server answers (CiA 301 7.5.2.35-38).
+//! for 0x1400..=0x1BFF once [`VALIDATOR`] is registered ([`ObjectDictionary::add_validator`];
+//! [`ObjectDictionary::from_eds`] does), i.e. exactly what an SDO server answers
+//! (CiA 301 7.5.2.35-38).
 //!
 //! | write | refused when | abort code |
 //! |---|---|---|
@@ -25,10 +27,20 @@ use super::comm::{PdoCobId, TransmissionType};
 use super::mapping::{MAX_MAPPED, MAX_PDO_BITS, MappingEntry, validate_entry};
 use super::{PdoId, PdoParam};
 use crate::abort::AbortCode;
-use crate::od::{ObjectDictionary, Value};
+use crate::od::{ObjectDictionary, Value, WriteRequest, WriteValidator};
+
+/// The PDO parameter rules as a write hook of the object dictionary.
+pub const VALIDATOR: WriteValidator = WriteValidator {
+    indices: 0x1400..=0x1BFF,
+    check: check_request,
+};
+
+fn check_request(od: &ObjectDictionary, r: &WriteRequest<'_>) -> Result<(), AbortCode> {
+    check_write(od, r.index, r.sub, r.value)
+}
 
 /// Check a network write to a PDO parameter; `value` is the decoded new value.
-pub(crate) fn check_write(
+fn check_write(
     od: &ObjectDictionary,
     index: u16,
     sub: u8,
