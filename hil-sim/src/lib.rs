@@ -8,9 +8,9 @@
 //!   mechanism), integrated in fixed sub-steps, deterministic for a seed and an input
 //!   sequence (`docs/plant.md`);
 //! - [`rng`]: the seeded random streams every random consumer draws from;
-//! - [`node`]: a generic CANopen device (CiA 301 services wired together, sans-IO);
-//! - [`drive`]: a virtual CiA 402 servo drive on a node, linked to one motor of the plant;
-//! - [`vision`]: the binocular vision node (seeded noise, bias, latency);
+//! - [`drive`]: a virtual CiA 402 servo drive on a generic CiA 301 slave
+//!   ([`canopen::slave::CanopenNode`]), linked to one motor of the plant;
+//! - [`vision`]: the binocular vision node on a CiA 301 slave (seeded noise, bias, latency);
 //! - [`fault`]: faults on demand (drive fault, heartbeat stop, reboot, frame loss, late
 //!   TPDOs, bus-off);
 //! - [`sim`]: the [`Simulator`](sim::Simulator): four drives, the vision node and the plant,
@@ -18,7 +18,6 @@
 
 pub mod drive;
 pub mod fault;
-pub mod node;
 pub mod plant;
 pub mod rng;
 pub mod sim;

@@ -61,7 +61,7 @@ use mechanism::Pose;
 
 use crate::drive::{DriveActuals, DriveCommand, DriveError, DriveParams, VirtualDrive};
 use crate::fault::{FaultAction, FaultInjector, FaultStats, TpdoVerdict};
-use crate::node::{Outgoing, TxKind};
+use canopen::slave::{Outgoing, TxKind};
 use crate::plant::{Chain, DriveInput, Plant, PlantError};
 use crate::vision::{VisionError, VisionNode, VisionParams};
 

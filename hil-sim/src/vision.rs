@@ -29,7 +29,7 @@ use hilgate_config::Config;
 use mechanism::Pose;
 use rand_chacha::ChaCha8Rng;
 
-use crate::node::{CanopenNode, Handled, NodeConfig, NodeEvent, Outgoing};
+use canopen::slave::{CanopenNode, Handled, NodeConfig, NodeEvent, Outgoing};
 use crate::rng::{Stream, stream, uniform01};
 
 /// The vision node's object dictionary, `config/vision.eds`.

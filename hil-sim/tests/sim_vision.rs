@@ -130,7 +130,7 @@ fn params(latency_ms: u64, camera_ms: u16) -> VisionParams {
         noise_std: Pose::ZERO,
         bias: Pose::ZERO,
         seed: 1,
-        node_config: hil_sim::node::NodeConfig {
+        node_config: canopen::slave::NodeConfig {
             boot_delay: Duration::ZERO,
             ..Default::default()
         },

@@ -12,6 +12,14 @@
 //!
 //! The same code runs over SocketCAN, the in-memory bus, a lockstep simulation and an MCAP
 //! replay, because the shell owns every clock and every socket.
+//!
+//! Layers, each knowing only those below it: [`wire`] (frame views and reprs) and [`od`]
+//! (the object dictionary, with write hooks for the layers above); the services ([`nmt`],
+//! [`sdo`], [`pdo`], which registers its parameter rules on the dictionary, [`emcy`],
+//! [`sync`], [`heartbeat`], [`cia402`]); [`eds`], which loads a dictionary from a CiA 306
+//! file and checks its PDO defaults; [`slave`], a whole CiA 301 device made of the services
+//! (its `handle_frame` takes the application's write guard, and its process data is updated
+//! between [`slave::Handled::Sync`] and `process_sync`).
 
 pub mod abort;
 pub mod access;
@@ -25,6 +33,7 @@ pub mod node;
 pub mod od;
 pub mod pdo;
 pub mod sdo;
+pub mod slave;
 pub mod sync;
 pub mod time;
 mod timer;

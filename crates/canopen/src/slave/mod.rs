@@ -1,8 +1,16 @@
-//! A generic CANopen device: object dictionary, NMT slave with heartbeat producer, SDO
+//! A generic CiA 301 slave: object dictionary, NMT slave with heartbeat producer, SDO
 //! server, PDO engine, EMCY producer, SYNC consumer and heartbeat consumer, wired together
 //! the way CiA 301 wires them. Sans-IO: frames and time in, frames, one deadline and events
-//! out. [`VirtualDrive`](crate::drive::VirtualDrive) and
-//! [`VisionNode`](crate::vision::VisionNode) are a [`CanopenNode`] plus their application.
+//! out. A device is a [`CanopenNode`] plus its application (hil-sim's virtual CiA 402 drives
+//! and its vision node are).
+//!
+//! | file | what |
+//! |---|---|
+//! | `mod.rs` | the node, its inputs, outputs and getters; the types it reports |
+//! | `comm_rules.rs` | the CiA 301 rules of the communication objects on SDO writes |
+//! | `configure.rs` | the services (re)configured from the dictionary at boot and on writes |
+//! | `errors.rs` | error register 0x1001, pre-defined error field 0x1003, EMCY |
+//! | `drain.rs` | each service's frames and events moved into the node's queues |
 //!
 //! # What the node does by itself
 //!
@@ -24,7 +32,7 @@
 //! # What it refuses (SDO aborts), beyond the object dictionary's own rules
 //!
 //! The object dictionary checks existence, access, length, range and the PDO rules
-//! ([`canopen::pdo::rules`]); the node adds the CiA 301 rules of the communication objects:
+//! ([`crate::pdo::rules`], registered by [`ObjectDictionary::from_eds`]); the node adds the CiA 301 rules of the communication objects:
 //!
 //! | write | refused when | abort |
 //! |---|---|---|
@@ -48,18 +56,24 @@
 //! - outputs, after every input, in this order: [`poll_transmit`](CanopenNode::poll_transmit)
 //!   until `None`, [`poll_timeout`](CanopenNode::poll_timeout),
 //!   [`poll_event`](CanopenNode::poll_event) until `None`;
-//! - getters: [`od`](CanopenNode::od), [`nmt_state`](CanopenNode::nmt_state), ...
 
 use std::collections::VecDeque;
 
-use canopen::emcy::{EmcyProducer, ErrorCode, ErrorRegister};
-use canopen::heartbeat::{HeartbeatConsumer, HeartbeatEvent};
-use canopen::nmt::{NmtSlave, NmtSlaveEvent, NmtState};
-use canopen::od::{ObjectDictionary, WriteGuard};
-use canopen::pdo::{MappingError, PdoEngine, PdoEvent, PdoId};
-use canopen::sdo::{AbortOrigin, SdoServer, ServerConfig, ServerEvent};
-use canopen::sync::{SyncConsumer, SyncConsumerConfig, SyncConsumerEvent};
-use canopen::{AbortCode, CanId, Duration, Frame, Instant, NodeId, ObjectAccess};
+use crate::emcy::EmcyProducer;
+use crate::heartbeat::HeartbeatConsumer;
+use crate::nmt::{NmtSlave, NmtState};
+use crate::od::{ObjectDictionary, WriteGuard};
+use crate::pdo::{MappingError, PdoEngine, PdoId};
+use crate::sdo::{AbortOrigin, SdoServer, ServerConfig};
+use crate::sync::{SyncConsumer, SyncConsumerConfig, SyncConsumerEvent};
+use crate::{AbortCode, CanId, Duration, Frame, Instant, NodeId};
+
+mod comm_rules;
+mod configure;
+mod drain;
+mod errors;
+
+pub use errors::register_bits;
 
 /// How many heartbeat producers one node can monitor (0x1016 entries).
 pub const HEARTBEAT_CONSUMERS: usize = 4;
@@ -179,100 +193,6 @@ pub struct Outgoing {
     pub frame: Frame,
 }
 
-/// The CiA 301 rules of the communication objects, then the application's guard.
-struct NodeAccess<'a, G: ?Sized> {
-    node: NodeId,
-    od: &'a mut ObjectDictionary,
-    guard: &'a mut G,
-}
-
-impl<G: WriteGuard + ?Sized> ObjectAccess for NodeAccess<'_, G> {
-    fn read(&mut self, index: u16, sub: u8, buf: &mut [u8]) -> Result<usize, AbortCode> {
-        self.od.read(index, sub, buf)
-    }
-
-    fn write(&mut self, index: u16, sub: u8, data: &[u8]) -> Result<(), AbortCode> {
-        // The dictionary's own checks first, so the standard's order of abort codes holds.
-        self.od.check_write(index, sub, data)?;
-        communication_rules(self.node, self.od, index, sub, data)?;
-        self.od.write_with(index, sub, data, self.guard)
-    }
-}
-
-fn le_u32(data: &[u8]) -> u32 {
-    let mut b = [0u8; 4];
-    for (d, s) in b.iter_mut().zip(data) {
-        *d = *s;
-    }
-    u32::from_le_bytes(b)
-}
-
-fn communication_rules(
-    node: NodeId,
-    od: &ObjectDictionary,
-    index: u16,
-    sub: u8,
-    data: &[u8],
-) -> Result<(), AbortCode> {
-    let value = le_u32(data);
-    match (index, sub) {
-        (0x1003, 0) if value != 0 => Err(AbortCode::ValueRange),
-        (0x1005, 0)
-            if value & (1 << 30) != 0 || value & (1 << 29) != 0 || value & 0x1FFF_F800 != 0 =>
-        {
-            Err(AbortCode::ValueRange)
-        }
-        (0x1014, 0)
-            if value & 0x7FF != 0x80 + u32::from(node.get()) || value & 0x3FFF_F800 != 0 =>
-        {
-            Err(AbortCode::ValueRange)
-        }
-        (0x1016, n) if n > 0 => {
-            let new_node = (value >> 16) & 0xFF;
-            if value & 0xFFFF == 0 || new_node == 0 || new_node > 127 {
-                return Ok(());
-            }
-            let count = od.get_u8(0x1016, 0).unwrap_or(0);
-            for other in 1..=count {
-                if other == n {
-                    continue;
-                }
-                let raw = od.get_u32(0x1016, other).unwrap_or(0);
-                if raw & 0xFFFF != 0 && (raw >> 16) & 0xFF == new_node {
-                    return Err(AbortCode::ParameterIncompatible);
-                }
-            }
-            Ok(())
-        }
-        (0x1019, 0) => {
-            if od.get_u32(0x1006, 0).unwrap_or(0) != 0 {
-                Err(AbortCode::DeviceState)
-            } else if value == 1 {
-                Err(AbortCode::ValueRange)
-            } else {
-                Ok(())
-            }
-        }
-        _ => Ok(()),
-    }
-}
-
-/// The error register bits an error code belongs to (CiA 301 7.5.2.2, by error class):
-/// always bit 0 (generic), plus current (2xxx), voltage (3xxx), temperature (4xxx),
-/// communication (81xx, 82xx), device profile (other 8xxx, motion) or manufacturer (FFxx).
-pub const fn register_bits(code: u16) -> u8 {
-    let class = match code >> 12 {
-        0x2 => ErrorRegister::CURRENT,
-        0x3 => ErrorRegister::VOLTAGE,
-        0x4 => ErrorRegister::TEMPERATURE,
-        0x8 if code >> 8 == 0x81 || code >> 8 == 0x82 => ErrorRegister::COMMUNICATION,
-        0x8 => ErrorRegister::DEVICE_PROFILE,
-        0xF if code >> 8 == 0xFF => ErrorRegister::MANUFACTURER,
-        _ => 0,
-    };
-    class | ErrorRegister::GENERIC
-}
-
 /// One CANopen device. See the [module documentation](self).
 #[derive(Debug)]
 pub struct CanopenNode {
@@ -348,7 +268,7 @@ impl CanopenNode {
         self.tx.clear();
     }
 
-    fn restart(&mut self, now: Instant, kind: ResetKind) {
+    pub(super) fn restart(&mut self, now: Instant, kind: ResetKind) {
         self.powered = true;
         self.sdo.reset();
         self.pdo.set_operational(false, &self.od);
@@ -361,7 +281,7 @@ impl CanopenNode {
         self.push_event(NodeEvent::Reset(kind));
     }
 
-    fn boot(&mut self, now: Instant) {
+    pub(super) fn boot(&mut self, now: Instant) {
         self.boot_at = None;
         self.configure_from_od(now);
         if self.nmt.boot(now).is_ok() {
@@ -369,126 +289,6 @@ impl CanopenNode {
         }
         self.drain_nmt(now);
         self.pump(now);
-    }
-
-    /// Read the communication objects into the services (at boot).
-    fn configure_from_od(&mut self, now: Instant) {
-        let period = self.od.get_u16(0x1017, 0).unwrap_or(0);
-        self.nmt
-            .set_heartbeat_period(now, Duration::from_millis(u64::from(period)));
-        self.configure_sync();
-        self.configure_heartbeat_consumer();
-        if let Ok(inhibit) = self.od.get_u16(0x1015, 0) {
-            self.emcy.set_inhibit_100us(inhibit);
-        }
-        self.emcy_enabled = self
-            .od
-            .get_u32(0x1014, 0)
-            .map_or(true, |v| v & (1 << 31) == 0);
-    }
-
-    fn configure_sync(&mut self) {
-        let cob = self.od.get_u32(0x1005, 0).unwrap_or(0x80);
-        let micros = |index| {
-            let v = self.od.get_u32(index, 0).unwrap_or(0);
-            (v != 0).then(|| Duration::from_micros(u64::from(v)))
-        };
-        let config = SyncConsumerConfig {
-            cob_id: CanId::std((cob & 0x7FF) as u16),
-            period: micros(0x1006),
-            window: micros(0x1007),
-            overflow: self.od.get_u8(0x1019, 0).unwrap_or(0),
-        };
-        if self.sync.reconfigure(config).is_err() {
-            // A counter overflow the consumer refuses (the OD's range allows it): no counter.
-            let _ = self.sync.reconfigure(SyncConsumerConfig {
-                overflow: 0,
-                ..config
-            });
-        }
-    }
-
-    fn configure_heartbeat_consumer(&mut self) {
-        self.heartbeats = HeartbeatConsumer::new();
-        let count = self.od.get_u8(0x1016, 0).unwrap_or(0);
-        for sub in 1..=count {
-            if let Ok(raw) = self.od.get_u32(0x1016, sub) {
-                let _ = self.heartbeats.monitor_entry(raw);
-            }
-        }
-    }
-
-    /// Signal an error: error register (0x1001) gets the bits of `code`
-    /// ([`register_bits`]), the pre-defined error field 0x1003 records it, and an EMCY goes
-    /// out (unless NMT stopped or 0x1014 bit 31 is set).
-    pub fn signal_emcy(&mut self, now: Instant, code: u16, manufacturer: [u8; 5]) {
-        let bits = register_bits(code);
-        if !self.active_errors.iter().any(|(c, _)| *c == code) {
-            self.active_errors.push((code, bits));
-        }
-        self.record_error(code);
-        let register = self.update_register();
-        if self.may_send_emcy()
-            && self
-                .emcy
-                .signal(now, ErrorCode::from_raw(code), register, manufacturer)
-                .is_err()
-        {
-            self.emcy_overflows += 1;
-        }
-        self.pump(now);
-    }
-
-    /// The error `code` is gone: its register bits are cleared and an EMCY "error reset"
-    /// (0x0000) with the remaining register goes out. `None` clears every active error.
-    pub fn clear_error(&mut self, now: Instant, code: Option<u16>) {
-        let before = self.active_errors.len();
-        match code {
-            Some(c) => self.active_errors.retain(|(e, _)| *e != c),
-            None => self.active_errors.clear(),
-        }
-        if self.active_errors.len() == before {
-            return;
-        }
-        let register = self.update_register();
-        if self.may_send_emcy() && self.emcy.reset(now, register).is_err() {
-            self.emcy_overflows += 1;
-        }
-        self.pump(now);
-    }
-
-    fn may_send_emcy(&self) -> bool {
-        self.emcy_enabled
-            && self.powered
-            && matches!(
-                self.nmt.state(),
-                NmtState::PreOperational | NmtState::Operational
-            )
-    }
-
-    fn update_register(&mut self) -> ErrorRegister {
-        let bits = self.active_errors.iter().fold(0u8, |acc, (_, b)| acc | b);
-        let _ = self.od.set_u8(0x1001, 0, bits);
-        ErrorRegister(bits)
-    }
-
-    /// Push `code` onto the pre-defined error field 0x1003 (newest at :01).
-    fn record_error(&mut self, code: u16) {
-        let Some(obj) = self.od.object(0x1003) else {
-            return;
-        };
-        let capacity = obj.subs().filter(|s| s.sub() > 0).count() as u8;
-        if capacity == 0 {
-            return;
-        }
-        for sub in (2..=capacity).rev() {
-            if let Ok(v) = self.od.get_u32(0x1003, sub - 1) {
-                let _ = self.od.set_u32(0x1003, sub, v);
-            }
-        }
-        let _ = self.od.set_u32(0x1003, 1, u32::from(code));
-        let n = self.od.get_u8(0x1003, 0).unwrap_or(0);
-        let _ = self.od.set_u8(0x1003, 0, n.saturating_add(1).min(capacity));
     }
 
     /// The application changed `index:sub`: event-driven TPDOs mapping it are scheduled.
@@ -568,7 +368,7 @@ impl CanopenNode {
             };
         }
         if state.allows_sdo() && id == self.sdo.rx_id() {
-            let mut access = NodeAccess {
+            let mut access = comm_rules::NodeAccess {
                 node: self.id,
                 od: &mut self.od,
                 guard,
@@ -637,7 +437,7 @@ impl CanopenNode {
     /// The next deadline of any service (boot, heartbeat, SDO, PDO timers, EMCY inhibit,
     /// SYNC and heartbeat monitoring).
     pub fn poll_timeout(&self) -> Option<Instant> {
-        use canopen::time::earliest;
+        use crate::time::earliest;
         if !self.powered {
             return None;
         }
@@ -715,7 +515,7 @@ impl CanopenNode {
 
     // ---- internals -----------------------------------------------------------------------
 
-    fn push_event(&mut self, e: NodeEvent) {
+    pub(super) fn push_event(&mut self, e: NodeEvent) {
         if self.events.len() >= EVENT_CAPACITY {
             self.events.pop_front();
             self.dropped_events += 1;
@@ -723,200 +523,137 @@ impl CanopenNode {
         self.events.push_back(e);
     }
 
-    fn push_tx(&mut self, kind: TxKind, frame: Frame) {
+    pub(super) fn push_tx(&mut self, kind: TxKind, frame: Frame) {
         self.tx.push_back(Outgoing { kind, frame });
     }
+}
 
-    /// Move every service's frames into the transmit queue, in a fixed order.
-    fn pump(&mut self, now: Instant) {
-        while let Some(f) = self.nmt.poll_transmit() {
-            let boot_up = f.data().first() == Some(&0);
-            if boot_up {
-                self.push_tx(TxKind::BootUp, f);
-            } else if !self.heartbeat_muted {
-                self.push_tx(TxKind::Heartbeat, f);
-            }
-        }
-        while let Some(f) = self.sdo.poll_transmit() {
-            self.push_tx(TxKind::Sdo, f);
-        }
-        while let Some(f) = self.emcy.poll_transmit() {
-            if self.may_send_emcy() {
-                self.push_tx(TxKind::Emcy, f);
-            }
-        }
-        let sync_ids = self.sync_tpdo_ids();
-        while let Some(f) = self.pdo.poll_transmit(now, &self.od) {
-            let sync = sync_ids.contains(&Some(f.id()));
-            self.push_tx(TxKind::Tpdo { sync }, f);
-        }
-        self.drain_pdo(now);
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::od::NoGuard;
+
+    const EDS: &str = include_str!("../../../../config/drive.eds");
+
+    fn node() -> CanopenNode {
+        let id = NodeId::new(1).unwrap();
+        let od = ObjectDictionary::from_eds_str(EDS, id).unwrap();
+        CanopenNode::new(id, od, NodeConfig::default())
     }
 
-    /// The CAN-IDs of the active synchronous TPDOs 1..=4.
-    fn sync_tpdo_ids(&self) -> [Option<CanId>; 4] {
-        [1u16, 2, 3, 4].map(|n| {
-            let params = self.pdo.params(PdoId::tpdo(n))?;
-            if params.transmission_type.is_synchronous()
-                || params.transmission_type == canopen::pdo::TransmissionType::SyncRtr
-            {
-                params.cob_id.can_id()
-            } else {
-                None
-            }
-        })
+    /// Power on and run to the boot-up message; returns the time after boot.
+    fn booted(n: &mut CanopenNode) -> Instant {
+        n.power_on(Instant::ZERO);
+        let t = n.poll_timeout().expect("the boot-up is due");
+        n.handle_timeout(t);
+        t
     }
 
-    fn drain_nmt(&mut self, now: Instant) {
-        while let Some(e) = self.nmt.poll_event() {
-            match e {
-                NmtSlaveEvent::StateChanged { from, to } => {
-                    self.pdo
-                        .set_operational(to == NmtState::Operational, &self.od);
-                    if to == NmtState::Operational {
-                        self.rpdos_since_sync = 0;
-                    }
-                    self.push_event(NodeEvent::NmtChanged { from, to });
-                }
-                NmtSlaveEvent::ResetNode => {
-                    self.od.reset_application();
-                    self.od.reset_communication();
-                    self.restart(now, ResetKind::Node);
-                }
-                NmtSlaveEvent::ResetCommunication => {
-                    self.od.reset_communication();
-                    self.restart(now, ResetKind::Communication);
-                }
-            }
-        }
+    fn sdo(n: &mut CanopenNode, now: Instant, data: [u8; 8]) -> Frame {
+        let req = Frame::from_array(CanId::std(0x601), data);
+        assert_eq!(n.handle_frame(now, &req, &mut NoGuard), Handled::Consumed);
+        n.poll_transmit().expect("an SDO response")
     }
 
-    fn drain_sdo(&mut self, now: Instant) {
-        while let Some(e) = self.sdo.poll_event() {
-            match e {
-                ServerEvent::Downloaded { index, sub, .. } => {
-                    self.on_written(now, index, sub, WriteSource::Sdo);
-                }
-                ServerEvent::Aborted {
-                    index,
-                    sub,
-                    code,
-                    origin,
-                } => self.push_event(NodeEvent::SdoAborted {
-                    index,
-                    sub,
-                    code,
-                    origin,
-                }),
-                ServerEvent::Uploaded { .. } => {}
-            }
-        }
+    #[test]
+    fn power_on_resets_then_boots_after_the_boot_delay() {
+        let mut n = node();
+        assert_eq!(n.poll_timeout(), None, "not powered");
+        n.power_on(Instant::ZERO);
+        assert_eq!(n.poll_event(), Some(NodeEvent::Reset(ResetKind::PowerOn)));
+        assert_eq!(n.poll_timeout(), Some(Instant::ZERO + Duration::from_millis(200)));
+        assert_eq!(n.poll_transmit(), None);
+        let t = n.poll_timeout().unwrap();
+        n.handle_timeout(t);
+        let boot = n.poll_outgoing().unwrap();
+        assert_eq!(boot.kind, TxKind::BootUp);
+        assert_eq!(boot.frame, Frame::from_array(CanId::std(0x701), [0x00]));
+        assert_eq!(n.nmt_state(), NmtState::PreOperational);
+        assert_eq!(n.poll_event(), Some(NodeEvent::BootUp));
     }
 
-    fn drain_pdo(&mut self, now: Instant) {
-        while let Some(e) = self.pdo.poll_event() {
-            match e {
-                PdoEvent::RpdoWritten {
-                    pdo,
-                    written,
-                    at_sync,
-                    ..
-                } => {
-                    self.rpdos_since_sync += 1;
-                    let mut objects = [(0u16, 0u8); canopen::pdo::MAX_MAPPED];
-                    let mut n = 0;
-                    for (index, sub) in self.pdo.rpdo_objects(pdo, written) {
-                        if n < objects.len() {
-                            objects[n] = (index, sub);
-                            n += 1;
-                        }
-                    }
-                    for &(index, sub) in &objects[..n] {
-                        self.on_written(now, index, sub, WriteSource::Rpdo { at_sync });
-                    }
-                }
-                PdoEvent::RpdoLength {
-                    pdo,
-                    expected,
-                    received,
-                } => {
-                    if let Some(code) = e.emcy_code() {
-                        self.signal_pdo_emcy(now, code);
-                    }
-                    self.push_event(NodeEvent::PdoLength {
-                        pdo,
-                        expected,
-                        received,
-                    });
-                }
-                PdoEvent::RpdoTimeout { pdo } => {
-                    if let Some(code) = e.emcy_code() {
-                        self.signal_pdo_emcy(now, code);
-                    }
-                    self.push_event(NodeEvent::RpdoTimeout { pdo });
-                }
-                PdoEvent::Misconfigured { pdo, error } => {
-                    self.push_event(NodeEvent::PdoMisconfigured { pdo, error });
-                }
-            }
-        }
+    #[test]
+    fn frames_before_boot_are_ignored() {
+        let mut n = node();
+        n.power_on(Instant::ZERO);
+        let start = Frame::from_array(CanId::std(0x000), [0x01, 0x01]);
+        assert_eq!(n.handle_frame(Instant::ZERO, &start, &mut NoGuard), Handled::Ignored);
     }
 
-    /// A communication error that is reported but not held active (CiA 301 leaves the
-    /// register to the application; the next valid PDO shows the error is gone).
-    fn signal_pdo_emcy(&mut self, now: Instant, code: u16) {
-        self.record_error(code);
-        let register = ErrorRegister(self.error_register() | register_bits(code));
-        if self.may_send_emcy()
-            && self
-                .emcy
-                .signal(now, ErrorCode::from_raw(code), register, [0; 5])
-                .is_err()
-        {
-            self.emcy_overflows += 1;
-        }
+    #[test]
+    fn sdo_write_of_0x1017_starts_the_heartbeat_and_is_reported() {
+        let mut n = node();
+        let t = booted(&mut n);
+        while n.poll_event().is_some() {}
+        while n.poll_transmit().is_some() {}
+        let resp = sdo(&mut n, t, [0x2B, 0x17, 0x10, 0x00, 100, 0, 0, 0]);
+        assert_eq!(resp.data(), &[0x60, 0x17, 0x10, 0x00, 0, 0, 0, 0]);
+        assert_eq!(n.heartbeat_period(), Duration::from_millis(100));
+        assert_eq!(
+            n.poll_event(),
+            Some(NodeEvent::Written {
+                index: 0x1017,
+                sub: 0,
+                source: WriteSource::Sdo
+            })
+        );
+        assert_eq!(n.poll_timeout(), Some(t + Duration::from_millis(100)));
     }
 
-    fn drain_heartbeats(&mut self, now: Instant) {
-        while let Some(e) = self.heartbeats.poll_event() {
-            match e {
-                HeartbeatEvent::TimedOut { node, timeout, .. } => {
-                    let mut data = [0u8; 5];
-                    data[0] = node.get();
-                    self.signal_emcy(now, 0x8130, data);
-                    self.push_event(NodeEvent::HeartbeatLost { node, timeout });
-                }
-                HeartbeatEvent::Resumed { node, .. } => {
-                    self.clear_error(now, Some(0x8130));
-                    self.push_event(NodeEvent::HeartbeatResumed { node });
-                }
-                HeartbeatEvent::Started { .. } | HeartbeatEvent::BootTimeout { .. } => {}
-            }
-        }
+    #[test]
+    fn communication_rules_refuse_before_the_guard() {
+        let mut n = node();
+        let t = booted(&mut n);
+        while n.poll_transmit().is_some() {}
+        // 0x1003:00 may only be cleared.
+        let resp = sdo(&mut n, t, [0x2F, 0x03, 0x10, 0x00, 1, 0, 0, 0]);
+        assert_eq!(resp.data()[0], 0x80);
+        assert_eq!(
+            u32::from_le_bytes(resp.data()[4..8].try_into().unwrap()),
+            AbortCode::ValueRange.code()
+        );
+        // The EMCY COB-ID cannot move.
+        let resp = sdo(&mut n, t, [0x23, 0x14, 0x10, 0x00, 0x82, 0, 0, 0]);
+        assert_eq!(resp.data()[0], 0x80);
     }
 
-    fn on_written(&mut self, now: Instant, index: u16, sub: u8, source: WriteSource) {
-        match index {
-            0x1017 => {
-                let ms = self.od.get_u16(0x1017, 0).unwrap_or(0);
-                self.nmt
-                    .set_heartbeat_period(now, Duration::from_millis(u64::from(ms)));
-            }
-            0x1016 => self.configure_heartbeat_consumer(),
-            0x1005 | 0x1006 | 0x1007 | 0x1019 => self.configure_sync(),
-            0x1015 => {
-                if let Ok(v) = self.od.get_u16(0x1015, 0) {
-                    self.emcy.set_inhibit_100us(v);
-                }
-            }
-            0x1014 => {
-                self.emcy_enabled = self
-                    .od
-                    .get_u32(0x1014, 0)
-                    .map_or(true, |v| v & (1 << 31) == 0);
-            }
-            _ => {}
-        }
-        self.push_event(NodeEvent::Written { index, sub, source });
+    #[test]
+    fn nmt_start_then_sync_is_handed_to_the_application() {
+        let mut n = node();
+        let t = booted(&mut n);
+        while n.poll_event().is_some() {}
+        let start = Frame::from_array(CanId::std(0x000), [0x01, 0x01]);
+        assert_eq!(n.handle_frame(t, &start, &mut NoGuard), Handled::Consumed);
+        assert_eq!(n.nmt_state(), NmtState::Operational);
+        assert_eq!(
+            n.poll_event(),
+            Some(NodeEvent::NmtChanged {
+                from: NmtState::PreOperational,
+                to: NmtState::Operational
+            })
+        );
+        let sync = Frame::new(CanId::std(0x080), &[]).unwrap();
+        assert_eq!(
+            n.handle_frame(t, &sync, &mut NoGuard),
+            Handled::Sync { counter: None }
+        );
+    }
+
+    #[test]
+    fn an_emcy_sets_the_register_and_the_error_field_and_its_reset_clears_them() {
+        let mut n = node();
+        let t = booted(&mut n);
+        while n.poll_transmit().is_some() {}
+        n.signal_emcy(t, 0x2310, [0; 5]);
+        let emcy = n.poll_outgoing().unwrap();
+        assert_eq!(emcy.kind, TxKind::Emcy);
+        assert_eq!(emcy.frame.id(), CanId::std(0x081));
+        assert_eq!(&emcy.frame.data()[..3], &[0x10, 0x23, 0x03]);
+        assert_eq!(n.error_register(), 0x03);
+        assert_eq!(n.od().get_u32(0x1003, 1), Ok(0x2310));
+        assert_eq!(n.active_errors().collect::<Vec<_>>(), [0x2310]);
+        n.clear_error(t + Duration::from_millis(1), Some(0x2310));
+        assert_eq!(n.error_register(), 0);
+        assert_eq!(n.active_errors().count(), 0);
     }
 }
