@@ -116,40 +116,12 @@ pub enum ParseError {
     Length { expected: usize, actual: usize },
 }
 
-/// A zero-copy view of EMCY data bytes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Packet<T: AsRef<[u8]>> {
-    buffer: T,
+packet_view! {
+    /// A zero-copy view of EMCY data bytes.
+    exact LEN, ParseError
 }
 
 impl<T: AsRef<[u8]>> Packet<T> {
-    pub const fn new_unchecked(buffer: T) -> Packet<T> {
-        Packet { buffer }
-    }
-
-    pub fn new_checked(buffer: T) -> Result<Packet<T>, ParseError> {
-        let packet = Packet::new_unchecked(buffer);
-        packet.check_len()?;
-        Ok(packet)
-    }
-
-    /// The buffer must be exactly [`LEN`] bytes.
-    pub fn check_len(&self) -> Result<(), ParseError> {
-        let actual = self.buffer.as_ref().len();
-        if actual == LEN {
-            Ok(())
-        } else {
-            Err(ParseError::Length {
-                expected: LEN,
-                actual,
-            })
-        }
-    }
-
-    pub fn into_inner(self) -> T {
-        self.buffer
-    }
-
     pub fn code(&self) -> ErrorCode {
         let b = &self.buffer.as_ref()[field::CODE];
         ErrorCode::from_raw(u16::from_le_bytes([b[0], b[1]]))

@@ -55,41 +55,12 @@ pub enum ParseError {
     Length { expected: usize, actual: usize },
 }
 
-/// A zero-copy view of heartbeat data bytes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Packet<T: AsRef<[u8]>> {
-    buffer: T,
+packet_view! {
+    /// A zero-copy view of heartbeat data bytes.
+    exact LEN, ParseError
 }
 
 impl<T: AsRef<[u8]>> Packet<T> {
-    /// Wrap a buffer without checking its length; getters panic on an empty buffer.
-    pub const fn new_unchecked(buffer: T) -> Packet<T> {
-        Packet { buffer }
-    }
-
-    pub fn new_checked(buffer: T) -> Result<Packet<T>, ParseError> {
-        let packet = Packet::new_unchecked(buffer);
-        packet.check_len()?;
-        Ok(packet)
-    }
-
-    /// The buffer must be exactly [`LEN`] byte.
-    pub fn check_len(&self) -> Result<(), ParseError> {
-        let actual = self.buffer.as_ref().len();
-        if actual == LEN {
-            Ok(())
-        } else {
-            Err(ParseError::Length {
-                expected: LEN,
-                actual,
-            })
-        }
-    }
-
-    pub fn into_inner(self) -> T {
-        self.buffer
-    }
-
     pub fn state(&self) -> HeartbeatState {
         HeartbeatState::from_raw(self.buffer.as_ref()[field::STATE])
     }

@@ -62,6 +62,59 @@ macro_rules! enum_with_unknown {
     };
 }
 
+/// The view half of every wire module: `Packet<T: AsRef<[u8]>>` with `new_unchecked`,
+/// `new_checked`, `check_len` and `into_inner`. The module writes its getters (and setters)
+/// in an `impl` block of its own.
+///
+/// `exact LEN, Error` accepts buffers of exactly `LEN` bytes and refuses others with
+/// `Error::Length { expected, actual }`; `|len| check, Error` runs `check` (a
+/// `Result<(), Error>`) on the buffer length `len`.
+macro_rules! packet_view {
+    ($(#[$attr:meta])* exact $len:expr, $err:ident) => {
+        packet_view! {
+            $(#[$attr])*
+            |actual| if actual == $len {
+                Ok(())
+            } else {
+                Err($err::Length { expected: $len, actual })
+            },
+            $err
+        }
+    };
+    ($(#[$attr:meta])* |$n:ident| $check:expr, $err:ty) => {
+        $(#[$attr])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        pub struct Packet<T: AsRef<[u8]>> {
+            buffer: T,
+        }
+
+        impl<T: AsRef<[u8]>> Packet<T> {
+            /// Wrap a buffer without checking its length; getters panic on a short buffer.
+            pub const fn new_unchecked(buffer: T) -> Packet<T> {
+                Packet { buffer }
+            }
+
+            /// Wrap a buffer after [`Packet::check_len`].
+            pub fn new_checked(buffer: T) -> Result<Packet<T>, $err> {
+                let packet = Packet::new_unchecked(buffer);
+                packet.check_len()?;
+                Ok(packet)
+            }
+
+            /// Whether the buffer has a length of this service's frames.
+            pub fn check_len(&self) -> Result<(), $err> {
+                let $n = self.buffer.as_ref().len();
+                $check
+            }
+
+            /// The buffer.
+            pub fn into_inner(self) -> T {
+                self.buffer
+            }
+        }
+    };
+}
+
 pub(crate) use enum_with_unknown;
 
 pub mod emcy;

@@ -130,39 +130,17 @@ enum_with_unknown! {
     }
 }
 
-/// A zero-copy view over the data bytes of an SDO frame.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Packet<T: AsRef<[u8]>> {
-    buffer: T,
+packet_view! {
+    /// A zero-copy view over the data bytes of an SDO frame.
+    |len| if len == FRAME_LEN {
+        Ok(())
+    } else {
+        Err(SdoWireError::Length { len })
+    },
+    SdoWireError
 }
 
 impl<T: AsRef<[u8]>> Packet<T> {
-    /// A view without a length check; getters panic on a buffer shorter than 8 bytes.
-    pub const fn new_unchecked(buffer: T) -> Packet<T> {
-        Packet { buffer }
-    }
-
-    /// A view over a buffer of exactly [`FRAME_LEN`] bytes.
-    pub fn new_checked(buffer: T) -> Result<Packet<T>, SdoWireError> {
-        let packet = Packet::new_unchecked(buffer);
-        packet.check_len()?;
-        Ok(packet)
-    }
-
-    /// `Err(Length)` unless the buffer is exactly [`FRAME_LEN`] bytes.
-    pub fn check_len(&self) -> Result<(), SdoWireError> {
-        let len = self.buffer.as_ref().len();
-        if len == FRAME_LEN {
-            Ok(())
-        } else {
-            Err(SdoWireError::Length { len })
-        }
-    }
-
-    pub fn into_inner(self) -> T {
-        self.buffer
-    }
-
     /// Byte 0: the command byte.
     pub fn command(&self) -> u8 {
         self.buffer.as_ref()[field::COMMAND]

@@ -27,37 +27,17 @@ pub enum ParseError {
     CounterOutOfRange { counter: u8 },
 }
 
-/// A zero-copy view of SYNC data bytes (none, or the counter).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Packet<T: AsRef<[u8]>> {
-    buffer: T,
+packet_view! {
+    /// A zero-copy view of SYNC data bytes (none, or the counter).
+    |actual| if actual <= 1 {
+        Ok(())
+    } else {
+        Err(ParseError::Length { actual })
+    },
+    ParseError
 }
 
 impl<T: AsRef<[u8]>> Packet<T> {
-    pub const fn new_unchecked(buffer: T) -> Packet<T> {
-        Packet { buffer }
-    }
-
-    pub fn new_checked(buffer: T) -> Result<Packet<T>, ParseError> {
-        let packet = Packet::new_unchecked(buffer);
-        packet.check_len()?;
-        Ok(packet)
-    }
-
-    /// The buffer must be 0 or 1 bytes.
-    pub fn check_len(&self) -> Result<(), ParseError> {
-        let actual = self.buffer.as_ref().len();
-        if actual <= 1 {
-            Ok(())
-        } else {
-            Err(ParseError::Length { actual })
-        }
-    }
-
-    pub fn into_inner(self) -> T {
-        self.buffer
-    }
-
     /// The counter byte, if the message carries one.
     pub fn counter(&self) -> Option<u8> {
         self.buffer.as_ref().first().copied()
