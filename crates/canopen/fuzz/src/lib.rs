@@ -26,6 +26,19 @@ use canopen::wire::sdo::{BlockSegment, ClientRepr, ServerRepr};
 use canopen::wire::sync::SyncRepr;
 use canopen::{Duration, Instant, NodeId};
 
+/// A successful parse, emitted, parses again to a repr that emits the same frame.
+fn canonical<R, E: Debug>(
+    parsed: Result<R, E>,
+    emit: impl Fn(&R) -> Frame,
+    parse: impl Fn(&Frame) -> Result<R, E>,
+) {
+    if let Ok(repr) = parsed {
+        let once = emit(&repr);
+        let again = parse(&once).expect("an emitted frame parses");
+        assert_eq!(emit(&again), once);
+    }
+}
+
 /// Split the next frame off `data`.
 pub fn next_frame(data: &[u8]) -> Option<(Frame, &[u8])> {
     let (&lo, rest) = data.split_first()?;
@@ -81,9 +94,12 @@ pub fn decode_frame(frame: &Frame, tpdo: &CompiledMapping) {
     );
     round_trip(SyncRepr::parse(frame), SyncRepr::emit, SyncRepr::parse);
     round_trip(EmcyRepr::parse(frame), EmcyRepr::emit, EmcyRepr::parse);
-    let _ = ClientRepr::parse_frame(frame).map(|r| r.to_bytes());
-    let _ = ServerRepr::parse_frame(frame).map(|r| r.to_bytes());
-    let _ = BlockSegment::parse_frame(frame).map(|r| r.to_bytes());
+    // SDO reprs keep the padding of a short segment as received and emit it as zeros, so
+    // the property is one step later: emitting what an emitted frame parses to is stable.
+    let id = frame.id();
+    canonical(ClientRepr::parse(frame), |r| r.emit_with_cob_id(id), ClientRepr::parse);
+    canonical(ServerRepr::parse(frame), |r| r.emit_with_cob_id(id), ServerRepr::parse);
+    canonical(BlockSegment::parse(frame), |r| r.emit_with_cob_id(id), BlockSegment::parse);
     let _ = tpdo.decode_raw(frame.data(), &mut [0u64; 3]);
     let _ =
         PdoCobId::from_raw(u32::from_le_bytes(frame.padded()[..4].try_into().unwrap())).can_id();
@@ -212,9 +228,85 @@ fn replay_path(path: &Path, target: fn(&[u8])) -> usize {
     }
 }
 
+/// A seeded corpus: one record per golden frame of each service (NMT, SYNC, heartbeat, EMCY,
+/// SDO client and server frames of every kind, an RPDO), each input a few of them in a row,
+/// then `mutations` copies with seeded byte flips. Same seed, same corpus.
+pub fn seeded_corpus(seed: u64, mutations: usize) -> Vec<Vec<u8>> {
+    const GOLDEN: &[(u16, &[u8])] = &[
+        (0x000, &[0x01, 0x00]),
+        (0x000, &[0x81, 0x05]),
+        (0x080, &[]),
+        (0x080, &[0x07]),
+        (0x705, &[0x00]),
+        (0x705, &[0x7F]),
+        (0x085, &[0x10, 0x23, 0x03, 0, 0, 0, 0, 0]),
+        (0x605, &[0x40, 0x18, 0x10, 0x01, 0, 0, 0, 0]),
+        (0x605, &[0x2B, 0x17, 0x10, 0x00, 0x64, 0, 0, 0]),
+        (0x605, &[0x21, 0x08, 0x10, 0x00, 0x0A, 0, 0, 0]),
+        (0x605, &[0x00, b'h', b'i', b'l', b'g', b'a', b't', b'e']),
+        (0x605, &[0x60, 0, 0, 0, 0, 0, 0, 0]),
+        (0x605, &[0xC6, 0x00, 0x20, 0x01, 0x10, 0, 0, 0]),
+        (0x605, &[0xA4, 0x00, 0x20, 0x01, 0x7F, 0x00, 0, 0]),
+        (0x605, &[0x80, 0x18, 0x10, 0x01, 0x00, 0x00, 0x02, 0x06]),
+        (0x585, &[0x43, 0x18, 0x10, 0x01, 0x1C, 0x0A, 0, 0]),
+        (0x585, &[0x60, 0x17, 0x10, 0x00, 0, 0, 0, 0]),
+        (0x585, &[0x41, 0x08, 0x10, 0x00, 0x0A, 0, 0, 0]),
+        (0x585, &[0xA2, 0x7F, 0x10, 0, 0, 0, 0, 0]),
+        (0x585, &[0x81, 1, 2, 3, 4, 5, 6, 7]),
+        (0x205, &[0x0F, 0x00, 0x10, 0x27, 0x00, 0x00]),
+    ];
+    let record = |id: u16, data: &[u8]| {
+        let mut r = vec![id as u8, (id >> 8) as u8, data.len() as u8];
+        r.extend_from_slice(data);
+        r
+    };
+    let mut x = seed | 1;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let mut corpus: Vec<Vec<u8>> = GOLDEN.iter().map(|&(id, d)| record(id, d)).collect();
+    for w in GOLDEN.windows(4) {
+        corpus.push(w.iter().flat_map(|&(id, d)| record(id, d)).collect());
+    }
+    let base = corpus.len();
+    for i in 0..mutations {
+        let mut input = corpus[i % base].clone();
+        for _ in 0..1 + next() % 4 {
+            let at = (next() as usize) % input.len();
+            input[at] ^= 1 << (next() % 8);
+        }
+        corpus.push(input);
+    }
+    corpus
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn both_targets_run_over_the_seeded_corpus() {
+        let corpus = seeded_corpus(0x5EED_CA11, 4000);
+        assert!(corpus.len() > 4000);
+        assert_eq!(corpus, seeded_corpus(0x5EED_CA11, 4000), "the corpus is seeded");
+        for input in &corpus {
+            wire_decoders(input);
+            state_machines(input);
+        }
+    }
+
+    #[test]
+    fn golden_sdo_frames_parse_and_round_trip() {
+        let corpus = seeded_corpus(1, 0);
+        let (upload, _) = next_frame(&corpus[7]).unwrap();
+        let repr = ClientRepr::parse(&upload).expect("an initiate upload request parses");
+        assert_eq!(ClientRepr::parse(&repr.emit_with_cob_id(upload.id())), Ok(repr));
+        let (response, _) = next_frame(&corpus[15]).unwrap();
+        assert!(ServerRepr::parse(&response).is_ok(), "an expedited upload response parses");
+    }
 
     #[test]
     fn targets_accept_any_bytes() {
