@@ -69,7 +69,9 @@ use canopen::od::{ObjectDictionary, PdoLock, WriteGuard, WriteRequest};
 use canopen::{AbortCode, Duration, Frame, Instant, NodeId};
 use hilgate_config::{Config, DriveConfig};
 
-use canopen::slave::{CanopenNode, Handled, NodeConfig, NodeEvent, Outgoing, ResetKind, WriteSource};
+use canopen::slave::{
+    CanopenNode, Handled, NodeConfig, NodeEvent, Outgoing, ResetKind, WriteSource,
+};
 
 /// The drive's object dictionary, `config/drive.eds`.
 pub const DRIVE_EDS: &str = include_str!("../../config/drive.eds");

@@ -61,9 +61,9 @@ use mechanism::Pose;
 
 use crate::drive::{DriveActuals, DriveCommand, DriveError, DriveParams, VirtualDrive};
 use crate::fault::{FaultAction, FaultInjector, FaultStats, TpdoVerdict};
-use canopen::slave::{Outgoing, TxKind};
 use crate::plant::{Chain, DriveInput, Plant, PlantError};
 use crate::vision::{VisionError, VisionNode, VisionParams};
+use canopen::slave::{Outgoing, TxKind};
 
 /// The SYNC COB-ID that advances simulated time.
 pub const SYNC_ID: CanId = CanId::Standard(0x080);

@@ -29,8 +29,8 @@ use hilgate_config::Config;
 use mechanism::Pose;
 use rand_chacha::ChaCha8Rng;
 
-use canopen::slave::{CanopenNode, Handled, NodeConfig, NodeEvent, Outgoing};
 use crate::rng::{Stream, stream, uniform01};
+use canopen::slave::{CanopenNode, Handled, NodeConfig, NodeEvent, Outgoing};
 
 /// The vision node's object dictionary, `config/vision.eds`.
 pub const VISION_EDS: &str = include_str!("../../config/vision.eds");

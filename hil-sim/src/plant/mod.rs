@@ -371,7 +371,7 @@ impl Plant {
             damping: c,
             friction_damping: [0, 1, 2, 3].map(|i| friction.max_damping(i)),
             rotor_inertia,
-            pitch: geometry.pitch,
+            rad_per_m: geometry.rad_per_m(),
         })
         .ok_or(unstable_model)?;
         modes.check_stability(h)?;
@@ -874,10 +874,11 @@ impl Plant {
         self.friction_force
     }
 
-    /// Each motor's load torque `F_i p / (2 pi eta)` at the present state (N m).
+    /// Each motor's load torque `F_i p / (2 pi eta)` at the present state (N m): the force
+    /// times [`Screw::load_torque`] of 1 N.
     #[must_use]
     pub fn load_torques(&self) -> Vector4<f64> {
-        self.force * (self.screw.pitch / (2.0 * PI * self.screw.efficiency))
+        self.force * self.torque_per_newton
     }
 
     /// The internal (preload) force: the component `n . F` (N) of the chain forces along

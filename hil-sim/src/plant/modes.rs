@@ -13,8 +13,6 @@
 //! `zeta_r = c / (2 sqrt(k m_r))`, `m_r = eta J (2 pi / p)^2` the rotor inertia seen at the
 //! nut (through the screw's driving efficiency, as the load torque `F p / (2 pi eta)`).
 
-use core::f64::consts::PI;
-
 use mechanism::nalgebra::{Cholesky, Matrix3, Matrix4x3, SymmetricEigen, Vector3};
 
 use crate::plant::PlantError;
@@ -72,7 +70,8 @@ pub(crate) struct ModalInputs<'a> {
     pub(crate) friction_damping: [f64; 4],
     /// `eta J` of each rotor (kg m^2).
     pub(crate) rotor_inertia: [f64; 4],
-    pub(crate) pitch: f64,
+    /// Motor radians per metre of slider travel, `2 pi / p` ([`mechanism::Geometry::rad_per_m`]).
+    pub(crate) rad_per_m: f64,
 }
 
 impl ModalAnalysis {
@@ -107,7 +106,7 @@ impl ModalAnalysis {
         }
         let c_total = p.jacobian.tr_mul(&weighted);
         let (rates, _) = generalized_eigen(p.mass, &c_total)?;
-        let k2 = (2.0 * PI / p.pitch).powi(2);
+        let k2 = p.rad_per_m.powi(2);
         let rotors = p.rotor_inertia.map(|j| {
             let m_r = j * k2;
             RotorMode {

@@ -5,7 +5,6 @@ use super::EdsErrorKind;
 use crate::node::NodeId;
 use crate::od::{DataType, Value};
 
-
 /// Parse a CiA 306 integer: decimal, `0x` hex, leading-`0` octal, optional `-`, and
 /// `$NODEID` terms (`node` must then be given).
 pub fn parse_int(text: &str, node: Option<NodeId>) -> Result<i128, EdsErrorKind> {
@@ -57,7 +56,11 @@ fn parse_plain(t: &str) -> Option<i128> {
 }
 
 /// Convert EDS text to a value of `ty` (numeric types only).
-pub(super) fn parse_value(text: &str, ty: DataType, node: Option<NodeId>) -> Result<Value, EdsErrorKind> {
+pub(super) fn parse_value(
+    text: &str,
+    ty: DataType,
+    node: Option<NodeId>,
+) -> Result<Value, EdsErrorKind> {
     let text_t = text.trim();
     let invalid = |reason| EdsErrorKind::InvalidValue {
         text: text.to_owned(),

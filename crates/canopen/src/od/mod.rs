@@ -710,7 +710,11 @@ impl ObjectDictionary {
             data,
             value,
         };
-        for v in self.validators.iter().filter(|v| v.indices.contains(&index)) {
+        for v in self
+            .validators
+            .iter()
+            .filter(|v| v.indices.contains(&index))
+        {
             (v.check)(self, &request)?;
         }
         Ok((i, value))

@@ -123,11 +123,17 @@ mod tests {
     #[test]
     fn sync_overflow_changes_only_while_sync_is_stopped() {
         let (n, mut od) = (NodeId::new(5).unwrap(), od());
-        assert_eq!(communication_rules(n, &od, 0x1019, 0, &[1]), Err(AbortCode::ValueRange));
+        assert_eq!(
+            communication_rules(n, &od, 0x1019, 0, &[1]),
+            Err(AbortCode::ValueRange)
+        );
         assert_eq!(communication_rules(n, &od, 0x1019, 0, &[4]), Ok(()));
         if od.contains(0x1006, 0) {
             od.set_u32(0x1006, 0, 1000).unwrap();
-            assert_eq!(communication_rules(n, &od, 0x1019, 0, &[4]), Err(AbortCode::DeviceState));
+            assert_eq!(
+                communication_rules(n, &od, 0x1019, 0, &[4]),
+                Err(AbortCode::DeviceState)
+            );
         }
     }
 }

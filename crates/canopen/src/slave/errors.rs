@@ -118,12 +118,30 @@ mod tests {
 
     #[test]
     fn register_bits_follow_the_error_class() {
-        assert_eq!(register_bits(0x2310), ErrorRegister::GENERIC | ErrorRegister::CURRENT);
-        assert_eq!(register_bits(0x3210), ErrorRegister::GENERIC | ErrorRegister::VOLTAGE);
-        assert_eq!(register_bits(0x4210), ErrorRegister::GENERIC | ErrorRegister::TEMPERATURE);
-        assert_eq!(register_bits(0x8130), ErrorRegister::GENERIC | ErrorRegister::COMMUNICATION);
-        assert_eq!(register_bits(0x8611), ErrorRegister::GENERIC | ErrorRegister::DEVICE_PROFILE);
-        assert_eq!(register_bits(0xFF01), ErrorRegister::GENERIC | ErrorRegister::MANUFACTURER);
+        assert_eq!(
+            register_bits(0x2310),
+            ErrorRegister::GENERIC | ErrorRegister::CURRENT
+        );
+        assert_eq!(
+            register_bits(0x3210),
+            ErrorRegister::GENERIC | ErrorRegister::VOLTAGE
+        );
+        assert_eq!(
+            register_bits(0x4210),
+            ErrorRegister::GENERIC | ErrorRegister::TEMPERATURE
+        );
+        assert_eq!(
+            register_bits(0x8130),
+            ErrorRegister::GENERIC | ErrorRegister::COMMUNICATION
+        );
+        assert_eq!(
+            register_bits(0x8611),
+            ErrorRegister::GENERIC | ErrorRegister::DEVICE_PROFILE
+        );
+        assert_eq!(
+            register_bits(0xFF01),
+            ErrorRegister::GENERIC | ErrorRegister::MANUFACTURER
+        );
         assert_eq!(register_bits(0x1000), ErrorRegister::GENERIC);
     }
 }

@@ -561,7 +561,10 @@ mod tests {
         assert_eq!(n.poll_timeout(), None, "not powered");
         n.power_on(Instant::ZERO);
         assert_eq!(n.poll_event(), Some(NodeEvent::Reset(ResetKind::PowerOn)));
-        assert_eq!(n.poll_timeout(), Some(Instant::ZERO + Duration::from_millis(200)));
+        assert_eq!(
+            n.poll_timeout(),
+            Some(Instant::ZERO + Duration::from_millis(200))
+        );
         assert_eq!(n.poll_transmit(), None);
         let t = n.poll_timeout().unwrap();
         n.handle_timeout(t);
@@ -577,7 +580,10 @@ mod tests {
         let mut n = node();
         n.power_on(Instant::ZERO);
         let start = Frame::from_array(CanId::std(0x000), [0x01, 0x01]);
-        assert_eq!(n.handle_frame(Instant::ZERO, &start, &mut NoGuard), Handled::Ignored);
+        assert_eq!(
+            n.handle_frame(Instant::ZERO, &start, &mut NoGuard),
+            Handled::Ignored
+        );
     }
 
     #[test]
