@@ -296,7 +296,10 @@ macro_rules! typed_accessors {
 }
 
 impl ObjectDictionary {
-    /// Build a dictionary from object definitions (in any order).
+    /// Build a dictionary from object definitions (in any order). It has no
+    /// [`WriteValidator`]s: add the PDO parameter rules (`canopen::pdo::rules::VALIDATOR`)
+    /// with [`add_validator`](Self::add_validator) if the network may configure its PDOs
+    /// (a dictionary loaded from an EDS has them).
     pub fn new(defs: impl IntoIterator<Item = ObjectDef>) -> Result<Self, OdBuildError> {
         let mut defs: Vec<ObjectDef> = defs.into_iter().collect();
         defs.sort_by_key(|d| d.index);
