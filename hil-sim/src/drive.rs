@@ -185,7 +185,7 @@ impl DriveParams {
             max_motor_speed_rad_s: config.trajectory.limits.max_motor_speed_rpm
                 * core::f64::consts::TAU
                 / 60.0,
-            cycle: Duration::from_micros(u64::from(config.canopen.cycle_us)),
+            cycle: config.canopen.cycle(),
             node_config: NodeConfig {
                 boot_delay: Duration::from_millis(u64::from(config.simulation.boot_delay_ms)),
                 ..NodeConfig::default()
