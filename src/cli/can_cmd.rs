@@ -4,8 +4,8 @@ use std::io::Write as _;
 use std::path::PathBuf;
 
 use canbus::{Bus, Filter, SocketCanBus, SocketCanConfig};
+use canopen::eds::Eds;
 use canopen::nmt::{Command as NmtCommand, Target};
-use canopen::od::eds::Eds;
 use canopen::{Duration, NodeId};
 use clap::{Args, Subcommand, ValueEnum};
 

@@ -5,8 +5,8 @@
 use std::collections::HashMap;
 use std::fmt::Write as _;
 
+use canopen::eds::Eds;
 use canopen::od::DataType;
-use canopen::od::eds::Eds;
 use canopen::wire::emcy::EmcyRepr;
 use canopen::wire::heartbeat::HeartbeatRepr;
 use canopen::wire::nmt::NmtRepr;

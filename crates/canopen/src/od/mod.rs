@@ -48,11 +48,6 @@
 mod entry;
 mod types;
 
-/// The EDS loader's old path. It lives in [`crate::eds`], above this module and the PDO
-/// module; this alias keeps `canopen::od::eds::Eds` imports compiling until they move.
-#[doc(hidden)]
-pub use crate::eds;
-
 pub use entry::{
     DEFAULT_BYTES_CAPACITY, DefaultValue, EntryHandle, ObjectDef, ObjectRef, SubObjectDef,
     SubObjectRef,
