@@ -1,0 +1,161 @@
+//! What goes in and out of the gateway besides frames: how it is paced and configured
+//! ([`Pacing`], [`Settings`]), where it is ([`Phase`]), what it reports ([`GatewayEvent`],
+//! [`CycleRecord`], [`GatewayStats`]) and how the run ended ([`Outcome`]).
+
+use canopen::sdo::ClientConfig;
+use canopen::{Duration, Instant, NodeId};
+use hilgate_config::Config;
+
+use super::fault::GatewayFault;
+use super::law::{LawInput, LawOutput};
+
+/// How the cycle is paced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pacing {
+    /// SYNC strictly every period; the law runs at 3/4 of the period with whatever arrived.
+    RealTime,
+    /// The law waits for every drive's TPDOs; the next SYNC waits for the commands.
+    Lockstep,
+}
+
+/// Where the gateway is (see the [gateway](super) docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    Boot,
+    Configure,
+    Start,
+    Enable,
+    Run,
+    Ramp,
+    SafeStop,
+    Done,
+}
+
+/// Why the run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// The trajectory (or the configured number of cycles) is complete.
+    Completed,
+    /// A stop was requested (SIGINT/SIGTERM); the drives were ramped down and disabled.
+    Stopped,
+    /// A fault; the drives were quick-stopped (or never enabled).
+    Faulted(GatewayFault),
+}
+
+/// One cycle, as the shell logs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleRecord {
+    /// Motion cycle index (0 at the first cycle of Run), or `None` while enabling/stopping.
+    pub motion_cycle: Option<u64>,
+    /// SYNC count since the cycle began.
+    pub sync: u64,
+    pub sync_at: Instant,
+    pub computed_at: Instant,
+    pub input: LawInput,
+    pub output: LawOutput,
+    /// Targets sent: velocities (increments/s) of chains 1..3, torque (per mille) of chain 4.
+    pub target_velocity: [i32; 3],
+    pub target_torque: i16,
+    pub controlword: [u16; 4],
+    pub statusword: [u16; 4],
+    /// Drives whose TPDOs were missing this cycle (bit per chain).
+    pub missed: u8,
+    pub saturated: bool,
+}
+
+/// What the gateway reports.
+// `Cycle` is large, and it is the one event of every cycle: boxing it would allocate there.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, PartialEq)]
+pub enum GatewayEvent {
+    PhaseChanged {
+        at: Instant,
+        phase: Phase,
+    },
+    NodeSeen {
+        at: Instant,
+        node: NodeId,
+    },
+    NodeConfigured {
+        at: Instant,
+        node: NodeId,
+    },
+    DriveEnabled {
+        at: Instant,
+        chain: u8,
+    },
+    Cycle(CycleRecord),
+    /// Something worth a line in the log that does not stop the run.
+    Warning {
+        at: Instant,
+        text: String,
+    },
+    Finished {
+        at: Instant,
+        outcome: Outcome,
+    },
+}
+
+/// Counters of the whole run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct GatewayStats {
+    pub syncs: u64,
+    pub motion_cycles: u64,
+    pub missed_tpdos: u64,
+    pub saturations: u64,
+    pub sdo_operations: u64,
+}
+
+/// Settings derived from the configuration and the run's options.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    pub cycle: Duration,
+    pub pacing: Pacing,
+    pub boot_timeout: Duration,
+    pub sdo: ClientConfig,
+    pub enable_timeout: Duration,
+    pub heartbeat_period: Duration,
+    pub heartbeat_timeout: Duration,
+    pub safe_state_timeout: Duration,
+    pub max_following_error_rad: f64,
+    pub max_speed_rad_s: f64,
+    pub max_missed_cycles: u32,
+    pub stop_ramp_s: f64,
+    /// Send NMT reset communication to all nodes first (a clean, known start).
+    pub reset_at_start: bool,
+    /// Stop (controlled) after this many motion cycles.
+    pub max_motion_cycles: Option<u64>,
+    /// The master's own node ID (its heartbeat).
+    pub master_node: NodeId,
+    /// Lockstep: how long to wait for a TPDO before giving up.
+    pub lockstep_tpdo_timeout: Duration,
+}
+
+impl Settings {
+    pub fn from_config(c: &Config, pacing: Pacing) -> Settings {
+        let co = &c.canopen;
+        let mm_to_rad = std::f64::consts::TAU / c.geometry.pitch_mm;
+        Settings {
+            cycle: Duration::from_micros(co.cycle_us.into()),
+            pacing,
+            boot_timeout: Duration::from_millis(co.boot_timeout_ms.into()),
+            sdo: ClientConfig {
+                timeout: Duration::from_millis(co.sdo_timeout_ms.into()),
+                retries: co.sdo_retries,
+                ..ClientConfig::default()
+            },
+            enable_timeout: Duration::from_millis(co.enable_timeout_ms.into()),
+            heartbeat_period: Duration::from_millis(co.heartbeat_producer_ms.into()),
+            heartbeat_timeout: Duration::from_millis(co.heartbeat_consumer_timeout_ms.into()),
+            safe_state_timeout: Duration::from_millis(c.safety.safe_state_timeout_ms.into()),
+            max_following_error_rad: c.safety.max_following_error_mm * mm_to_rad,
+            max_speed_rad_s: c.safety.max_slider_speed_mm_s * mm_to_rad,
+            max_missed_cycles: c.safety.max_missed_tpdo_cycles,
+            stop_ramp_s: c.safety.stop_ramp_s,
+            reset_at_start: true,
+            max_motion_cycles: None,
+            master_node: NodeId::new(co.master_node_id).unwrap_or(NodeId::new(127).expect("127")),
+            lockstep_tpdo_timeout: Duration::from_secs(2),
+        }
+    }
+}

@@ -1,0 +1,235 @@
+//! Safety: faults and how the run ends on them (at once before the cycle runs, a quick stop of
+//! every drive in it), the controlled and the safe stop, the limits checked every cycle, lost
+//! and rebooted nodes, emergencies, and the deadlines of the enable and the safe stop.
+
+use canopen::Instant;
+use canopen::NodeId;
+use canopen::cia402::{SequencerStatus, ShutdownKind, State, Statusword};
+use canopen::emcy::EmcyEvent;
+use canopen::heartbeat::HeartbeatEvent;
+use canopen::nmt::{NmtMasterEvent, Target};
+use canopen::od::Value;
+use hilgate_config::DriveMode;
+
+use super::process;
+use super::{CycleLaw, Gateway, GatewayEvent, GatewayFault, LawInput, LawOutput, Outcome, Phase};
+
+impl<L: CycleLaw> Gateway<L> {
+    /// The end of the run: the network left quiet, the outcome reported.
+    pub(super) fn finish(&mut self, now: Instant, outcome: Outcome) {
+        if self.phase == Phase::Done {
+            return;
+        }
+        // Leave the network quiet: no SYNC, every node pre-operational (PDOs off).
+        self.next_sync = None;
+        self.open = None;
+        if matches!(
+            self.phase,
+            Phase::Enable | Phase::Run | Phase::Ramp | Phase::SafeStop | Phase::Start
+        ) {
+            let _ = self.nmt.enter_pre_operational(Target::All);
+        }
+        self.outcome = Some(outcome.clone());
+        self.set_phase(now, Phase::Done);
+        self.emit(GatewayEvent::Finished { at: now, outcome });
+    }
+
+    /// A fault: before the cycle runs nothing is enabled, so stop at once; in the cycle, quick
+    /// stop every drive first.
+    pub(super) fn fault(&mut self, now: Instant, fault: GatewayFault) {
+        match self.phase {
+            Phase::Boot | Phase::Configure | Phase::Start => {
+                self.finish(now, Outcome::Faulted(fault))
+            }
+            Phase::Enable | Phase::Run | Phase::Ramp => {
+                self.safe_stop(now, ShutdownKind::QuickStop, Outcome::Faulted(fault))
+            }
+            Phase::SafeStop => {
+                // Already stopping: keep the first fault.
+                if !matches!(self.outcome, Some(Outcome::Faulted(_))) {
+                    self.outcome = Some(Outcome::Faulted(fault));
+                }
+            }
+            Phase::Done => {}
+        }
+    }
+
+    /// Every drive shut down by `kind`; the run ends once all are safe (or at the timeout).
+    pub(super) fn safe_stop(&mut self, now: Instant, kind: ShutdownKind, outcome: Outcome) {
+        for d in &mut self.drives {
+            d.seq.shutdown(now, kind);
+        }
+        self.outcome = Some(outcome);
+        self.set_phase(now, Phase::SafeStop);
+        if kind == ShutdownKind::QuickStop {
+            // Do not wait for the next cycle (its TPDOs may never come): quick stop now, with
+            // every target zero. The sequencers take over from the next cycle on.
+            for d in &mut self.drives {
+                d.controlword = canopen::cia402::Controlword::QUICK_STOP.0;
+                let target = match d.mode {
+                    DriveMode::Csv => Value::I32(0),
+                    DriveMode::Cst => Value::I16(0),
+                };
+                let cw = Value::U16(d.controlword);
+                let frame = process::encode(&d.rpdo, &[(d.cw_field, cw), (d.target_field, target)]);
+                let _ = self.tx.push_back(frame);
+            }
+        }
+    }
+
+    /// Marks the drive on `node` lost (rebooted, or its heartbeat timed out).
+    fn mark_lost(&mut self, node: NodeId) {
+        if let Some(d) = self.drives.iter_mut().find(|d| d.node == node) {
+            d.lost = true;
+        }
+    }
+
+    /// The services' events: boot-ups (seen, or a reboot in the run), heartbeats (started,
+    /// lost), emergencies (a fault in the motion, a warning before).
+    pub(super) fn drain_services(&mut self, now: Instant) {
+        while let Some(ev) = self.nmt.poll_event() {
+            match ev {
+                NmtMasterEvent::BootUp { node, .. } | NmtMasterEvent::Rebooted { node } => {
+                    if matches!(self.phase, Phase::Boot) {
+                        self.mark_present(now, node);
+                    } else if self.phase != Phase::Done {
+                        self.mark_lost(node);
+                        self.fault(now, GatewayFault::NodeRebooted { node: node.get() });
+                    }
+                }
+                NmtMasterEvent::StateChanged { .. } | NmtMasterEvent::InvalidState { .. } => {}
+            }
+        }
+        while let Some(ev) = self.hb.poll_event() {
+            match ev {
+                HeartbeatEvent::Started { node, .. } => self.mark_present(now, node),
+                HeartbeatEvent::TimedOut { node, timeout, .. } => {
+                    if !matches!(self.phase, Phase::Boot | Phase::Configure | Phase::Done) {
+                        self.mark_lost(node);
+                        self.fault(
+                            now,
+                            GatewayFault::HeartbeatLost {
+                                node: node.get(),
+                                timeout_ms: timeout.as_millis(),
+                            },
+                        );
+                    }
+                }
+                HeartbeatEvent::Resumed { .. } | HeartbeatEvent::BootTimeout { .. } => {}
+            }
+        }
+        while let Some(ev) = self.emcy.poll_event() {
+            if let EmcyEvent::Emergency { emcy, .. } = ev {
+                let code: u16 = emcy.code.into();
+                if matches!(self.phase, Phase::Run | Phase::Ramp) {
+                    self.fault(
+                        now,
+                        GatewayFault::Emergency {
+                            node: emcy.node.get(),
+                            code,
+                            text: emcy.code.description(),
+                        },
+                    );
+                } else {
+                    self.warn(now, format!("EMCY from node {}: {}", emcy.node, emcy.code));
+                }
+            }
+        }
+    }
+
+    /// The deadlines of the enable (every drive enabled) and of the safe stop (every drive
+    /// safe).
+    pub(super) fn check_deadlines(&mut self, now: Instant) {
+        let enable_by =
+            self.phase_since + self.settings.enable_timeout + self.settings.enable_timeout;
+        if self.phase == Phase::Enable
+            && now >= enable_by
+            && let Some(d) = self
+                .drives
+                .iter()
+                .find(|d| !matches!(d.seq.status(), SequencerStatus::Enabled { .. }))
+        {
+            let reason = format!("{:?} (statusword 0x{:04X})", d.seq.status(), d.statusword);
+            let f = GatewayFault::Enable {
+                chain: d.chain,
+                node: d.node.get(),
+                reason,
+            };
+            self.fault(now, f);
+        }
+        if self.phase == Phase::SafeStop
+            && now >= self.phase_since + self.settings.safe_state_timeout
+            && let Some(d) = self
+                .drives
+                .iter()
+                .find(|d| !d.lost && !matches!(d.seq.status(), SequencerStatus::Safe { .. }))
+        {
+            let waited_ms = self.settings.safe_state_timeout.as_millis();
+            let node = d.node.get();
+            let outcome = match self.outcome.take() {
+                Some(Outcome::Faulted(f)) => Outcome::Faulted(f),
+                _ => Outcome::Faulted(GatewayFault::SafeStateTimeout { node, waited_ms }),
+            };
+            self.finish(now, outcome);
+        }
+    }
+
+    /// A drive silent for more than `safety.max_missed_tpdo_cycles` cycles is a fault.
+    pub(super) fn check_missed(&mut self, now: Instant) {
+        if let Some(d) = self
+            .drives
+            .iter()
+            .find(|d| d.missed > self.settings.max_missed_cycles)
+        {
+            let f = GatewayFault::MissedTpdo {
+                node: d.node.get(),
+                cycles: d.missed,
+            };
+            self.fault(now, f);
+        }
+    }
+
+    /// The limits of every motion cycle: each drive in operation enabled, the following error,
+    /// the measured and the commanded slider speed.
+    pub(super) fn check_limits(&mut self, now: Instant, input: &LawInput, output: &LawOutput) {
+        for (i, d) in self.drives.iter().enumerate() {
+            let state = Statusword(d.statusword).state();
+            if state != Some(State::OperationEnabled) && self.phase != Phase::SafeStop {
+                let state = state.unwrap_or(State::NotReadyToSwitchOn);
+                let f = GatewayFault::DriveLeftOperation {
+                    chain: d.chain,
+                    node: d.node.get(),
+                    state,
+                };
+                self.fault(now, f);
+                return;
+            }
+            let fe = output.following_error_rad[i].abs();
+            if fe.is_nan() || fe > self.settings.max_following_error_rad {
+                let f = GatewayFault::FollowingError {
+                    chain: d.chain,
+                    error_mm: fe / self.mm_to_rad,
+                    limit_mm: self.settings.max_following_error_rad / self.mm_to_rad,
+                };
+                self.fault(now, f);
+                return;
+            }
+            let speed = input.drives[i].velocity_rad_s.abs();
+            let commanded = if i < 3 {
+                output.velocity_rad_s[i].abs()
+            } else {
+                0.0
+            };
+            let worst = speed.max(commanded);
+            if worst.is_nan() || worst > self.settings.max_speed_rad_s {
+                let f = GatewayFault::Speed {
+                    chain: d.chain,
+                    speed_mm_s: worst / self.mm_to_rad,
+                    limit_mm_s: self.settings.max_speed_rad_s / self.mm_to_rad,
+                };
+                self.fault(now, f);
+                return;
+            }
+        }
+    }
+}

@@ -1,0 +1,430 @@
+//! Start-up: the gateway's tables built from the configuration, then the phases before the
+//! cycle runs: boot (every node seen), configure (identity and the SDO plan of every node),
+//! NMT start (every node operational), and the CiA 402 enable that the cycle then drives.
+
+use canopen::cia402::{Sequencer, SequencerConfig};
+use canopen::emcy::EmcyConsumer;
+use canopen::heartbeat::{HeartbeatConsumer, HeartbeatProducer};
+use canopen::nmt::{NmtMaster, NmtState, Target};
+use canopen::sdo::{ClientConfig, ClientEvent, RequestId, SdoClient};
+use canopen::{Duration, Instant, NodeId};
+use hilgate_config::{Config, DriveMode};
+
+use super::cycle::{DriveIo, VisionIo, mode_of};
+use super::plan::{self, Expect, SdoOp};
+use super::process::{self, DriveUnits, Pdo, obj};
+use super::{CycleLaw, Gateway, GatewayEvent, GatewayFault, GatewayStats, Phase, Settings};
+
+/// A node and its start-up plan.
+#[derive(Debug)]
+pub(super) struct NodeSlot {
+    pub(super) id: NodeId,
+    pub(super) sdo: SdoClient<16, 2>,
+    plan: Vec<SdoOp>,
+    next: usize,
+    pending: Option<RequestId>,
+    pub(super) retry_at: Option<Instant>,
+    first_try: Option<Instant>,
+    pub(super) present: bool,
+    pub(super) configured: bool,
+}
+
+impl NodeSlot {
+    fn new(id: NodeId, sdo: ClientConfig, plan: Vec<SdoOp>) -> NodeSlot {
+        NodeSlot {
+            id,
+            sdo: SdoClient::new(id, sdo),
+            plan,
+            next: 0,
+            pending: None,
+            retry_at: None,
+            first_try: None,
+            present: false,
+            configured: false,
+        }
+    }
+}
+
+impl<L: CycleLaw> Gateway<L> {
+    /// A gateway for the network of `config`, running `law`. Allocates its tables here, once.
+    pub fn new(config: &Config, settings: Settings, law: L) -> Result<Self, String> {
+        let seq_cfg = SequencerConfig {
+            attempt_timeout: settings.enable_timeout,
+            mode_timeout: settings.enable_timeout,
+            ..SequencerConfig::default()
+        };
+        let mut nodes = Vec::new();
+        let mut drives = Vec::new();
+        for chain in 1..=4u8 {
+            let (drive, plan) = DriveIo::build(config, chain, seq_cfg)?;
+            nodes.push(NodeSlot::new(drive.node, settings.sdo, plan));
+            drives.push(drive);
+        }
+        let (vision, vnode) = VisionIo::build(config)?;
+        nodes.push(NodeSlot::new(
+            vnode,
+            settings.sdo,
+            plan::vision_plan(config, vnode)?,
+        ));
+        let mut nmt = NmtMaster::default();
+        for n in &nodes {
+            nmt.track(n.id).map_err(|e| e.to_string())?;
+        }
+        let hb_tx = HeartbeatProducer::new(settings.master_node, settings.heartbeat_period);
+        let home_rad = home_motor_angles(config)?;
+        Ok(Gateway {
+            units: [1, 2, 3, 4].map(|chain| DriveUnits::of_chain(config, chain)),
+            home_rad,
+            mm_to_rad: std::f64::consts::TAU / config.geometry.pitch_mm,
+            settings,
+            law,
+            phase: Phase::Boot,
+            phase_since: Instant::ZERO,
+            nodes,
+            drives,
+            vision,
+            nmt,
+            hb: HeartbeatConsumer::default(),
+            hb_tx,
+            emcy: EmcyConsumer::default(),
+            started: false,
+            next_sync: None,
+            open: None,
+            sync_count: 0,
+            motion_cycle: 0,
+            outcome: None,
+            stop_requested: false,
+            stats: GatewayStats::default(),
+            tx: heapless::Deque::new(),
+            events: heapless::Deque::new(),
+        })
+    }
+
+    /// The first input: the master's heartbeat starts, NMT reset communication to all, and
+    /// every node's boot-up is awaited.
+    pub(super) fn ensure_started(&mut self, now: Instant) {
+        if self.started {
+            return;
+        }
+        self.started = true;
+        self.phase_since = now;
+        self.hb_tx.boot(now);
+        self.hb_tx.set_state(NmtState::Operational);
+        if self.settings.reset_at_start {
+            let _ = self.nmt.reset_communication(Target::All);
+        }
+        for n in &self.nodes {
+            let _ = self.hb.expect_boot(now, n.id, self.settings.boot_timeout);
+        }
+        self.emit(GatewayEvent::PhaseChanged {
+            at: now,
+            phase: Phase::Boot,
+        });
+    }
+
+    pub(super) fn mark_present(&mut self, now: Instant, node: NodeId) {
+        if let Some(n) = self.nodes.iter_mut().find(|n| n.id == node && !n.present) {
+            n.present = true;
+            self.emit(GatewayEvent::NodeSeen { at: now, node });
+        }
+    }
+
+    /// Moves the start-up phases on (boot, configure, NMT start); nothing in the others.
+    pub(super) fn advance_startup(&mut self, now: Instant) {
+        match self.phase {
+            Phase::Boot => self.boot(now),
+            Phase::Configure => self.configure(now),
+            Phase::Start => self.start(now),
+            Phase::Enable | Phase::Run | Phase::Ramp | Phase::SafeStop | Phase::Done => {}
+        }
+    }
+
+    /// Boot: configure once every node was seen; a fault naming the missing ones at the
+    /// timeout.
+    fn boot(&mut self, now: Instant) {
+        if self.nodes.iter().all(|n| n.present) {
+            self.set_phase(now, Phase::Configure);
+        } else if now >= self.phase_since + self.settings.boot_timeout {
+            let nodes = self
+                .nodes
+                .iter()
+                .filter(|n| !n.present)
+                .map(|n| n.id.get())
+                .collect();
+            let waited_ms = self.settings.boot_timeout.as_millis();
+            self.fault(now, GatewayFault::MissingNodes { nodes, waited_ms });
+        }
+    }
+
+    /// NMT start sent: enable the drives (and start SYNC) once every node is operational.
+    fn start(&mut self, now: Instant) {
+        let all_op = self
+            .nodes
+            .iter()
+            .all(|n| self.nmt.state(n.id) == Some(NmtState::Operational));
+        if all_op {
+            self.set_phase(now, Phase::Enable);
+            for d in &mut self.drives {
+                d.seq.enable(now, mode_of(d.mode));
+            }
+            self.next_sync = Some(now);
+        } else if now >= self.phase_since + self.settings.boot_timeout {
+            let node = self
+                .nodes
+                .iter()
+                .find(|n| self.nmt.state(n.id) != Some(NmtState::Operational))
+                .map_or(0, |n| n.id.get());
+            self.fault(
+                now,
+                GatewayFault::NotOperational {
+                    node,
+                    waited_ms: self.settings.boot_timeout.as_millis(),
+                },
+            );
+        }
+    }
+
+    /// Runs every node's plan, one SDO operation at a time per node, nodes in parallel.
+    fn configure(&mut self, now: Instant) {
+        let mut failure = None;
+        let mut configured = Vec::new();
+        for n in &mut self.nodes {
+            if n.configured {
+                continue;
+            }
+            while let Some(ev) = n.sdo.poll_event() {
+                n.pending = None;
+                self.stats.sdo_operations += 1;
+                match n.answer(now, ev, self.settings.enable_timeout) {
+                    Answer::Next => n.next += 1,
+                    Answer::Retry => continue,
+                    Answer::Failed(f) => failure = Some(f),
+                }
+            }
+            if failure.is_some() {
+                break;
+            }
+            if n.retry_at.is_some_and(|t| now < t) {
+                continue;
+            }
+            n.retry_at = None;
+            if n.pending.is_none() {
+                if n.next >= n.plan.len() {
+                    n.configured = true;
+                    configured.push(n.id);
+                    continue;
+                }
+                n.send_next(now);
+            }
+        }
+        for node in configured {
+            self.emit(GatewayEvent::NodeConfigured { at: now, node });
+        }
+        if let Some(f) = failure {
+            self.fault(now, f);
+            return;
+        }
+        if self.nodes.iter().all(|n| n.configured) {
+            for n in &self.nodes {
+                let _ = self.hb.monitor(n.id, self.settings.heartbeat_timeout);
+            }
+            for i in 0..self.nodes.len() {
+                let _ = self.nmt.start(Target::Node(self.nodes[i].id));
+            }
+            self.set_phase(now, Phase::Start);
+        }
+    }
+}
+
+/// What an SDO answer means for a node's plan.
+enum Answer {
+    /// The operation is done: on to the next.
+    Next,
+    /// The mode display does not show the mode yet: ask again at `retry_at`.
+    Retry,
+    /// The plan failed.
+    Failed(GatewayFault),
+}
+
+impl NodeSlot {
+    /// The answer `ev` to the plan's current operation; `patience` bounds the retries of the
+    /// mode display.
+    fn answer(&mut self, now: Instant, ev: ClientEvent<16>, patience: Duration) -> Answer {
+        let op = self.plan[self.next].clone();
+        let (index, sub) = op.object();
+        match (ev, &op) {
+            (ClientEvent::Failed { error, .. }, _)
+                if op.absent_ok() && error.abort_code() == canopen::AbortCode::NoObject =>
+            {
+                Answer::Next
+            }
+            (ClientEvent::Failed { error, .. }, _) => Answer::Failed(GatewayFault::Configure {
+                node: self.id.get(),
+                what: op.what(),
+                index,
+                sub,
+                error,
+            }),
+            (ClientEvent::Uploaded { data, .. }, SdoOp::Check { expect, what, .. }) => {
+                let mut b = [0u8; 4];
+                let len = data.len().min(4);
+                b[..len].copy_from_slice(&data[..len]);
+                let v = u32::from_le_bytes(b);
+                match *expect {
+                    Expect::U32(e) if v != e => Answer::Failed(GatewayFault::Identity {
+                        node: self.id.get(),
+                        what,
+                        index,
+                        sub,
+                        expected: e,
+                        actual: v,
+                    }),
+                    Expect::Profile(p) if (v & 0xFFFF) as u16 != p => {
+                        Answer::Failed(GatewayFault::Identity {
+                            node: self.id.get(),
+                            what,
+                            index,
+                            sub,
+                            expected: u32::from(p),
+                            actual: v & 0xFFFF,
+                        })
+                    }
+                    Expect::ModeDisplay(m) if b[0] as i8 != m => {
+                        let first = *self.first_try.get_or_insert(now);
+                        let waited = now.saturating_duration_since(first);
+                        if waited >= patience {
+                            Answer::Failed(GatewayFault::ModeDisplay {
+                                node: self.id.get(),
+                                expected: m,
+                                actual: b[0] as i8,
+                                waited_ms: waited.as_millis(),
+                            })
+                        } else {
+                            self.retry_at = Some(now + Duration::from_millis(10));
+                            Answer::Retry
+                        }
+                    }
+                    _ => Answer::Next,
+                }
+            }
+            _ => Answer::Next,
+        }
+    }
+
+    /// Starts the plan's current operation.
+    fn send_next(&mut self, now: Instant) {
+        let id = match &self.plan[self.next] {
+            SdoOp::Check { index, sub, .. } => self.sdo.upload(now, *index, *sub),
+            SdoOp::Write {
+                index, sub, data, ..
+            } => self.sdo.download(now, *index, *sub, data),
+        };
+        self.pending = id.ok();
+    }
+}
+
+impl DriveIo {
+    /// The process data of the drive of `chain` as the configuration maps it, and its
+    /// start-up plan.
+    fn build(
+        config: &Config,
+        chain: u8,
+        seq_cfg: SequencerConfig,
+    ) -> Result<(DriveIo, Vec<SdoOp>), String> {
+        let d = config
+            .drive(chain)
+            .ok_or_else(|| format!("no drive for chain {chain}"))?;
+        let node = NodeId::new(d.node_id).ok_or_else(|| format!("node ID {}", d.node_id))?;
+        let set = match d.mode {
+            DriveMode::Csv => &config.canopen.pdo.csv,
+            DriveMode::Cst => &config.canopen.pdo.cst,
+        };
+        let target = match d.mode {
+            DriveMode::Csv => obj::TARGET_VELOCITY,
+            DriveMode::Cst => obj::TARGET_TORQUE,
+        };
+        let rpdo = set
+            .rpdo
+            .iter()
+            .map(|p| Pdo::compile(d.node_id, p, false))
+            .collect::<Result<Vec<_>, _>>()?
+            .into_iter()
+            .find(|p| p.field(obj::CONTROLWORD, 0).is_some() && p.field(target, 0).is_some())
+            .ok_or_else(|| {
+                format!("chain {chain}: no RPDO maps the controlword and 0x{target:04X} together")
+            })?;
+        let tpdos = set
+            .tpdo
+            .iter()
+            .map(|p| Pdo::compile(d.node_id, p, true))
+            .collect::<Result<Vec<_>, _>>()?;
+        let expected = tpdos
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.transmission == 1)
+            .fold(0u8, |m, (i, _)| m | 1 << i);
+        let cw_field = rpdo.field(obj::CONTROLWORD, 0).unwrap_or(0);
+        let target_field = rpdo.field(target, 0).unwrap_or(0);
+        let drive = DriveIo {
+            chain,
+            node,
+            mode: d.mode,
+            cw_field,
+            target_field,
+            status: process::find(&tpdos, obj::STATUSWORD, 0),
+            position: process::find(&tpdos, obj::POSITION_ACTUAL, 0),
+            velocity: process::find(&tpdos, obj::VELOCITY_ACTUAL, 0),
+            torque: process::find(&tpdos, obj::TORQUE_ACTUAL, 0),
+            rpdo,
+            tpdos,
+            expected,
+            received: 0,
+            statusword: 0,
+            position_inc: 0,
+            velocity_inc_s: 0,
+            torque_permille: 0,
+            missed: 0,
+            lost: false,
+            seq: Sequencer::new(seq_cfg),
+            controlword: 0,
+        };
+        let plan = plan::drive_plan(config, chain, node, d.mode, d.vendor_id, d.product_code)?;
+        Ok((drive, plan))
+    }
+}
+
+impl VisionIo {
+    /// The vision node's process data as the configuration maps it, and its node ID.
+    fn build(config: &Config) -> Result<(VisionIo, NodeId), String> {
+        let v = &config.canopen.vision;
+        let vnode = NodeId::new(v.node_id).ok_or_else(|| format!("node ID {}", v.node_id))?;
+        let vt = config
+            .canopen
+            .pdo
+            .vision
+            .tpdo
+            .iter()
+            .map(|p| Pdo::compile(v.node_id, p, true))
+            .collect::<Result<Vec<_>, _>>()?;
+        let vision = VisionIo {
+            y: process::find(&vt, obj::VISION_POSE, 1),
+            z: process::find(&vt, obj::VISION_POSE, 2),
+            beta: process::find(&vt, obj::VISION_POSE, 3),
+            frame: process::find(&vt, obj::VISION_FRAME, 0),
+            tpdos: vt,
+            raw: [0; 3],
+            sample: None,
+        };
+        Ok((vision, vnode))
+    }
+}
+
+/// The motor angle of each chain at the home pose (rad): what the position actual counts from.
+fn home_motor_angles(config: &Config) -> Result<[f64; 4], String> {
+    let geometry = config.geometry_si();
+    let home = geometry
+        .inverse_kinematics(&config.home_pose())
+        .and_then(|z| geometry.motor_angles(&z))
+        .map_err(|e| format!("home pose: {e}"))?;
+    Ok([home[0], home[1], home[2], home[3]])
+}
