@@ -105,7 +105,7 @@ fn cycle_controller_never_allocates() {
     }
 }
 
-/// The law the gateway runs, `run::ControlLaw` (trajectory, vision calibration, the cycle
+/// The law the gateway runs, `control::ControlLaw` (trajectory, vision calibration, the cycle
 /// controller, forward kinematics for the log), allocates nothing per cycle either: through the
 /// calibration hold with a new vision frame every 10th cycle, the ramp, and the motion.
 #[test]

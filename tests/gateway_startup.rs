@@ -4,8 +4,8 @@
 
 use canopen::{Duration, Frame, Instant};
 use hilgate::gateway::{
-    CycleLaw, Gateway, GatewayEvent, GatewayFault, LawError, LawInput, LawOutput, Outcome, Pacing,
-    Phase, Settings,
+    CycleLaw, Gateway, GatewayEvent, GatewayFault, LawInput, LawOutput, Outcome, Pacing, Phase,
+    Settings,
 };
 use hilgate::harness::lockstep::{self, Observer};
 use hilgate_config::{Config, load_default};
@@ -22,11 +22,14 @@ struct Hold {
 }
 
 impl CycleLaw for Hold {
-    fn start(&mut self, input: &LawInput) -> Result<(), LawError> {
+    /// Holding still never fails.
+    type Error = std::convert::Infallible;
+
+    fn start(&mut self, input: &LawInput) -> Result<(), Self::Error> {
         self.started = Some(*input);
         Ok(())
     }
-    fn compute(&mut self, input: &LawInput, out: &mut LawOutput) -> Result<(), LawError> {
+    fn compute(&mut self, input: &LawInput, out: &mut LawOutput) -> Result<(), Self::Error> {
         *out = if self.kick_at.is_some_and(|k| input.cycle >= k) {
             self.kick
         } else {

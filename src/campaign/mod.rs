@@ -222,7 +222,7 @@ pub fn averager(
 ) -> Result<DwellAverager, CampaignError> {
     let trajectory = crate::trajectory::from_config(config)
         .map_err(|e| CampaignError::Trajectory(e.to_string()))?;
-    let lead_s = crate::run::calibration_settings(config).lead_s();
+    let lead_s = crate::control::calibrate::CalibrationSettings::from_config(config).lead_s();
     let windows = Windows::from_plan(&trajectory, settle_s, lead_s)?;
     let latency_us = (config.simulation.vision.latency_ms * 1000.0)
         .round()

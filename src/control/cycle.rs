@@ -8,10 +8,10 @@ use hilgate_config::{Config, ControllerKind};
 use mechanism::nalgebra::{Vector3, Vector4};
 use mechanism::{Dynamics, Geometry, MotorParams, Screw, chain4_force_mode, min_norm};
 
-use super::error::ControlError;
-use super::law::{
+use super::chain_law::{
     ChainController, ChainGains, ChainInternals, ChainReference, ChainState, target_velocity_rad_s,
 };
+use super::error::ControlError;
 use super::observer::{ChainObserver, ObserverEstimate, ObserverSettings};
 use super::redundant::{Chain4Command, RedundantDrive};
 use crate::trajectory::{MotionLimits, PoseJet, SliderJets, Trajectory, slider_jets_at};

@@ -42,19 +42,22 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod calibrate;
+mod chain_law;
+mod control_law;
 mod cycle;
 mod error;
-mod law;
 mod observer;
 mod redundant;
 mod shunting;
 
-pub use cycle::{CycleController, CycleInput, CycleOutput, CycleSettings, ReferenceWindow};
-pub use error::ControlError;
-pub use law::{
+pub use chain_law::{
     ChainController, ChainGains, ChainInternals, ChainReference, ChainState, PaperFilter,
     command_from_velocity, target_velocity_rad_s,
 };
+pub use control_law::{ControlLaw, LawError};
+pub use cycle::{CycleController, CycleInput, CycleOutput, CycleSettings, ReferenceWindow};
+pub use error::ControlError;
 pub use observer::{ChainObserver, ObserverEstimate, ObserverSettings};
 pub use redundant::{Chain4Command, RedundantDrive, torque_permille};
 pub use shunting::{ShuntingNeuron, ShuntingParams};

@@ -9,8 +9,8 @@ use hilgate_config::DriveMode;
 
 use super::process::{self, Pdo, Slot};
 use super::{
-    CycleLaw, CycleRecord, DriveSample, Gateway, GatewayEvent, GatewayFault, LawInput, LawOutput,
-    Outcome, Pacing, Phase, PoseSample,
+    CycleLaw, CycleRecord, DriveSample, Gateway, GatewayEvent, GatewayFault, LawFault, LawInput,
+    LawOutput, Outcome, Pacing, Phase, PoseSample,
 };
 
 /// A drive's process data and CiA 402 sequencer.
@@ -293,7 +293,7 @@ impl<L: CycleLaw> Gateway<L> {
                         self.request_stop(now);
                     }
                 }
-                Err(e) => self.fault(now, GatewayFault::Law(e)),
+                Err(e) => self.fault(now, GatewayFault::Law(LawFault::new(e))),
             }
         }
     }
@@ -306,7 +306,7 @@ impl<L: CycleLaw> Gateway<L> {
         }
         let motion_cycle = Some(self.motion_cycle);
         if let Err(e) = self.law.compute(input, output) {
-            self.fault(now, GatewayFault::Law(e));
+            self.fault(now, GatewayFault::Law(LawFault::new(e)));
             *output = LawOutput::default();
         } else {
             self.check_limits(now, input, output);

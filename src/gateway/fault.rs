@@ -3,7 +3,7 @@
 use canopen::cia402::State;
 use canopen::sdo::SdoError;
 
-use super::law::LawError;
+use super::law_seam::LawFault;
 
 /// A fault that ended (or prevented) a run. Start-up faults leave every drive disabled; faults
 /// in the cycle quick-stop every drive first.
@@ -78,8 +78,9 @@ pub enum GatewayFault {
     },
     #[error("node {node}: no TPDO for {cycles} consecutive cycles (safety.max_missed_tpdo_cycles)")]
     MissedTpdo { node: u8, cycles: u32 },
+    /// The control law refused to start or to go on (its own error, behind the seam).
     #[error("{0}")]
-    Law(#[from] LawError),
+    Law(#[from] LawFault),
     #[error("node {node}: drive did not reach a safe state within {waited_ms} ms")]
     SafeStateTimeout { node: u8, waited_ms: u64 },
     #[error("CAN bus: {0}")]

@@ -7,7 +7,7 @@ use canopen::{Duration, Instant, NodeId};
 use hilgate_config::Config;
 
 use super::fault::GatewayFault;
-use super::law::{LawInput, LawOutput};
+use super::law_seam::{LawInput, LawOutput};
 
 /// How the cycle is paced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -37,7 +37,7 @@
 mod cycle;
 mod fault;
 mod io;
-pub mod law;
+mod law_seam;
 mod plan;
 mod process;
 mod safety;
@@ -45,7 +45,7 @@ mod startup;
 
 pub use fault::GatewayFault;
 pub use io::{CycleRecord, GatewayEvent, GatewayStats, Outcome, Pacing, Phase, Settings};
-pub use law::{ChainTrace, CycleLaw, DriveSample, LawError, LawInput, LawOutput, PoseSample};
+pub use law_seam::{ChainTrace, CycleLaw, DriveSample, LawFault, LawInput, LawOutput, PoseSample};
 pub use process::DriveUnits;
 
 use canopen::cia402::ShutdownKind;

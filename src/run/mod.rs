@@ -10,8 +10,6 @@
 //! `run.mcap` (docs/mcap.md); `hilgate run` then adds the figures (docs/plots.md), for which
 //! [`comparison_plan`] gives the second run.
 
-pub mod calibrate;
-pub mod law;
 mod sink;
 pub mod summary;
 
@@ -24,10 +22,11 @@ use canopen::{Duration, Instant};
 use hilgate_config::Config;
 use serde::Serialize;
 
+pub use crate::control::ControlLaw;
 use crate::control::CycleController;
+use crate::control::calibrate::CalibrationSettings;
 use crate::gateway::{Gateway, GatewayStats, Outcome, Pacing, Settings};
 use crate::harness::{lockstep, realtime};
-pub use law::ControlLaw;
 pub use sink::{RunSink, TRACE_GAP_CODE};
 use summary::{ChainStats, PoseErrors, SummaryBuilder};
 
@@ -110,22 +109,6 @@ pub enum RunError {
     Transport(String),
 }
 
-/// Vision frames of the first 0.25 s of the calibration hold are not used (latency, the drives
-/// settling after enabling).
-const CALIBRATION_SETTLE_S: f64 = 0.25;
-/// The calibrated offsets ramp in over this long, at rest.
-const CALIBRATION_RAMP_S: f64 = 0.5;
-
-/// The vision calibration before the motion, as `config` asks for it.
-pub fn calibration_settings(config: &Config) -> calibrate::CalibrationSettings {
-    calibrate::CalibrationSettings {
-        hold_s: config.controller.vision_calibration_s,
-        settle_s: CALIBRATION_SETTLE_S.min(0.5 * config.controller.vision_calibration_s),
-        ramp_s: CALIBRATION_RAMP_S,
-        max_offset_m: config.controller.vision_calibration_max_mm * 1e-3,
-    }
-}
-
 /// Builds the gateway (controller, trajectory checked against the workspace and limits).
 pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
     let config = &plan.config;
@@ -134,7 +117,7 @@ pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
     let controller =
         CycleController::from_config(config).map_err(|e| RunError::Setup(e.to_string()))?;
     let cycle_s = f64::from(config.canopen.cycle_us) * 1e-6;
-    let calibration = calibration_settings(config);
+    let calibration = CalibrationSettings::from_config(config);
     let law = ControlLaw::new(
         controller,
         trajectory,

@@ -7,10 +7,37 @@ use std::f64::consts::TAU;
 use mechanism::Geometry;
 use mechanism::nalgebra::Vector3;
 
-use super::calibrate::{CalibrationSettings, VisionCalibration};
-use crate::control::{CycleController, CycleInput, ReferenceWindow};
-use crate::gateway::{ChainTrace, CycleLaw, LawError, LawInput, LawOutput};
+use mechanism::ForwardError;
+
+use super::calibrate::{CalibrationError, CalibrationSettings, VisionCalibration};
+use super::{ControlError, CycleController, CycleInput, ReferenceWindow};
+use crate::gateway::{ChainTrace, CycleLaw, LawInput, LawOutput};
 use crate::trajectory::{Plan, Stoppable, Trajectory};
+
+/// Why [`ControlLaw`] refused to start or to go on.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum LawError {
+    /// The mechanism is not where the trajectory starts.
+    #[error(
+        "the mechanism is at y = {actual_mm:.3?} mm (y, z) / beta = {actual_beta_deg:.3} deg, but the \
+         trajectory starts {offset_mm:.3} mm away (limit {limit_mm} mm): move it to the start pose first"
+    )]
+    StartOffset {
+        actual_mm: [f64; 2],
+        actual_beta_deg: f64,
+        offset_mm: f64,
+        limit_mm: f64,
+    },
+    /// The measured sliders give no pose (forward kinematics failed).
+    #[error("no pose for the measured slider positions: {0}")]
+    Pose(ForwardError),
+    /// The reference or the model failed (outside the workspace, singular).
+    #[error("control law failed at cycle {cycle}: {error}")]
+    Compute { cycle: u64, error: ControlError },
+    /// The calibration before the motion failed (the message names the key).
+    #[error(transparent)]
+    Calibration(#[from] CalibrationError),
+}
 
 /// The controller of the configuration, following a planned trajectory.
 #[derive(Debug)]
@@ -91,13 +118,15 @@ impl ControlLaw {
         let pose = self
             .geometry
             .forward_kinematics(&z)
-            .map_err(|e| LawError::Pose(e.to_string()))?;
+            .map_err(LawError::Pose)?;
         Ok([pose.y, pose.z, pose.beta])
     }
 }
 
 impl CycleLaw for ControlLaw {
-    fn start(&mut self, input: &LawInput) -> Result<(), LawError> {
+    type Error = LawError;
+
+    fn start(&mut self, input: &LawInput) -> Result<(), Self::Error> {
         let m = self.measured_pose(input)?;
         let q0 = self.trajectory.sample(0.0).q;
         // Offset in the Y-Z plane, with beta counted as the arc of the platform joint r3.
@@ -124,7 +153,7 @@ impl CycleLaw for ControlLaw {
         Ok(())
     }
 
-    fn compute(&mut self, input: &LawInput, out: &mut LawOutput) -> Result<(), LawError> {
+    fn compute(&mut self, input: &LawInput, out: &mut LawOutput) -> Result<(), Self::Error> {
         let k = input.cycle;
         let raw = [
             input.drives[0].position_rad,
@@ -156,10 +185,7 @@ impl CycleLaw for ControlLaw {
                 },
                 &reference,
             )
-            .map_err(|e| LawError::Compute {
-                cycle: k,
-                reason: e.to_string(),
-            })?;
+            .map_err(|error| LawError::Compute { cycle: k, error })?;
         let to_rad = TAU / self.geometry.pitch;
         out.velocity_rad_s = step.target_velocity_rad_s;
         out.torque_nm = step.chain4.torque_nm;

@@ -2,8 +2,11 @@
 //!
 //! The gateway owns the bus, the drives' state machines and the drive units; the law sees SI
 //! quantities of the motors (rad, rad/s, N m) and answers with the commands for the next
-//! interval. `control::CycleController` implements it with the paper's controllers; tests
-//! implement it with scripted laws.
+//! interval. `control::ControlLaw` implements it with the paper's controllers; tests
+//! implement it with scripted laws. The law brings its own error type
+//! ([`CycleLaw::Error`]); the gateway keeps it, unnamed, in a [`LawFault`].
+
+use std::sync::Arc;
 
 /// What one drive reported at this cycle's SYNC, in motor units.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -81,39 +84,18 @@ pub struct ChainTrace {
     pub force_n: f64,
 }
 
-/// Why the law refused to start or to go on.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum LawError {
-    /// The mechanism is not where the trajectory starts.
-    #[error(
-        "the mechanism is at y = {actual_mm:.3?} mm (y, z) / beta = {actual_beta_deg:.3} deg, but the \
-         trajectory starts {offset_mm:.3} mm away (limit {limit_mm} mm): move it to the start pose first"
-    )]
-    StartOffset {
-        actual_mm: [f64; 2],
-        actual_beta_deg: f64,
-        offset_mm: f64,
-        limit_mm: f64,
-    },
-    /// The measured sliders give no pose (forward kinematics failed).
-    #[error("no pose for the measured slider positions: {0}")]
-    Pose(String),
-    /// The reference or the model failed (outside the workspace, singular).
-    #[error("control law failed at cycle {cycle}: {reason}")]
-    Compute { cycle: u64, reason: String },
-    /// The calibration before the motion failed (the message names the key).
-    #[error(transparent)]
-    Calibration(#[from] crate::run::calibrate::CalibrationError),
-}
-
 /// A control law driven by the gateway's cycle.
 pub trait CycleLaw {
+    /// Why the law refuses to start or to go on; it ends the run as
+    /// [`GatewayFault::Law`](super::GatewayFault::Law), its message unchanged.
+    type Error: std::error::Error + Send + Sync + 'static;
+
     /// Called once, when all drives are enabled, with their first values. May refuse, e.g. when
     /// the mechanism is not at the trajectory's start.
-    fn start(&mut self, input: &LawInput) -> Result<(), LawError>;
+    fn start(&mut self, input: &LawInput) -> Result<(), Self::Error>;
 
     /// Computes the commands of the next interval. Called once per SYNC; must not allocate.
-    fn compute(&mut self, input: &LawInput, out: &mut LawOutput) -> Result<(), LawError>;
+    fn compute(&mut self, input: &LawInput, out: &mut LawOutput) -> Result<(), Self::Error>;
 
     /// True once the trajectory is over (or a requested stop has brought the reference to
     /// rest): the gateway then disables the drives.
@@ -122,4 +104,60 @@ pub trait CycleLaw {
     /// A controlled stop from motion cycle `cycle` on: bring the reference to rest within
     /// `ramp_s` seconds (smoothly), keep controlling, then report [`finished`](Self::finished).
     fn request_stop(&mut self, cycle: u64, ramp_s: f64);
+}
+
+/// A law's error as the gateway keeps it: the law's own error (any [`CycleLaw::Error`]),
+/// shared, so that the fault can be cloned and sent to the shell. Displays as the law's error.
+#[derive(Debug, Clone)]
+pub struct LawFault(Arc<dyn std::error::Error + Send + Sync>);
+
+impl LawFault {
+    /// Keeps `error` (one allocation, at the fault).
+    pub fn new<E: std::error::Error + Send + Sync + 'static>(error: E) -> Self {
+        LawFault(Arc::new(error))
+    }
+
+    /// The law's error, if it is an `E`.
+    pub fn downcast_ref<E: std::error::Error + 'static>(&self) -> Option<&E> {
+        self.0.downcast_ref::<E>()
+    }
+}
+
+impl std::fmt::Display for LawFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl std::error::Error for LawFault {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.0.source()
+    }
+}
+
+/// Two faults are equal when they are the same error or say the same.
+impl PartialEq for LawFault {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.0, &other.0) || self.0.to_string() == other.0.to_string()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, PartialEq, thiserror::Error)]
+    #[error("scripted law refused at cycle {0}")]
+    struct Refused(u64);
+
+    #[test]
+    fn a_law_fault_says_what_the_law_said_and_gives_the_error_back() {
+        let f = LawFault::new(Refused(7));
+        assert_eq!(f.to_string(), "scripted law refused at cycle 7");
+        assert_eq!(f.downcast_ref::<Refused>(), Some(&Refused(7)));
+        assert!(f.downcast_ref::<std::fmt::Error>().is_none());
+        assert_eq!(f.clone(), f);
+        assert_eq!(f, LawFault::new(Refused(7)));
+        assert_ne!(f, LawFault::new(Refused(8)));
+    }
 }

@@ -43,7 +43,25 @@ pub struct CalibrationSettings {
     pub max_offset_m: f64,
 }
 
+/// Vision frames of the first 0.25 s of the calibration hold are not used (latency, the drives
+/// settling after enabling).
+const CALIBRATION_SETTLE_S: f64 = 0.25;
+/// The calibrated offsets ramp in over this long, at rest.
+const CALIBRATION_RAMP_S: f64 = 0.5;
+
 impl CalibrationSettings {
+    /// The vision calibration before the motion, as `config` asks for it
+    /// (`controller.vision_calibration_s`, `controller.vision_calibration_max_mm`).
+    #[must_use]
+    pub fn from_config(config: &hilgate_config::Config) -> Self {
+        CalibrationSettings {
+            hold_s: config.controller.vision_calibration_s,
+            settle_s: CALIBRATION_SETTLE_S.min(0.5 * config.controller.vision_calibration_s),
+            ramp_s: CALIBRATION_RAMP_S,
+            max_offset_m: config.controller.vision_calibration_max_mm * 1e-3,
+        }
+    }
+
     /// How long the motion waits for the calibration (s): hold plus ramp, 0 when off.
     #[must_use]
     pub fn lead_s(&self) -> f64 {
