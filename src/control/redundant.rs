@@ -84,11 +84,12 @@ impl RedundantDrive {
     }
 
     /// `Kc = p / (2 pi eta Kt)` (A/N).
-    #[must_use]
-    pub fn kc(&self) -> f64 {
-        self.screw
-            .kc(self.torque_constant_nm_per_a)
-            .unwrap_or(f64::NAN)
+    ///
+    /// # Errors
+    /// [`ControlError::Motor`] for an invalid screw or torque constant (a drive built by
+    /// [`new`](Self::new) has neither, unless its public fields were changed since).
+    pub fn kc(&self) -> Result<f64, ControlError> {
+        Ok(self.screw.kc(self.torque_constant_nm_per_a)?)
     }
 
     /// The CST command for the force `f4` (N) and the desired motor acceleration
@@ -149,9 +150,10 @@ mod tests {
         let motor = MotorParams::paper();
         let drive = RedundantDrive::new(&motor, Screw::default(), 3.0).unwrap();
         // Kc = 0.004 / (2 pi 0.9 1.005) = 7.04e-4 A/N.
-        assert!((drive.kc() - 7.038e-4).abs() < 1e-6, "{}", drive.kc());
+        let kc = drive.kc().unwrap();
+        assert!((kc - 7.038e-4).abs() < 1e-6, "{kc}");
         let c = drive.command(100.0, 0.0).unwrap();
-        assert!((c.current_a - 100.0 * drive.kc()).abs() < 1e-12);
+        assert!((c.current_a - 100.0 * kc).abs() < 1e-12);
         assert_eq!(c.torque_permille, 24); // 0.0707 N m of 3 N m
         let c = drive.command(0.0, 771.0).unwrap();
         assert!((c.inertia_torque_nm - 245.2).abs() < 0.1);
@@ -163,5 +165,15 @@ mod tests {
         assert!(c.saturated && c.torque_permille == i16::MAX);
         assert_eq!(torque_permille(f64::NAN, 3.0), (0, true));
         assert_eq!(torque_permille(-1e9, 3.0), (i16::MIN, true));
+    }
+
+    #[test]
+    fn kc_of_a_drive_with_a_broken_torque_constant_is_an_error_not_nan() {
+        let motor = MotorParams::paper();
+        let mut drive = RedundantDrive::new(&motor, Screw::default(), 3.0).unwrap();
+        drive.torque_constant_nm_per_a = 0.0;
+        let e = drive.kc().unwrap_err();
+        assert!(matches!(e, ControlError::Motor(_)), "{e:?}");
+        assert!(e.to_string().starts_with("motor model: "), "{e}");
     }
 }

@@ -3,6 +3,7 @@
 //! [`CycleRecord`], [`GatewayStats`]) and how the run ended ([`Outcome`]).
 
 use canopen::sdo::ClientConfig;
+use canopen::wire::emcy::ErrorCode;
 use canopen::{Duration, Instant, NodeId};
 use hilgate_config::Config;
 
@@ -88,12 +89,31 @@ pub enum GatewayEvent {
     /// Something worth a line in the log that does not stop the run.
     Warning {
         at: Instant,
-        text: String,
+        warning: Warning,
     },
     Finished {
         at: Instant,
         outcome: Outcome,
     },
+}
+
+/// Something worth a line in the log that does not stop the run; its [`Display`] is that
+/// line (the shell formats it, outside the cycle).
+///
+/// [`Display`]: std::fmt::Display
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Warning {
+    /// An emergency outside the motion (start-up, enable, stopping): no fault, only logged.
+    Emergency { node: NodeId, code: ErrorCode },
+}
+
+impl std::fmt::Display for Warning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Warning::Emergency { node, code } => write!(f, "EMCY from node {node}: {code}"),
+        }
+    }
 }
 
 /// Counters of the whole run.
@@ -157,5 +177,24 @@ impl Settings {
             master_node: NodeId::new(co.master_node_id).unwrap_or(NodeId::new(127).expect("127")),
             lockstep_tpdo_timeout: Duration::from_secs(2),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_emergency_warning_reads_as_the_log_line() {
+        let node = NodeId::new(3).unwrap();
+        let w = Warning::Emergency {
+            node,
+            code: ErrorCode::from(0x2310),
+        };
+        // The /events text of the log, as it was when the cycle formatted it.
+        assert_eq!(
+            w.to_string(),
+            "EMCY from node 3: 0x2310 (continuous over-current)"
+        );
     }
 }

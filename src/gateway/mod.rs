@@ -35,6 +35,7 @@
 //! the transport's latency: over the in-memory bus, over vcan and on replay.
 
 mod cycle;
+mod error;
 mod fault;
 mod io;
 mod law_seam;
@@ -43,8 +44,9 @@ mod process;
 mod safety;
 mod startup;
 
+pub use error::SetupError;
 pub use fault::GatewayFault;
-pub use io::{CycleRecord, GatewayEvent, GatewayStats, Outcome, Pacing, Phase, Settings};
+pub use io::{CycleRecord, GatewayEvent, GatewayStats, Outcome, Pacing, Phase, Settings, Warning};
 pub use law_seam::{ChainTrace, CycleLaw, DriveSample, LawFault, LawInput, LawOutput, PoseSample};
 pub use process::DriveUnits;
 
@@ -220,8 +222,8 @@ impl<L: CycleLaw> Gateway<L> {
         let _ = self.events.push_back(ev);
     }
 
-    pub(super) fn warn(&mut self, now: Instant, text: String) {
-        self.emit(GatewayEvent::Warning { at: now, text });
+    pub(super) fn warn(&mut self, now: Instant, warning: Warning) {
+        self.emit(GatewayEvent::Warning { at: now, warning });
     }
 
     pub(super) fn set_phase(&mut self, now: Instant, phase: Phase) {

@@ -6,6 +6,8 @@ use canopen::NodeId;
 use canopen::pdo::{MappingEntry, PdoCobId, PdoConfig as PdoSetup, PdoId, TransmissionType};
 use hilgate_config::{Config, DriveMode, PdoSet};
 
+use super::SetupError;
+
 /// What an upload must show.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Expect {
@@ -102,7 +104,7 @@ pub(crate) fn interpolation_period(cycle_us: u32) -> (u8, i8) {
 
 /// The SDO writes that set up all four RPDOs and TPDOs of a node for `set`: the configured
 /// ones by the reconfiguration procedure, the others destroyed.
-fn pdo_writes(node: NodeId, set: &PdoSet, ops: &mut Vec<SdoOp>) -> Result<(), String> {
+fn pdo_writes(node: NodeId, set: &PdoSet, ops: &mut Vec<SdoOp>) -> Result<(), SetupError> {
     for (tx, list) in [(false, &set.rpdo), (true, &set.tpdo)] {
         for number in 1..=4u8 {
             let id = if tx {
@@ -123,10 +125,15 @@ fn pdo_writes(node: NodeId, set: &PdoSet, ops: &mut Vec<SdoOp>) -> Result<(), St
                             bits: e.bits,
                         })
                         .collect();
+                    let refused = |error| SetupError::PdoSetup {
+                        node: node.get(),
+                        pdo: id,
+                        error,
+                    };
                     let setup = PdoSetup::new(id, cob, TransmissionType::from_u8(p.transmission))
                         .with_mapping(&entries)
-                        .map_err(|e| e.to_string())?;
-                    setup.validate().map_err(|e| e.to_string())?;
+                        .map_err(refused)?;
+                    setup.validate().map_err(refused)?;
                     for w in setup.writes() {
                         ops.push(SdoOp::write(w.index, w.sub, w.data(), "PDO configuration"));
                     }
@@ -190,7 +197,7 @@ pub(crate) fn drive_plan(
     mode: DriveMode,
     vendor: u32,
     product: u32,
-) -> Result<Vec<SdoOp>, String> {
+) -> Result<Vec<SdoOp>, SetupError> {
     let mut ops = Vec::new();
     identity(vendor, product, Some(402), &mut ops);
     let set = match mode {
@@ -245,7 +252,7 @@ pub(crate) fn drive_plan(
 }
 
 /// The start-up plan of the vision node.
-pub(crate) fn vision_plan(config: &Config, node: NodeId) -> Result<Vec<SdoOp>, String> {
+pub(crate) fn vision_plan(config: &Config, node: NodeId) -> Result<Vec<SdoOp>, SetupError> {
     let v = &config.canopen.vision;
     let mut ops = Vec::new();
     identity(v.vendor_id, v.product_code, None, &mut ops);

@@ -7,6 +7,8 @@ use canopen::pdo::{CompiledMapping, MappingEntry};
 use canopen::{CanId, Frame};
 use hilgate_config::{Config, PdoConfig};
 
+use super::SetupError;
+
 /// Objects the cycle reads and writes.
 pub(crate) mod obj {
     pub(crate) const CONTROLWORD: u16 = 0x6040;
@@ -41,7 +43,7 @@ pub(crate) struct Pdo {
 }
 
 impl Pdo {
-    pub(crate) fn compile(node: u8, p: &PdoConfig, tx: bool) -> Result<Pdo, String> {
+    pub(crate) fn compile(node: u8, p: &PdoConfig, tx: bool) -> Result<Pdo, SetupError> {
         let cob = p.cob_id(node, tx);
         let entries: Vec<MappingEntry> = p
             .map
@@ -54,7 +56,11 @@ impl Pdo {
             .collect();
         let mapping =
             CompiledMapping::from_typed(entries.iter().map(|e| (*e, data_type(e.index, e.sub))))
-                .map_err(|e| format!("node {node} PDO {}: {e}", p.number))?;
+                .map_err(|error| SetupError::PdoMapping {
+                    node,
+                    pdo: p.number,
+                    error,
+                })?;
         Ok(Pdo {
             cob,
             transmission: p.transmission,

@@ -12,7 +12,9 @@ use canopen::od::Value;
 use hilgate_config::DriveMode;
 
 use super::process;
-use super::{CycleLaw, Gateway, GatewayEvent, GatewayFault, LawInput, LawOutput, Outcome, Phase};
+use super::{
+    CycleLaw, Gateway, GatewayEvent, GatewayFault, LawInput, LawOutput, Outcome, Phase, Warning,
+};
 
 impl<L: CycleLaw> Gateway<L> {
     /// The end of the run: the network left quiet, the outcome reported.
@@ -131,7 +133,13 @@ impl<L: CycleLaw> Gateway<L> {
                         },
                     );
                 } else {
-                    self.warn(now, format!("EMCY from node {}: {}", emcy.node, emcy.code));
+                    self.warn(
+                        now,
+                        Warning::Emergency {
+                            node: emcy.node,
+                            code: emcy.code,
+                        },
+                    );
                 }
             }
         }

@@ -13,7 +13,9 @@ use hilgate_config::{Config, DriveMode};
 use super::cycle::{DriveIo, VisionIo, mode_of};
 use super::plan::{self, Expect, SdoOp};
 use super::process::{self, DriveUnits, Pdo, obj};
-use super::{CycleLaw, Gateway, GatewayEvent, GatewayFault, GatewayStats, Phase, Settings};
+use super::{
+    CycleLaw, Gateway, GatewayEvent, GatewayFault, GatewayStats, Phase, Settings, SetupError,
+};
 
 /// A node and its start-up plan.
 #[derive(Debug)]
@@ -47,7 +49,7 @@ impl NodeSlot {
 
 impl<L: CycleLaw> Gateway<L> {
     /// A gateway for the network of `config`, running `law`. Allocates its tables here, once.
-    pub fn new(config: &Config, settings: Settings, law: L) -> Result<Self, String> {
+    pub fn new(config: &Config, settings: Settings, law: L) -> Result<Self, SetupError> {
         let seq_cfg = SequencerConfig {
             attempt_timeout: settings.enable_timeout,
             mode_timeout: settings.enable_timeout,
@@ -68,7 +70,10 @@ impl<L: CycleLaw> Gateway<L> {
         ));
         let mut nmt = NmtMaster::default();
         for n in &nodes {
-            nmt.track(n.id).map_err(|e| e.to_string())?;
+            nmt.track(n.id).map_err(|error| SetupError::Track {
+                node: n.id.get(),
+                error,
+            })?;
         }
         let hb_tx = HeartbeatProducer::new(settings.master_node, settings.heartbeat_period);
         let home_rad = home_motor_angles(config)?;
@@ -330,11 +335,9 @@ impl DriveIo {
         config: &Config,
         chain: u8,
         seq_cfg: SequencerConfig,
-    ) -> Result<(DriveIo, Vec<SdoOp>), String> {
-        let d = config
-            .drive(chain)
-            .ok_or_else(|| format!("no drive for chain {chain}"))?;
-        let node = NodeId::new(d.node_id).ok_or_else(|| format!("node ID {}", d.node_id))?;
+    ) -> Result<(DriveIo, Vec<SdoOp>), SetupError> {
+        let d = config.drive(chain).ok_or(SetupError::NoDrive { chain })?;
+        let node = NodeId::new(d.node_id).ok_or(SetupError::NodeId { node_id: d.node_id })?;
         let set = match d.mode {
             DriveMode::Csv => &config.canopen.pdo.csv,
             DriveMode::Cst => &config.canopen.pdo.cst,
@@ -350,9 +353,7 @@ impl DriveIo {
             .collect::<Result<Vec<_>, _>>()?
             .into_iter()
             .find(|p| p.field(obj::CONTROLWORD, 0).is_some() && p.field(target, 0).is_some())
-            .ok_or_else(|| {
-                format!("chain {chain}: no RPDO maps the controlword and 0x{target:04X} together")
-            })?;
+            .ok_or(SetupError::NoCommandRpdo { chain, target })?;
         let tpdos = set
             .tpdo
             .iter()
@@ -395,9 +396,9 @@ impl DriveIo {
 
 impl VisionIo {
     /// The vision node's process data as the configuration maps it, and its node ID.
-    fn build(config: &Config) -> Result<(VisionIo, NodeId), String> {
+    fn build(config: &Config) -> Result<(VisionIo, NodeId), SetupError> {
         let v = &config.canopen.vision;
-        let vnode = NodeId::new(v.node_id).ok_or_else(|| format!("node ID {}", v.node_id))?;
+        let vnode = NodeId::new(v.node_id).ok_or(SetupError::NodeId { node_id: v.node_id })?;
         let vt = config
             .canopen
             .pdo
@@ -420,11 +421,11 @@ impl VisionIo {
 }
 
 /// The motor angle of each chain at the home pose (rad): what the position actual counts from.
-fn home_motor_angles(config: &Config) -> Result<[f64; 4], String> {
+fn home_motor_angles(config: &Config) -> Result<[f64; 4], SetupError> {
     let geometry = config.geometry_si();
     let home = geometry
         .inverse_kinematics(&config.home_pose())
         .and_then(|z| geometry.motor_angles(&z))
-        .map_err(|e| format!("home pose: {e}"))?;
+        .map_err(SetupError::HomePose)?;
     Ok([home[0], home[1], home[2], home[3]])
 }

@@ -33,7 +33,7 @@ pub struct RtOptions {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RtSetup {
     /// The SCHED_FIFO priority in force, or why not.
-    pub fifo: Result<u8, String>,
+    pub fifo: Result<u8, FifoError>,
     /// Whether pinning to the requested CPU worked.
     pub pinned: Option<bool>,
 }
@@ -41,7 +41,7 @@ pub struct RtSetup {
 /// Applies [`RtOptions`] to the calling thread.
 pub fn apply(options: &RtOptions) -> RtSetup {
     let fifo = match options.fifo_priority {
-        None => Err("not requested".to_string()),
+        None => Err(FifoError::NotRequested),
         Some(p) => set_fifo(p),
     };
     let pinned = options.cpu.map(|cpu| {
@@ -52,20 +52,48 @@ pub fn apply(options: &RtOptions) -> RtSetup {
     RtSetup { fifo, pinned }
 }
 
-fn set_fifo(priority: u8) -> Result<u8, String> {
+/// Why the real-time thread runs without SCHED_FIFO.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FifoError {
+    /// [`RtOptions::fifo_priority`] was `None`.
+    #[error("not requested")]
+    NotRequested,
+    /// The priority is outside what the platform accepts.
+    #[error("priority {priority} is outside the range the platform accepts")]
+    Priority { priority: u8 },
+    /// The OS refused the policy (on Linux `error` is `OS(errno)`, EPERM without the right).
+    #[error("SCHED_FIFO refused ({error:?}); run as root or grant CAP_SYS_NICE")]
+    Refused { error: thread_priority::Error },
+}
+
+impl FifoError {
+    /// The OS error code (errno on Linux) of a refusal.
+    #[must_use]
+    pub fn os_error(&self) -> Option<i32> {
+        match self {
+            FifoError::Refused {
+                error: thread_priority::Error::OS(code),
+            } => Some(*code),
+            _ => None,
+        }
+    }
+}
+
+fn set_fifo(priority: u8) -> Result<u8, FifoError> {
     use thread_priority::{
         RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
         set_thread_priority_and_policy, thread_native_id,
     };
-    let value =
-        ThreadPriorityValue::try_from(priority.clamp(1, 99)).map_err(|e| format!("{e:?}"))?;
+    let clamped = priority.clamp(1, 99);
+    let value = ThreadPriorityValue::try_from(clamped)
+        .map_err(|_| FifoError::Priority { priority: clamped })?;
     set_thread_priority_and_policy(
         thread_native_id(),
         ThreadPriority::Crossplatform(value),
         ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
     )
     .map(|()| priority)
-    .map_err(|e| format!("SCHED_FIFO refused ({e:?}); run as root or grant CAP_SYS_NICE"))
+    .map_err(|error| FifoError::Refused { error })
 }
 
 /// Counters the real-time loop shares with the other side.
@@ -226,4 +254,30 @@ pub fn stop_flag() -> std::io::Result<Arc<AtomicBool>> {
         signal_hook::flag::register(sig, Arc::clone(&flag))?;
     }
     Ok(flag)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_refused_fifo_keeps_the_os_error_and_says_what_to_grant() {
+        let e = FifoError::Refused {
+            error: thread_priority::Error::OS(1),
+        };
+        assert_eq!(e.os_error(), Some(1));
+        assert_eq!(
+            e.to_string(),
+            "SCHED_FIFO refused (OS(1)); run as root or grant CAP_SYS_NICE"
+        );
+        assert_eq!(FifoError::NotRequested.to_string(), "not requested");
+        assert_eq!(FifoError::NotRequested.os_error(), None);
+    }
+
+    #[test]
+    fn no_fifo_priority_is_not_requested() {
+        let setup = apply(&RtOptions::default());
+        assert_eq!(setup.fifo, Err(FifoError::NotRequested));
+        assert_eq!(setup.pinned, None);
+    }
 }

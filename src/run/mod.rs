@@ -131,7 +131,7 @@ pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
     settings.max_motion_cycles = plan
         .duration_s
         .map(|d| ((d + lead_s) / cycle_s).round() as u64);
-    Gateway::new(config, settings, law).map_err(RunError::Setup)
+    Gateway::new(config, settings, law).map_err(|e| RunError::Setup(e.to_string()))
 }
 
 pub(crate) fn logger(

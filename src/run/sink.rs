@@ -112,8 +112,8 @@ impl RunSink {
             GatewayEvent::DriveEnabled { at, chain } => {
                 self.text(*at, Level::Info, 4, &format!("chain {chain} enabled"))
             }
-            GatewayEvent::Warning { at, text } => {
-                self.text(*at, Level::Warn, 10, text);
+            GatewayEvent::Warning { at, warning } => {
+                self.text(*at, Level::Warn, 10, &warning.to_string());
             }
             GatewayEvent::Finished { at, outcome } => {
                 let (level, text) = match outcome {
