@@ -186,9 +186,10 @@ pub struct DwellAverager {
 }
 
 impl DwellAverager {
-    /// An averager over `windows`; a cycle of `cycle_us`, a vision latency of `latency_us`.
+    /// An averager over `windows`; a cycle of `cycle`, a vision latency of `latency_us`.
     #[must_use]
-    pub fn new(windows: Windows, cycle_us: u64, latency_us: u64) -> Self {
+    pub fn new(windows: Windows, cycle: canopen::Duration, latency_us: u64) -> Self {
+        let cycle_us = cycle.as_micros();
         let sums = vec![Sums::default(); windows.windows().len()];
         Self {
             windows,
@@ -332,7 +333,7 @@ mod tests {
     fn samples_count_by_capture_time_and_average() {
         let w = Windows::from_plan(&plan(1.0, 1), 0.3, 0.0).unwrap();
         let first = w.windows()[0];
-        let mut a = DwellAverager::new(w, 2000, 10_000);
+        let mut a = DwellAverager::new(w, canopen::Duration::from_micros(2000), 10_000);
         // Arrives inside the window but was captured before it: not counted.
         a.add_measured(first.from_us + 5_000, [9.0, 9.0, 9.0]);
         // Captured at the window's start and just before its end: counted.

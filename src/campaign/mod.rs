@@ -229,7 +229,7 @@ pub fn averager(
         .max(0.0) as u64;
     Ok(DwellAverager::new(
         windows,
-        u64::from(config.canopen.cycle_us),
+        config.canopen.cycle(),
         latency_us,
     ))
 }
@@ -308,13 +308,13 @@ pub fn execute(
 ) -> Result<CampaignResult, CampaignError> {
     let started = WallInstant::now();
     let paper = PaperTable::embedded()?;
-    let cycle_us = u64::from(plan.config.canopen.cycle_us);
+    let cycle = plan.config.canopen.cycle();
     let mut averagers = Vec::new();
     let mut total_cycles = 0u64;
     for &kind in &plan.controllers {
         let config = plan.controller_config(kind);
         let averager = averager(&config, plan.settle_s)?;
-        total_cycles += averager.windows_end_us() / cycle_us;
+        total_cycles += averager.windows_end_us() / cycle.as_micros();
         averagers.push(averager);
     }
     std::fs::create_dir_all(&plan.folder).map_err(|source| CampaignError::Folder {
@@ -323,7 +323,7 @@ pub fn execute(
     })?;
     let counters: Vec<Arc<AtomicU64>> = averagers.iter().map(DwellAverager::progress).collect();
     let names: Vec<&str> = plan.controllers.iter().map(|k| k.name()).collect();
-    let cycle_s = cycle_us as f64 * 1e-6;
+    let cycle_s = cycle.as_secs_f64();
     let total_s = (total_cycles as f64 * cycle_s).ceil() as u64;
     let bar = progress_bar(total_s, &names.join(", "), progress);
     let outcomes: Vec<RunOutcome> = std::thread::scope(|s| {

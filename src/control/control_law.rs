@@ -88,7 +88,7 @@ impl ControlLaw {
 
     /// The measured motor angles of chains 1-3, corrected by the calibration.
     fn corrected_theta(&self, input: &LawInput) -> [f64; 3] {
-        let to_rad = TAU / self.geometry.pitch;
+        let to_rad = self.geometry.rad_per_m();
         std::array::from_fn(|i| input.drives[i].position_rad - self.correction_m[i] * to_rad)
     }
 
@@ -186,7 +186,7 @@ impl CycleLaw for ControlLaw {
                 &reference,
             )
             .map_err(|error| LawError::Compute { cycle: k, error })?;
-        let to_rad = TAU / self.geometry.pitch;
+        let to_rad = self.geometry.rad_per_m();
         out.velocity_rad_s = step.target_velocity_rad_s;
         out.torque_nm = step.chain4.torque_nm;
         for i in 0..3 {

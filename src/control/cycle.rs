@@ -65,7 +65,7 @@ impl CycleSettings {
                 disturbance_density: config.controller.observer_disturbance_density,
                 estimate_disturbance: true,
             },
-            cycle_s: f64::from(config.canopen.cycle_us) * 1e-6,
+            cycle_s: config.canopen.cycle().as_secs_f64(),
             hold_compensation: config.controller.hold_compensation,
             disturbance_feedforward: config.controller.disturbance_feedforward,
             f4_preload_n: config.controller.f4_preload_n,

@@ -156,7 +156,7 @@ impl Settings {
         let co = &c.canopen;
         let mm_to_rad = std::f64::consts::TAU / c.geometry.pitch_mm;
         Settings {
-            cycle: Duration::from_micros(co.cycle_us.into()),
+            cycle: co.cycle(),
             pacing,
             boot_timeout: Duration::from_millis(co.boot_timeout_ms.into()),
             sdo: ClientConfig {

@@ -2,8 +2,8 @@
 //! checks, then the configuration writes (PDO mappings by the CiA 301 procedure, modes,
 //! interpolation period, rated torque, heartbeats both ways, abort-connection reaction).
 
-use canopen::NodeId;
 use canopen::pdo::{MappingEntry, PdoCobId, PdoConfig as PdoSetup, PdoId, TransmissionType};
+use canopen::{Duration, NodeId};
 use hilgate_config::{Config, DriveMode, PdoSet};
 
 use super::SetupError;
@@ -78,10 +78,10 @@ impl SdoOp {
 }
 
 /// 0x60C2 interpolation period as (value, exponent), value * 10^exponent s: the largest
-/// exponent that represents `cycle_us` exactly with a value up to 255 (2000 us -> 2 * 10^-3);
+/// exponent that represents `cycle` exactly with a value up to 255 (2000 us -> 2 * 10^-3);
 /// without an exact form, the value rounded at the finest exponent that fits.
-pub(crate) fn interpolation_period(cycle_us: u32) -> (u8, i8) {
-    let cycle = u64::from(cycle_us);
+pub(crate) fn interpolation_period(cycle: Duration) -> (u8, i8) {
+    let cycle = cycle.as_micros();
     let mut exact = None;
     for exp in -6i8..=0 {
         let div = 10u64.pow(u32::from((exp + 6) as u8));
@@ -215,7 +215,7 @@ pub(crate) fn drive_plan(
         &mode_code.to_le_bytes(),
         "modes of operation",
     ));
-    let (value, exp) = interpolation_period(config.canopen.cycle_us);
+    let (value, exp) = interpolation_period(config.canopen.cycle());
     ops.push(SdoOp::write(
         0x60C2,
         1,
@@ -265,13 +265,17 @@ pub(crate) fn vision_plan(config: &Config, node: NodeId) -> Result<Vec<SdoOp>, S
 mod tests {
     use super::*;
 
+    fn us(micros: u64) -> Duration {
+        Duration::from_micros(micros)
+    }
+
     #[test]
     fn interpolation_periods() {
-        assert_eq!(interpolation_period(2000), (2, -3));
-        assert_eq!(interpolation_period(2500), (25, -4));
-        assert_eq!(interpolation_period(250), (25, -5));
-        assert_eq!(interpolation_period(100_000), (1, -1));
+        assert_eq!(interpolation_period(us(2000)), (2, -3));
+        assert_eq!(interpolation_period(us(2500)), (25, -4));
+        assert_eq!(interpolation_period(us(250)), (25, -5));
+        assert_eq!(interpolation_period(us(100_000)), (1, -1));
         // 1234 us has no exact form with a value <= 255: 123 * 10^-5 s.
-        assert_eq!(interpolation_period(1234), (123, -5));
+        assert_eq!(interpolation_period(us(1234)), (123, -5));
     }
 }

@@ -116,7 +116,7 @@ pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
         .map_err(|e| RunError::Setup(format!("trajectory refused before any motion: {e}")))?;
     let controller =
         CycleController::from_config(config).map_err(|e| RunError::Setup(e.to_string()))?;
-    let cycle_s = f64::from(config.canopen.cycle_us) * 1e-6;
+    let cycle_s = config.canopen.cycle().as_secs_f64();
     let calibration = CalibrationSettings::from_config(config);
     let law = ControlLaw::new(
         controller,
@@ -205,7 +205,7 @@ pub fn comparison_plan(plan: &RunPlan) -> Option<RunPlan> {
 /// The summary's accumulator for a run of `plan` with `law`. Its times count from the start
 /// of the trajectory, after the calibration hold.
 pub fn summary_builder(plan: &RunPlan, law: &ControlLaw) -> SummaryBuilder {
-    let cycle_s = f64::from(plan.config.canopen.cycle_us) * 1e-6;
+    let cycle_s = plan.config.canopen.cycle().as_secs_f64();
     SummaryBuilder::new(
         cycle_s,
         plan.steady_after_s + law.lead_s(),
