@@ -164,6 +164,6 @@ fn the_gateways_law_never_allocates() {
     assert!(failed.is_none(), "{failed:?}");
     assert_eq!(n, 0, "ControlLaw allocated {n} times in {cycles} cycles");
     assert!(law.calibration().offsets_m().is_some(), "the hold ended");
-    let moved = out.desired_pose[0].hypot(out.desired_pose[1]);
+    let moved = out.desired_pose.y.hypot(out.desired_pose.z);
     assert!(moved > 1e-3, "in motion by the end: {:?}", out.desired_pose);
 }

@@ -25,6 +25,7 @@
 //! applied, exactly, to the `/pose/measured` records of `run.mcap` (their `t_us` minus that
 //! of the first `/pose/desired` record; docs/campaign.md).
 
+use mechanism::Pose;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -67,8 +68,8 @@ pub struct Window {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Windows {
     windows: Vec<Window>,
-    /// The desired pose of each point (y, z in m, beta in rad), 1-based point `p` at `p - 1`.
-    desired: Vec<[f64; 3]>,
+    /// The desired pose of each point, 1-based point `p` at `p - 1`.
+    desired: Vec<Pose>,
 }
 
 fn us(t_s: f64) -> u64 {
@@ -84,7 +85,7 @@ impl Windows {
     /// [`DwellError`] when the plan has no dwell, or a dwell is not longer than `settle_s`.
     pub fn from_plan(plan: &Plan, settle_s: f64, lead_s: f64) -> Result<Self, DwellError> {
         let mut windows = Vec::new();
-        let mut desired: Vec<[f64; 3]> = Vec::new();
+        let mut desired: Vec<Pose> = Vec::new();
         for seg in plan.segments() {
             let SegmentLabel::Dwell { at, run, .. } = seg.label else {
                 continue;
@@ -103,10 +104,10 @@ impl Windows {
                 to_us: us(lead_s + seg.t0 + seg.duration),
             });
             if desired.len() < at {
-                desired.resize(at, [f64::NAN; 3]);
+                desired.resize(at, Pose::new(f64::NAN, f64::NAN, f64::NAN));
             }
             let q = plan.sample(seg.t0 + 0.5 * seg.duration).q;
-            desired[at - 1] = [q[0], q[1], q[2]];
+            desired[at - 1] = Pose::from_vector(&q);
         }
         if windows.is_empty() {
             return Err(DwellError::NoDwells);
@@ -126,9 +127,9 @@ impl Windows {
         self.desired.len()
     }
 
-    /// The desired pose of point `p` (1-based): y, z (m), beta (rad).
+    /// The desired pose of point `p` (1-based).
     #[must_use]
-    pub fn desired(&self, p: usize) -> [f64; 3] {
+    pub fn desired(&self, p: usize) -> Pose {
         self.desired[p - 1]
     }
 
@@ -155,21 +156,24 @@ pub struct Sums {
 }
 
 impl Sums {
-    /// The mean measured pose (m, m, rad); `None` without samples.
+    /// The mean measured pose; `None` without samples.
     #[must_use]
-    pub fn measured_mean(&self) -> Option<[f64; 3]> {
+    pub fn measured_mean(&self) -> Option<Pose> {
         mean(self.measured, self.samples)
     }
 
-    /// The mean true pose (m, m, rad); `None` without samples.
+    /// The mean true pose; `None` without samples.
     #[must_use]
-    pub fn truth_mean(&self) -> Option<[f64; 3]> {
+    pub fn truth_mean(&self) -> Option<Pose> {
         mean(self.truth, self.truth_samples)
     }
 }
 
-fn mean(sum: [f64; 3], n: u32) -> Option<[f64; 3]> {
-    (n > 0).then(|| sum.map(|s| s / f64::from(n)))
+fn mean(sum: [f64; 3], n: u32) -> Option<Pose> {
+    (n > 0).then(|| {
+        let [y, z, beta] = sum.map(|s| s / f64::from(n));
+        Pose::new(y, z, beta)
+    })
 }
 
 /// Assigns a run's vision samples (and the simulator's true pose) to the windows, as a
@@ -215,25 +219,25 @@ impl DwellAverager {
 
     /// A vision sample that arrived at `arrival_us` (motion time): counted in the window
     /// that holds its capture time `arrival_us - latency`.
-    pub fn add_measured(&mut self, arrival_us: u64, pose: [f64; 3]) {
+    pub fn add_measured(&mut self, arrival_us: u64, pose: Pose) {
         let Some(capture) = arrival_us.checked_sub(self.latency_us) else {
             return;
         };
         if let Some(i) = self.windows.find(capture) {
             let s = &mut self.sums[i];
             s.samples += 1;
-            for (a, v) in s.measured.iter_mut().zip(pose) {
+            for (a, v) in s.measured.iter_mut().zip([pose.y, pose.z, pose.beta]) {
                 *a += v;
             }
         }
     }
 
     /// The simulator's true pose at the SYNC at `t_us` (motion time).
-    pub fn add_truth(&mut self, t_us: u64, pose: [f64; 3]) {
+    pub fn add_truth(&mut self, t_us: u64, pose: Pose) {
         if let Some(i) = self.windows.find(t_us) {
             let s = &mut self.sums[i];
             s.truth_samples += 1;
-            for (a, v) in s.truth.iter_mut().zip(pose) {
+            for (a, v) in s.truth.iter_mut().zip([pose.y, pose.z, pose.beta]) {
                 *a += v;
             }
         }
@@ -258,10 +262,10 @@ impl Observer for DwellAverager {
             && self.last_frame != Some(v.frame)
         {
             self.last_frame = Some(v.frame);
-            self.add_measured(t_us, [v.y_m, v.z_m, v.beta_rad]);
+            self.add_measured(t_us, v.pose);
         }
-        if let Some(tr) = truth {
-            self.add_truth(t_us, tr);
+        if let Some([y, z, beta]) = truth {
+            self.add_truth(t_us, Pose::new(y, z, beta));
         }
     }
 }
@@ -297,12 +301,12 @@ mod tests {
             let d = w.desired(win.point);
             for t_us in [win.from_us, (win.from_us + win.to_us) / 2, win.to_us - 1] {
                 let q = p.sample(t_us as f64 * 1e-6);
-                assert!((q.q[0] - d[0]).abs() < 1e-12 && (q.q[1] - d[1]).abs() < 1e-12);
+                assert!((q.q[0] - d.y).abs() < 1e-12 && (q.q[1] - d.z).abs() < 1e-12);
                 assert!(q.qd.norm() < 1e-12, "moving at {t_us} us");
             }
         }
         let d = w.desired(13);
-        assert!((d[0] + 0.030).abs() < 1e-12 && (d[1] - 0.030).abs() < 1e-12 && d[2] == 0.0);
+        assert!((d.y + 0.030).abs() < 1e-12 && (d.z - 0.030).abs() < 1e-12 && d.beta == 0.0);
     }
 
     #[test]
@@ -335,18 +339,18 @@ mod tests {
         let first = w.windows()[0];
         let mut a = DwellAverager::new(w, canopen::Duration::from_micros(2000), 10_000);
         // Arrives inside the window but was captured before it: not counted.
-        a.add_measured(first.from_us + 5_000, [9.0, 9.0, 9.0]);
+        a.add_measured(first.from_us + 5_000, Pose::new(9.0, 9.0, 9.0));
         // Captured at the window's start and just before its end: counted.
-        a.add_measured(first.from_us + 10_000, [1.0, 2.0, 3.0]);
-        a.add_measured(first.to_us + 9_999, [3.0, 4.0, 5.0]);
+        a.add_measured(first.from_us + 10_000, Pose::new(1.0, 2.0, 3.0));
+        a.add_measured(first.to_us + 9_999, Pose::new(3.0, 4.0, 5.0));
         // Captured at the end of the dwell: not counted.
-        a.add_measured(first.to_us + 10_000, [9.0, 9.0, 9.0]);
-        a.add_truth(first.from_us, [1.0, 1.0, 1.0]);
-        a.add_truth(first.to_us, [9.0, 9.0, 9.0]);
+        a.add_measured(first.to_us + 10_000, Pose::new(9.0, 9.0, 9.0));
+        a.add_truth(first.from_us, Pose::new(1.0, 1.0, 1.0));
+        a.add_truth(first.to_us, Pose::new(9.0, 9.0, 9.0));
         let (_, sums) = a.finish();
         assert_eq!(sums[0].samples, 2);
-        assert_eq!(sums[0].measured_mean(), Some([2.0, 3.0, 4.0]));
-        assert_eq!(sums[0].truth_mean(), Some([1.0, 1.0, 1.0]));
+        assert_eq!(sums[0].measured_mean(), Some(Pose::new(2.0, 3.0, 4.0)));
+        assert_eq!(sums[0].truth_mean(), Some(Pose::new(1.0, 1.0, 1.0)));
         assert!(sums[1..].iter().all(|s| s.samples == 0));
         assert_eq!(sums[1].measured_mean(), None);
     }

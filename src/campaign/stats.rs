@@ -2,6 +2,7 @@
 //! the per-dwell means, its error against the desired pose, its spread over the
 //! repetitions, and the maxima over the points.
 
+use mechanism::Pose;
 use serde::Serialize;
 
 use super::dwell::{Sums, Windows};
@@ -17,11 +18,11 @@ pub struct PoseMm {
 impl PoseMm {
     /// From y, z (m), beta (rad).
     #[must_use]
-    pub fn from_si(q: [f64; 3]) -> Self {
+    pub fn from_si(q: Pose) -> Self {
         Self {
-            y_mm: q[0] * 1e3,
-            z_mm: q[1] * 1e3,
-            beta_deg: q[2].to_degrees(),
+            y_mm: q.y * 1e3,
+            z_mm: q.z * 1e3,
+            beta_deg: q.beta.to_degrees(),
         }
     }
 

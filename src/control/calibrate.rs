@@ -24,7 +24,7 @@
 
 use std::f64::consts::TAU;
 
-use mechanism::{Geometry, Pose};
+use mechanism::Geometry;
 
 use crate::gateway::PoseSample;
 
@@ -158,9 +158,8 @@ impl VisionCalibration {
             if let Some(v) = vision.filter(|v| Some(v.frame) != self.last_frame) {
                 self.last_frame = Some(v.frame);
                 if t_s >= s.settle_s {
-                    let pose = Pose::new(v.y_m, v.z_m, v.beta_rad);
                     let ik = geometry
-                        .inverse_kinematics(&pose)
+                        .inverse_kinematics(&v.pose)
                         .map_err(|_| CalibrationError::Kinematics)?;
                     for i in 0..3 {
                         self.sum_m[i] += theta[i] * geometry.pitch / TAU - ik[i];
@@ -208,6 +207,7 @@ impl VisionCalibration {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use mechanism::Pose;
 
     fn geometry() -> Geometry {
         hilgate_config::load_default().unwrap().geometry_si()
@@ -233,9 +233,7 @@ mod tests {
         for k in 0..1000u64 {
             let t = k as f64 * 2e-3;
             let v = PoseSample {
-                y_m: truth.y,
-                z_m: truth.z,
-                beta_rad: truth.beta,
+                pose: truth,
                 frame: (k / frames_every) as u16,
                 cycle: k,
             };

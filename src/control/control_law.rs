@@ -7,7 +7,7 @@ use std::f64::consts::TAU;
 use mechanism::Geometry;
 use mechanism::nalgebra::Vector3;
 
-use mechanism::ForwardError;
+use mechanism::{ForwardError, Pose};
 
 use super::calibrate::{CalibrationError, CalibrationSettings, VisionCalibration};
 use super::{ControlError, CycleController, CycleInput, ReferenceWindow};
@@ -111,15 +111,11 @@ impl ControlLaw {
 
     /// The pose of the measured motor angles of chains 1-3 (forward kinematics), with the
     /// calibration's corrections.
-    fn measured_pose(&self, input: &LawInput) -> Result<[f64; 3], LawError> {
+    fn measured_pose(&self, input: &LawInput) -> Result<Pose, LawError> {
         let p = self.geometry.pitch / TAU;
         let theta = self.corrected_theta(input);
         let z = Vector3::new(theta[0] * p, theta[1] * p, theta[2] * p);
-        let pose = self
-            .geometry
-            .forward_kinematics(&z)
-            .map_err(LawError::Pose)?;
-        Ok([pose.y, pose.z, pose.beta])
+        self.geometry.forward_kinematics(&z).map_err(LawError::Pose)
     }
 }
 
@@ -130,14 +126,14 @@ impl CycleLaw for ControlLaw {
         let m = self.measured_pose(input)?;
         let q0 = self.trajectory.sample(0.0).q;
         // Offset in the Y-Z plane, with beta counted as the arc of the platform joint r3.
-        let dy = m[0] - q0[0];
-        let dz = m[1] - q0[1];
-        let db = (m[2] - q0[2]) * self.geometry.r3;
+        let dy = m.y - q0[0];
+        let dz = m.z - q0[1];
+        let db = (m.beta - q0[2]) * self.geometry.r3;
         let offset = (dy * dy + dz * dz + db * db).sqrt();
         if offset > self.max_start_offset_m {
             return Err(LawError::StartOffset {
-                actual_mm: [m[0] * 1e3, m[1] * 1e3],
-                actual_beta_deg: m[2].to_degrees(),
+                actual_mm: [m.y * 1e3, m.z * 1e3],
+                actual_beta_deg: m.beta.to_degrees(),
                 offset_mm: offset * 1e3,
                 limit_mm: self.max_start_offset_m * 1e3,
             });
@@ -194,7 +190,7 @@ impl CycleLaw for ControlLaw {
         }
         out.following_error_rad[3] = 0.0; // chain 4 is force-controlled
         let q = reference.next.q;
-        out.desired_pose = [q[0], q[1], q[2]];
+        out.desired_pose = Pose::from_vector(&q);
         out.measured_pose = self.measured_pose(input)?;
         for i in 0..4 {
             let r = step.reference[i];

@@ -6,6 +6,7 @@ use canopen::od::Value;
 use canopen::wire::sync::SyncRepr;
 use canopen::{Duration, Frame, Instant, NodeId};
 use hilgate_config::DriveMode;
+use mechanism::Pose;
 
 use super::process::{self, Pdo, Slot};
 use super::{
@@ -139,9 +140,11 @@ impl<L: CycleLaw> Gateway<L> {
             // The sample is complete when the PDO with the frame counter arrives.
             if let Some(frame) = get(v.frame) {
                 v.sample = Some(PoseSample {
-                    y_m: f64::from(v.raw[0]) * 1e-6,
-                    z_m: f64::from(v.raw[1]) * 1e-6,
-                    beta_rad: (f64::from(v.raw[2]) * 1e-6).to_radians(),
+                    pose: Pose::new(
+                        f64::from(v.raw[0]) * 1e-6,
+                        f64::from(v.raw[1]) * 1e-6,
+                        (f64::from(v.raw[2]) * 1e-6).to_radians(),
+                    ),
                     frame: frame as u16,
                     cycle: self.motion_cycle,
                 });

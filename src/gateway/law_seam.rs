@@ -8,6 +8,8 @@
 
 use std::sync::Arc;
 
+use mechanism::Pose;
+
 /// What one drive reported at this cycle's SYNC, in motor units.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct DriveSample {
@@ -24,9 +26,8 @@ pub struct DriveSample {
 /// The vision node's latest measurement of the platform pose.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct PoseSample {
-    pub y_m: f64,
-    pub z_m: f64,
-    pub beta_rad: f64,
+    /// The measured pose: y, z (m), beta (rad).
+    pub pose: Pose,
     /// The frame counter of the measurement.
     pub frame: u16,
     /// The motion cycle in which it arrived.
@@ -54,10 +55,10 @@ pub struct LawOutput {
     pub torque_nm: f64,
     /// theta_d - theta of every chain (rad), for the following-error limit.
     pub following_error_rad: [f64; 4],
-    /// The reference pose at the instant the command takes effect: y, z (m), beta (rad).
-    pub desired_pose: [f64; 3],
-    /// The pose from the measured sliders 1-3 (forward kinematics): y, z (m), beta (rad).
-    pub measured_pose: [f64; 3],
+    /// The reference pose at the instant the command takes effect.
+    pub desired_pose: Pose,
+    /// The pose from the measured sliders 1-3 (forward kinematics).
+    pub measured_pose: Pose,
     /// The controller's internals per chain, for the log.
     pub chains: [ChainTrace; 4],
 }

@@ -2,6 +2,7 @@
 //! the summary figures, and one line per notable event on stderr.
 
 use canopen::{Frame, Instant};
+use mechanism::Pose;
 use runlog::{
     CallKind, CallRecord, ChainRecord, CycleRecord as LogCycle, DriveMode as LogMode, FrameRecord,
     Level, LogProducer, PoseRecord, PoseSource, Record,
@@ -152,18 +153,18 @@ impl RunSink {
             queue_dropped: 0,
         }));
         let Some(_) = c.motion_cycle else { return };
-        let pose = |which, q: [f64; 3]| {
+        let pose = |which, q: Pose| {
             Record::Pose(PoseRecord {
                 t_us: t,
                 which,
-                y_mm: q[0] * 1e3,
-                z_mm: q[1] * 1e3,
-                beta_deg: q[2].to_degrees(),
+                y_mm: q.y * 1e3,
+                z_mm: q.z * 1e3,
+                beta_deg: q.beta.to_degrees(),
             })
         };
         self.push(pose(PoseSource::Desired, c.output.desired_pose));
-        if let Some(tr) = truth {
-            self.push(pose(PoseSource::Actual, tr));
+        if let Some([y, z, beta]) = truth {
+            self.push(pose(PoseSource::Actual, Pose::new(y, z, beta)));
         }
         // Once per vision frame: the law sees the latest sample every cycle.
         if let Some(v) = c
@@ -172,7 +173,7 @@ impl RunSink {
             .filter(|v| self.last_vision_frame != Some(v.frame))
         {
             self.last_vision_frame = Some(v.frame);
-            self.push(pose(PoseSource::Measured, [v.y_m, v.z_m, v.beta_rad]));
+            self.push(pose(PoseSource::Measured, v.pose));
         }
         for (i, ch) in c.output.chains.iter().enumerate() {
             let (target, mode) = if i < 3 {

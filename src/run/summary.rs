@@ -6,6 +6,7 @@
 //! report in cycle k+1 (forward kinematics of the encoders), or the simulator's truth at that
 //! SYNC. So the error of cycle k+1 is `actual(k+1) - desired(k)`.
 
+use mechanism::Pose;
 use serde::Serialize;
 
 use std::collections::VecDeque;
@@ -154,7 +155,7 @@ pub struct SummaryBuilder {
     cycle_s: f64,
     steady_after_s: f64,
     steady_until_s: f64,
-    prev_desired: Option<[f64; 3]>,
+    prev_desired: Option<Pose>,
     truth: [Acc; 3],
     encoder: [Acc; 3],
     have_truth: bool,
@@ -203,7 +204,9 @@ impl SummaryBuilder {
         let t = k as f64 * self.cycle_s;
         let steady = t >= self.steady_after_s && t < self.steady_until_s;
         if let Some(d) = self.prev_desired {
+            let d = [d.y, d.z, d.beta];
             let m = r.output.measured_pose;
+            let m = [m.y, m.z, m.beta];
             for i in 0..3 {
                 self.encoder[i].add(m[i] - d[i], steady);
             }
