@@ -85,7 +85,7 @@ pub(crate) fn interpolation_period(cycle: Duration) -> (u8, i8) {
     let mut exact = None;
     for exp in -6i8..=0 {
         let div = 10u64.pow(u32::from((exp + 6) as u8));
-        if cycle % div == 0 && cycle / div <= 255 {
+        if cycle.is_multiple_of(div) && cycle / div <= 255 {
             exact = Some((cycle / div, exp));
         }
     }
