@@ -33,6 +33,15 @@
 //! and the RPDOs go out; they take effect at SYNC k+1. In lockstep the next SYNC waits for
 //! the commands (never earlier than t_k + period), so a run gives the same commands whatever
 //! the transport's latency: over the in-memory bus, over vcan and on replay.
+//!
+//! # Files
+//!
+//! This file holds the type and its public methods (in the order above). The machine behind
+//! them is split by phase: `startup.rs` (the tables built from the configuration; boot,
+//! configure, NMT start), `cycle.rs` (SYNC, TPDOs in, the law, RPDOs out, the record),
+//! `safety.rs` (faults, the controlled and the safe stop, the limits, lost nodes, deadlines);
+//! `io.rs` holds what goes in and out besides frames, `law_seam.rs` the [`CycleLaw`] seam,
+//! `plan.rs` the start-up SDO plans, `process.rs` the process data and drive units.
 
 mod cycle;
 mod error;
