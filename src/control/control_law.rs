@@ -4,10 +4,8 @@
 
 use std::f64::consts::TAU;
 
-use mechanism::Geometry;
 use mechanism::nalgebra::Vector3;
-
-use mechanism::{ForwardError, Pose};
+use mechanism::{ForwardError, Geometry, Pose};
 
 use super::calibrate::{CalibrationError, CalibrationSettings, VisionCalibration};
 use super::{ControlError, CycleController, CycleInput, ReferenceWindow};
