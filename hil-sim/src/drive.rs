@@ -69,7 +69,9 @@ use canopen::od::{ObjectDictionary, PdoLock, WriteGuard, WriteRequest};
 use canopen::{AbortCode, Duration, Frame, Instant, NodeId};
 use hilgate_config::{Config, DriveConfig};
 
-use crate::node::{CanopenNode, Handled, NodeConfig, NodeEvent, Outgoing, ResetKind, WriteSource};
+use canopen::slave::{
+    CanopenNode, Handled, NodeConfig, NodeEvent, Outgoing, ResetKind, WriteSource,
+};
 
 /// The drive's object dictionary, `config/drive.eds`.
 pub const DRIVE_EDS: &str = include_str!("../../config/drive.eds");
@@ -183,7 +185,7 @@ impl DriveParams {
             max_motor_speed_rad_s: config.trajectory.limits.max_motor_speed_rpm
                 * core::f64::consts::TAU
                 / 60.0,
-            cycle: Duration::from_micros(u64::from(config.canopen.cycle_us)),
+            cycle: config.canopen.cycle(),
             node_config: NodeConfig {
                 boot_delay: Duration::from_millis(u64::from(config.simulation.boot_delay_ms)),
                 ..NodeConfig::default()

@@ -107,6 +107,10 @@ pub enum RunError {
     },
     #[error("{0}")]
     Transport(String),
+    /// The MCAP log could not be created or finished: a failure at run time (exit 1), not
+    /// bad input.
+    #[error("{0}")]
+    Log(String),
 }
 
 /// Builds the gateway (controller, trajectory checked against the workspace and limits).
@@ -178,7 +182,7 @@ pub(crate) fn logger(
     let path = plan.folder.join("run.mcap");
     runlog::RunLogger::create(&path, &meta)
         .map(Some)
-        .map_err(|e| RunError::Setup(format!("cannot create {}: {e}", path.display())))
+        .map_err(|e| RunError::Log(format!("cannot create {}: {e}", path.display())))
 }
 
 /// The comparison run for the figures (Figs. 4-6, docs/plots.md): the other of bio and smc
@@ -281,7 +285,7 @@ pub fn execute_observed(
         drop(p);
         log_stats = Some(
             w.finish()
-                .map_err(|e| RunError::Setup(format!("run.mcap: {e}")))?,
+                .map_err(|e| RunError::Log(format!("run.mcap: {e}")))?,
         );
     }
     let calibration = gw
