@@ -8,10 +8,10 @@ use hilgate_config::{Config, ControllerKind};
 use mechanism::nalgebra::{Vector3, Vector4};
 use mechanism::{Dynamics, Geometry, MotorParams, Screw, chain4_force_mode, min_norm};
 
-use super::error::ControlError;
-use super::law::{
+use super::chain_law::{
     ChainController, ChainGains, ChainInternals, ChainReference, ChainState, target_velocity_rad_s,
 };
+use super::error::ControlError;
 use super::observer::{ChainObserver, ObserverEstimate, ObserverSettings};
 use super::redundant::{Chain4Command, RedundantDrive};
 use crate::trajectory::{MotionLimits, PoseJet, SliderJets, Trajectory, slider_jets_at};
@@ -65,7 +65,7 @@ impl CycleSettings {
                 disturbance_density: config.controller.observer_disturbance_density,
                 estimate_disturbance: true,
             },
-            cycle_s: f64::from(config.canopen.cycle_us) * 1e-6,
+            cycle_s: config.canopen.cycle().as_secs_f64(),
             hold_compensation: config.controller.hold_compensation,
             disturbance_feedforward: config.controller.disturbance_feedforward,
             f4_preload_n: config.controller.f4_preload_n,

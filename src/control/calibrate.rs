@@ -24,7 +24,7 @@
 
 use std::f64::consts::TAU;
 
-use mechanism::{Geometry, Pose};
+use mechanism::Geometry;
 
 use crate::gateway::PoseSample;
 
@@ -43,7 +43,25 @@ pub struct CalibrationSettings {
     pub max_offset_m: f64,
 }
 
+/// Vision frames of the first 0.25 s of the calibration hold are not used (latency, the drives
+/// settling after enabling).
+const CALIBRATION_SETTLE_S: f64 = 0.25;
+/// The calibrated offsets ramp in over this long, at rest.
+const CALIBRATION_RAMP_S: f64 = 0.5;
+
 impl CalibrationSettings {
+    /// The vision calibration before the motion, as `config` asks for it
+    /// (`controller.vision_calibration_s`, `controller.vision_calibration_max_mm`).
+    #[must_use]
+    pub fn from_config(config: &hilgate_config::Config) -> Self {
+        CalibrationSettings {
+            hold_s: config.controller.vision_calibration_s,
+            settle_s: CALIBRATION_SETTLE_S.min(0.5 * config.controller.vision_calibration_s),
+            ramp_s: CALIBRATION_RAMP_S,
+            max_offset_m: config.controller.vision_calibration_max_mm * 1e-3,
+        }
+    }
+
     /// How long the motion waits for the calibration (s): hold plus ramp, 0 when off.
     #[must_use]
     pub fn lead_s(&self) -> f64 {
@@ -140,9 +158,8 @@ impl VisionCalibration {
             if let Some(v) = vision.filter(|v| Some(v.frame) != self.last_frame) {
                 self.last_frame = Some(v.frame);
                 if t_s >= s.settle_s {
-                    let pose = Pose::new(v.y_m, v.z_m, v.beta_rad);
                     let ik = geometry
-                        .inverse_kinematics(&pose)
+                        .inverse_kinematics(&v.pose)
                         .map_err(|_| CalibrationError::Kinematics)?;
                     for i in 0..3 {
                         self.sum_m[i] += theta[i] * geometry.pitch / TAU - ik[i];
@@ -190,6 +207,7 @@ impl VisionCalibration {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use mechanism::Pose;
 
     fn geometry() -> Geometry {
         hilgate_config::load_default().unwrap().geometry_si()
@@ -215,9 +233,7 @@ mod tests {
         for k in 0..1000u64 {
             let t = k as f64 * 2e-3;
             let v = PoseSample {
-                y_m: truth.y,
-                z_m: truth.z,
-                beta_rad: truth.beta,
+                pose: truth,
                 frame: (k / frames_every) as u16,
                 cycle: k,
             };
