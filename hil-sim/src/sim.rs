@@ -222,7 +222,7 @@ impl Simulator {
         let vision = VisionNode::new(vision_params)?;
         let faults = FaultInjector::new(&config.simulation.fault, config.simulation.seed, now);
         let mut sim = Self {
-            cycle_us: u64::from(config.canopen.cycle_us),
+            cycle_us: config.canopen.cycle().as_micros(),
             master: NodeId::new(config.canopen.master_node_id),
             plant,
             plant_error: None,

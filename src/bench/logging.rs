@@ -119,7 +119,7 @@ fn one_run(opts: &Options, logging: bool, name: String) -> Result<RunTimings, Ru
         Some((p, w)) => (Some(p), Some(w)),
         None => (None, None),
     };
-    let cycle_s = f64::from(plan.config.canopen.cycle_us) * 1e-6;
+    let cycle_s = plan.config.canopen.cycle().as_secs_f64();
     let summary = SummaryBuilder::new(cycle_s, 0.0, gw.law().steady_until_s());
     let mut sink = RunSink::new(producer, summary, true);
 
