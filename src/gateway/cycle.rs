@@ -95,14 +95,7 @@ impl<L: CycleLaw> Gateway<L> {
             if data.len() < p.mapping.byte_len() {
                 return; // a short PDO is not processed (CiA 301); counted as missing
             }
-            let get = |slot: Slot| -> Option<i64> {
-                let (pi, f) = slot?;
-                if pi == i {
-                    process::get_i64(p, data, f)
-                } else {
-                    None
-                }
-            };
+            let get = |slot: Slot| process::slot_value(p, i, data, slot);
             if let Some(v) = get(d.status) {
                 d.statusword = v as u16;
             }
@@ -124,14 +117,7 @@ impl<L: CycleLaw> Gateway<L> {
             if data.len() < p.mapping.byte_len() {
                 return;
             }
-            let get = |slot: Slot| -> Option<i64> {
-                let (pi, f) = slot?;
-                if pi == i {
-                    process::get_i64(p, data, f)
-                } else {
-                    None
-                }
-            };
+            let get = |slot: Slot| process::slot_value(p, i, data, slot);
             for (k, slot) in [v.y, v.z, v.beta].into_iter().enumerate() {
                 if let Some(x) = get(slot) {
                     v.raw[k] = x as i32;

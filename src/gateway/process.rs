@@ -135,6 +135,17 @@ fn saturate_i32(v: f64) -> (i32, bool) {
 }
 
 /// Reads an integer field of a received PDO.
+/// The value of `slot` in `data`, the payload of PDO number `pdo_index` (`pdo`): `None` when
+/// the slot is unmapped or lives in another PDO.
+pub(crate) fn slot_value(pdo: &Pdo, pdo_index: usize, data: &[u8], slot: Slot) -> Option<i64> {
+    let (pi, f) = slot?;
+    if pi == pdo_index {
+        get_i64(pdo, data, f)
+    } else {
+        None
+    }
+}
+
 pub(crate) fn get_i64(pdo: &Pdo, data: &[u8], field: usize) -> Option<i64> {
     Some(match pdo.mapping.get(data, field)? {
         Value::I8(v) => v.into(),
