@@ -174,9 +174,9 @@ fn tampered(src: &Path, dst: &Path, n: usize) {
             "/gateway/calls" => records.push(runlog::Record::Call(runlog::CallRecord {
                 t_us: v["t_us"].as_u64().unwrap(),
                 call: if v["call"] == "stop" {
-                    runlog::CallKind::Stop
+                    runlog::Call::Stop
                 } else {
-                    runlog::CallKind::Timeout
+                    runlog::Call::Timeout
                 },
                 frames_before: v["frames_before"].as_u64().unwrap(),
             })),

@@ -42,24 +42,12 @@ impl SimNetwork for hil_sim::sim::Simulator {
     }
 }
 
-/// Which way a frame went, seen from the gateway.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Direction {
-    /// Sent by the gateway.
-    Tx,
-    /// Received by the gateway.
-    Rx,
-}
-
-/// A call on the gateway other than a received frame, as the shells trace it for the log
-/// (`/gateway/calls`): with the received frames, every input of the run, for exact replay.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Call {
-    /// [`Gateway::handle_timeout`].
-    Timeout,
-    /// [`Gateway::request_stop`].
-    Stop,
-}
+/// Which way a frame went, seen from the gateway (the workspace's one direction type).
+pub use canopen::Direction;
+/// A call on the gateway other than a received frame ([`Gateway::handle_timeout`],
+/// [`Gateway::request_stop`]), as the shells trace it for the log (`/gateway/calls`): with
+/// the received frames, every input of the run, for exact replay.
+pub use runlog::Call;
 
 /// What the harness reports to its caller as the run goes.
 pub trait Observer {

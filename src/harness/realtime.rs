@@ -86,19 +86,9 @@ pub enum RtError {
     Bus(#[from] BusError),
 }
 
-/// One item of the real-time loop's trace: a frame or a call, in the order they happened.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TraceItem {
-    Frame {
-        at: Instant,
-        dir: Direction,
-        frame: Frame,
-    },
-    Call {
-        at: Instant,
-        call: Call,
-    },
-}
+/// One item of the real-time loop's trace: a frame or a call, in the order they happened
+/// (the trace type the harnesses, the run log and replay share).
+pub use runlog::TraceItem;
 
 /// The real-time side of the trace: a wait-free single-producer queue of [`TraceItem`]s to the
 /// non-real-time side, which logs them (`/can/frames`, `/gateway/calls`). A full queue drops
@@ -130,11 +120,11 @@ impl TraceProducer {
 
 impl Observer for TraceProducer {
     fn frame(&mut self, at: Instant, dir: Direction, frame: &Frame) {
-        self.push(TraceItem::Frame {
+        self.push(TraceItem::Frame(runlog::TracedFrame {
             at,
             dir,
             frame: *frame,
-        });
+        }));
     }
     fn call(&mut self, at: Instant, call: Call) {
         self.push(TraceItem::Call { at, call });

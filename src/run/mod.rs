@@ -390,7 +390,7 @@ pub(crate) fn run_rt<B: Bus + Send>(
             let finished = done.load(Ordering::Acquire);
             while let Ok(item) = trace_rx.pop() {
                 match item {
-                    realtime::TraceItem::Frame { at, dir, frame } => sink.frame(at, dir, &frame),
+                    realtime::TraceItem::Frame(f) => sink.frame(f.at, f.dir, &f.frame),
                     realtime::TraceItem::Call { at, call } => sink.call(at, call),
                 }
             }

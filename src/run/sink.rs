@@ -3,13 +3,12 @@
 
 use canopen::{Frame, Instant};
 use runlog::{
-    CallKind, CallRecord, ChainRecord, CycleRecord as LogCycle, DriveMode as LogMode, FrameRecord,
+    Call, CallRecord, ChainRecord, CycleTiming, Direction, DriveMode as LogMode, FrameRecord,
     Level, LogProducer, PoseRecord, PoseSource, Record,
 };
 
 use super::summary::SummaryBuilder;
 use crate::gateway::{CycleRecord, GatewayEvent, Outcome};
-use crate::harness::lockstep::{Call, Direction};
 
 /// Event code of "the real-time trace queue dropped items": the log misses frames or calls,
 /// so the run cannot be replayed exactly (docs/mcap.md).
@@ -66,20 +65,12 @@ impl RunSink {
 
     /// A frame on the bus.
     pub fn frame(&mut self, at: Instant, dir: Direction, frame: &Frame) {
-        let dir = match dir {
-            Direction::Tx => runlog::Direction::Tx,
-            Direction::Rx => runlog::Direction::Rx,
-        };
         self.push(Record::Frame(FrameRecord::from_frame(at, dir, frame)));
         self.frames += 1;
     }
 
     /// A call on the gateway (`/gateway/calls`), placed after the frames logged so far.
     pub fn call(&mut self, at: Instant, call: Call) {
-        let call = match call {
-            Call::Timeout => CallKind::Timeout,
-            Call::Stop => CallKind::Stop,
-        };
         self.push(Record::Call(CallRecord {
             t_us: us(at),
             call,
@@ -142,7 +133,7 @@ impl RunSink {
             .saturating_duration_since(c.sync_at)
             .as_micros()
             * 1000;
-        self.push(Record::Cycle(LogCycle {
+        self.push(Record::Cycle(CycleTiming {
             t_us: t,
             cycle: c.sync,
             wake_latency_ns: 0,

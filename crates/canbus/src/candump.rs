@@ -41,14 +41,9 @@ pub enum LogFrame {
     Error(ErrorFrame),
 }
 
-/// Direction mark of `candump -x` (` T` / ` R` at the end of a line).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Direction {
-    /// Sent by the logging host (`T`).
-    Tx,
-    /// Received (`R`).
-    Rx,
-}
+/// The direction mark of `candump -x` (` T` / ` R` at the end of a line): [`Direction::Tx`]
+/// for a frame the logging host sent, [`Direction::Rx`] for one it received.
+pub use canopen::Direction;
 
 /// One log line.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]

@@ -60,6 +60,19 @@ impl fmt::Display for CanId {
     }
 }
 
+/// Which way a frame went, seen from the station that sends or receives it (the gateway,
+/// the host that writes a candump log).
+///
+/// The one direction type of the workspace: the harnesses' traces, the run log's
+/// `/can/frames` (`dir`: `"tx"`, `"rx"`) and candump's `-x` marks (` T`, ` R`) all use it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Direction {
+    /// Sent by the station (handed to its socket).
+    Tx,
+    /// Received by the station from the bus.
+    Rx,
+}
+
 /// A classical CAN data or remote frame.
 #[derive(Clone, Copy, PartialEq, Eq, Hash)]
 pub struct Frame {

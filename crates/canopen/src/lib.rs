@@ -31,6 +31,6 @@ pub mod wire;
 
 pub use abort::AbortCode;
 pub use access::ObjectAccess;
-pub use frame::{CanId, Frame, FrameError};
+pub use frame::{CanId, Direction, Frame, FrameError};
 pub use node::NodeId;
 pub use time::{Duration, Instant};

@@ -13,16 +13,20 @@
 //!   one piece, so a killed run leaves a file readable up to its last whole chunk.
 //!   [`RunLogger::finish`] writes the summary.
 //! - **Reading back**: [`info`] (topics, counts, time range, metadata; from the summary, or
-//!   by a scan of a truncated file), [`read_messages`] (every message in file order, for
-//!   replay) and [`recover`] (rewrite a truncated file as a valid one).
+//!   by a scan of a truncated file), [`RecordReader`] (every message in file order as the
+//!   typed [`Record`] that wrote it, one at a time: for replay and the figures),
+//!   [`read_messages`] (the same as raw bytes) and [`recover`] (rewrite a truncated file as a
+//!   valid one). A frame record turns back into its [`canopen::Frame`] (`TryFrom`).
+//! - **The trace** ([`TraceItem`]): the gateway's frames and calls as the harnesses emit them,
+//!   the run sink logs them and replay reads them back.
 //!
 //! ```no_run
-//! use runlog::{CycleRecord, Record, RunLogger, RunMetadata};
+//! use runlog::{CycleTiming, Record, RunLogger, RunMetadata};
 //!
 //! let meta = RunMetadata { controller: "asmc".into(), ..Default::default() };
 //! let (mut producer, logger) = RunLogger::create("run.mcap", &meta)?;
 //! // On the RT thread, each cycle:
-//! producer.push(Record::Cycle(CycleRecord {
+//! producer.push(Record::Cycle(CycleTiming {
 //!     t_us: 2000,
 //!     cycle: 1,
 //!     wake_latency_ns: 3100,
@@ -45,17 +49,21 @@ mod recover;
 mod scan;
 mod sink;
 mod topics;
+mod trace;
 mod writer;
 
 pub use info::{Info, MetadataInfo, TopicInfo, info};
 pub use metadata::{META_CONFIG, META_RUN, META_RUN_STATS, RunMetadata, TimeBase};
-pub use read::{Contents, Message, read_messages};
+pub use canopen::Direction;
+pub use read::{Contents, LoggedRecord, Message, RecordReader, read_messages};
 pub use record::{
-    CallKind, CallRecord, ChainRecord, CycleRecord, Direction, DriveMode, EVENT_TEXT_CAPACITY,
-    EventRecord, EventText, FrameRecord, Level, PoseRecord, PoseSource, RECORD_SIZE, Record,
+    Call, CallRecord, ChainRecord, CycleTiming, DriveMode, EVENT_TEXT_CAPACITY, EventRecord,
+    EventText, FrameRecord, FrameRecordError, Level, PoseRecord, PoseSource, RECORD_SIZE, Record,
+    RecordKind,
 };
 pub use recover::{RecoverError, RecoverStats, recover};
 pub use scan::{ReadError, Truncation};
+pub use trace::{TraceItem, TracedFrame};
 pub use topics::{MESSAGE_ENCODING, SCHEMA_ENCODING, TOPICS, TopicSpec, schema};
 pub use writer::{
     LogConfig, LogError, LogProducer, LogSender, RunLogger, RunStats, WRITER_THREAD_NAME,

@@ -44,6 +44,23 @@ pub enum ReadError {
         /// What is wrong: empty, too short, other bytes.
         why: &'static str,
     },
+    /// A message does not decode as its topic's record ([`crate::RecordReader`] only).
+    #[error(
+        "{}: message {message} on {topic} is not a {schema} record ({source}); docs/mcap.md has          the topic contract, `hilgate mcap info` what the file holds",
+        path.display()
+    )]
+    Decode {
+        /// The file.
+        path: PathBuf,
+        /// The message's topic.
+        topic: String,
+        /// The schema its topic carries.
+        schema: &'static str,
+        /// The message's number in file order, from 1.
+        message: u64,
+        /// What does not decode.
+        source: serde_json::Error,
+    },
 }
 
 /// Where a damaged or unfinished file stops being readable.

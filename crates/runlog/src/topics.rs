@@ -3,7 +3,7 @@
 use serde_json::Value;
 
 use crate::record::{
-    CallRecord, ChainRecord, CycleRecord, EventRecord, FoxgloveLog, FrameRecord, Payload,
+    CallRecord, ChainRecord, CycleTiming, EventRecord, FoxgloveLog, FrameRecord, Payload,
     PoseRecord, PoseSource, Record, schema_of,
 };
 
@@ -49,7 +49,7 @@ pub const TOPICS: [TopicSpec; 12] = [
         "/chain/4",
         "chain 4 (redundant, force-controlled) state, each cycle",
     ),
-    spec::<CycleRecord>("/cycle", "timing of each control cycle"),
+    spec::<CycleTiming>("/cycle", "timing of each control cycle"),
     spec::<EventRecord>("/events", "events: level, code, text"),
     spec::<FoxgloveLog<'static>>(
         "/log",
@@ -98,7 +98,7 @@ pub fn schema(schema_name: &str) -> Option<Value> {
         FrameRecord::SCHEMA_NAME => schema_of::<FrameRecord>(),
         PoseRecord::SCHEMA_NAME => schema_of::<PoseRecord>(),
         ChainRecord::SCHEMA_NAME => schema_of::<ChainRecord>(),
-        CycleRecord::SCHEMA_NAME => schema_of::<CycleRecord>(),
+        CycleTiming::SCHEMA_NAME => schema_of::<CycleTiming>(),
         EventRecord::SCHEMA_NAME => schema_of::<EventRecord>(),
         FoxgloveLog::SCHEMA_NAME => schema_of::<FoxgloveLog<'static>>(),
         CallRecord::SCHEMA_NAME => schema_of::<CallRecord>(),

@@ -128,7 +128,7 @@ struct Shared {
 ///
 /// [`push`](Self::push) never blocks, never allocates, takes no lock and makes no system
 /// call: a few atomic loads and stores and one copy of the record. A full queue drops the
-/// record and counts it; the running count goes out in the next [`crate::CycleRecord`]
+/// record and counts it; the running count goes out in the next [`crate::CycleTiming`]
 /// (`queue_dropped`) and in [`RunStats::dropped`] at the end.
 ///
 /// `Send`, not `Clone`: one real-time thread owns it (start-up code may use it before

@@ -5,10 +5,10 @@ mod common;
 use std::time::Duration;
 
 use common::*;
-use runlog::{CycleRecord, LogConfig, Record, RunLogger};
+use runlog::{CycleTiming, LogConfig, Record, RunLogger};
 
 fn cycle(k: u64) -> Record {
-    Record::Cycle(CycleRecord {
+    Record::Cycle(CycleTiming {
         t_us: 2000 * k,
         cycle: k,
         wake_latency_ns: 0,

@@ -4,28 +4,30 @@
 //! the sans-IO gateway, with the exact `now` it passed: `hilgate replay` makes the same calls
 //! in the same order and checks that the gateway sends the same frames.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
 use super::{Payload, integer, one_of, t_us};
 
-/// Which gateway method the shell called.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+/// A call on the gateway other than a received frame: the harnesses trace it
+/// ([`crate::TraceItem::Call`]), the log carries it on `/gateway/calls` (`"timeout"`,
+/// `"stop"`), replay makes it again.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum CallKind {
-    /// `handle_timeout(now)`.
+pub enum Call {
+    /// `Gateway::handle_timeout(now)`.
     Timeout,
-    /// `request_stop(now)` (SIGINT/SIGTERM).
+    /// `Gateway::request_stop(now)` (SIGINT/SIGTERM).
     Stop,
 }
 
 /// One call on the gateway, in the order the shell made it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct CallRecord {
     /// The `now` passed to the call (us, run time base).
     pub t_us: u64,
     /// Which call.
-    pub call: CallKind,
+    pub call: Call,
     /// `/can/frames` records (both directions) logged before this call: where the call falls
     /// among the frames, whatever order a reader gives the two topics.
     pub frames_before: u64,
@@ -64,7 +66,7 @@ mod tests {
     fn serialises_and_matches_its_schema() {
         let r = CallRecord {
             t_us: 4000,
-            call: CallKind::Timeout,
+            call: Call::Timeout,
             frames_before: 17,
         };
         assert_eq!(
@@ -72,5 +74,25 @@ mod tests {
             r#"{"t_us":4000,"call":"timeout","frames_before":17}"#
         );
         crate::record::test_util::assert_matches_schema(&r);
+    }
+
+    #[test]
+    fn reads_back_what_it_wrote() {
+        for call in [Call::Timeout, Call::Stop] {
+            let r = CallRecord {
+                t_us: 123_456,
+                call,
+                frames_before: 9,
+            };
+            let json = serde_json::to_vec(&r).unwrap();
+            assert_eq!(serde_json::from_slice::<CallRecord>(&json).unwrap(), r);
+        }
+    }
+
+    #[test]
+    fn an_unknown_call_does_not_read() {
+        let e = serde_json::from_str::<CallRecord>(r#"{"t_us":1,"call":"reset","frames_before":0}"#)
+            .unwrap_err();
+        assert!(e.to_string().contains("unknown variant `reset`"), "{e}");
     }
 }

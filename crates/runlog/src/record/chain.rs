@@ -5,13 +5,13 @@
 //! s = k1 e1 + k2 e2 + e3, the adaptive estimate dhat (dhat' = gamma s) and the switching
 //! term that stands in for sgn(s).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
-use super::{Payload, integer, number, one_of, t_us};
+use super::{Payload, integer, nan_if_null, number, one_of, t_us};
 
 /// The drive's cyclic mode, which says what [`ChainRecord::target`] means.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum DriveMode {
     /// Cyclic synchronous velocity: `target` is the target velocity (0x60FF).
@@ -23,8 +23,8 @@ pub enum DriveMode {
 /// One chain's controller state in one cycle.
 ///
 /// A quantity that does not apply in a mode (e.g. `u` of the force-controlled chain) is NaN,
-/// written as JSON `null`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+/// written as JSON `null` (and read back as NaN).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ChainRecord {
     /// Time of the cycle (us, run time base).
     pub t_us: u64,
@@ -32,24 +32,33 @@ pub struct ChainRecord {
     /// another number is not written (counted in [`crate::RunStats::invalid`]).
     pub chain: u8,
     /// Desired motor angle (rad).
+    #[serde(deserialize_with = "nan_if_null")]
     pub theta_d_rad: f64,
     /// Motor angle, from the drive's position actual value (rad).
+    #[serde(deserialize_with = "nan_if_null")]
     pub theta_rad: f64,
     /// Motor speed, observer estimate (rad/s).
+    #[serde(deserialize_with = "nan_if_null")]
     pub theta_dot_rad_s: f64,
     /// Motor acceleration, observer estimate (rad/s^2).
+    #[serde(deserialize_with = "nan_if_null")]
     pub theta_ddot_rad_s2: f64,
     /// Control input u of the motor model (eq. 14): the "Kv-scaled speed", u = Kv w_ref,
     /// in the controller's units.
+    #[serde(deserialize_with = "nan_if_null")]
     pub u: f64,
     /// Sliding variable s = k1 e1 + k2 e2 + e3 (rad/s^2).
+    #[serde(deserialize_with = "nan_if_null")]
     pub s: f64,
     /// Adaptive estimate of the lumped disturbance D (rad/s^3).
+    #[serde(deserialize_with = "nan_if_null")]
     pub dhat: f64,
     /// w, what stands in for sgn(s): sgn(s) for smc and paper, the shunting neuron's output
     /// x/B for bio (in [-D/B, 1]), 0 for pd; dimensionless.
+    #[serde(deserialize_with = "nan_if_null")]
     pub switching: f64,
     /// Slider force of this chain from the force distribution (eq. 12) (N).
+    #[serde(deserialize_with = "nan_if_null")]
     pub force_n: f64,
     /// What was sent to the drive: CSV target velocity (0x60FF) (drive velocity units), or
     /// CST target torque (0x6071) (per mille of rated torque).
@@ -57,6 +66,7 @@ pub struct ChainRecord {
     /// The drive mode that gives `target` its meaning.
     pub mode: DriveMode,
     /// Following error theta_d - theta (rad).
+    #[serde(deserialize_with = "nan_if_null")]
     pub following_error_rad: f64,
 }
 
@@ -140,5 +150,8 @@ mod tests {
         assert_eq!(v["u"], Value::Null);
         assert_eq!(v["target"], -300);
         crate::record::test_util::assert_matches_schema(&r);
+        let back: ChainRecord = serde_json::from_value(v).unwrap();
+        assert!(back.u.is_nan());
+        assert_eq!(ChainRecord { u: 0.0, ..back }, ChainRecord { u: 0.0, ..r });
     }
 }

@@ -1,13 +1,16 @@
 //! `/cycle`: the timing of one control cycle (`hilgate.Cycle`).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
 use super::{Payload, boolean, integer, t_us};
 
-/// Timing of one control cycle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
-pub struct CycleRecord {
+/// The `/cycle` message: the timing of one control cycle, as the shell measured it.
+///
+/// Not the gateway's own per-cycle record (`gateway::CycleRecord`, the inputs and outputs of
+/// the control law); the run sink derives this from it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct CycleTiming {
     /// Time of the cycle's SYNC (us, run time base).
     pub t_us: u64,
     /// Cycle number, from 0.
@@ -25,7 +28,7 @@ pub struct CycleRecord {
     pub queue_dropped: u64,
 }
 
-impl Payload for CycleRecord {
+impl Payload for CycleTiming {
     const SCHEMA_NAME: &'static str = "hilgate.Cycle";
     const TITLE: &'static str = "Timing of one control cycle";
 
@@ -68,7 +71,7 @@ mod tests {
 
     #[test]
     fn serialises_and_matches_its_schema() {
-        let r = CycleRecord {
+        let r = CycleTiming {
             t_us: 2000,
             cycle: 1,
             wake_latency_ns: -1500,
@@ -79,5 +82,7 @@ mod tests {
         };
         assert_eq!(serde_json::to_value(r).unwrap()["wake_latency_ns"], -1500);
         crate::record::test_util::assert_matches_schema(&r);
+        let json = serde_json::to_vec(&r).unwrap();
+        assert_eq!(serde_json::from_slice::<CycleTiming>(&json).unwrap(), r);
     }
 }

@@ -3,6 +3,7 @@
 
 use core::fmt;
 
+use serde::Deserialize;
 use serde::ser::{Serialize, SerializeStruct, Serializer};
 use serde_json::{Value, json};
 
@@ -12,7 +13,8 @@ use super::{Payload, boolean, integer, one_of, t_us};
 pub const EVENT_TEXT_CAPACITY: usize = 120;
 
 /// How serious an event is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Level {
     /// Normal operation worth a line (state changes, start, stop).
     Info,
@@ -146,7 +148,11 @@ impl From<&str> for EventText {
 }
 
 /// Something that happened during the run (`/events`, and `/log` as `foxglove.Log`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+///
+/// Reading back, text longer than [`EVENT_TEXT_CAPACITY`] bytes is cut as when it was
+/// written, and `truncated` is kept.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize)]
+#[serde(from = "EventJson")]
 pub struct EventRecord {
     /// When (us, run time base).
     pub t_us: u64,
@@ -179,6 +185,24 @@ impl Serialize for EventRecord {
         st.serialize_field("text", self.text.as_str())?;
         st.serialize_field("truncated", &self.text.is_truncated())?;
         st.end()
+    }
+}
+
+/// A `hilgate.Event` message as JSON has it.
+#[derive(Deserialize)]
+struct EventJson {
+    t_us: u64,
+    level: Level,
+    code: u16,
+    text: String,
+    truncated: bool,
+}
+
+impl From<EventJson> for EventRecord {
+    fn from(j: EventJson) -> EventRecord {
+        let mut e = EventRecord::new(j.t_us, j.level, j.code, &j.text);
+        e.text.truncated |= j.truncated;
+        e
     }
 }
 
@@ -324,5 +348,17 @@ mod tests {
         assert_eq!(v["level"], 3);
         assert_eq!(v["message"], "[42] late TPDO from node 3");
         crate::record::test_util::assert_matches_schema(&log);
+    }
+
+    #[test]
+    fn reads_back_what_it_wrote_truncation_included() {
+        for e in [
+            EventRecord::new(1_500_250, Level::Warn, 42, "late TPDO from node 3"),
+            EventRecord::new(7, Level::Error, 20, &"x".repeat(200)),
+            EventRecord::new(0, Level::Info, 0, ""),
+        ] {
+            let json = serde_json::to_vec(&e).unwrap();
+            assert_eq!(serde_json::from_slice::<EventRecord>(&json).unwrap(), e);
+        }
     }
 }

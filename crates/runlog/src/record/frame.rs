@@ -1,26 +1,69 @@
 //! `/can/frames`: every CAN frame, both directions (`hilgate.CanFrame`).
 
+use canopen::{CanId, Direction, Frame};
+use serde::Deserialize;
 use serde::ser::{Serialize, SerializeStruct, Serializer};
 use serde_json::{Value, json};
 
 use super::{Payload, boolean, integer, one_of, t_us};
+use crate::trace::TracedFrame;
 
-/// Which way a frame went, seen from the gateway.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Direction {
-    /// Received from the bus.
-    Rx,
-    /// Sent to the bus (handed to the socket).
-    Tx,
+/// The name of a direction in `hilgate.CanFrame` messages.
+pub(crate) const fn direction_name(dir: Direction) -> &'static str {
+    match dir {
+        Direction::Rx => "rx",
+        Direction::Tx => "tx",
+    }
+}
+
+/// Why a `/can/frames` record is not a CAN frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum FrameRecordError {
+    /// `data` holds more than 8 bytes.
+    #[error("{len} data bytes: a classical CAN frame carries at most 8")]
+    DataTooLong {
+        /// Bytes in `data`.
+        len: usize,
+    },
+    /// A data frame whose `len` is not the number of `data` bytes.
+    #[error("len {len} with {data} data bytes: a data frame carries exactly `len` bytes")]
+    LengthMismatch {
+        /// The record's `len`.
+        len: u8,
+        /// Bytes in `data`.
+        data: usize,
+    },
+    /// A remote frame asking for more than 8 bytes.
+    #[error("a remote frame with len {len}: the data length code of classical CAN is 0..=8")]
+    RemoteLength {
+        /// The record's `len`.
+        len: u8,
+    },
+    /// The identifier does not fit its format.
+    #[error(
+        "identifier 0x{id:X} does not fit a {} identifier (at most 0x{:X})",
+        if *extended { "29-bit extended" } else { "11-bit standard" },
+        if *extended { 0x1FFF_FFFF } else { 0x7FF }
+    )]
+    Identifier {
+        /// The record's `id`.
+        id: u32,
+        /// The record's `extended`.
+        extended: bool,
+    },
 }
 
 /// A classical CAN frame (`/can/frames`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+///
+/// Reading back, a record whose `data` does not match its `len` does not decode; one whose
+/// identifier does not fit turns into no [`Frame`] ([`FrameRecordError`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize)]
+#[serde(try_from = "FrameJson")]
 pub struct FrameRecord {
     /// Time the frame was received, or handed to the socket (us, run time base).
     pub t_us: u64,
-    /// Received or sent.
+    /// Received or sent (`"rx"`, `"tx"`).
     pub dir: Direction,
     /// The identifier without flags: 11 bits (standard) or 29 bits (extended).
     pub id: u32,
@@ -49,6 +92,20 @@ impl FrameRecord {
         }
     }
 
+    /// The record of a traced frame.
+    pub fn from_traced(f: &TracedFrame) -> Self {
+        FrameRecord::from_frame(f.at, f.dir, &f.frame)
+    }
+
+    /// The frame this record logged, with its time and direction.
+    pub fn traced(&self) -> Result<TracedFrame, FrameRecordError> {
+        Ok(TracedFrame {
+            at: canopen::Instant::from_micros(self.t_us),
+            dir: self.dir,
+            frame: Frame::try_from(self)?,
+        })
+    }
+
     /// The data bytes as JSON carries them: `len` bytes (at most 8), none for RTR.
     pub fn payload(&self) -> &[u8] {
         if self.rtr {
@@ -63,13 +120,103 @@ impl Serialize for FrameRecord {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         let mut st = s.serialize_struct("FrameRecord", 7)?;
         st.serialize_field("t_us", &self.t_us)?;
-        st.serialize_field("dir", &self.dir)?;
+        st.serialize_field("dir", direction_name(self.dir))?;
         st.serialize_field("id", &self.id)?;
         st.serialize_field("extended", &self.extended)?;
         st.serialize_field("rtr", &self.rtr)?;
         st.serialize_field("len", &self.len)?;
         st.serialize_field("data", self.payload())?;
         st.end()
+    }
+}
+
+/// A frame record back into the frame it logged.
+impl TryFrom<&FrameRecord> for Frame {
+    type Error = FrameRecordError;
+
+    fn try_from(r: &FrameRecord) -> Result<Frame, FrameRecordError> {
+        let bad_id = FrameRecordError::Identifier {
+            id: r.id,
+            extended: r.extended,
+        };
+        let id = if r.extended {
+            CanId::extended(r.id)
+        } else {
+            u16::try_from(r.id).ok().and_then(CanId::standard)
+        }
+        .ok_or(bad_id)?;
+        if r.rtr {
+            if r.len > 8 {
+                return Err(FrameRecordError::RemoteLength { len: r.len });
+            }
+            Ok(Frame::remote(id, r.len))
+        } else {
+            Frame::new(id, r.payload()).map_err(|_| FrameRecordError::DataTooLong {
+                len: usize::from(r.len),
+            })
+        }
+    }
+}
+
+impl TryFrom<FrameRecord> for Frame {
+    type Error = FrameRecordError;
+
+    fn try_from(r: FrameRecord) -> Result<Frame, FrameRecordError> {
+        Frame::try_from(&r)
+    }
+}
+
+/// `dir` as `hilgate.CanFrame` writes it.
+#[derive(Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum DirectionJson {
+    Rx,
+    Tx,
+}
+
+/// A `hilgate.CanFrame` message as JSON has it: `data` of any length, checked on the way to
+/// a [`FrameRecord`].
+#[derive(Deserialize)]
+struct FrameJson {
+    t_us: u64,
+    dir: DirectionJson,
+    id: u32,
+    extended: bool,
+    rtr: bool,
+    len: u8,
+    data: Vec<u8>,
+}
+
+impl TryFrom<FrameJson> for FrameRecord {
+    type Error = FrameRecordError;
+
+    fn try_from(j: FrameJson) -> Result<FrameRecord, FrameRecordError> {
+        if j.data.len() > 8 {
+            return Err(FrameRecordError::DataTooLong { len: j.data.len() });
+        }
+        // A remote frame carries no data: what `data` says is not used (none is written).
+        if !j.rtr && usize::from(j.len) != j.data.len() {
+            return Err(FrameRecordError::LengthMismatch {
+                len: j.len,
+                data: j.data.len(),
+            });
+        }
+        let mut data = [0u8; 8];
+        if !j.rtr {
+            data[..j.data.len()].copy_from_slice(&j.data);
+        }
+        Ok(FrameRecord {
+            t_us: j.t_us,
+            dir: match j.dir {
+                DirectionJson::Rx => Direction::Rx,
+                DirectionJson::Tx => Direction::Tx,
+            },
+            id: j.id,
+            extended: j.extended,
+            rtr: j.rtr,
+            len: j.len,
+            data,
+        })
     }
 }
 
@@ -122,5 +269,62 @@ mod tests {
         assert_eq!(v["data"], json!([]));
         assert_eq!(v["len"], 4);
         assert_eq!(v["extended"], true);
+    }
+
+    #[test]
+    fn a_frame_record_reads_back_as_the_same_frame() {
+        let frames = [
+            Frame::new(CanId::std(0x181), &[1, 2, 3]).unwrap(),
+            Frame::new(CanId::std(0x7FF), &[]).unwrap(),
+            Frame::new(CanId::Extended(0x1FFF_FFFF), &[0xFF; 8]).unwrap(),
+            Frame::remote(CanId::std(0x701), 0),
+            Frame::remote(CanId::Extended(0x1234_5678), 4),
+        ];
+        for (k, f) in frames.into_iter().enumerate() {
+            let dir = if k % 2 == 0 { Direction::Rx } else { Direction::Tx };
+            let r = FrameRecord::from_frame(Instant::from_micros(10 * k as u64), dir, &f);
+            let back: FrameRecord =
+                serde_json::from_slice(&serde_json::to_vec(&r).unwrap()).unwrap();
+            assert_eq!(back, r, "{f}");
+            assert_eq!(Frame::try_from(&back), Ok(f));
+            let t = back.traced().unwrap();
+            assert_eq!((t.at, t.dir, t.frame), (Instant::from_micros(10 * k as u64), dir, f));
+            assert_eq!(FrameRecord::from_traced(&t), r);
+        }
+    }
+
+    fn read(json: &str) -> Result<FrameRecord, serde_json::Error> {
+        serde_json::from_str(json)
+    }
+
+    #[test]
+    fn a_malformed_frame_record_gives_the_typed_error() {
+        let e = read(r#"{"t_us":1,"dir":"rx","id":385,"extended":false,"rtr":false,"len":3,"data":[1,2]}"#)
+            .unwrap_err();
+        let want = FrameRecordError::LengthMismatch { len: 3, data: 2 };
+        assert!(e.to_string().starts_with(&want.to_string()), "{e}");
+        let e = read(r#"{"t_us":1,"dir":"rx","id":385,"extended":false,"rtr":false,"len":9,"data":[1,2,3,4,5,6,7,8,9]}"#)
+            .unwrap_err();
+        assert!(e.to_string().contains("9 data bytes"), "{e}");
+        let e = read(r#"{"t_us":1,"dir":"up","id":385,"extended":false,"rtr":false,"len":0,"data":[]}"#)
+            .unwrap_err();
+        assert!(e.to_string().contains("unknown variant `up`"), "{e}");
+
+        let r = read(r#"{"t_us":1,"dir":"tx","id":2048,"extended":false,"rtr":false,"len":0,"data":[]}"#)
+            .unwrap();
+        assert_eq!(
+            Frame::try_from(&r),
+            Err(FrameRecordError::Identifier { id: 0x800, extended: false })
+        );
+        assert!(r.traced().unwrap_err().to_string().contains("0x800 does not fit a 11-bit"));
+        let r = read(r#"{"t_us":1,"dir":"tx","id":536870912,"extended":true,"rtr":false,"len":0,"data":[]}"#)
+            .unwrap();
+        assert_eq!(
+            Frame::try_from(r),
+            Err(FrameRecordError::Identifier { id: 0x2000_0000, extended: true })
+        );
+        let r = read(r#"{"t_us":1,"dir":"tx","id":1793,"extended":false,"rtr":true,"len":12,"data":[]}"#)
+            .unwrap();
+        assert_eq!(Frame::try_from(r), Err(FrameRecordError::RemoteLength { len: 12 }));
     }
 }

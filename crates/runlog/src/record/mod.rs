@@ -8,9 +8,14 @@
 //! [`EventRecord`]), the serialiser. A unit test per payload checks that the serialised keys
 //! and the schema's properties are the same set.
 //!
+//! Every record also deserializes from the JSON it writes, so a log reads back through the
+//! types that wrote it ([`crate::RecordReader`]); [`RecordKind::decode`] is the one place a
+//! message's bytes become a [`Record`].
+//!
 //! Units are in the field names where they have one (`_us`, `_ns`, `_mm`, `_deg`, `_rad`,
 //! `_rad_s`, `_rad_s2`, `_n`); the docs say the rest. Non-finite floats (NaN, inf) are
-//! written as JSON `null`, which every schema allows for its number fields.
+//! written as JSON `null`, which every schema allows for its number fields, and read back as
+//! NaN.
 
 mod call;
 mod chain;
@@ -19,16 +24,16 @@ mod event;
 mod frame;
 mod pose;
 
-pub use call::{CallKind, CallRecord};
+pub use call::{Call, CallRecord};
 pub use chain::{ChainRecord, DriveMode};
-pub use cycle::CycleRecord;
+pub use cycle::CycleTiming;
 pub use event::{EVENT_TEXT_CAPACITY, EventRecord, EventText, Level};
-pub use frame::{Direction, FrameRecord};
+pub use frame::{FrameRecord, FrameRecordError};
 pub use pose::{PoseRecord, PoseSource};
 
 pub(crate) use event::FoxgloveLog;
 
-use serde::Serialize;
+use serde::{Deserialize, Deserializer, Serialize};
 use serde_json::{Value, json};
 
 /// One logged item, as the real-time thread pushes it: fixed size, `Copy`, no heap.
@@ -44,7 +49,7 @@ pub enum Record {
     /// One chain's controller state: `/chain/1` .. `/chain/4`.
     Chain(ChainRecord),
     /// Timing of one control cycle: `/cycle`.
-    Cycle(CycleRecord),
+    Cycle(CycleTiming),
     /// Something that happened: `/events` (and `/log` as `foxglove.Log`).
     Event(EventRecord),
     /// A call on the gateway other than a frame (timeout, stop): `/gateway/calls`.
@@ -70,6 +75,18 @@ impl Record {
         }
     }
 
+    /// Which kind of record this is (what its topic carries).
+    pub const fn kind(&self) -> RecordKind {
+        match self {
+            Record::Frame(_) => RecordKind::Frame,
+            Record::Pose(_) => RecordKind::Pose,
+            Record::Chain(_) => RecordKind::Chain,
+            Record::Cycle(_) => RecordKind::Cycle,
+            Record::Event(_) => RecordKind::Event,
+            Record::Call(_) => RecordKind::Call,
+        }
+    }
+
     /// An event record with `text` truncated to [`EVENT_TEXT_CAPACITY`] bytes at a character
     /// boundary. Does not allocate.
     pub fn event(t_us: u64, level: Level, code: u16, text: &str) -> Record {
@@ -92,8 +109,8 @@ impl From<ChainRecord> for Record {
         Record::Chain(r)
     }
 }
-impl From<CycleRecord> for Record {
-    fn from(r: CycleRecord) -> Record {
+impl From<CycleTiming> for Record {
+    fn from(r: CycleTiming) -> Record {
         Record::Cycle(r)
     }
 }
@@ -106,6 +123,78 @@ impl From<EventRecord> for Record {
     fn from(r: EventRecord) -> Record {
         Record::Event(r)
     }
+}
+
+/// Which record a topic carries: how its messages decode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RecordKind {
+    /// `/can/frames`: [`FrameRecord`].
+    Frame,
+    /// `/pose/desired`, `/pose/actual`, `/pose/measured`: [`PoseRecord`].
+    Pose,
+    /// `/chain/1` .. `/chain/4`: [`ChainRecord`].
+    Chain,
+    /// `/cycle`: [`CycleTiming`].
+    Cycle,
+    /// `/events`: [`EventRecord`].
+    Event,
+    /// `/gateway/calls`: [`CallRecord`].
+    Call,
+}
+
+impl RecordKind {
+    /// Every kind.
+    pub const ALL: [RecordKind; 6] = [
+        RecordKind::Frame,
+        RecordKind::Pose,
+        RecordKind::Chain,
+        RecordKind::Cycle,
+        RecordKind::Event,
+        RecordKind::Call,
+    ];
+
+    /// The kind a topic of the contract carries; `None` for `/log` (the events again, as
+    /// `foxglove.Log`) and for topics outside the contract.
+    pub fn of_topic(topic: &str) -> Option<RecordKind> {
+        Some(match topic {
+            "/can/frames" => RecordKind::Frame,
+            "/pose/desired" | "/pose/actual" | "/pose/measured" => RecordKind::Pose,
+            "/chain/1" | "/chain/2" | "/chain/3" | "/chain/4" => RecordKind::Chain,
+            "/cycle" => RecordKind::Cycle,
+            "/events" => RecordKind::Event,
+            "/gateway/calls" => RecordKind::Call,
+            _ => return None,
+        })
+    }
+
+    /// The MCAP schema name of this kind's topics (e.g. `hilgate.CanFrame`).
+    pub const fn schema_name(self) -> &'static str {
+        match self {
+            RecordKind::Frame => FrameRecord::SCHEMA_NAME,
+            RecordKind::Pose => PoseRecord::SCHEMA_NAME,
+            RecordKind::Chain => ChainRecord::SCHEMA_NAME,
+            RecordKind::Cycle => CycleTiming::SCHEMA_NAME,
+            RecordKind::Event => EventRecord::SCHEMA_NAME,
+            RecordKind::Call => CallRecord::SCHEMA_NAME,
+        }
+    }
+
+    /// The record in a message of this kind (its JSON bytes).
+    pub fn decode(self, json: &[u8]) -> Result<Record, serde_json::Error> {
+        Ok(match self {
+            RecordKind::Frame => Record::Frame(serde_json::from_slice(json)?),
+            RecordKind::Pose => Record::Pose(serde_json::from_slice(json)?),
+            RecordKind::Chain => Record::Chain(serde_json::from_slice(json)?),
+            RecordKind::Cycle => Record::Cycle(serde_json::from_slice(json)?),
+            RecordKind::Event => Record::Event(serde_json::from_slice(json)?),
+            RecordKind::Call => Record::Call(serde_json::from_slice(json)?),
+        })
+    }
+}
+
+/// A number field written as `null` when not finite: read back as NaN.
+pub(crate) fn nan_if_null<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// A payload written as one JSON message: its schema name and JSON Schema live next to it.

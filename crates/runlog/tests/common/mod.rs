@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use runlog::{
-    CallKind, CallRecord, ChainRecord, CycleRecord, Direction, DriveMode, FrameRecord, Level,
+    Call, CallRecord, ChainRecord, CycleTiming, Direction, DriveMode, FrameRecord, Level,
     LogConfig, LogProducer, PoseRecord, PoseSource, Record, RunLogger, RunMetadata, RunStats,
     TimeBase,
 };
@@ -76,7 +76,7 @@ pub fn cycle_records(k: u64) -> Vec<Record> {
     for chain in 1..=4u8 {
         v.push(Record::Chain(chain_record(t, chain, s)));
     }
-    v.push(Record::Cycle(CycleRecord {
+    v.push(Record::Cycle(CycleTiming {
         t_us: t,
         cycle: k,
         wake_latency_ns: (k % 7) as i64 * 1000 - 3000,
@@ -96,7 +96,7 @@ pub fn cycle_records(k: u64) -> Vec<Record> {
     // The cycle's SYNC timer: after the cycle's 10 frames and those of the cycles before.
     v.push(Record::Call(CallRecord {
         t_us: t,
-        call: CallKind::Timeout,
+        call: Call::Timeout,
         frames_before: 10 * (k + 1),
     }));
     v

@@ -1,0 +1,57 @@
+//! The gateway's trace: every frame it sent or received and every other call made on it, in
+//! the order they happened, with the exact `now` each got.
+//!
+//! One vocabulary for the three places that deal in it: the harnesses (lockstep and real
+//! time) emit a [`TraceItem`] per frame and per call; the run sink logs them (`/can/frames`
+//! as [`FrameRecord`], `/gateway/calls` as [`CallRecord`], placed among the frames by
+//! `frames_before`); replay reads them back ([`FrameRecord::traced`]) and makes the same
+//! calls on a fresh gateway.
+
+use canopen::{Direction, Frame, Instant};
+
+use crate::record::Call;
+#[cfg(doc)]
+use crate::record::{CallRecord, FrameRecord};
+
+/// A frame the gateway sent (when it was polled out) or received (with the `now` passed to
+/// `handle_frame`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct TracedFrame {
+    /// When it was received, or handed to the bus.
+    pub at: Instant,
+    /// Sent ([`Direction::Tx`]) or received ([`Direction::Rx`]) by the gateway.
+    pub dir: Direction,
+    /// The frame.
+    pub frame: Frame,
+}
+
+/// One item of the gateway's trace: a frame or a call, in the order they happened.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum TraceItem {
+    /// A frame: received (an input of the gateway) or sent (a point where the shell drained
+    /// the gateway's transmissions).
+    Frame(TracedFrame),
+    /// A call on the gateway other than a received frame, with the `now` it got.
+    Call {
+        /// The `now` passed to the call.
+        at: Instant,
+        /// Which call.
+        call: Call,
+    },
+}
+
+impl TraceItem {
+    /// When it happened.
+    pub const fn at(&self) -> Instant {
+        match self {
+            TraceItem::Frame(f) => f.at,
+            TraceItem::Call { at, .. } => *at,
+        }
+    }
+}
+
+impl From<TracedFrame> for TraceItem {
+    fn from(f: TracedFrame) -> TraceItem {
+        TraceItem::Frame(f)
+    }
+}
