@@ -7,8 +7,8 @@ use std::sync::OnceLock;
 
 use canbus::{Bus, MemoryBus, MonotonicClock};
 use canopen::{CanId, Frame, Instant};
-use hilgate::harness::lockstep::Direction;
-use hilgate::replay::{FrameSelection, LoggedFrame, PlaybackOptions, play};
+use hilgate::replay::{FrameSelection, PlaybackOptions, TracedFrame, play};
+use runlog::{Direction, Record, RecordKind, RecordReader};
 use serde_json::Value;
 
 mod support;
@@ -142,48 +142,23 @@ fn the_smc_law_on_a_bio_run_commands_otherwise() {
 fn tampered(src: &Path, dst: &Path, n: usize) {
     let mut records = Vec::new();
     let mut rpdo = 0;
-    let contents = runlog::read_messages(src, |m| {
-        let v: Value = serde_json::from_slice(m.data).unwrap();
-        match m.topic {
-            "/can/frames" => {
-                let mut data = [0u8; 8];
-                for (d, b) in data.iter_mut().zip(v["data"].as_array().unwrap()) {
-                    *d = b.as_u64().unwrap() as u8;
-                }
-                let tx = v["dir"] == "tx";
-                if tx && v["id"] == 0x201 {
-                    if rpdo == n {
-                        data[2] ^= 0x01;
-                    }
-                    rpdo += 1;
-                }
-                records.push(runlog::Record::Frame(runlog::FrameRecord {
-                    t_us: v["t_us"].as_u64().unwrap(),
-                    dir: if tx {
-                        runlog::Direction::Tx
-                    } else {
-                        runlog::Direction::Rx
-                    },
-                    id: v["id"].as_u64().unwrap() as u32,
-                    extended: v["extended"].as_bool().unwrap(),
-                    rtr: v["rtr"].as_bool().unwrap(),
-                    len: v["len"].as_u64().unwrap() as u8,
-                    data,
-                }));
+    let mut reader = RecordReader::open(src)
+        .unwrap()
+        .only(&[RecordKind::Frame, RecordKind::Call]);
+    for m in reader.by_ref() {
+        let mut record = m.unwrap().record;
+        if let Record::Frame(f) = &mut record
+            && f.dir == Direction::Tx
+            && f.id == 0x201
+        {
+            if rpdo == n {
+                f.data[2] ^= 0x01;
             }
-            "/gateway/calls" => records.push(runlog::Record::Call(runlog::CallRecord {
-                t_us: v["t_us"].as_u64().unwrap(),
-                call: if v["call"] == "stop" {
-                    runlog::Call::Stop
-                } else {
-                    runlog::Call::Timeout
-                },
-                frames_before: v["frames_before"].as_u64().unwrap(),
-            })),
-            _ => {}
+            rpdo += 1;
         }
-    })
-    .unwrap();
+        records.push(record);
+    }
+    let contents = reader.finish();
     let run = contents.metadata("run").unwrap();
     let meta = runlog::RunMetadata {
         config_toml: contents.metadata("config").unwrap()["toml"].clone(),
@@ -307,8 +282,8 @@ fn bad_input_is_one_line_and_exit_status_2() {
     }
 }
 
-fn frame(t_us: u64, dir: Direction, id: u16, data: &[u8]) -> LoggedFrame {
-    LoggedFrame {
+fn frame(t_us: u64, dir: Direction, id: u16, data: &[u8]) -> TracedFrame {
+    TracedFrame {
         at: Instant::from_micros(t_us),
         dir,
         frame: Frame::new(CanId::std(id), data).unwrap(),
@@ -336,7 +311,7 @@ fn playback_keeps_order_bytes_and_the_recorded_timing_scaled() {
             frames: selection,
         };
         let stats = play(&frames, &mut player, &options).unwrap();
-        let want: Vec<&LoggedFrame> = frames
+        let want: Vec<&TracedFrame> = frames
             .iter()
             .filter(|f| selection == FrameSelection::All || f.dir == Direction::Tx)
             .collect();

@@ -93,7 +93,7 @@ pub(crate) fn run(args: ReplayArgs) -> Result<(), CliError> {
         out: args.out.clone(),
     };
     let rerun = replay::rerun(&rec, &options).map_err(replay_error)?;
-    let layout = RpdoLayout::of(&rerun.config).map_err(CliError::bad_input)?;
+    let layout = RpdoLayout::of(&rerun.config).map_err(|e| CliError::bad_input(e.to_string()))?;
     let recorded: Vec<_> = rec.sent().copied().collect();
     let cmp = replay::compare(&recorded, &rerun.sent, &layout, rec.finished);
     let report = Report {

@@ -7,7 +7,7 @@ use canopen::{CanId, Frame};
 use hilgate_config::{Config, DriveMode};
 use serde::Serialize;
 
-use super::source::LoggedFrame;
+use runlog::TracedFrame;
 use crate::gateway::DriveUnits;
 
 /// The SYNC COB-ID (CiA 301 predefined connection set); the gateway sends SYNC without a
@@ -61,14 +61,27 @@ fn units_of(mode: DriveMode) -> (&'static str, &'static str) {
     }
 }
 
+/// Why a configuration's RPDO layout cannot be read.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum LayoutError {
+    /// A chain has no drive.
+    #[error("no drive for chain {chain}: give each of chains 1..4 a `[[canopen.drive]]`")]
+    NoDrive { chain: u8 },
+    /// No RPDO of the chain's mode maps both the controlword and the target.
+    #[error(
+        "chain {chain}: no RPDO of its mode maps the controlword 0x6040 and 0x{target:04X}; map both in one RPDO (`[canopen.pdo]`)"
+    )]
+    NoCommandRpdo { chain: u8, target: u16 },
+}
+
 impl RpdoLayout {
     /// The layout of `config`'s drives.
-    pub fn of(config: &Config) -> Result<RpdoLayout, String> {
+    pub fn of(config: &Config) -> Result<RpdoLayout, LayoutError> {
         let mut chains = Vec::new();
         for chain in 1..=4u8 {
             let d = config
                 .drive(chain)
-                .ok_or_else(|| format!("no drive for chain {chain}"))?;
+                .ok_or(LayoutError::NoDrive { chain })?;
             let (set, target) = match d.mode {
                 DriveMode::Csv => (&config.canopen.pdo.csv, 0x60FF),
                 DriveMode::Cst => (&config.canopen.pdo.cst, 0x6071),
@@ -87,9 +100,7 @@ impl RpdoLayout {
                 .rpdo
                 .iter()
                 .find_map(|p| Some((p, offset(p, 0x6040)?, offset(p, target)?)))
-                .ok_or_else(|| {
-                    format!("chain {chain}: no RPDO maps the controlword and 0x{target:04X}")
-                })?;
+                .ok_or(LayoutError::NoCommandRpdo { chain, target })?;
             chains.push(ChainRpdo {
                 chain,
                 mode: d.mode,
@@ -229,7 +240,7 @@ pub struct Comparison {
 }
 
 /// Commands keyed by (cycle, chain, n-th of that chain in the cycle).
-fn commands(frames: &[LoggedFrame], layout: &RpdoLayout) -> BTreeMap<(u64, u8, u32), Command> {
+fn commands(frames: &[TracedFrame], layout: &RpdoLayout) -> BTreeMap<(u64, u8, u32), Command> {
     let mut out = BTreeMap::new();
     let mut cycle = 0u64;
     let mut nth: BTreeMap<u8, u32> = BTreeMap::new();
@@ -256,8 +267,8 @@ fn is_sync(f: &Frame) -> bool {
 /// `complete = false` (the log was not finished) frames the replay sent past the end of the
 /// recording are not counted as differences.
 pub fn compare(
-    recorded: &[LoggedFrame],
-    replayed: &[LoggedFrame],
+    recorded: &[TracedFrame],
+    replayed: &[TracedFrame],
     layout: &RpdoLayout,
     complete: bool,
 ) -> Comparison {
@@ -364,15 +375,14 @@ pub fn compare(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::harness::lockstep::Direction;
-    use canopen::Instant;
+    use canopen::{Direction, Instant};
 
     fn config() -> Config {
         hilgate_config::load_default().unwrap()
     }
 
-    fn at(t: u64, frame: Frame) -> LoggedFrame {
-        LoggedFrame {
+    fn at(t: u64, frame: Frame) -> TracedFrame {
+        TracedFrame {
             at: Instant::from_micros(t),
             dir: Direction::Tx,
             frame,

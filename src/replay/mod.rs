@@ -28,11 +28,14 @@ pub mod source;
 
 use std::path::PathBuf;
 
-pub use compare::{ChainDiff, Command, Comparison, FrameView, Mismatch, RpdoLayout, compare};
-pub use playback::{FrameSelection, PlaybackOptions, PlaybackStats, play};
+pub use compare::{
+    ChainDiff, Command, Comparison, FrameView, LayoutError, Mismatch, RpdoLayout, compare,
+};
+pub use playback::{FrameSelection, PlaybackOptions, PlaybackStats, UnknownSelection, play};
 pub use report::{ReportFiles, report};
 pub use rerun::{Rerun, RerunOptions, rerun, rerun_observed};
-pub use source::{LoggedFrame, Recording, Step};
+pub use runlog::{TraceItem, TracedFrame};
+pub use source::Recording;
 
 /// Why a replay could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -66,12 +69,29 @@ pub enum ReplayError {
     /// Records were lost while the run was logged.
     #[error("{} is incomplete ({what}): it cannot be replayed exactly", path.display())]
     Incomplete { path: PathBuf, what: String },
-    /// A message that does not follow the topic contract.
-    #[error("{}: a {topic} message is malformed: {why}", path.display())]
-    Message {
+    /// A `/can/frames` record that is no CAN frame (its identifier does not fit, its length
+    /// is not a DLC).
+    #[error(
+        "{}: the /can/frames record at t_us {t_us} is no CAN frame: {source}; the log is damaged \
+         or was not written by hilgate",
+        path.display()
+    )]
+    Frame {
         path: PathBuf,
-        topic: String,
-        why: String,
+        t_us: u64,
+        source: runlog::FrameRecordError,
+    },
+    /// `/gateway/calls` places a call before one that came earlier.
+    #[error(
+        "{}: the /gateway/calls record at t_us {t_us} says {to} frames came before it, the one \
+         before it said {from}: the calls are out of order, the log is damaged",
+        path.display()
+    )]
+    CallOrder {
+        path: PathBuf,
+        t_us: u64,
+        from: u64,
+        to: u64,
     },
     /// The `run` metadata lacks or garbles what the gateway needs (pacing, duration).
     #[error("{}: `run` metadata: {what}", path.display())]
@@ -79,6 +99,9 @@ pub enum ReplayError {
     /// The configuration (recorded or given) is not valid.
     #[error("configuration: {0}")]
     Config(String),
+    /// The configuration's PDOs do not carry the chains' commands where the comparison looks.
+    #[error("configuration: {0}")]
+    Layout(#[from] LayoutError),
     /// The gateway cannot be built from the configuration (trajectory, controller, PDOs).
     #[error("{0}")]
     Setup(String),

@@ -9,9 +9,9 @@ use canbus::Bus;
 use canopen::{Duration, Instant};
 use serde::Serialize;
 
+use runlog::{Direction, TracedFrame};
+
 use super::ReplayError;
-use super::source::LoggedFrame;
-use crate::harness::lockstep::Direction;
 
 /// Which recorded frames to play.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -26,14 +26,24 @@ pub enum FrameSelection {
     All,
 }
 
+/// A frame selection other than `tx`, `rx` or `all`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{given}` is no frame selection: use tx (what the gateway sent), rx (what it received) or all")]
+pub struct UnknownSelection {
+    /// What was given.
+    pub given: String,
+}
+
 impl std::str::FromStr for FrameSelection {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownSelection;
+    fn from_str(s: &str) -> Result<Self, UnknownSelection> {
         match s {
             "tx" => Ok(FrameSelection::Tx),
             "rx" => Ok(FrameSelection::Rx),
             "all" => Ok(FrameSelection::All),
-            _ => Err(format!("`{s}`: use tx, rx or all")),
+            _ => Err(UnknownSelection {
+                given: s.to_string(),
+            }),
         }
     }
 }
@@ -79,7 +89,7 @@ pub struct PlaybackStats {
 
 /// Plays the `options.frames` of `frames` (in recorded order) onto `bus`.
 pub fn play<B: Bus>(
-    frames: &[LoggedFrame],
+    frames: &[TracedFrame],
     bus: &mut B,
     options: &PlaybackOptions,
 ) -> Result<PlaybackStats, ReplayError> {

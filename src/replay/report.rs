@@ -93,7 +93,7 @@ pub fn report(rec: &Recording, folder: &Path) -> Result<ReportFiles, ReplayError
     if let Some(e) = dwell_error {
         return Err(ReplayError::Setup(format!("Table 1 windows: {e}")));
     }
-    let layout = super::RpdoLayout::of(&rerun.config).map_err(ReplayError::Config)?;
+    let layout = super::RpdoLayout::of(&rerun.config)?;
     let recorded: Vec<_> = rec.sent().copied().collect();
     let cmp = super::compare(&recorded, &rerun.sent, &layout, rec.finished);
     if !cmp.identical {

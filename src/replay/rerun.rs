@@ -4,13 +4,14 @@
 use std::path::PathBuf;
 
 use canopen::{Frame, Instant};
+use runlog::{Call, Direction, TraceItem, TracedFrame};
 use hilgate_config::{Config, ControllerKind};
 
 use super::ReplayError;
-use super::source::{LoggedFrame, Recording, Step};
+use super::source::Recording;
 use crate::gateway::GatewayEvent;
 use crate::gateway::{Gateway, GatewayStats, Outcome, Pacing, Phase};
-use crate::harness::lockstep::{Call, Direction, Ignore, Observer};
+use crate::harness::lockstep::{Ignore, Observer};
 use crate::run::{ControlLaw, RunPlan, RunSink, Target};
 
 /// What to change before replaying.
@@ -34,7 +35,7 @@ pub struct Rerun {
     pub pacing: Pacing,
     /// Every frame the replayed gateway sent, stamped with the recorded time of the drain
     /// that took it (the `now` of the call before, in lockstep).
-    pub sent: Vec<LoggedFrame>,
+    pub sent: Vec<TracedFrame>,
     /// Recorded steps fed to the gateway (received frames and calls).
     pub inputs: u64,
     /// The replayed gateway finished before the recorded inputs ran out.
@@ -188,7 +189,7 @@ pub fn rerun_observed<O: Observer>(
     while let Some(step) = steps.next() {
         let sink = out.as_mut().map(|(s, _)| s);
         match step {
-            Step::Frame(f) if f.dir == Direction::Rx => {
+            TraceItem::Frame(f) if f.dir == Direction::Rx => {
                 inputs += 1;
                 if let Some(s) = sink {
                     s.frame(f.at, Direction::Rx, &f.frame);
@@ -196,11 +197,11 @@ pub fn rerun_observed<O: Observer>(
                 gw.handle_frame(f.at, &f.frame);
                 last = f.at;
             }
-            Step::Frame(f) => {
+            TraceItem::Frame(f) => {
                 drain(&mut gw, f.at, &mut sent, sink, &mut hub);
                 last = f.at;
             }
-            Step::Call { at, call } => {
+            TraceItem::Call { at, call } => {
                 inputs += 1;
                 if let Some(s) = sink {
                     s.call(at, call);
@@ -219,7 +220,7 @@ pub fn rerun_observed<O: Observer>(
             // is taken at the next recorded drain (or now, if the log has none left).
             let at = steps
                 .find_map(|s| match s {
-                    Step::Frame(f) if f.dir == Direction::Tx => Some(f.at),
+                    TraceItem::Frame(f) if f.dir == Direction::Tx => Some(f.at),
                     _ => None,
                 })
                 .unwrap_or(last);
@@ -285,7 +286,7 @@ pub fn recorded_inputs(rec: &Recording) -> u64 {
 fn drain<O: Observer>(
     gw: &mut Gateway<ControlLaw>,
     at: Instant,
-    sent: &mut Vec<LoggedFrame>,
+    sent: &mut Vec<TracedFrame>,
     mut sink: Option<&mut RunSink>,
     hub: &mut Events<'_, O>,
 ) {
@@ -312,8 +313,8 @@ fn drain_events<O: Observer>(
     }
 }
 
-fn tx(at: Instant, frame: Frame) -> LoggedFrame {
-    LoggedFrame {
+fn tx(at: Instant, frame: Frame) -> TracedFrame {
+    TracedFrame {
         at,
         dir: Direction::Tx,
         frame,

@@ -4,30 +4,10 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use canopen::{CanId, Frame, Instant};
-use serde::Deserialize;
+use canopen::Instant;
+use runlog::{Call, Direction, PoseSource, Record, RecordKind, RecordReader, TraceItem, TracedFrame};
 
 use super::ReplayError;
-use crate::harness::lockstep::{Call, Direction};
-
-/// One frame of `/can/frames`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct LoggedFrame {
-    /// The record's `t_us`: when it was received, or handed to the bus.
-    pub at: Instant,
-    pub dir: Direction,
-    pub frame: Frame,
-}
-
-/// One step of the recorded run, in the order it happened.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Step {
-    /// A frame: received (an input of the gateway) or sent (a point where the shell drained
-    /// the gateway's transmissions).
-    Frame(LoggedFrame),
-    /// A call on the gateway with the `now` it got.
-    Call { at: Instant, call: Call },
-}
 
 /// A run log, read for replay.
 #[derive(Debug, Clone)]
@@ -40,76 +20,12 @@ pub struct Recording {
     /// The run finished its log (`run_stats` present); `false` for a recovered copy of a
     /// killed run, whose last inputs may be missing.
     pub finished: bool,
-    pub frames: Vec<LoggedFrame>,
+    pub frames: Vec<TracedFrame>,
     /// Calls with the number of frames logged before each.
     pub calls: Vec<(u64, Instant, Call)>,
     /// The simulator's true pose at each cycle's SYNC (`/pose/actual`: t_us; y, z in m, beta
     /// in rad), in time order; empty for runs on real drives.
     pub truth: Vec<(u64, [f64; 3])>,
-}
-
-#[derive(Deserialize)]
-struct PoseJson {
-    t_us: u64,
-    y_mm: Option<f64>,
-    z_mm: Option<f64>,
-    beta_deg: Option<f64>,
-}
-
-#[derive(Deserialize)]
-struct FrameJson {
-    t_us: u64,
-    dir: String,
-    id: u32,
-    extended: bool,
-    rtr: bool,
-    len: u8,
-    data: Vec<u8>,
-}
-
-#[derive(Deserialize)]
-struct CallJson {
-    t_us: u64,
-    call: String,
-    frames_before: u64,
-}
-
-#[derive(Deserialize)]
-struct EventJson {
-    code: u16,
-}
-
-impl FrameJson {
-    fn decode(self) -> Result<LoggedFrame, String> {
-        let dir = match self.dir.as_str() {
-            "rx" => Direction::Rx,
-            "tx" => Direction::Tx,
-            d => return Err(format!("direction `{d}`")),
-        };
-        let id = if self.extended {
-            CanId::extended(self.id)
-        } else {
-            u16::try_from(self.id).ok().and_then(CanId::standard)
-        }
-        .ok_or_else(|| format!("identifier 0x{:X} out of range", self.id))?;
-        let frame = if self.rtr {
-            Frame::remote(id, self.len)
-        } else {
-            if usize::from(self.len) != self.data.len() {
-                return Err(format!(
-                    "len {} with {} data bytes",
-                    self.len,
-                    self.data.len()
-                ));
-            }
-            Frame::new(id, &self.data).map_err(|e| e.to_string())?
-        };
-        Ok(LoggedFrame {
-            at: Instant::from_micros(self.t_us),
-            dir,
-            frame,
-        })
-    }
 }
 
 impl Recording {
@@ -128,62 +44,40 @@ impl Recording {
         let mut calls = Vec::new();
         let mut truth = Vec::new();
         let mut trace_gap = false;
-        let mut bad: Option<ReplayError> = None;
-        let contents = runlog::read_messages(path, |m| {
-            if bad.is_some() {
-                return;
-            }
-            let fail = |why: String| ReplayError::Message {
-                path: path.to_path_buf(),
-                topic: m.topic.to_string(),
-                why,
-            };
-            match m.topic {
-                "/can/frames" => match serde_json::from_slice::<FrameJson>(m.data)
-                    .map_err(|e| e.to_string())
-                    .and_then(FrameJson::decode)
-                {
-                    Ok(f) => frames.push(f),
-                    Err(why) => bad = Some(fail(why)),
-                },
-                "/gateway/calls" => match serde_json::from_slice::<CallJson>(m.data) {
-                    Ok(c) => {
-                        let call = match c.call.as_str() {
-                            "timeout" => Call::Timeout,
-                            "stop" => Call::Stop,
-                            other => {
-                                bad = Some(fail(format!("call `{other}`")));
-                                return;
-                            }
-                        };
-                        calls.push((c.frames_before, Instant::from_micros(c.t_us), call));
-                    }
-                    Err(e) => bad = Some(fail(e.to_string())),
-                },
-                "/pose/actual" => match serde_json::from_slice::<PoseJson>(m.data) {
-                    Ok(p) => truth.push((
-                        p.t_us,
-                        [
-                            p.y_mm.unwrap_or(f64::NAN) * 1e-3,
-                            p.z_mm.unwrap_or(f64::NAN) * 1e-3,
-                            p.beta_deg.unwrap_or(f64::NAN).to_radians(),
-                        ],
-                    )),
-                    Err(e) => bad = Some(fail(e.to_string())),
-                },
-                "/events"
-                    if serde_json::from_slice::<EventJson>(m.data)
-                        .is_ok_and(|e| e.code == crate::run::TRACE_GAP_CODE) =>
-                {
-                    trace_gap = true;
+        // Chains and cycle timing are the replay's outputs, not its inputs: not decoded.
+        let mut reader = RecordReader::open(path)
+            .map_err(|source| ReplayError::Read { source })?
+            .only(&[
+                RecordKind::Frame,
+                RecordKind::Call,
+                RecordKind::Pose,
+                RecordKind::Event,
+            ]);
+        while let Some(m) = reader
+            .next_record()
+            .map_err(|source| ReplayError::Read { source })?
+        {
+            match m.record {
+                Record::Frame(f) => {
+                    let frame = f.traced().map_err(|source| ReplayError::Frame {
+                        path: path.to_path_buf(),
+                        t_us: f.t_us,
+                        source,
+                    })?;
+                    frames.push(frame);
                 }
+                Record::Call(c) => {
+                    calls.push((c.frames_before, Instant::from_micros(c.t_us), c.call));
+                }
+                Record::Pose(p) if p.which == PoseSource::Actual => truth.push((
+                    p.t_us,
+                    [p.y_mm * 1e-3, p.z_mm * 1e-3, p.beta_deg.to_radians()],
+                )),
+                Record::Event(e) if e.code == crate::run::TRACE_GAP_CODE => trace_gap = true,
                 _ => {}
             }
-        })
-        .map_err(|source| ReplayError::Read { source })?;
-        if let Some(e) = bad {
-            return Err(e);
         }
+        let contents = reader.finish();
         if let Some(t) = contents.truncated {
             return Err(ReplayError::Truncated {
                 path: path.to_path_buf(),
@@ -225,10 +119,11 @@ impl Recording {
             });
         }
         if let Some(w) = calls.windows(2).find(|w| w[1].0 < w[0].0) {
-            return Err(ReplayError::Message {
+            return Err(ReplayError::CallOrder {
                 path: path.to_path_buf(),
-                topic: "/gateway/calls".into(),
-                why: format!("frames_before goes back from {} to {}", w[0].0, w[1].0),
+                t_us: w[1].1.as_micros(),
+                from: w[0].0,
+                to: w[1].0,
             });
         }
         truth.sort_by_key(|(t, _)| *t);
@@ -246,7 +141,7 @@ impl Recording {
     /// The run's steps in the order they happened: each call just before the frame that
     /// followed it in the log. Calls placed after frames the file does not hold (a recovered
     /// copy) are left out.
-    pub fn steps(&self) -> impl Iterator<Item = Step> + '_ {
+    pub fn steps(&self) -> impl Iterator<Item = TraceItem> + '_ {
         let mut calls = self.calls.iter().peekable();
         let n = self.frames.len() as u64;
         (0..=n).flat_map(move |i| {
@@ -255,18 +150,18 @@ impl Recording {
                 if before != i {
                     break;
                 }
-                out.push(Step::Call { at, call });
+                out.push(TraceItem::Call { at, call });
                 calls.next();
             }
             if let Some(f) = self.frames.get(i as usize) {
-                out.push(Step::Frame(*f));
+                out.push(TraceItem::Frame(*f));
             }
             out
         })
     }
 
     /// The frames the gateway sent.
-    pub fn sent(&self) -> impl Iterator<Item = &LoggedFrame> {
+    pub fn sent(&self) -> impl Iterator<Item = &TracedFrame> {
         self.frames.iter().filter(|f| f.dir == Direction::Tx)
     }
 

@@ -3,6 +3,7 @@
 //! - [`chart`]: the chart primitives ([`Chart`], [`Panel`], [`Series`]): stacked line
 //!   panels with nice ticks, legends and a zoomed inset, or an equal-aspect XY plot. Written
 //!   by hand as SVG text: no font files, no system libraries, deterministic output.
+//! - [`series`]: what a chart draws ([`Series`] in [`Panel`]s, an [`Inset`]).
 //! - [`read`]: a run log as time series ([`read_run`]).
 //! - [`figures`]: Figs. 4-12 from one run, and for Figs. 4-6 optionally a second run with the
 //!   other controller ([`write_run_figures`]).
@@ -11,6 +12,7 @@ pub mod chart;
 pub mod decimate;
 pub mod figures;
 pub mod read;
+pub mod series;
 mod svg;
 pub mod ticks;
 
@@ -38,13 +40,10 @@ pub enum ReportError {
         path.display()
     )]
     Mcap { path: PathBuf, why: String },
-    /// A message does not decode as its topic's schema.
-    #[error("{}: a message on {topic} does not decode ({why})", path.display())]
-    Message {
-        path: PathBuf,
-        topic: String,
-        why: String,
-    },
+    /// A message does not decode as its topic's record ([`runlog::ReadError::Decode`]: the
+    /// file, the topic, the message).
+    #[error("{0}")]
+    Decode(runlog::ReadError),
     /// The log has no chain state: the run never reached motion.
     #[error("{} has no /chain/1 messages: the run never reached motion, nothing to plot", path.display())]
     Empty { path: PathBuf },

@@ -1,17 +1,13 @@
 //! A run log (`run.mcap`, docs/mcap.md) as time series: the chain states, the three poses,
 //! and what the metadata says about the run.
 //!
-//! One pass over the file, one record at a time, decoded with the mcap crate (`parse_record`,
-//! `ChunkReader`), as `crates/runlog` reads; CAN frames, cycle records and events are
-//! skipped without decoding their JSON.
+//! One pass over the file, one record at a time, through the types that wrote it
+//! ([`runlog::RecordReader`]); CAN frames, cycle timing, events and calls are skipped without
+//! decoding their JSON.
 
-use std::collections::HashMap;
-use std::fs::File;
-use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 
-use mcap::records::{Record, op};
-use serde::Deserialize;
+use runlog::{ChainRecord, PoseRecord, PoseSource, ReadError, Record, RecordKind, RecordReader};
 
 use super::ReportError;
 
@@ -62,47 +58,6 @@ pub struct RunData {
     pub measured: PoseSeries,
 }
 
-#[derive(Deserialize)]
-struct ChainMsg {
-    t_us: u64,
-    theta_d_rad: Option<f64>,
-    theta_rad: Option<f64>,
-    u: Option<f64>,
-    s: Option<f64>,
-    dhat: Option<f64>,
-    force_n: Option<f64>,
-    following_error_rad: Option<f64>,
-}
-
-#[derive(Deserialize)]
-struct PoseMsg {
-    t_us: u64,
-    y_mm: Option<f64>,
-    z_mm: Option<f64>,
-    beta_deg: Option<f64>,
-}
-
-#[derive(Debug, Clone, Copy)]
-enum Topic {
-    Chain(usize),
-    Desired,
-    Actual,
-    Measured,
-}
-
-fn topic(name: &str) -> Option<Topic> {
-    Some(match name {
-        "/chain/1" => Topic::Chain(0),
-        "/chain/2" => Topic::Chain(1),
-        "/chain/3" => Topic::Chain(2),
-        "/chain/4" => Topic::Chain(3),
-        "/pose/desired" => Topic::Desired,
-        "/pose/actual" => Topic::Actual,
-        "/pose/measured" => Topic::Measured,
-        _ => return None,
-    })
-}
-
 /// Raw samples with `t_us` still absolute.
 #[derive(Default)]
 struct Raw {
@@ -111,74 +66,77 @@ struct Raw {
 }
 
 impl Raw {
-    fn add(&mut self, t: Topic, data: &[u8]) -> Result<(), serde_json::Error> {
-        match t {
-            Topic::Chain(i) => {
-                let m: ChainMsg = serde_json::from_slice(data)?;
-                let (ts, c) = &mut self.chains[i];
-                ts.push(m.t_us);
-                c.theta_d_rad.push(nan(m.theta_d_rad));
-                c.theta_rad.push(nan(m.theta_rad));
-                c.u.push(nan(m.u));
-                c.s.push(nan(m.s));
-                c.dhat.push(nan(m.dhat));
-                c.force_n.push(nan(m.force_n));
-                c.following_error_rad.push(nan(m.following_error_rad));
-            }
-            Topic::Desired | Topic::Actual | Topic::Measured => {
-                let m: PoseMsg = serde_json::from_slice(data)?;
-                let i = match t {
-                    Topic::Desired => 0,
-                    Topic::Actual => 1,
-                    _ => 2,
-                };
-                let (ts, p) = &mut self.poses[i];
-                ts.push(m.t_us);
-                p.y_mm.push(nan(m.y_mm));
-                p.z_mm.push(nan(m.z_mm));
-                p.beta_deg.push(nan(m.beta_deg));
-            }
-        }
-        Ok(())
+    fn chain(&mut self, m: &ChainRecord) {
+        // The writer puts only chains 1..=4 on a topic.
+        let Some((ts, c)) = self.chains.get_mut(usize::from(m.chain).wrapping_sub(1)) else {
+            return;
+        };
+        ts.push(m.t_us);
+        c.theta_d_rad.push(m.theta_d_rad);
+        c.theta_rad.push(m.theta_rad);
+        c.u.push(m.u);
+        c.s.push(m.s);
+        c.dhat.push(m.dhat);
+        c.force_n.push(m.force_n);
+        c.following_error_rad.push(m.following_error_rad);
+    }
+
+    fn pose(&mut self, m: &PoseRecord) {
+        let i = match m.which {
+            PoseSource::Desired => 0,
+            PoseSource::Actual => 1,
+            PoseSource::Measured => 2,
+        };
+        let (ts, p) = &mut self.poses[i];
+        ts.push(m.t_us);
+        p.y_mm.push(m.y_mm);
+        p.z_mm.push(m.z_mm);
+        p.beta_deg.push(m.beta_deg);
     }
 }
 
-fn nan(v: Option<f64>) -> f64 {
-    v.unwrap_or(f64::NAN)
+/// A run log that cannot be read, as the report says it.
+fn read_error(path: &Path, e: ReadError) -> ReportError {
+    match e {
+        ReadError::Open { source, .. } | ReadError::Io { source, .. } => ReportError::Read {
+            path: path.to_path_buf(),
+            source,
+        },
+        ReadError::NotMcap { why, .. } => ReportError::Mcap {
+            path: path.to_path_buf(),
+            why: why.to_string(),
+        },
+        e => ReportError::Decode(e),
+    }
 }
 
 /// Reads the series of `path`. A missing, unreadable, truncated or non-MCAP file, a
 /// message that does not decode, and a log with no chain state are errors.
 pub fn read_run(path: &Path) -> Result<RunData, ReportError> {
-    let mut channels: HashMap<u16, Topic> = HashMap::new();
-    let mut run_meta: HashMap<String, String> = HashMap::new();
-    let mut config: Option<String> = None;
     let mut raw = Raw::default();
-    for_each_record(path, |rec| {
-        match rec {
-            Record::Channel(c) => {
-                if let Some(t) = topic(&c.topic) {
-                    channels.insert(c.id, t);
-                }
-            }
-            Record::Metadata(m) => match m.name.as_str() {
-                runlog::META_RUN => run_meta.extend(m.metadata),
-                runlog::META_CONFIG => config = m.metadata.get("toml").cloned(),
-                _ => {}
-            },
-            Record::Message { header, data } => {
-                if let Some(&t) = channels.get(&header.channel_id) {
-                    raw.add(t, &data).map_err(|e| ReportError::Message {
-                        path: path.to_path_buf(),
-                        topic: topic_name(t),
-                        why: e.to_string(),
-                    })?;
-                }
-            }
+    let mut reader = RecordReader::open(path)
+        .map_err(|e| read_error(path, e))?
+        .only(&[RecordKind::Chain, RecordKind::Pose]);
+    while let Some(m) = reader.next_record().map_err(|e| read_error(path, e))? {
+        match &m.record {
+            Record::Chain(c) => raw.chain(c),
+            Record::Pose(p) => raw.pose(p),
             _ => {}
         }
-        Ok(())
-    })?;
+    }
+    let contents = reader.finish();
+    if let Some(t) = contents.truncated {
+        return Err(ReportError::Mcap {
+            path: path.to_path_buf(),
+            why: format!("readable up to byte {}: {}", t.valid_up_to, t.reason),
+        });
+    }
+    let run_meta = contents.metadata(runlog::META_RUN);
+    let meta = |key: &str| run_meta.and_then(|m| m.get(key)).cloned();
+    let config = contents
+        .metadata(runlog::META_CONFIG)
+        .and_then(|m| m.get("toml"))
+        .cloned();
     if raw.chains[0].0.is_empty() {
         return Err(ReportError::Empty {
             path: path.to_path_buf(),
@@ -210,12 +168,9 @@ pub fn read_run(path: &Path) -> Result<RunData, ReportError> {
         .map(|c| c.geometry.pitch_mm);
     Ok(RunData {
         path: path.to_path_buf(),
-        controller: run_meta
-            .get("controller")
-            .cloned()
-            .unwrap_or_else(|| "run".to_string()),
-        trajectory: run_meta.get("trajectory").cloned(),
-        seed: run_meta.get("seed").cloned(),
+        controller: meta("controller").unwrap_or_else(|| "run".to_string()),
+        trajectory: meta("trajectory"),
+        seed: meta("seed"),
         pitch_mm,
         t0_us,
         chains,
@@ -223,82 +178,4 @@ pub fn read_run(path: &Path) -> Result<RunData, ReportError> {
         actual,
         measured,
     })
-}
-
-/// Calls `f` with every record of the data section, those inside chunks included, up to the
-/// Data End record. Reads one record (a chunk: at most about 1 MiB) at a time, so a long
-/// run's log is never all in memory; records the figures do not need are skipped unread.
-fn for_each_record(
-    path: &Path,
-    mut f: impl FnMut(Record<'_>) -> Result<(), ReportError>,
-) -> Result<(), ReportError> {
-    let bad = |why: String| ReportError::Mcap {
-        path: path.to_path_buf(),
-        why,
-    };
-    let io = |source: std::io::Error| ReportError::Read {
-        path: path.to_path_buf(),
-        source,
-    };
-    let file = File::open(path).map_err(io)?;
-    let len = file.metadata().map_err(io)?.len();
-    let mut r = BufReader::with_capacity(1 << 16, file);
-    let mut magic = [0u8; 8];
-    if len < 8 || r.read_exact(&mut magic).is_err() || magic[..] != *mcap::MAGIC {
-        return Err(bad("it does not start with the MCAP magic".into()));
-    }
-    let mut pos = 8u64;
-    let mut body = Vec::new();
-    loop {
-        let mut prefix = [0u8; 9];
-        if len - pos < 9 {
-            return Err(bad(format!(
-                "it ends at byte {len} with no Data End record"
-            )));
-        }
-        r.read_exact(&mut prefix).map_err(io)?;
-        let op = prefix[0];
-        let n = u64::from_le_bytes(prefix[1..].try_into().unwrap_or([0; 8]));
-        pos += 9;
-        if n > len - pos {
-            return Err(bad(format!(
-                "it ends inside a record at byte {pos} ({} of {n} bytes present)",
-                len - pos
-            )));
-        }
-        let wanted = matches!(
-            op,
-            op::CHUNK | op::CHANNEL | op::METADATA | op::MESSAGE | op::DATA_END
-        );
-        if !wanted {
-            r.seek_relative(n as i64).map_err(io)?;
-            pos += n;
-            continue;
-        }
-        if op == op::DATA_END {
-            return Ok(());
-        }
-        body.resize(n as usize, 0);
-        r.read_exact(&mut body).map_err(io)?;
-        pos += n;
-        match mcap::read::parse_record(op, &body).map_err(|e| bad(e.to_string()))? {
-            Record::Chunk { header, data } => {
-                let chunk = mcap::read::ChunkReader::new(header, &data)
-                    .map_err(|e| bad(format!("chunk at byte {pos}: {e}")))?;
-                for rec in chunk {
-                    f(rec.map_err(|e| bad(format!("chunk at byte {pos}: {e}")))?)?;
-                }
-            }
-            rec => f(rec)?,
-        }
-    }
-}
-
-fn topic_name(t: Topic) -> String {
-    match t {
-        Topic::Chain(i) => format!("/chain/{}", i + 1),
-        Topic::Desired => "/pose/desired".into(),
-        Topic::Actual => "/pose/actual".into(),
-        Topic::Measured => "/pose/measured".into(),
-    }
 }
