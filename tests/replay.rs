@@ -235,9 +235,28 @@ fn bad_input_is_one_line_and_exit_status_2() {
         .expect("create a log");
     drop(p);
     logger.finish().unwrap();
+    // A /can/frames record whose identifier does not fit 11 bits: no CAN frame.
+    let bad_frame = d.join("badframe.mcap");
+    let (mut p, logger) = runlog::RunLogger::create(&bad_frame, &runlog::RunMetadata::default())
+        .expect("create a log");
+    assert!(p.push(Record::Frame(runlog::FrameRecord {
+        t_us: 2000,
+        dir: Direction::Rx,
+        id: 0x800,
+        extended: false,
+        rtr: false,
+        len: 0,
+        data: [0; 8],
+    })));
+    drop(p);
+    logger.finish().unwrap();
     let missing = d.join("missing.mcap");
     let cases: Vec<(Vec<&str>, &str)> = vec![
         (vec!["replay", s(&missing)], "missing.mcap"),
+        (
+            vec!["replay", s(&bad_frame)],
+            "record at t_us 2000 is no CAN frame: identifier 0x800 does not fit",
+        ),
         (vec!["replay", s(&not_mcap)], "not an MCAP file"),
         (vec!["replay", s(&no_config)], "no `config` metadata"),
         (
@@ -258,7 +277,7 @@ fn bad_input_is_one_line_and_exit_status_2() {
         ),
         (
             vec!["replay", s(&mcap), "--to", "vcan0", "--frames", "some"],
-            "--frames",
+            "--frames `some` is no frame selection: use tx",
         ),
         (vec!["replay", s(&mcap), "--speed", "2"], "--to"),
         (

@@ -7,8 +7,8 @@ use canopen::{CanId, Frame};
 use hilgate_config::{Config, DriveMode};
 use serde::Serialize;
 
-use runlog::TracedFrame;
 use crate::gateway::DriveUnits;
+use runlog::TracedFrame;
 
 /// The SYNC COB-ID (CiA 301 predefined connection set); the gateway sends SYNC without a
 /// counter.
@@ -79,9 +79,7 @@ impl RpdoLayout {
     pub fn of(config: &Config) -> Result<RpdoLayout, LayoutError> {
         let mut chains = Vec::new();
         for chain in 1..=4u8 {
-            let d = config
-                .drive(chain)
-                .ok_or(LayoutError::NoDrive { chain })?;
+            let d = config.drive(chain).ok_or(LayoutError::NoDrive { chain })?;
             let (set, target) = match d.mode {
                 DriveMode::Csv => (&config.canopen.pdo.csv, 0x60FF),
                 DriveMode::Cst => (&config.canopen.pdo.cst, 0x6071),

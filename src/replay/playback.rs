@@ -28,7 +28,9 @@ pub enum FrameSelection {
 
 /// A frame selection other than `tx`, `rx` or `all`.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("`{given}` is no frame selection: use tx (what the gateway sent), rx (what it received) or all")]
+#[error(
+    "`{given}` is no frame selection: use tx (what the gateway sent), rx (what it received) or all"
+)]
 pub struct UnknownSelection {
     /// What was given.
     pub given: String,

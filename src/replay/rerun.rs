@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 
 use canopen::{Frame, Instant};
-use runlog::{Call, Direction, TraceItem, TracedFrame};
 use hilgate_config::{Config, ControllerKind};
+use runlog::{Call, Direction, TraceItem, TracedFrame};
 
 use super::ReplayError;
 use super::source::Recording;

@@ -1,11 +1,16 @@
 //! The recorded inputs of a run, read from its `run.mcap`: the configuration and run
 //! metadata, every frame of `/can/frames` in order, and every call of `/gateway/calls`.
+//!
+//! Read through the types that wrote them ([`runlog::RecordReader`]), as the gateway's trace
+//! ([`TraceItem`]): what the harnesses emitted is what replay makes again.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use canopen::Instant;
-use runlog::{Call, Direction, PoseSource, Record, RecordKind, RecordReader, TraceItem, TracedFrame};
+use runlog::{
+    Call, Direction, PoseSource, Record, RecordKind, RecordReader, TraceItem, TracedFrame,
+};
 
 use super::ReplayError;
 
@@ -20,6 +25,7 @@ pub struct Recording {
     /// The run finished its log (`run_stats` present); `false` for a recovered copy of a
     /// killed run, whose last inputs may be missing.
     pub finished: bool,
+    /// Every frame of `/can/frames`, both directions, in file order.
     pub frames: Vec<TracedFrame>,
     /// Calls with the number of frames logged before each.
     pub calls: Vec<(u64, Instant, Call)>,

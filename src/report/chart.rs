@@ -11,8 +11,8 @@
 use std::path::Path;
 
 use super::decimate::{self, Px};
-pub use super::series::{Inset, LineStyle, Panel, Series};
 use super::series::union;
+pub use super::series::{Inset, LineStyle, Panel, Series};
 use super::svg::{Svg, Val};
 use super::ticks::{AxisRange, format_tick};
 

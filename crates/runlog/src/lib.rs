@@ -52,9 +52,9 @@ mod topics;
 mod trace;
 mod writer;
 
+pub use canopen::Direction;
 pub use info::{Info, MetadataInfo, TopicInfo, info};
 pub use metadata::{META_CONFIG, META_RUN, META_RUN_STATS, RunMetadata, TimeBase};
-pub use canopen::Direction;
 pub use read::{Contents, LoggedRecord, Message, RecordReader, read_messages};
 pub use record::{
     Call, CallRecord, ChainRecord, CycleTiming, DriveMode, EVENT_TEXT_CAPACITY, EventRecord,
@@ -63,8 +63,8 @@ pub use record::{
 };
 pub use recover::{RecoverError, RecoverStats, recover};
 pub use scan::{ReadError, Truncation};
-pub use trace::{TraceItem, TracedFrame};
 pub use topics::{MESSAGE_ENCODING, SCHEMA_ENCODING, TOPICS, TopicSpec, schema};
+pub use trace::{TraceItem, TracedFrame};
 pub use writer::{
     LogConfig, LogError, LogProducer, LogSender, RunLogger, RunStats, WRITER_THREAD_NAME,
 };

@@ -91,8 +91,9 @@ mod tests {
 
     #[test]
     fn an_unknown_call_does_not_read() {
-        let e = serde_json::from_str::<CallRecord>(r#"{"t_us":1,"call":"reset","frames_before":0}"#)
-            .unwrap_err();
+        let e =
+            serde_json::from_str::<CallRecord>(r#"{"t_us":1,"call":"reset","frames_before":0}"#)
+                .unwrap_err();
         assert!(e.to_string().contains("unknown variant `reset`"), "{e}");
     }
 }

@@ -281,14 +281,21 @@ mod tests {
             Frame::remote(CanId::Extended(0x1234_5678), 4),
         ];
         for (k, f) in frames.into_iter().enumerate() {
-            let dir = if k % 2 == 0 { Direction::Rx } else { Direction::Tx };
+            let dir = if k % 2 == 0 {
+                Direction::Rx
+            } else {
+                Direction::Tx
+            };
             let r = FrameRecord::from_frame(Instant::from_micros(10 * k as u64), dir, &f);
             let back: FrameRecord =
                 serde_json::from_slice(&serde_json::to_vec(&r).unwrap()).unwrap();
             assert_eq!(back, r, "{f}");
             assert_eq!(Frame::try_from(&back), Ok(f));
             let t = back.traced().unwrap();
-            assert_eq!((t.at, t.dir, t.frame), (Instant::from_micros(10 * k as u64), dir, f));
+            assert_eq!(
+                (t.at, t.dir, t.frame),
+                (Instant::from_micros(10 * k as u64), dir, f)
+            );
             assert_eq!(FrameRecord::from_traced(&t), r);
         }
     }
@@ -299,32 +306,56 @@ mod tests {
 
     #[test]
     fn a_malformed_frame_record_gives_the_typed_error() {
-        let e = read(r#"{"t_us":1,"dir":"rx","id":385,"extended":false,"rtr":false,"len":3,"data":[1,2]}"#)
-            .unwrap_err();
+        let e = read(
+            r#"{"t_us":1,"dir":"rx","id":385,"extended":false,"rtr":false,"len":3,"data":[1,2]}"#,
+        )
+        .unwrap_err();
         let want = FrameRecordError::LengthMismatch { len: 3, data: 2 };
         assert!(e.to_string().starts_with(&want.to_string()), "{e}");
         let e = read(r#"{"t_us":1,"dir":"rx","id":385,"extended":false,"rtr":false,"len":9,"data":[1,2,3,4,5,6,7,8,9]}"#)
             .unwrap_err();
         assert!(e.to_string().contains("9 data bytes"), "{e}");
-        let e = read(r#"{"t_us":1,"dir":"up","id":385,"extended":false,"rtr":false,"len":0,"data":[]}"#)
-            .unwrap_err();
+        let e = read(
+            r#"{"t_us":1,"dir":"up","id":385,"extended":false,"rtr":false,"len":0,"data":[]}"#,
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("unknown variant `up`"), "{e}");
 
-        let r = read(r#"{"t_us":1,"dir":"tx","id":2048,"extended":false,"rtr":false,"len":0,"data":[]}"#)
-            .unwrap();
+        let r = read(
+            r#"{"t_us":1,"dir":"tx","id":2048,"extended":false,"rtr":false,"len":0,"data":[]}"#,
+        )
+        .unwrap();
         assert_eq!(
             Frame::try_from(&r),
-            Err(FrameRecordError::Identifier { id: 0x800, extended: false })
+            Err(FrameRecordError::Identifier {
+                id: 0x800,
+                extended: false
+            })
         );
-        assert!(r.traced().unwrap_err().to_string().contains("0x800 does not fit a 11-bit"));
-        let r = read(r#"{"t_us":1,"dir":"tx","id":536870912,"extended":true,"rtr":false,"len":0,"data":[]}"#)
-            .unwrap();
+        assert!(
+            r.traced()
+                .unwrap_err()
+                .to_string()
+                .contains("0x800 does not fit a 11-bit")
+        );
+        let r = read(
+            r#"{"t_us":1,"dir":"tx","id":536870912,"extended":true,"rtr":false,"len":0,"data":[]}"#,
+        )
+        .unwrap();
         assert_eq!(
             Frame::try_from(r),
-            Err(FrameRecordError::Identifier { id: 0x2000_0000, extended: true })
+            Err(FrameRecordError::Identifier {
+                id: 0x2000_0000,
+                extended: true
+            })
         );
-        let r = read(r#"{"t_us":1,"dir":"tx","id":1793,"extended":false,"rtr":true,"len":12,"data":[]}"#)
-            .unwrap();
-        assert_eq!(Frame::try_from(r), Err(FrameRecordError::RemoteLength { len: 12 }));
+        let r = read(
+            r#"{"t_us":1,"dir":"tx","id":1793,"extended":false,"rtr":true,"len":12,"data":[]}"#,
+        )
+        .unwrap();
+        assert_eq!(
+            Frame::try_from(r),
+            Err(FrameRecordError::RemoteLength { len: 12 })
+        );
     }
 }
