@@ -150,8 +150,10 @@ impl<const N: usize> ClientEvent<N> {
     }
 }
 
+/// Which way an SDO transfer moves the value: from the server (upload) or to it (download).
+/// Not a frame's [`crate::Direction`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Direction {
+enum TransferKind {
     Upload,
     Download,
 }
@@ -160,7 +162,7 @@ enum Direction {
 struct Request<const N: usize> {
     id: RequestId,
     mux: Mux,
-    dir: Direction,
+    dir: TransferKind,
     block: bool,
     timeout: Duration,
     retries: u8,
@@ -647,7 +649,7 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
         sub: u8,
         options: RequestOptions,
     ) -> Result<RequestId, RequestError> {
-        self.submit(now, Mux { index, sub }, Direction::Upload, &[], options)
+        self.submit(now, Mux { index, sub }, TransferKind::Upload, &[], options)
     }
 
     /// Write `data` to `index:sub` on the server, with the config's timeout and retries.
@@ -670,7 +672,13 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
         data: &[u8],
         options: RequestOptions,
     ) -> Result<RequestId, RequestError> {
-        self.submit(now, Mux { index, sub }, Direction::Download, data, options)
+        self.submit(
+            now,
+            Mux { index, sub },
+            TransferKind::Download,
+            data,
+            options,
+        )
     }
 
     // ---- inputs ----
@@ -806,7 +814,7 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
         &mut self,
         now: Instant,
         mux: Mux,
-        dir: Direction,
+        dir: TransferKind,
         data: &[u8],
         options: RequestOptions,
     ) -> Result<RequestId, RequestError> {
@@ -870,7 +878,7 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
         t.deadline = now + t.req.timeout;
         let Mux { index, sub } = t.req.mux;
         let repr = match (t.req.dir, t.req.block) {
-            (Direction::Download, true) => {
+            (TransferKind::Download, true) => {
                 t.phase = Phase::BlockDownloadInitiate;
                 ClientRepr::BlockDownloadInitiate {
                     index,
@@ -879,7 +887,7 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
                     size: Some(t.req.data.len() as u32),
                 }
             }
-            (Direction::Download, false) => {
+            (TransferKind::Download, false) => {
                 let expedited = InitiateData::expedited(&t.req.data);
                 t.phase = Phase::DownloadInitiate {
                     expedited: expedited.is_some(),
@@ -889,7 +897,7 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
                 });
                 ClientRepr::InitiateDownload { index, sub, data }
             }
-            (Direction::Upload, true) => {
+            (TransferKind::Upload, true) => {
                 t.req.data.clear();
                 t.phase = Phase::BlockUploadInitiate;
                 ClientRepr::BlockUploadInitiate {
@@ -900,7 +908,7 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
                     pst: config.protocol_switch_threshold,
                 }
             }
-            (Direction::Upload, false) => {
+            (TransferKind::Upload, false) => {
                 t.req.data.clear();
                 t.phase = Phase::UploadInitiate;
                 ClientRepr::InitiateUpload { index, sub }
@@ -938,13 +946,13 @@ impl<const N: usize, const Q: usize> SdoClient<N, Q> {
 
     fn complete(&mut self, now: Instant) {
         self.finish(now, |req| match req.dir {
-            Direction::Upload => ClientEvent::Uploaded {
+            TransferKind::Upload => ClientEvent::Uploaded {
                 id: req.id,
                 index: req.mux.index,
                 sub: req.mux.sub,
                 data: req.data,
             },
-            Direction::Download => ClientEvent::Downloaded {
+            TransferKind::Download => ClientEvent::Downloaded {
                 id: req.id,
                 index: req.mux.index,
                 sub: req.mux.sub,
