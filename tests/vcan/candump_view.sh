@@ -12,19 +12,10 @@
 # Run by scripts/test-all's vcan phase (exit 0 passes, 77 skips).
 set -uo pipefail
 
-BIN=${HILGATE_BIN_DIR:-target/debug}
-GW=$BIN/hilgate
-IFACE=vcan0
-[ -x "$GW" ] || { echo "FAIL: $GW not found: build it on the host first"; exit 1; }
-[ -e /sys/class/net/$IFACE ] || { echo "SKIP: no $IFACE here"; exit 77; }
-command -v candump >/dev/null || { echo "SKIP: candump not found (Debian package can-utils)"; exit 77; }
-
-tmp=$(mktemp -d)
-trap 'kill $(jobs -p) 2>/dev/null; rm -rf "$tmp"' EXIT
-fails=0
-check() { if eval "$2"; then echo "PASS: $1"; else echo "FAIL: $1"; fails=$((fails + 1)); fi; }
-
-. tests/vcan/lib/listening.bash
+. tests/vcan/lib/common.bash
+need_bins "$GW"
+need_iface "$IFACE"
+need_tool candump cansend
 
 candump -L "$IFACE" >"$tmp/bus.log" &
 wait_listening $!
@@ -32,6 +23,7 @@ wait_listening $!
 "$GW" can nmt --bus "$IFACE" preop 5 >/dev/null
 "$GW" can nmt --bus "$IFACE" reset-comm all >/dev/null
 "$GW" can sdo read --bus "$IFACE" 5 1018:01 --timeout-ms 100 >"$tmp/sdo.out" 2>"$tmp/sdo.err"
+# shellcheck disable=SC2034 # read by the check below (eval)
 sdo_rc=$?
 sleep 0.3
 kill %1 2>/dev/null
@@ -56,5 +48,4 @@ cat "$tmp/dump.out"
 check "dump decodes SYNC" 'grep -q "080#  *SYNC" "$tmp/dump.out"'
 check "dump decodes the heartbeat" 'grep -q "heartbeat node 1 Operational" "$tmp/dump.out"'
 check "dump decodes the EMCY with its text" 'grep -qi "EMCY node 1 0x2310" "$tmp/dump.out"'
-[ $fails -eq 0 ] || { echo "$fails check(s) failed"; exit 1; }
-echo "all checks passed"
+finish
