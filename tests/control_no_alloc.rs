@@ -53,7 +53,7 @@ fn cycle_controller_never_allocates() {
     }
 }
 
-/// The law the gateway runs, `run::ControlLaw` (trajectory, vision calibration, the cycle
+/// The law the gateway runs, `control::ControlLaw` (trajectory, vision calibration, the cycle
 /// controller, forward kinematics for the log), allocates nothing per cycle either: through the
 /// calibration hold with a new vision frame every 10th cycle, the ramp, and the motion.
 #[test]
@@ -102,6 +102,6 @@ fn the_gateways_law_never_allocates() {
     assert!(failed.is_none(), "{failed:?}");
     assert_eq!(n, 0, "ControlLaw allocated {n} times in {cycles} cycles");
     assert!(law.calibration().offsets_m().is_some(), "the hold ended");
-    let moved = out.desired_pose[0].hypot(out.desired_pose[1]);
+    let moved = out.desired_pose.y.hypot(out.desired_pose.z);
     assert!(moved > 1e-3, "in motion by the end: {:?}", out.desired_pose);
 }

@@ -2,9 +2,11 @@
 //! checks, then the configuration writes (PDO mappings by the CiA 301 procedure, modes,
 //! interpolation period, rated torque, heartbeats both ways, abort-connection reaction).
 
-use canopen::NodeId;
 use canopen::pdo::{MappingEntry, PdoCobId, PdoConfig as PdoSetup, PdoId, TransmissionType};
+use canopen::{Duration, NodeId};
 use hilgate_config::{Config, DriveMode, PdoSet};
+
+use super::SetupError;
 
 /// What an upload must show.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -76,14 +78,14 @@ impl SdoOp {
 }
 
 /// 0x60C2 interpolation period as (value, exponent), value * 10^exponent s: the largest
-/// exponent that represents `cycle_us` exactly with a value up to 255 (2000 us -> 2 * 10^-3);
+/// exponent that represents `cycle` exactly with a value up to 255 (2000 us -> 2 * 10^-3);
 /// without an exact form, the value rounded at the finest exponent that fits.
-pub(crate) fn interpolation_period(cycle_us: u32) -> (u8, i8) {
-    let cycle = u64::from(cycle_us);
+pub(crate) fn interpolation_period(cycle: Duration) -> (u8, i8) {
+    let cycle = cycle.as_micros();
     let mut exact = None;
     for exp in -6i8..=0 {
         let div = 10u64.pow(u32::from((exp + 6) as u8));
-        if cycle % div == 0 && cycle / div <= 255 {
+        if cycle.is_multiple_of(div) && cycle / div <= 255 {
             exact = Some((cycle / div, exp));
         }
     }
@@ -102,7 +104,7 @@ pub(crate) fn interpolation_period(cycle_us: u32) -> (u8, i8) {
 
 /// The SDO writes that set up all four RPDOs and TPDOs of a node for `set`: the configured
 /// ones by the reconfiguration procedure, the others destroyed.
-fn pdo_writes(node: NodeId, set: &PdoSet, ops: &mut Vec<SdoOp>) -> Result<(), String> {
+fn pdo_writes(node: NodeId, set: &PdoSet, ops: &mut Vec<SdoOp>) -> Result<(), SetupError> {
     for (tx, list) in [(false, &set.rpdo), (true, &set.tpdo)] {
         for number in 1..=4u8 {
             let id = if tx {
@@ -123,10 +125,15 @@ fn pdo_writes(node: NodeId, set: &PdoSet, ops: &mut Vec<SdoOp>) -> Result<(), St
                             bits: e.bits,
                         })
                         .collect();
+                    let refused = |error| SetupError::PdoSetup {
+                        node: node.get(),
+                        pdo: id,
+                        error,
+                    };
                     let setup = PdoSetup::new(id, cob, TransmissionType::from_u8(p.transmission))
                         .with_mapping(&entries)
-                        .map_err(|e| e.to_string())?;
-                    setup.validate().map_err(|e| e.to_string())?;
+                        .map_err(refused)?;
+                    setup.validate().map_err(refused)?;
                     for w in setup.writes() {
                         ops.push(SdoOp::write(w.index, w.sub, w.data(), "PDO configuration"));
                     }
@@ -190,7 +197,7 @@ pub(crate) fn drive_plan(
     mode: DriveMode,
     vendor: u32,
     product: u32,
-) -> Result<Vec<SdoOp>, String> {
+) -> Result<Vec<SdoOp>, SetupError> {
     let mut ops = Vec::new();
     identity(vendor, product, Some(402), &mut ops);
     let set = match mode {
@@ -208,7 +215,7 @@ pub(crate) fn drive_plan(
         &mode_code.to_le_bytes(),
         "modes of operation",
     ));
-    let (value, exp) = interpolation_period(config.canopen.cycle_us);
+    let (value, exp) = interpolation_period(config.canopen.cycle());
     ops.push(SdoOp::write(
         0x60C2,
         1,
@@ -245,7 +252,7 @@ pub(crate) fn drive_plan(
 }
 
 /// The start-up plan of the vision node.
-pub(crate) fn vision_plan(config: &Config, node: NodeId) -> Result<Vec<SdoOp>, String> {
+pub(crate) fn vision_plan(config: &Config, node: NodeId) -> Result<Vec<SdoOp>, SetupError> {
     let v = &config.canopen.vision;
     let mut ops = Vec::new();
     identity(v.vendor_id, v.product_code, None, &mut ops);
@@ -258,13 +265,17 @@ pub(crate) fn vision_plan(config: &Config, node: NodeId) -> Result<Vec<SdoOp>, S
 mod tests {
     use super::*;
 
+    fn us(micros: u64) -> Duration {
+        Duration::from_micros(micros)
+    }
+
     #[test]
     fn interpolation_periods() {
-        assert_eq!(interpolation_period(2000), (2, -3));
-        assert_eq!(interpolation_period(2500), (25, -4));
-        assert_eq!(interpolation_period(250), (25, -5));
-        assert_eq!(interpolation_period(100_000), (1, -1));
+        assert_eq!(interpolation_period(us(2000)), (2, -3));
+        assert_eq!(interpolation_period(us(2500)), (25, -4));
+        assert_eq!(interpolation_period(us(250)), (25, -5));
+        assert_eq!(interpolation_period(us(100_000)), (1, -1));
         // 1234 us has no exact form with a value <= 255: 123 * 10^-5 s.
-        assert_eq!(interpolation_period(1234), (123, -5));
+        assert_eq!(interpolation_period(us(1234)), (123, -5));
     }
 }

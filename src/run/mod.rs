@@ -10,8 +10,6 @@
 //! `run.mcap` (docs/mcap.md); `hilgate run` then adds the figures (docs/plots.md), for which
 //! [`comparison_plan`] gives the second run.
 
-pub mod calibrate;
-pub mod law;
 mod sink;
 pub mod summary;
 
@@ -24,10 +22,11 @@ use canopen::{Duration, Instant};
 use hilgate_config::Config;
 use serde::Serialize;
 
+pub use crate::control::ControlLaw;
 use crate::control::CycleController;
+use crate::control::calibrate::CalibrationSettings;
 use crate::gateway::{Gateway, GatewayStats, Outcome, Pacing, Settings};
 use crate::harness::{lockstep, realtime};
-pub use law::ControlLaw;
 pub use sink::{RunSink, TRACE_GAP_CODE};
 use summary::{ChainStats, PoseErrors, SummaryBuilder};
 
@@ -114,22 +113,6 @@ pub enum RunError {
     Log(String),
 }
 
-/// Vision frames of the first 0.25 s of the calibration hold are not used (latency, the drives
-/// settling after enabling).
-const CALIBRATION_SETTLE_S: f64 = 0.25;
-/// The calibrated offsets ramp in over this long, at rest.
-const CALIBRATION_RAMP_S: f64 = 0.5;
-
-/// The vision calibration before the motion, as `config` asks for it.
-pub fn calibration_settings(config: &Config) -> calibrate::CalibrationSettings {
-    calibrate::CalibrationSettings {
-        hold_s: config.controller.vision_calibration_s,
-        settle_s: CALIBRATION_SETTLE_S.min(0.5 * config.controller.vision_calibration_s),
-        ramp_s: CALIBRATION_RAMP_S,
-        max_offset_m: config.controller.vision_calibration_max_mm * 1e-3,
-    }
-}
-
 /// Builds the gateway (controller, trajectory checked against the workspace and limits).
 pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
     let config = &plan.config;
@@ -137,8 +120,8 @@ pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
         .map_err(|e| RunError::Setup(format!("trajectory refused before any motion: {e}")))?;
     let controller =
         CycleController::from_config(config).map_err(|e| RunError::Setup(e.to_string()))?;
-    let cycle_s = f64::from(config.canopen.cycle_us) * 1e-6;
-    let calibration = calibration_settings(config);
+    let cycle_s = config.canopen.cycle().as_secs_f64();
+    let calibration = CalibrationSettings::from_config(config);
     let law = ControlLaw::new(
         controller,
         trajectory,
@@ -152,7 +135,7 @@ pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
     settings.max_motion_cycles = plan
         .duration_s
         .map(|d| ((d + lead_s) / cycle_s).round() as u64);
-    Gateway::new(config, settings, law).map_err(RunError::Setup)
+    Gateway::new(config, settings, law).map_err(|e| RunError::Setup(e.to_string()))
 }
 
 pub(crate) fn logger(
@@ -226,7 +209,7 @@ pub fn comparison_plan(plan: &RunPlan) -> Option<RunPlan> {
 /// The summary's accumulator for a run of `plan` with `law`. Its times count from the start
 /// of the trajectory, after the calibration hold.
 pub fn summary_builder(plan: &RunPlan, law: &ControlLaw) -> SummaryBuilder {
-    let cycle_s = f64::from(plan.config.canopen.cycle_us) * 1e-6;
+    let cycle_s = plan.config.canopen.cycle().as_secs_f64();
     SummaryBuilder::new(
         cycle_s,
         plan.steady_after_s + law.lead_s(),

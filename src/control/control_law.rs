@@ -4,13 +4,38 @@
 
 use std::f64::consts::TAU;
 
-use mechanism::Geometry;
 use mechanism::nalgebra::Vector3;
+use mechanism::{ForwardError, Geometry, Pose};
 
-use super::calibrate::{CalibrationSettings, VisionCalibration};
-use crate::control::{CycleController, CycleInput, ReferenceWindow};
-use crate::gateway::{ChainTrace, CycleLaw, LawError, LawInput, LawOutput};
+use super::calibrate::{CalibrationError, CalibrationSettings, VisionCalibration};
+use super::{ControlError, CycleController, CycleInput, ReferenceWindow};
+use crate::gateway::{ChainTrace, CycleLaw, LawInput, LawOutput};
 use crate::trajectory::{Plan, Stoppable, Trajectory};
+
+/// Why [`ControlLaw`] refused to start or to go on.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum LawError {
+    /// The mechanism is not where the trajectory starts.
+    #[error(
+        "the mechanism is at y = {actual_mm:.3?} mm (y, z) / beta = {actual_beta_deg:.3} deg, but the \
+         trajectory starts {offset_mm:.3} mm away (limit {limit_mm} mm): move it to the start pose first"
+    )]
+    StartOffset {
+        actual_mm: [f64; 2],
+        actual_beta_deg: f64,
+        offset_mm: f64,
+        limit_mm: f64,
+    },
+    /// The measured sliders give no pose (forward kinematics failed).
+    #[error("no pose for the measured slider positions: {0}")]
+    Pose(ForwardError),
+    /// The reference or the model failed (outside the workspace, singular).
+    #[error("control law failed at cycle {cycle}: {error}")]
+    Compute { cycle: u64, error: ControlError },
+    /// The calibration before the motion failed (the message names the key).
+    #[error(transparent)]
+    Calibration(#[from] CalibrationError),
+}
 
 /// The controller of the configuration, following a planned trajectory.
 #[derive(Debug)]
@@ -61,7 +86,7 @@ impl ControlLaw {
 
     /// The measured motor angles of chains 1-3, corrected by the calibration.
     fn corrected_theta(&self, input: &LawInput) -> [f64; 3] {
-        let to_rad = TAU / self.geometry.pitch;
+        let to_rad = self.geometry.rad_per_m();
         std::array::from_fn(|i| input.drives[i].position_rad - self.correction_m[i] * to_rad)
     }
 
@@ -84,31 +109,29 @@ impl ControlLaw {
 
     /// The pose of the measured motor angles of chains 1-3 (forward kinematics), with the
     /// calibration's corrections.
-    fn measured_pose(&self, input: &LawInput) -> Result<[f64; 3], LawError> {
+    fn measured_pose(&self, input: &LawInput) -> Result<Pose, LawError> {
         let p = self.geometry.pitch / TAU;
         let theta = self.corrected_theta(input);
         let z = Vector3::new(theta[0] * p, theta[1] * p, theta[2] * p);
-        let pose = self
-            .geometry
-            .forward_kinematics(&z)
-            .map_err(|e| LawError::Pose(e.to_string()))?;
-        Ok([pose.y, pose.z, pose.beta])
+        self.geometry.forward_kinematics(&z).map_err(LawError::Pose)
     }
 }
 
 impl CycleLaw for ControlLaw {
-    fn start(&mut self, input: &LawInput) -> Result<(), LawError> {
+    type Error = LawError;
+
+    fn start(&mut self, input: &LawInput) -> Result<(), Self::Error> {
         let m = self.measured_pose(input)?;
         let q0 = self.trajectory.sample(0.0).q;
         // Offset in the Y-Z plane, with beta counted as the arc of the platform joint r3.
-        let dy = m[0] - q0[0];
-        let dz = m[1] - q0[1];
-        let db = (m[2] - q0[2]) * self.geometry.r3;
+        let dy = m.y - q0[0];
+        let dz = m.z - q0[1];
+        let db = (m.beta - q0[2]) * self.geometry.r3;
         let offset = (dy * dy + dz * dz + db * db).sqrt();
         if offset > self.max_start_offset_m {
             return Err(LawError::StartOffset {
-                actual_mm: [m[0] * 1e3, m[1] * 1e3],
-                actual_beta_deg: m[2].to_degrees(),
+                actual_mm: [m.y * 1e3, m.z * 1e3],
+                actual_beta_deg: m.beta.to_degrees(),
                 offset_mm: offset * 1e3,
                 limit_mm: self.max_start_offset_m * 1e3,
             });
@@ -124,7 +147,7 @@ impl CycleLaw for ControlLaw {
         Ok(())
     }
 
-    fn compute(&mut self, input: &LawInput, out: &mut LawOutput) -> Result<(), LawError> {
+    fn compute(&mut self, input: &LawInput, out: &mut LawOutput) -> Result<(), Self::Error> {
         let k = input.cycle;
         let raw = [
             input.drives[0].position_rad,
@@ -156,11 +179,8 @@ impl CycleLaw for ControlLaw {
                 },
                 &reference,
             )
-            .map_err(|e| LawError::Compute {
-                cycle: k,
-                reason: e.to_string(),
-            })?;
-        let to_rad = TAU / self.geometry.pitch;
+            .map_err(|error| LawError::Compute { cycle: k, error })?;
+        let to_rad = self.geometry.rad_per_m();
         out.velocity_rad_s = step.target_velocity_rad_s;
         out.torque_nm = step.chain4.torque_nm;
         for i in 0..3 {
@@ -168,7 +188,7 @@ impl CycleLaw for ControlLaw {
         }
         out.following_error_rad[3] = 0.0; // chain 4 is force-controlled
         let q = reference.next.q;
-        out.desired_pose = [q[0], q[1], q[2]];
+        out.desired_pose = Pose::from_vector(&q);
         out.measured_pose = self.measured_pose(input)?;
         for i in 0..4 {
             let r = step.reference[i];
