@@ -11,6 +11,7 @@ mod error;
 pub mod faults;
 mod load;
 pub mod pdo;
+mod realtime;
 pub mod schema;
 mod simulation;
 mod trajectory;
@@ -21,6 +22,9 @@ pub use faults::{FaultClock, FaultKind, SimFault, SimFaultParseError};
 pub use load::{DEFAULT_TOML, from_toml_str, load_default, load_file};
 pub use pdo::{
     BusLoad, MapEntry, MapEntryError, MapEntryProblem, PdoConfig, PdoLayout, PdoSet, default_cob_id,
+};
+pub use realtime::{
+    MAX_CPU, MAX_PREFAULT_HEAP_KIB, MAX_PREFAULT_STACK_KIB, RealtimeConfig,
 };
 pub use schema::*;
 pub use simulation::*;

@@ -21,6 +21,9 @@ pub struct Config {
     pub simulation: SimulationConfig,
     pub trajectory: TrajectoryConfig,
     pub safety: SafetyConfig,
+    /// The paced runs' real-time thread; absent: [`RealtimeConfig::default`].
+    #[serde(default)]
+    pub realtime: crate::realtime::RealtimeConfig,
 }
 
 /// The gateway's reactions: limits that trigger a quick stop of every drive, and the

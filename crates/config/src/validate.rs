@@ -55,6 +55,7 @@ pub(crate) fn check(config: &Config) -> Vec<Issue> {
     simulation(&mut c, config);
     crate::faults::check_faults(config, &mut c.issues);
     safety(&mut c, config);
+    crate::realtime::check_realtime(&mut c, &config.realtime);
     crate::trajectory::check_trajectory(config, &mut c.issues);
     c.issues
 }
