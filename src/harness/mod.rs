@@ -5,6 +5,9 @@
 //! - [`realtime`]: the gateway on a dedicated real-time thread that owns the bus (SocketCAN,
 //!   or the in-memory bus on the monotonic clock), events out through a wait-free queue, and
 //!   the frames and calls it makes through another (`/can/frames`, `/gateway/calls`).
+//! - [`rt`]: that thread's set-up (priority, CPU, mlockall, prefaults) and what was granted,
+//!   and the absolute-deadline sleep.
 
 pub mod lockstep;
 pub mod realtime;
+pub mod rt;
