@@ -109,6 +109,7 @@ fn one_run(opts: &Options, logging: bool, name: String) -> Result<RunTimings, Ru
         mcap: logging,
         quiet: true,
         trajectory_name: "bench".to_string(),
+        require_rt: false,
     };
     std::fs::create_dir_all(&plan.folder).map_err(|source| RunError::Folder {
         path: plan.folder.clone(),
@@ -152,6 +153,7 @@ fn one_run(opts: &Options, logging: bool, name: String) -> Result<RunTimings, Ru
         &stop,
         &mut sink,
         &mut crate::harness::lockstep::Ignore,
+        &run::rt_policy(&plan),
     );
     sim.stop();
     result?;

@@ -113,6 +113,7 @@ impl CampaignPlan {
             mcap: self.mcap,
             quiet: true,
             trajectory_name: "table1".to_string(),
+            require_rt: false,
         }
     }
 }

@@ -56,6 +56,19 @@ pub(crate) struct RunArgs {
     /// Do not write the figures (SVG, docs/plots.md) or make their comparison run.
     #[arg(long)]
     no_plots: bool,
+    /// Paced runs: the real-time thread's SCHED_FIFO priority, 1..=99 (0: SCHED_OTHER);
+    /// overrides `[realtime] priority`.
+    #[arg(long, value_name = "N")]
+    rt_priority: Option<u8>,
+    /// Paced runs: pin the real-time thread to this CPU; overrides `[realtime] cpu`.
+    #[arg(long, value_name = "CPU")]
+    rt_cpu: Option<usize>,
+    /// Paced runs: no mlockall; overrides `[realtime] mlockall`.
+    #[arg(long)]
+    no_mlockall: bool,
+    /// Paced runs: refuse to run (exit 2) when anything the real-time set-up asks is refused.
+    #[arg(long)]
+    require_rt: bool,
 }
 
 pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
@@ -86,6 +99,26 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
             file.to_string()
         }
     };
+    if let Some(p) = args.rt_priority {
+        if p > 99 {
+            return Err(CliError::bad_input(format!(
+                "--rt-priority {p}: give 1..=99 (SCHED_FIFO) or 0 (SCHED_OTHER)"
+            )));
+        }
+        config.realtime.priority = p;
+    }
+    if let Some(c) = args.rt_cpu {
+        if c > hilgate_config::MAX_CPU {
+            return Err(CliError::bad_input(format!(
+                "--rt-cpu {c}: give a CPU index 0..={}",
+                hilgate_config::MAX_CPU
+            )));
+        }
+        config.realtime.cpu = Some(c);
+    }
+    if args.no_mlockall {
+        config.realtime.mlockall = false;
+    }
     if let Some(seed) = args.seed {
         config.simulation.seed = seed;
     }
@@ -138,6 +171,7 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
         quiet: args.json,
         trajectory_name,
         config,
+        require_rt: args.require_rt,
     };
     let stop = crate::harness::realtime::stop_flag().map_err(|e| {
         CliError::failure(format!("cannot install the SIGINT/SIGTERM handler: {e}"))

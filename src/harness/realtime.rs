@@ -1,10 +1,14 @@
 //! Paced real time: the gateway on one dedicated thread that owns the bus.
 //!
-//! The thread (after ethercrab's examples) is named, raised to SCHED_FIFO when the process may
-//! (root or CAP_SYS_NICE; otherwise it says so and runs at normal priority), optionally pinned
-//! to a core. It sleeps until the gateway's next absolute deadline — each wait is computed from
-//! the absolute [`Gateway::poll_timeout`], so waits never accumulate drift — wakes early for
-//! frames, and in the cycle neither allocates, locks nor logs: every [`GatewayEvent`] goes out
+//! The thread (after ethercrab's examples) is named and set up by [`super::rt::apply`] from
+//! `[realtime]` (SCHED_FIFO, CPU, mlockall, prefaults; what was refused is reported, not
+//! fatal, unless `--require-rt`). It waits for the gateway's next deadline *in the bus's
+//! receive call*: each pass recomputes the wait as the absolute [`Gateway::poll_timeout`]
+//! minus `now`, and hands it to [`Bus::recv`] as a relative timeout (`ppoll(2)` on SocketCAN,
+//! a condition variable on the in-memory bus), so a frame wakes it early and waits never
+//! accumulate drift, but the sleep itself is relative, not `clock_nanosleep(TIMER_ABSTIME)`.
+//! On each wake at or after a deadline it records the wake-up latency (now minus the deadline,
+//! us) in [`RtCounters`]. In the cycle it neither allocates, locks nor logs: every [`GatewayEvent`] goes out
 //! through a wait-free single-producer queue ([`rtrb`]) to the non-real-time side, which logs,
 //! writes the MCAP file and builds the summary. With [`run_traced`], every frame and every call
 //! on the gateway go out the same way through a second queue ([`TraceProducer`]), so the log
@@ -20,82 +24,6 @@ use canopen::{Frame, Instant};
 use super::lockstep::{Call, Direction, Ignore, Observer};
 use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Phase};
 
-/// How the real-time thread is set up.
-#[derive(Debug, Clone, Default)]
-pub struct RtOptions {
-    /// SCHED_FIFO priority 1..=99; `None` leaves the default scheduler.
-    pub fifo_priority: Option<u8>,
-    /// Pin the thread to this CPU.
-    pub cpu: Option<usize>,
-}
-
-/// What became of the real-time thread's set-up wishes.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct RtSetup {
-    /// The SCHED_FIFO priority in force, or why not.
-    pub fifo: Result<u8, FifoError>,
-    /// Whether pinning to the requested CPU worked.
-    pub pinned: Option<bool>,
-}
-
-/// Applies [`RtOptions`] to the calling thread.
-pub fn apply(options: &RtOptions) -> RtSetup {
-    let fifo = match options.fifo_priority {
-        None => Err(FifoError::NotRequested),
-        Some(p) => set_fifo(p),
-    };
-    let pinned = options.cpu.map(|cpu| {
-        core_affinity::get_core_ids()
-            .and_then(|ids| ids.into_iter().find(|c| c.id == cpu))
-            .is_some_and(core_affinity::set_for_current)
-    });
-    RtSetup { fifo, pinned }
-}
-
-/// Why the real-time thread runs without SCHED_FIFO.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum FifoError {
-    /// [`RtOptions::fifo_priority`] was `None`.
-    #[error("not requested")]
-    NotRequested,
-    /// The priority is outside what the platform accepts.
-    #[error("priority {priority} is outside the range the platform accepts")]
-    Priority { priority: u8 },
-    /// The OS refused the policy (on Linux `error` is `OS(errno)`, EPERM without the right).
-    #[error("SCHED_FIFO refused ({error:?}); run as root or grant CAP_SYS_NICE")]
-    Refused { error: thread_priority::Error },
-}
-
-impl FifoError {
-    /// The OS error code (errno on Linux) of a refusal.
-    #[must_use]
-    pub fn os_error(&self) -> Option<i32> {
-        match self {
-            FifoError::Refused {
-                error: thread_priority::Error::OS(code),
-            } => Some(*code),
-            _ => None,
-        }
-    }
-}
-
-fn set_fifo(priority: u8) -> Result<u8, FifoError> {
-    use thread_priority::{
-        RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
-        set_thread_priority_and_policy, thread_native_id,
-    };
-    let clamped = priority.clamp(1, 99);
-    let value = ThreadPriorityValue::try_from(clamped)
-        .map_err(|_| FifoError::Priority { priority: clamped })?;
-    set_thread_priority_and_policy(
-        thread_native_id(),
-        ThreadPriority::Crossplatform(value),
-        ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
-    )
-    .map(|()| priority)
-    .map_err(|error| FifoError::Refused { error })
-}
-
 /// Counters the real-time loop shares with the other side.
 #[derive(Debug, Default)]
 pub struct RtCounters {
@@ -103,6 +31,11 @@ pub struct RtCounters {
     pub dropped_events: AtomicU64,
     /// Worst lateness of a wake-up against its deadline (us).
     pub worst_wake_late_us: AtomicU64,
+    /// The last wake-up's lateness against its deadline (us): now minus the deadline, read
+    /// when the loop, after the bus wait and the frames it sends, finds the deadline passed.
+    pub last_wake_late_us: AtomicU64,
+    /// Wake-ups at or after a deadline (the ones [`RtCounters::last_wake_late_us`] measures).
+    pub deadline_wakes: AtomicU64,
     /// Bus errors on send (each also reported as a warning event if the queue has room).
     pub send_errors: AtomicU64,
 }
@@ -217,6 +150,8 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
                 counters
                     .worst_wake_late_us
                     .fetch_max(late, Ordering::Relaxed);
+                counters.last_wake_late_us.store(late, Ordering::Relaxed);
+                counters.deadline_wakes.fetch_add(1, Ordering::Relaxed);
                 trace.call(now, Call::Timeout);
                 gateway.handle_timeout(now);
                 continue;
@@ -244,30 +179,4 @@ pub fn stop_flag() -> std::io::Result<Arc<AtomicBool>> {
         signal_hook::flag::register(sig, Arc::clone(&flag))?;
     }
     Ok(flag)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_refused_fifo_keeps_the_os_error_and_says_what_to_grant() {
-        let e = FifoError::Refused {
-            error: thread_priority::Error::OS(1),
-        };
-        assert_eq!(e.os_error(), Some(1));
-        assert_eq!(
-            e.to_string(),
-            "SCHED_FIFO refused (OS(1)); run as root or grant CAP_SYS_NICE"
-        );
-        assert_eq!(FifoError::NotRequested.to_string(), "not requested");
-        assert_eq!(FifoError::NotRequested.os_error(), None);
-    }
-
-    #[test]
-    fn no_fifo_priority_is_not_requested() {
-        let setup = apply(&RtOptions::default());
-        assert_eq!(setup.fifo, Err(FifoError::NotRequested));
-        assert_eq!(setup.pinned, None);
-    }
 }

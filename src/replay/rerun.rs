@@ -111,6 +111,7 @@ pub(crate) fn plan(rec: &Recording, config: Config) -> Result<RunPlan, ReplayErr
         mcap: false,
         quiet: true,
         trajectory_name: rec.run_key("trajectory").unwrap_or("").to_string(),
+        require_rt: false,
     })
 }
 

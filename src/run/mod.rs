@@ -57,6 +57,8 @@ pub struct RunPlan {
     pub quiet: bool,
     /// The trajectory's name for the summary (circle, table1, a file).
     pub trajectory_name: String,
+    /// Paced runs: refuse to run (a set-up error) when anything `[realtime]` asks is refused.
+    pub require_rt: bool,
 }
 
 /// The run's summary, as `summary.json` and `--json` print it.
@@ -92,6 +94,9 @@ pub struct Summary {
     pub vision_calibration_mm: Option<[f64; 3]>,
     pub log_records: Option<u64>,
     pub log_dropped: Option<u64>,
+    /// What the real-time thread asked for and was granted (paced runs; null in lockstep,
+    /// which has no real-time thread).
+    pub realtime: Option<crate::harness::rt::RtReport>,
     pub run_folder: String,
 }
 
@@ -177,12 +182,23 @@ pub(crate) fn logger(
             "steady_after_s".to_string(),
             plan.steady_after_s.to_string(),
         )))
+        .chain(realtime_asked(plan).map(|a| ("realtime_asked".to_string(), a)))
         .collect(),
     };
     let path = plan.folder.join("run.mcap");
     runlog::RunLogger::create(&path, &meta)
         .map(Some)
         .map_err(|e| RunError::Log(format!("cannot create {}: {e}", path.display())))
+}
+
+/// Paced runs: what the real-time thread will ask for, for the MCAP metadata (what was
+/// granted is known only once the thread runs, after the metadata is written: it is in
+/// summary.json `realtime`).
+fn realtime_asked(plan: &RunPlan) -> Option<String> {
+    if plan.pacing == Pacing::Lockstep && plan.target == Target::InProcess {
+        return None;
+    }
+    serde_json::to_string(&crate::harness::rt::RtRequest::from(&plan.config.realtime)).ok()
 }
 
 /// The comparison run for the figures (Figs. 4-6, docs/plots.md): the other of bio and smc
@@ -246,6 +262,7 @@ pub fn execute_observed(
         // No real-time thread here: a full log queue waits rather than loses records.
         sink = sink.wait_when_full();
     }
+    let mut realtime_report = None;
     match (&plan.target, plan.pacing) {
         (Target::InProcess, Pacing::Lockstep) => {
             let mut sim = hil_sim::sim::Simulator::new(&plan.config, Instant::ZERO)
@@ -266,9 +283,9 @@ pub fn execute_observed(
             let mut gw_bus = hub.endpoint();
             let sim_bus = hub.endpoint();
             let sim = SimThread::start(&plan.config, sim_bus)?;
-            let result = run_rt(&mut gw, &mut gw_bus, &stop, &mut sink, extra);
+            let result = run_rt(&mut gw, &mut gw_bus, &stop, &mut sink, extra, &rt_policy(plan));
             sim.stop();
-            result?;
+            realtime_report = Some(result?);
         }
         (Target::Bus(iface), _) => {
             let cfg = canbus::SocketCanConfig::new(iface);
@@ -277,7 +294,14 @@ pub fn execute_observed(
                     "cannot open CAN interface `{iface}`: {e} (check `ip link show {iface}`)"
                 ))
             })?;
-            run_rt(&mut gw, &mut bus, &stop, &mut sink, extra)?;
+            realtime_report = Some(run_rt(
+                &mut gw,
+                &mut bus,
+                &stop,
+                &mut sink,
+                extra,
+                &rt_policy(plan),
+            )?);
         }
     }
     let mut log_stats = None;
@@ -293,7 +317,7 @@ pub fn execute_observed(
         .calibration()
         .offsets_m()
         .map(|o| o.map(|x| x * 1e3));
-    let summary = summarize(
+    let mut summary = summarize(
         plan,
         &sink.summary,
         gw.stats(),
@@ -301,6 +325,7 @@ pub fn execute_observed(
         log_stats,
         calibration,
     );
+    summary.realtime = realtime_report;
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     write(&plan.folder.join("summary.json"), &json)?;
     write(&plan.folder.join("summary.txt"), &render(&summary))?;
@@ -336,31 +361,62 @@ impl SimThread {
     }
 }
 
-/// The gateway on a real-time thread over `bus`; its events, and the frames and calls it
-/// traces (`realtime::run_traced`, for `/can/frames` and `/gateway/calls`), stream to `sink`
-/// on this thread.
+/// How the real-time thread is set up, and whether a refusal stops the run.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct RtPolicy {
+    pub(crate) request: crate::harness::rt::RtRequest,
+    /// `--require-rt`: anything refused is a set-up error, before the gateway starts.
+    pub(crate) require: bool,
+}
+
+pub(crate) fn rt_policy(plan: &RunPlan) -> RtPolicy {
+    RtPolicy {
+        request: crate::harness::rt::RtRequest::from(&plan.config.realtime),
+        require: plan.require_rt,
+    }
+}
+
+/// The message of a `--require-rt` refusal: every refused item and how to grant it.
+fn refused_message(report: &crate::harness::rt::RtReport) -> String {
+    format!(
+        "--require-rt: the real-time set-up was refused, not running:\n  {}",
+        report.warnings().join("\n  ")
+    )
+}
+
+/// The gateway on a real-time thread over `bus`, set up by `policy` first
+/// ([`crate::harness::rt::apply`]; each refusal is a warning on stderr saying how to grant it,
+/// or, with `policy.require`, a set-up error before the gateway runs). Its events, and the
+/// frames and calls it traces (`realtime::run_traced`, for `/can/frames` and
+/// `/gateway/calls`), stream to `sink` on this thread. Returns what the set-up was granted.
 pub(crate) fn run_rt<B: Bus + Send>(
     gw: &mut Gateway<ControlLaw>,
     bus: &mut B,
     stop: &Arc<AtomicBool>,
     sink: &mut RunSink,
     extra: &mut dyn lockstep::Observer,
-) -> Result<(), RunError> {
+    policy: &RtPolicy,
+) -> Result<crate::harness::rt::RtReport, RunError> {
     let (mut tx, mut rx) = rtrb::RingBuffer::new(1 << 14);
     // About 10 frames and calls per 2 ms cycle: 1 << 16 items is 13 s of slack.
     let (mut trace, mut trace_rx) = realtime::TraceProducer::new(1 << 16);
     let counters = realtime::RtCounters::default();
     let done = AtomicBool::new(false);
+    let granted = std::sync::OnceLock::new();
     let mut result = Ok(());
     std::thread::scope(|s| {
         let rt = std::thread::Builder::new()
             .name("hilgate-rt".into())
+            .stack_size(policy.request.stack_size())
             .spawn_scoped(s, || {
-                let _setup = realtime::apply(&realtime::RtOptions {
-                    fifo_priority: Some(80),
-                    cpu: None,
-                });
-                let r = realtime::run_traced(gw, bus, stop, &mut tx, &counters, &mut trace);
+                let report = crate::harness::rt::apply(&policy.request);
+                let refused = policy.require && !report.all_granted();
+                let _ = granted.set(report);
+                let r = if refused {
+                    Ok(None)
+                } else {
+                    realtime::run_traced(gw, bus, stop, &mut tx, &counters, &mut trace).map(Some)
+                };
                 done.store(true, Ordering::Release);
                 r
             });
@@ -373,8 +429,17 @@ pub(crate) fn run_rt<B: Bus + Send>(
                 return;
             }
         };
+        let mut warned = false;
         loop {
             let finished = done.load(Ordering::Acquire);
+            if !warned && let Some(report) = granted.get() {
+                warned = true;
+                if !policy.require {
+                    for w in report.warnings() {
+                        eprintln!("hilgate run: warning: {w}");
+                    }
+                }
+            }
             while let Ok(item) = trace_rx.pop() {
                 match item {
                     realtime::TraceItem::Frame(f) => sink.frame(f.at, f.dir, &f.frame),
@@ -390,14 +455,23 @@ pub(crate) fn run_rt<B: Bus + Send>(
             }
             std::thread::sleep(std::time::Duration::from_millis(2));
         }
-        if let Ok(Err(e)) = rt.join() {
-            result = Err(RunError::Transport(e.to_string()));
+        match rt.join() {
+            Ok(Err(e)) => result = Err(RunError::Transport(e.to_string())),
+            Ok(Ok(None)) => {
+                if let Some(report) = granted.get() {
+                    result = Err(RunError::Setup(refused_message(report)));
+                }
+            }
+            _ => {}
         }
     });
     if trace.dropped() > 0 {
         sink.trace_gap(bus.now(), trace.dropped());
     }
-    result
+    result?;
+    granted
+        .into_inner()
+        .ok_or_else(|| RunError::Setup("the real-time thread ended before its set-up".into()))
 }
 
 /// The run's sink first, then the caller's observer.
@@ -475,6 +549,7 @@ pub(crate) fn summarize(
         vision_calibration_mm,
         log_records: log.as_ref().map(|l| l.records),
         log_dropped: log.as_ref().map(|l| l.dropped),
+        realtime: None,
         run_folder: plan.folder.display().to_string(),
     }
 }
@@ -524,6 +599,10 @@ pub fn render(s: &Summary) -> String {
         "SYNCs {}, missed TPDOs {}, saturated commands {}\n",
         s.syncs, s.missed_tpdos, s.saturations
     );
+    if let Some(r) = &s.realtime {
+        out += &r.render_line();
+        out += "\n";
+    }
     out += &format!("run folder: {}\n", s.run_folder);
     out
 }

@@ -84,5 +84,6 @@ pub fn in_process_plan(config: Config, trajectory_name: &str, steady_after_s: f6
         mcap: false,
         quiet: true,
         trajectory_name: trajectory_name.into(),
+        require_rt: false,
     }
 }
