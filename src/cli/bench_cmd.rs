@@ -1,5 +1,7 @@
 //! `hilgate bench logging`: the real-time cycle's timing with and without MCAP logging
-//! (see `crate::bench::logging`). It prints figures; it asserts nothing about them.
+//! (see `crate::bench::logging`); `hilgate bench latency`: the real-time thread's wake-up
+//! latency without a bus (`crate::bench::latency`). They print figures; they assert nothing
+//! about them.
 
 use std::path::PathBuf;
 
@@ -7,7 +9,7 @@ use clap::Subcommand;
 
 use super::CliError;
 use super::config_cmd;
-use crate::bench::logging;
+use crate::bench::{latency, logging};
 
 #[derive(Debug, Subcommand)]
 pub(crate) enum BenchCmd {
@@ -30,16 +32,57 @@ pub(crate) enum BenchCmd {
         #[arg(long)]
         json: bool,
     },
+    /// Wake-up latency of the real-time thread's sleep to absolute deadlines, no bus (what
+    /// cyclictest measures): p50, p99, p99.9, max and a histogram.
+    Latency {
+        /// Configuration file for the `[realtime]` set-up (default: the embedded one).
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// Wake-ups to measure, 1..=10000000.
+        #[arg(long, default_value_t = 10_000, value_name = "N")]
+        cycles: u32,
+        /// Period between deadlines (us), 10..=1000000.
+        #[arg(long, default_value_t = 1000, value_name = "P")]
+        period_us: u64,
+        /// SCHED_FIFO priority 1..=99, 0: SCHED_OTHER (default: `[realtime] priority`).
+        #[arg(long, value_name = "N")]
+        priority: Option<u8>,
+        /// Pin the thread to this CPU (default: `[realtime] cpu`).
+        #[arg(long, value_name = "C")]
+        cpu: Option<usize>,
+        /// The sleep: nanosleep (clock_nanosleep TIMER_ABSTIME) or ppoll (the gateway loop's
+        /// bus wait, timeout recomputed from the absolute deadline).
+        #[arg(long, default_value = "nanosleep", value_name = "nanosleep|ppoll")]
+        primitive: String,
+        /// Print the report as one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 pub(crate) fn run(cmd: BenchCmd) -> Result<(), CliError> {
-    let BenchCmd::Logging {
-        config,
-        rounds,
-        duration_s,
-        out,
-        json,
-    } = cmd;
+    let (config, rounds, duration_s, out, json) = match cmd {
+        BenchCmd::Logging {
+            config,
+            rounds,
+            duration_s,
+            out,
+            json,
+        } => (config, rounds, duration_s, out, json),
+        BenchCmd::Latency {
+            config,
+            cycles,
+            period_us,
+            priority,
+            cpu,
+            primitive,
+            json,
+        } => {
+            return bench_latency(
+                config, cycles, period_us, priority, cpu, &primitive, json,
+            );
+        }
+    };
     if rounds == 0 {
         return Err(CliError::bad_input("--rounds 0: give at least one round"));
     }
@@ -71,6 +114,74 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<(), CliError> {
         say!("{}", serde_json::to_string(&report).unwrap_or_default());
     } else {
         say_raw!("{}", logging::render(&report));
+    }
+    Ok(())
+}
+
+fn bench_latency(
+    config: Option<PathBuf>,
+    cycles: u32,
+    period_us: u64,
+    priority: Option<u8>,
+    cpu: Option<usize>,
+    primitive: &str,
+    json: bool,
+) -> Result<(), CliError> {
+    if !(1..=10_000_000).contains(&cycles) {
+        return Err(CliError::bad_input(format!(
+            "--cycles {cycles}: give 1 ..= 10000000 wake-ups"
+        )));
+    }
+    if !(10..=1_000_000).contains(&period_us) {
+        return Err(CliError::bad_input(format!(
+            "--period-us {period_us}: give 10 ..= 1000000 us"
+        )));
+    }
+    if let Some(p) = priority
+        && p > 99
+    {
+        return Err(CliError::bad_input(format!(
+            "--priority {p}: give 1..=99 (SCHED_FIFO) or 0 (SCHED_OTHER)"
+        )));
+    }
+    if let Some(c) = cpu
+        && c > hilgate_config::MAX_CPU
+    {
+        return Err(CliError::bad_input(format!(
+            "--cpu {c}: give a CPU index 0..={}",
+            hilgate_config::MAX_CPU
+        )));
+    }
+    let primitive = match primitive {
+        "nanosleep" => latency::Primitive::Nanosleep,
+        "ppoll" => latency::Primitive::Ppoll,
+        other => {
+            return Err(CliError::bad_input(format!(
+                "--primitive `{other}`: give nanosleep or ppoll"
+            )));
+        }
+    };
+    let mut rt = config_cmd::load(config.as_deref())?.realtime;
+    if let Some(p) = priority {
+        rt.priority = p;
+    }
+    if cpu.is_some() {
+        rt.cpu = cpu;
+    }
+    let opts = latency::Options {
+        cycles,
+        period: std::time::Duration::from_micros(period_us),
+        primitive,
+        request: crate::harness::rt::RtRequest::from(&rt),
+    };
+    let report = latency::measure(&opts).map_err(|e| CliError::failure(e.to_string()))?;
+    for w in report.realtime.warnings() {
+        eprintln!("hilgate bench latency: warning: {w}");
+    }
+    if json {
+        say!("{}", serde_json::to_string(&report).unwrap_or_default());
+    } else {
+        say_raw!("{}", latency::render(&report));
     }
     Ok(())
 }

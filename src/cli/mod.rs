@@ -80,7 +80,8 @@ enum Command {
     Replay(replay_cmd::ReplayArgs),
     /// The paper's Figs. 4-12 of a run as SVG (docs/plots.md).
     Plot(plot_cmd::PlotArgs),
-    /// Measurements: `bench logging` (cycle timing with and without MCAP logging).
+    /// Measurements: `bench logging` (cycle timing with and without MCAP logging), `bench
+    /// latency` (the real-time thread's wake-up latency, no bus).
     #[command(subcommand)]
     Bench(bench_cmd::BenchCmd),
 }
