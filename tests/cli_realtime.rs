@@ -9,7 +9,13 @@ use support::{hilgate, scratch};
 #[test]
 fn bench_latency_reports_ordered_measured_percentiles_as_json() {
     let o = hilgate(&[
-        "bench", "latency", "--cycles", "300", "--period-us", "500", "--json",
+        "bench",
+        "latency",
+        "--cycles",
+        "300",
+        "--period-us",
+        "500",
+        "--json",
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
@@ -19,7 +25,10 @@ fn bench_latency_reports_ordered_measured_percentiles_as_json() {
     assert_eq!(v["primitive"], "nanosleep", "{v}");
     let p = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k} in {v}"));
     let (p50, p99, p999, max) = (p("p50_us"), p("p99_us"), p("p999_us"), p("max_us"));
-    assert!(0.0 <= p50 && p50 <= p99 && p99 <= p999 && p999 <= max, "{v}");
+    assert!(
+        0.0 <= p50 && p50 <= p99 && p99 <= p999 && p999 <= max,
+        "{v}"
+    );
     assert!(max > 0.0, "a wake-up is never exactly on time: {v}");
     assert!(v["realtime"]["priority"]["status"].is_string(), "{v}");
     let counted: u64 = v["histogram"]
@@ -34,7 +43,14 @@ fn bench_latency_reports_ordered_measured_percentiles_as_json() {
 #[test]
 fn bench_latency_text_mode_has_the_table_and_the_histogram() {
     let o = hilgate(&[
-        "bench", "latency", "--cycles", "50", "--period-us", "200", "--primitive", "ppoll",
+        "bench",
+        "latency",
+        "--cycles",
+        "50",
+        "--period-us",
+        "200",
+        "--primitive",
+        "ppoll",
     ]);
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

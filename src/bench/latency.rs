@@ -124,7 +124,9 @@ pub fn measure(opts: &Options) -> Result<Report, LatencyError> {
             sample(&opts, &mut ns).map(|()| (ns, realtime))
         })
         .map_err(LatencyError::Thread)?;
-    let (mut ns, realtime) = handle.join().unwrap_or_else(|p| std::panic::resume_unwind(p))?;
+    let (mut ns, realtime) = handle
+        .join()
+        .unwrap_or_else(|p| std::panic::resume_unwind(p))?;
     let period_ns = opts.period.as_nanos() as u64;
     let overruns = ns.iter().filter(|&&v| v > period_ns).count() as u64;
     let histogram = histogram(&ns);
@@ -194,7 +196,13 @@ pub fn render(r: &Report) -> String {
         l.p50_us, l.p99_us, l.p999_us, l.max_us
     );
     out += &format!("overruns (later than one period): {}\n", r.overruns);
-    let most = r.histogram.iter().map(|&(_, c)| c).max().unwrap_or(1).max(1);
+    let most = r
+        .histogram
+        .iter()
+        .map(|&(_, c)| c)
+        .max()
+        .unwrap_or(1)
+        .max(1);
     for &(lo, c) in &r.histogram {
         let bar = "#".repeat(((c * 50).div_ceil(most)) as usize);
         let label = if lo == 1 {

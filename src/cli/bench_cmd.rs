@@ -78,9 +78,7 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<(), CliError> {
             primitive,
             json,
         } => {
-            return bench_latency(
-                config, cycles, period_us, priority, cpu, &primitive, json,
-            );
+            return bench_latency(config, cycles, period_us, priority, cpu, &primitive, json);
         }
     };
     if rounds == 0 {

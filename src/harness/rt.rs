@@ -345,10 +345,7 @@ impl AbsoluteSleep {
     pub fn sleep_until(&self, deadline: std::time::Instant) -> nix::Result<StdDuration> {
         let d = deadline.saturating_duration_since(self.clock.epoch());
         let ns = self.epoch_ns + d.as_nanos() as i128;
-        let ts = TimeSpec::new(
-            (ns / 1_000_000_000) as _,
-            (ns % 1_000_000_000) as _,
-        );
+        let ts = TimeSpec::new((ns / 1_000_000_000) as _, (ns % 1_000_000_000) as _);
         loop {
             match clock_nanosleep(
                 ClockId::CLOCK_MONOTONIC,
@@ -404,8 +401,16 @@ mod tests {
         assert!(!r.all_granted());
         let w = r.warnings();
         assert_eq!(w.len(), 1, "{w:?}");
-        assert!(w[0].starts_with("SCHED_FIFO priority 80 refused (EPERM"), "{}", w[0]);
-        for needle in ["setcap cap_sys_nice,cap_ipc_lock+ep", "ulimit -r 99", "LimitRTPRIO=99"] {
+        assert!(
+            w[0].starts_with("SCHED_FIFO priority 80 refused (EPERM"),
+            "{}",
+            w[0]
+        );
+        for needle in [
+            "setcap cap_sys_nice,cap_ipc_lock+ep",
+            "ulimit -r 99",
+            "LimitRTPRIO=99",
+        ] {
             assert!(w[0].contains(needle), "{needle} in {}", w[0]);
         }
         assert_eq!(
@@ -435,7 +440,12 @@ mod tests {
         let v = serde_json::to_value(&refused).unwrap();
         assert_eq!(v["cpu"]["status"], "refused");
         assert_eq!(v["cpu"]["errno"], 22);
-        assert!(v["cpu"]["how_to_grant"].as_str().unwrap().contains("CPUAffinity="));
+        assert!(
+            v["cpu"]["how_to_grant"]
+                .as_str()
+                .unwrap()
+                .contains("CPUAffinity=")
+        );
     }
 
     #[test]

@@ -283,7 +283,14 @@ pub fn execute_observed(
             let mut gw_bus = hub.endpoint();
             let sim_bus = hub.endpoint();
             let sim = SimThread::start(&plan.config, sim_bus)?;
-            let result = run_rt(&mut gw, &mut gw_bus, &stop, &mut sink, extra, &rt_policy(plan));
+            let result = run_rt(
+                &mut gw,
+                &mut gw_bus,
+                &stop,
+                &mut sink,
+                extra,
+                &rt_policy(plan),
+            );
             sim.stop();
             realtime_report = Some(result?);
         }

@@ -23,9 +23,7 @@ pub use load::{DEFAULT_TOML, from_toml_str, load_default, load_file};
 pub use pdo::{
     BusLoad, MapEntry, MapEntryError, MapEntryProblem, PdoConfig, PdoLayout, PdoSet, default_cob_id,
 };
-pub use realtime::{
-    MAX_CPU, MAX_PREFAULT_HEAP_KIB, MAX_PREFAULT_STACK_KIB, RealtimeConfig,
-};
+pub use realtime::{MAX_CPU, MAX_PREFAULT_HEAP_KIB, MAX_PREFAULT_STACK_KIB, RealtimeConfig};
 pub use schema::*;
 pub use simulation::*;
 pub use trajectory::*;
