@@ -2,8 +2,6 @@
 //! [`CycleController`] (IK, observers, the chain laws, dynamics feed-forward, force
 //! distribution, chain-4 torque), and forward kinematics of the measured sliders for the log.
 
-use std::f64::consts::TAU;
-
 use mechanism::nalgebra::Vector3;
 use mechanism::{ForwardError, Geometry, Pose};
 
@@ -110,7 +108,7 @@ impl ControlLaw {
     /// The pose of the measured motor angles of chains 1-3 (forward kinematics), with the
     /// calibration's corrections.
     fn measured_pose(&self, input: &LawInput) -> Result<Pose, LawError> {
-        let p = self.geometry.pitch / TAU;
+        let p = self.geometry.m_per_rad();
         let theta = self.corrected_theta(input);
         let z = Vector3::new(theta[0] * p, theta[1] * p, theta[2] * p);
         self.geometry.forward_kinematics(&z).map_err(LawError::Pose)

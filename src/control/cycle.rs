@@ -2,8 +2,6 @@
 //! three position-mode laws, the dynamics feed-forward, the force distribution and the
 //! chain-4 torque. Fixed-size arrays and `nalgebra` fixed-size types only: no allocation.
 
-use core::f64::consts::PI;
-
 use hilgate_config::{Config, ControllerKind};
 use mechanism::nalgebra::{Vector3, Vector4};
 use mechanism::{Dynamics, Geometry, MotorParams, Screw, chain4_force_mode, min_norm};
@@ -336,7 +334,7 @@ impl CycleController {
         };
 
         let mut out = CycleOutput::default();
-        let to_slider = self.geometry.pitch / (2.0 * PI);
+        let to_slider = self.geometry.m_per_rad();
         let mut worst: Option<(u8, f64)> = None;
         for i in 0..4 {
             out.reference[i] = ChainReference {

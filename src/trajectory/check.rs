@@ -1,7 +1,5 @@
 //! The pre-motion check: the whole trajectory sampled against the workspace and the limits.
 
-use core::f64::consts::PI;
-
 use mechanism::Geometry;
 use mechanism::nalgebra::Vector4;
 
@@ -176,7 +174,7 @@ fn check_sample(
     }
 
     let sliders = slider_jets_at(geometry, &cfg, &jet);
-    let k = 2.0 * PI / geometry.pitch;
+    let k = geometry.rad_per_m();
     for i in 0..4 {
         let accel = sliders.zdd[i].abs();
         let motor = sliders.zd[i].abs() * k;

@@ -127,6 +127,13 @@ impl Geometry {
         2.0 * PI / self.pitch
     }
 
+    /// Metres of slider travel per motor radian, `p / (2 pi)` (eq. 9): the inverse of
+    /// [`Geometry::rad_per_m`].
+    #[must_use]
+    pub fn m_per_rad(&self) -> f64 {
+        self.pitch / (2.0 * PI)
+    }
+
     /// Motor angles `theta_i = 2 pi z_i / p` (rad) for slider positions `z_i` (m), eq. 9.
     ///
     /// # Errors
@@ -144,7 +151,7 @@ impl Geometry {
         &self,
         angles: &Vector4<f64>,
     ) -> Result<Vector4<f64>, KinematicsError> {
-        self.scale(angles, self.pitch / (2.0 * PI))
+        self.scale(angles, self.m_per_rad())
     }
 
     fn scale(&self, v: &Vector4<f64>, k: f64) -> Result<Vector4<f64>, KinematicsError> {

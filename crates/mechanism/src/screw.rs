@@ -134,7 +134,7 @@ impl Screw {
                 value: j,
             });
         }
-        let k = 2.0 * PI / self.pitch;
+        let k = self.rad_per_m();
         finite(j * k * k, j, Quantity::ScrewTorque)
     }
 }
