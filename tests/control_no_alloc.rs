@@ -81,6 +81,7 @@ fn the_gateways_law_never_allocates() {
             cycle: k,
             ..PoseSample::default()
         }),
+        vision_rejected: 0,
     };
     law.start(&input(0, &theta)).expect("start");
     let mut out = LawOutput::default();

@@ -41,6 +41,9 @@ pub struct CalibrationSettings {
     /// Largest accepted offset of any chain (m): a larger one means a wrong homing or a biased
     /// vision system, not a calibration error.
     pub max_offset_m: f64,
+    /// Largest fraction of the frames after the settling that may be rejected (status 0x2001
+    /// not valid, or occluded); more, and the calibration refuses.
+    pub max_invalid_fraction: f64,
 }
 
 /// Vision frames of the first 0.25 s of the calibration hold are not used (latency, the drives
@@ -59,6 +62,7 @@ impl CalibrationSettings {
             settle_s: CALIBRATION_SETTLE_S.min(0.5 * config.controller.vision_calibration_s),
             ramp_s: CALIBRATION_RAMP_S,
             max_offset_m: config.controller.vision_calibration_max_mm * 1e-3,
+            max_invalid_fraction: config.controller.vision_calibration_max_invalid_fraction,
         }
     }
 
@@ -95,6 +99,16 @@ pub enum CalibrationError {
         offset_mm: f64,
         limit_mm: f64,
     },
+    #[error(
+        "vision calibration: {rejected} of the {total} vision frames after the settling were \
+         not valid or occluded (limit controller.vision_calibration_max_invalid_fraction = \
+         {limit}): check the cameras' view of the marker"
+    )]
+    TooManyInvalid {
+        rejected: u64,
+        total: u64,
+        limit: f64,
+    },
     #[error("vision calibration: the vision pose is outside the workspace")]
     Kinematics,
 }
@@ -106,6 +120,9 @@ pub struct VisionCalibration {
     sum_m: [f64; 3],
     frames: u32,
     last_frame: Option<u16>,
+    /// The run's count of rejected vision frames when the settling ended, and the latest.
+    rejected_from: Option<u64>,
+    rejected_to: u64,
     /// The offsets of chains 1-3 (m), once the hold is over.
     offset_m: Option<[f64; 3]>,
 }
@@ -121,6 +138,8 @@ impl VisionCalibration {
             sum_m: [0.0; 3],
             frames: 0,
             last_frame: None,
+            rejected_from: None,
+            rejected_to: 0,
             offset_m: None,
         }
     }
@@ -137,17 +156,20 @@ impl VisionCalibration {
     }
 
     /// One cycle at motion time `t_s` (s since the motion started), with the measured motor
-    /// angles of chains 1-3 and the latest vision sample. Returns the slider corrections (m) to
-    /// subtract from the measured sliders at this instant: 0 during the hold, then the offsets
-    /// ramped in.
+    /// angles of chains 1-3, the latest usable vision sample and the run's count of rejected
+    /// vision frames so far (`LawInput::vision_rejected`). Returns the slider corrections (m)
+    /// to subtract from the measured sliders at this instant: 0 during the hold, then the
+    /// offsets ramped in.
     ///
     /// # Errors
-    /// At the end of the hold: too few frames, an offset above the limit. No allocation.
+    /// At the end of the hold: too many rejected frames, too few frames, an offset above the
+    /// limit. No allocation.
     pub fn update(
         &mut self,
         t_s: f64,
         theta: [f64; 3],
         vision: Option<&PoseSample>,
+        rejected: u64,
         geometry: &Geometry,
     ) -> Result<[f64; 3], CalibrationError> {
         let s = self.settings;
@@ -155,6 +177,10 @@ impl VisionCalibration {
             return Ok([0.0; 3]);
         }
         if t_s < s.hold_s {
+            if t_s >= s.settle_s {
+                self.rejected_from.get_or_insert(rejected);
+                self.rejected_to = rejected;
+            }
             if let Some(v) = vision.filter(|v| Some(v.frame) != self.last_frame) {
                 self.last_frame = Some(v.frame);
                 if t_s >= s.settle_s {
@@ -172,6 +198,15 @@ impl VisionCalibration {
         let offset = match self.offset_m {
             Some(o) => o,
             None => {
+                let bad = self.rejected_to - self.rejected_from.unwrap_or(self.rejected_to);
+                let total = bad + u64::from(self.frames);
+                if bad > 0 && bad as f64 > s.max_invalid_fraction * total as f64 {
+                    return Err(CalibrationError::TooManyInvalid {
+                        rejected: bad,
+                        total,
+                        limit: s.max_invalid_fraction,
+                    });
+                }
                 if self.frames < MIN_FRAMES {
                     return Err(CalibrationError::TooFewFrames {
                         frames: self.frames,
@@ -219,6 +254,7 @@ mod tests {
             settle_s: 0.2,
             ramp_s: 0.5,
             max_offset_m: 0.5e-3,
+            max_invalid_fraction: 0.2,
         }
     }
 
@@ -237,7 +273,7 @@ mod tests {
                 frame: (k / frames_every) as u16,
                 cycle: k,
             };
-            out.push(c.update(t, theta, Some(&v), &g).unwrap());
+            out.push(c.update(t, theta, Some(&v), 0, &g).unwrap());
         }
         (c, out)
     }
@@ -262,7 +298,7 @@ mod tests {
     fn too_few_frames_or_a_large_offset_are_refused_with_the_key() {
         let g = geometry();
         let mut c = VisionCalibration::new(settings());
-        let e = c.update(1.0, [0.0; 3], None, &g).unwrap_err();
+        let e = c.update(1.0, [0.0; 3], None, 0, &g).unwrap_err();
         assert!(
             e.to_string().contains("controller.vision_calibration_s"),
             "{e}"
@@ -285,7 +321,7 @@ mod tests {
                 cycle: k,
                 ..PoseSample::default()
             };
-            last = c.update(k as f64 * 2e-3, theta, Some(&v), &g2);
+            last = c.update(k as f64 * 2e-3, theta, Some(&v), 0, &g2);
             if last.is_err() {
                 break;
             }
@@ -296,6 +332,61 @@ mod tests {
         }
     }
 
+    /// Frames every 10 cycles (2 ms) over a 1 s hold; from 0.2 s on, every `bad_every`-th
+    /// frame is rejected by the gateway (not passed on, counted), as an occlusion does.
+    fn run_with_rejected(bad_every: u64) -> Result<[f64; 3], CalibrationError> {
+        let g = geometry();
+        let truth = Pose::new(0.0, 0.0, 0.0);
+        let ik = g.inverse_kinematics(&truth).unwrap();
+        let theta: [f64; 3] = std::array::from_fn(|i| ik[i] * TAU / g.pitch);
+        let mut c = VisionCalibration::new(settings());
+        let (mut rejected, mut last) = (0u64, None);
+        let mut out = Ok([0.0; 3]);
+        for k in 0..600u64 {
+            let frame = k / 10;
+            if k % 10 == 0 {
+                if k >= 100 && frame % bad_every == 0 {
+                    rejected += 1;
+                } else {
+                    last = Some(PoseSample {
+                        pose: truth,
+                        frame: frame as u16,
+                        cycle: k,
+                    });
+                }
+            }
+            out = c.update(k as f64 * 2e-3, theta, last.as_ref(), rejected, &g);
+            if out.is_err() {
+                break;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn rejected_frames_beyond_the_fraction_are_refused_with_the_key() {
+        // One in five rejected (8 of 40 after the settling): at the limit 0.2, accepted.
+        assert!(run_with_rejected(5).is_ok());
+        // One in four (10 of 40): refused, naming the key.
+        let e = run_with_rejected(4).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                CalibrationError::TooManyInvalid {
+                    rejected: 10,
+                    total: 40,
+                    ..
+                }
+            ),
+            "{e:?}"
+        );
+        assert!(
+            e.to_string()
+                .contains("controller.vision_calibration_max_invalid_fraction = 0.2"),
+            "{e}"
+        );
+    }
+
     #[test]
     fn off_when_the_hold_is_zero() {
         let g = geometry();
@@ -304,7 +395,7 @@ mod tests {
             ..settings()
         });
         assert_eq!(c.settings().lead_s(), 0.0);
-        assert_eq!(c.update(5.0, [1.0; 3], None, &g).unwrap(), [0.0; 3]);
+        assert_eq!(c.update(5.0, [1.0; 3], None, 0, &g).unwrap(), [0.0; 3]);
         assert!(c.offsets_m().is_none());
     }
 }

@@ -158,6 +158,7 @@ impl CycleLaw for ControlLaw {
             k as f64 * self.cycle_s,
             raw,
             input.vision.as_ref(),
+            input.vision_rejected,
             &self.geometry,
         )?;
         // Before the trajectory's start the plan rests at its start pose.

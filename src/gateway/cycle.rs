@@ -11,7 +11,7 @@ use mechanism::Pose;
 use super::process::{self, Pdo, Slot};
 use super::{
     CycleLaw, CycleRecord, DriveSample, Gateway, GatewayEvent, GatewayFault, LawFault, LawInput,
-    LawOutput, Outcome, Pacing, Phase, PoseSample,
+    LawOutput, Outcome, Pacing, Phase, PoseSample, VisionStatus, Warning,
 };
 
 /// A drive's process data and CiA 402 sequencer.
@@ -57,7 +57,12 @@ pub(super) struct VisionIo {
     pub(super) z: Slot,
     pub(super) beta: Slot,
     pub(super) frame: Slot,
+    /// The status 0x2001; unmapped: every frame is taken as valid.
+    pub(super) status: Slot,
     pub(super) raw: [i32; 3],
+    /// The last status received (in this frame's PDOs), `None` before the first.
+    pub(super) raw_status: Option<u8>,
+    /// The last usable measurement: an invalid or occluded frame never replaces it.
     pub(super) sample: Option<PoseSample>,
 }
 
@@ -79,7 +84,7 @@ pub(super) fn mode_of(mode: DriveMode) -> Mode {
 
 impl<L: CycleLaw> Gateway<L> {
     /// A TPDO of a drive or of the vision node: its values into the process image.
-    pub(super) fn handle_pdo(&mut self, frame: &Frame) {
+    pub(super) fn handle_pdo(&mut self, now: Instant, frame: &Frame) {
         let canopen::CanId::Standard(id) = frame.id() else {
             return;
         };
@@ -123,8 +128,21 @@ impl<L: CycleLaw> Gateway<L> {
                     v.raw[k] = x as i32;
                 }
             }
-            // The sample is complete when the PDO with the frame counter arrives.
+            if let Some(x) = get(v.status) {
+                v.raw_status = Some(x as u8);
+            }
+            // The sample is complete when the PDO with the frame counter arrives; a frame whose
+            // status is not valid, or occluded, is counted and never used.
             if let Some(frame) = get(v.frame) {
+                let status = VisionStatus(v.raw_status.unwrap_or(VisionStatus::VALID));
+                if v.status.is_some() && !status.usable() {
+                    self.stats.vision_rejected += 1;
+                    if self.stats.vision_rejected == 1 {
+                        let frame = frame as u16;
+                        self.warn(now, Warning::VisionRejected { frame, status });
+                    }
+                    return;
+                }
                 v.sample = Some(PoseSample {
                     pose: Pose::new(
                         f64::from(v.raw[0]) * 1e-6,
@@ -210,6 +228,7 @@ impl<L: CycleLaw> Gateway<L> {
         let mut input = LawInput {
             cycle: self.motion_cycle,
             vision: self.vision.sample,
+            vision_rejected: self.stats.vision_rejected,
             ..LawInput::default()
         };
         for (((slot, d), home), units) in input

@@ -58,6 +58,15 @@ pub enum GatewayFault {
         code: u16,
         text: &'static str,
     },
+    #[error(
+        "emergency from node {node}, which the configuration does not name: 0x{code:04X} {text} \
+         (safety.foreign_emcy = \"stop\")"
+    )]
+    ForeignEmergency {
+        node: u8,
+        code: u16,
+        text: &'static str,
+    },
     #[error("chain {chain} (node {node}) left operation enabled: it is in {state:?}")]
     DriveLeftOperation { chain: u8, node: u8, state: State },
     #[error(

@@ -5,7 +5,7 @@
 use canopen::sdo::ClientConfig;
 use canopen::wire::emcy::ErrorCode;
 use canopen::{Duration, Instant, NodeId};
-use hilgate_config::Config;
+use hilgate_config::{Config, ForeignEmcy};
 
 use super::fault::GatewayFault;
 use super::law_seam::{LawInput, LawOutput};
@@ -106,12 +106,77 @@ pub enum GatewayEvent {
 pub enum Warning {
     /// An emergency outside the motion (start-up, enable, stopping): no fault, only logged.
     Emergency { node: NodeId, code: ErrorCode },
+    /// An emergency of a node the configuration does not name (`safety.foreign_emcy = "warn"`).
+    ForeignEmergency { node: NodeId, code: ErrorCode },
+    /// The first vision frame of the run whose status (0x2001) is not valid, or occluded: it
+    /// and every later such frame are not used (counted in [`GatewayStats::vision_rejected`]).
+    VisionRejected { frame: u16, status: VisionStatus },
+    /// At the end of a run with rejected vision frames: how many.
+    VisionRejectedTotal { frames: u64 },
+}
+
+/// The vision node's status byte (object 0x2001, `config/vision.eds`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct VisionStatus(pub u8);
+
+impl VisionStatus {
+    /// Bit 0: the pose is valid.
+    pub const VALID: u8 = 1 << 0;
+    /// Bit 1: the left camera works.
+    pub const LEFT_OK: u8 = 1 << 1;
+    /// Bit 2: the right camera works.
+    pub const RIGHT_OK: u8 = 1 << 2;
+    /// Bit 3: the marker is occluded.
+    pub const OCCLUDED: u8 = 1 << 3;
+
+    /// Whether the frame's pose may be used: valid and not occluded.
+    pub fn usable(self) -> bool {
+        self.0 & Self::VALID != 0 && self.0 & Self::OCCLUDED == 0
+    }
+}
+
+impl std::fmt::Display for VisionStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "0x{:02X} (", self.0)?;
+        let mut sep = "";
+        for (bit, name) in [
+            (Self::VALID, "valid"),
+            (Self::LEFT_OK, "left ok"),
+            (Self::RIGHT_OK, "right ok"),
+            (Self::OCCLUDED, "occluded"),
+        ] {
+            if self.0 & bit != 0 {
+                write!(f, "{sep}{name}")?;
+                sep = ", ";
+            }
+        }
+        if self.0 & Self::VALID == 0 {
+            write!(f, "{sep}not valid")?;
+        }
+        f.write_str(")")
+    }
 }
 
 impl std::fmt::Display for Warning {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Warning::Emergency { node, code } => write!(f, "EMCY from node {node}: {code}"),
+            Warning::ForeignEmergency { node, code } => write!(
+                f,
+                "EMCY from node {node}, which the configuration does not name: {code} \
+                 (ignored, safety.foreign_emcy = \"warn\")"
+            ),
+            Warning::VisionRejected { frame, status } => write!(
+                f,
+                "vision frame {frame} has status {status}: not used; later such frames are \
+                 counted, not logged"
+            ),
+            Warning::VisionRejectedTotal { frames } => {
+                write!(
+                    f,
+                    "{frames} vision frame(s) not used (status not valid or occluded)"
+                )
+            }
         }
     }
 }
@@ -124,6 +189,10 @@ pub struct GatewayStats {
     pub missed_tpdos: u64,
     pub saturations: u64,
     pub sdo_operations: u64,
+    /// Frames ignored: of nodes the configuration does not name, extended and remote frames.
+    pub foreign_frames: u64,
+    /// Vision frames not used: status (0x2001) not valid, or occluded.
+    pub vision_rejected: u64,
 }
 
 /// Settings derived from the configuration and the run's options.
@@ -149,6 +218,8 @@ pub struct Settings {
     pub master_node: NodeId,
     /// Lockstep: how long to wait for a TPDO before giving up.
     pub lockstep_tpdo_timeout: Duration,
+    /// An EMCY of a node the configuration does not name: warn or stop.
+    pub foreign_emcy: ForeignEmcy,
 }
 
 impl Settings {
@@ -176,6 +247,7 @@ impl Settings {
             max_motion_cycles: None,
             master_node: NodeId::new(co.master_node_id).unwrap_or(NodeId::new(127).expect("127")),
             lockstep_tpdo_timeout: Duration::from_secs(2),
+            foreign_emcy: c.safety.foreign_emcy,
         }
     }
 }
@@ -195,6 +267,46 @@ mod tests {
         assert_eq!(
             w.to_string(),
             "EMCY from node 3: 0x2310 (continuous over-current)"
+        );
+    }
+
+    #[test]
+    fn the_vision_status_decodes_bit_by_bit() {
+        // hil-sim's frames: valid with both cameras; occluded (bit 0 cleared, bit 3 set).
+        let ok = VisionStatus(0x07);
+        assert!(ok.usable());
+        assert_eq!(ok.to_string(), "0x07 (valid, left ok, right ok)");
+        let occluded = VisionStatus(0x0E);
+        assert!(!occluded.usable());
+        assert_eq!(
+            occluded.to_string(),
+            "0x0E (left ok, right ok, occluded, not valid)"
+        );
+        // Valid but occluded, and not valid though nothing is occluded: neither is used.
+        assert!(!VisionStatus(0x09).usable());
+        assert!(!VisionStatus(0x06).usable());
+        assert!(VisionStatus(0x01).usable());
+        let w = Warning::VisionRejected {
+            frame: 12,
+            status: occluded,
+        };
+        assert_eq!(
+            w.to_string(),
+            "vision frame 12 has status 0x0E (left ok, right ok, occluded, not valid): not \
+             used; later such frames are counted, not logged"
+        );
+    }
+
+    #[test]
+    fn a_foreign_emergency_warning_names_the_node_code_and_key() {
+        let w = Warning::ForeignEmergency {
+            node: NodeId::new(42).unwrap(),
+            code: ErrorCode::from(0x2310),
+        };
+        assert_eq!(
+            w.to_string(),
+            "EMCY from node 42, which the configuration does not name: 0x2310 (continuous \
+             over-current) (ignored, safety.foreign_emcy = \"warn\")"
         );
     }
 }

@@ -42,8 +42,12 @@ pub struct LawInput {
     pub cycle: u64,
     /// Drives of chains 1..4.
     pub drives: [DriveSample; 4],
-    /// The last vision measurement, if any arrived yet.
+    /// The last usable vision measurement, if any arrived yet (a frame whose status 0x2001
+    /// is not valid, or occluded, is never one).
     pub vision: Option<PoseSample>,
+    /// Vision frames not used so far in the run (status not valid, or occluded): the
+    /// calibration counts those of its window.
+    pub vision_rejected: u64,
 }
 
 /// The law's commands for the next interval.

@@ -55,7 +55,10 @@ mod startup;
 
 pub use error::SetupError;
 pub use fault::GatewayFault;
-pub use io::{CycleRecord, GatewayEvent, GatewayStats, Outcome, Pacing, Phase, Settings, Warning};
+pub use io::{
+    CycleRecord, GatewayEvent, GatewayStats, Outcome, Pacing, Phase, Settings, VisionStatus,
+    Warning,
+};
 pub use law_seam::{ChainTrace, CycleLaw, DriveSample, LawFault, LawInput, LawOutput, PoseSample};
 pub use process::DriveUnits;
 
@@ -81,6 +84,9 @@ pub struct Gateway<L: CycleLaw> {
     phase: Phase,
     phase_since: Instant,
     nodes: Vec<NodeSlot>,
+    /// Every standard COB-ID the gateway takes in (sorted): its nodes' EMCY, SDO responses
+    /// and heartbeats, and their TPDOs. Any other frame is foreign (see `safety.rs`).
+    cob_ids: Vec<u16>,
     drives: Vec<DriveIo>,
     vision: VisionIo,
     nmt: NmtMaster<8>,
@@ -118,6 +124,13 @@ impl<L: CycleLaw> Gateway<L> {
     pub fn law_mut(&mut self) -> &mut L {
         &mut self.law
     }
+    /// Every standard COB-ID the gateway takes in, sorted: what a kernel CAN filter may pass
+    /// (each with the mask 0x7FF and neither the EFF nor the RTR flag). Every other frame is
+    /// ignored and counted in [`GatewayStats::foreign_frames`], except the EMCY of an
+    /// unconfigured node (`safety.foreign_emcy`).
+    pub fn cob_ids(&self) -> &[u16] {
+        &self.cob_ids
+    }
     /// The scaling of the drive of `chain` (1..4).
     pub fn units(&self, chain: u8) -> DriveUnits {
         self.units[usize::from(chain.clamp(1, 4) - 1)]
@@ -146,9 +159,16 @@ impl<L: CycleLaw> Gateway<L> {
 
     // ----- inputs --------------------------------------------------------------------------
 
-    /// A frame from the bus, stamped `now`.
+    /// A frame from the bus, stamped `now`. A frame the gateway does not take in (of a node
+    /// the configuration does not name, an extended or a remote frame) changes nothing but
+    /// [`GatewayStats::foreign_frames`]; an EMCY of such a node is a warning, or a fault under
+    /// `safety.foreign_emcy = "stop"`.
     pub fn handle_frame(&mut self, now: Instant, frame: &Frame) {
         self.ensure_started(now);
+        if !self.admit(now, frame) {
+            self.process(now);
+            return;
+        }
         self.nmt.handle_frame(now, frame);
         self.hb.handle_frame(now, frame);
         self.emcy.handle_frame(now, frame);
@@ -157,7 +177,7 @@ impl<L: CycleLaw> Gateway<L> {
                 break;
             }
         }
-        self.handle_pdo(frame);
+        self.handle_pdo(now, frame);
         let complete = self
             .drives
             .iter()

@@ -19,6 +19,7 @@ pub(crate) mod obj {
     pub(crate) const TARGET_VELOCITY: u16 = 0x60FF;
     pub(crate) const TARGET_TORQUE: u16 = 0x6071;
     pub(crate) const VISION_POSE: u16 = 0x2000;
+    pub(crate) const VISION_STATUS: u16 = 0x2001;
     pub(crate) const VISION_FRAME: u16 = 0x2002;
 }
 

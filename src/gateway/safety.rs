@@ -2,14 +2,14 @@
 //! every drive in it), the controlled and the safe stop, the limits checked every cycle, lost
 //! and rebooted nodes, emergencies, and the deadlines of the enable and the safe stop.
 
-use canopen::Instant;
-use canopen::NodeId;
 use canopen::cia402::{SequencerStatus, ShutdownKind, State, Statusword};
 use canopen::emcy::EmcyEvent;
 use canopen::heartbeat::HeartbeatEvent;
 use canopen::nmt::{NmtMasterEvent, Target};
 use canopen::od::Value;
-use hilgate_config::DriveMode;
+use canopen::wire::emcy::EmcyRepr;
+use canopen::{CanId, Frame, Instant, NodeId};
+use hilgate_config::{DriveMode, ForeignEmcy};
 
 use super::process;
 use super::{
@@ -17,10 +17,53 @@ use super::{
 };
 
 impl<L: CycleLaw> Gateway<L> {
+    /// Whether `frame` is one the gateway takes in: a standard data frame on one of its
+    /// COB-IDs. Any other (a node the configuration does not name, an extended or a remote
+    /// frame, whatever its identifier bits) is counted and changes nothing, except an EMCY
+    /// of an unconfigured node: a warning, or a fault under `safety.foreign_emcy = "stop"`.
+    pub(super) fn admit(&mut self, now: Instant, frame: &Frame) -> bool {
+        let CanId::Standard(id) = frame.id() else {
+            self.stats.foreign_frames += 1;
+            return false;
+        };
+        if !frame.is_remote() && self.cob_ids.binary_search(&id).is_ok() {
+            return true;
+        }
+        self.stats.foreign_frames += 1;
+        if !frame.is_remote()
+            && (0x081..=0x0FF).contains(&id)
+            && let Ok(emcy) = EmcyRepr::parse(frame)
+            && !emcy.is_reset()
+        {
+            match self.settings.foreign_emcy {
+                ForeignEmcy::Warn => self.warn(
+                    now,
+                    Warning::ForeignEmergency {
+                        node: emcy.node,
+                        code: emcy.code,
+                    },
+                ),
+                ForeignEmcy::Stop => self.fault(
+                    now,
+                    GatewayFault::ForeignEmergency {
+                        node: emcy.node.get(),
+                        code: emcy.code.into(),
+                        text: emcy.code.description(),
+                    },
+                ),
+            }
+        }
+        false
+    }
+
     /// The end of the run: the network left quiet, the outcome reported.
     pub(super) fn finish(&mut self, now: Instant, outcome: Outcome) {
         if self.phase == Phase::Done {
             return;
+        }
+        if self.stats.vision_rejected > 0 {
+            let frames = self.stats.vision_rejected;
+            self.warn(now, Warning::VisionRejectedTotal { frames });
         }
         // Leave the network quiet: no SYNC, every node pre-operational (PDOs off).
         self.next_sync = None;

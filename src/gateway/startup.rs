@@ -75,6 +75,17 @@ impl<L: CycleLaw> Gateway<L> {
                 error,
             })?;
         }
+        let mut cob_ids = Vec::new();
+        for n in &nodes {
+            let id = u16::from(n.id.get());
+            cob_ids.extend([0x080 + id, 0x580 + id, 0x700 + id]);
+        }
+        for d in &drives {
+            cob_ids.extend(d.tpdos.iter().map(|p| p.cob));
+        }
+        cob_ids.extend(vision.tpdos.iter().map(|p| p.cob));
+        cob_ids.sort_unstable();
+        cob_ids.dedup();
         let hb_tx = HeartbeatProducer::new(settings.master_node, settings.heartbeat_period);
         let home_rad = home_motor_angles(config)?;
         Ok(Gateway {
@@ -86,6 +97,7 @@ impl<L: CycleLaw> Gateway<L> {
             phase: Phase::Boot,
             phase_since: Instant::ZERO,
             nodes,
+            cob_ids,
             drives,
             vision,
             nmt,
@@ -412,8 +424,10 @@ impl VisionIo {
             z: process::find(&vt, obj::VISION_POSE, 2),
             beta: process::find(&vt, obj::VISION_POSE, 3),
             frame: process::find(&vt, obj::VISION_FRAME, 0),
+            status: process::find(&vt, obj::VISION_STATUS, 0),
             tpdos: vt,
             raw: [0; 3],
+            raw_status: None,
             sample: None,
         };
         Ok((vision, vnode))

@@ -40,6 +40,21 @@ pub struct SafetyConfig {
     pub safe_state_timeout_ms: u32,
     /// Largest distance between the measured pose and the trajectory's start (mm).
     pub max_start_offset_mm: f64,
+    /// What an emergency (EMCY) of a node the configuration does not name does: a logged
+    /// warning (default), or a stop of the run (docs/canopen.md, safety reactions).
+    #[serde(default)]
+    pub foreign_emcy: ForeignEmcy,
+}
+
+/// The reaction to an EMCY of a node the configuration does not name (`safety.foreign_emcy`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ForeignEmcy {
+    /// A warning in the log; the run goes on.
+    #[default]
+    Warn,
+    /// A fault: the drives are quick-stopped, as for an EMCY of a configured drive.
+    Stop,
 }
 
 /// Mechanism dimensions (paper Fig. 2), in mm.
@@ -192,6 +207,10 @@ pub struct ControllerConfig {
     /// Largest slider offset the calibration accepts (mm).
     #[serde(default = "default_vision_calibration_max_mm")]
     pub vision_calibration_max_mm: f64,
+    /// Largest fraction of the vision frames in the calibration's window that may be invalid
+    /// or occluded (status 0x2001); more, and the calibration refuses. Default 0.2.
+    #[serde(default = "default_vision_calibration_max_invalid_fraction")]
+    pub vision_calibration_max_invalid_fraction: f64,
 }
 
 fn default_vision_calibration_s() -> f64 {
@@ -199,6 +218,9 @@ fn default_vision_calibration_s() -> f64 {
 }
 fn default_vision_calibration_max_mm() -> f64 {
     0.5
+}
+fn default_vision_calibration_max_invalid_fraction() -> f64 {
+    0.2
 }
 
 fn default_true() -> bool {

@@ -262,6 +262,12 @@ fn controller(c: &mut Checker, config: &Config) {
         100.0,
     );
     c.range(
+        "controller.vision_calibration_max_invalid_fraction",
+        k.vision_calibration_max_invalid_fraction,
+        0.0,
+        1.0,
+    );
+    c.range(
         "controller.observer_disturbance_density",
         k.observer_disturbance_density,
         0.0,
