@@ -158,7 +158,13 @@ impl FaultInjector {
             (FaultKind::DriveFault | FaultKind::DriveReboot | FaultKind::HeartbeatStop, None) => {
                 slot.phase = Phase::Done;
             }
-            (FaultKind::FrameLoss | FaultKind::LateTpdo | FaultKind::BusOff, _) => {}
+            (
+                FaultKind::FrameLoss
+                | FaultKind::LateTpdo
+                | FaultKind::BusOff
+                | FaultKind::VisionOccluded,
+                _,
+            ) => {}
         }
     }
 
@@ -242,6 +248,11 @@ impl FaultInjector {
     /// Whether a bus-off window is open.
     pub fn bus_off(&self) -> bool {
         self.active(FaultKind::BusOff).next().is_some()
+    }
+
+    /// Whether a `vision_occluded` window is open.
+    pub fn vision_occluded(&self) -> bool {
+        self.active(FaultKind::VisionOccluded).next().is_some()
     }
 
     /// Count a frame lost to a bus-off.

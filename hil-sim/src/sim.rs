@@ -337,6 +337,7 @@ impl Simulator {
             self.drives[i].sample(now, &actuals);
         }
         let pose = self.plant.pose();
+        self.vision.set_occluded(self.faults.vision_occluded());
         self.vision.sample(now, t_us, pose);
         // Frames the sampling produced (event-driven TPDOs, EMCYs) are not of this SYNC.
         self.collect(now, false);

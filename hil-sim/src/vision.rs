@@ -121,6 +121,8 @@ pub struct VisionNode {
     pending: VecDeque<Measurement>,
     published: Option<(Measurement, u64)>,
     published_count: u64,
+    /// The marker is occluded (fault `vision_occluded`): frames go out flagged, pose invalid.
+    occluded: bool,
 }
 
 /// A standard normal sample from two uniforms (Box-Muller, cosine branch).
@@ -159,6 +161,7 @@ impl VisionNode {
             pending: VecDeque::with_capacity(16),
             published: None,
             published_count: 0,
+            occluded: false,
         })
     }
 
@@ -173,6 +176,21 @@ impl VisionNode {
     pub fn signal_emcy(&mut self, now: Instant, code: u16) {
         self.node.signal_emcy(now, code, [0; 5]);
         self.node.clear_error(now, Some(code));
+    }
+
+    /// Occlude the marker, or clear it (fault `vision_occluded`): the frames published while
+    /// it is occluded have status 0x2001 "marker occluded" with "pose valid" cleared.
+    pub fn set_occluded(&mut self, occluded: bool) {
+        self.occluded = occluded;
+    }
+
+    /// The status 0x2001 a frame is published with.
+    fn status(&self) -> u8 {
+        if self.occluded {
+            STATUS_LEFT_OK | STATUS_RIGHT_OK | STATUS_OCCLUDED
+        } else {
+            STATUS_VALID | STATUS_LEFT_OK | STATUS_RIGHT_OK
+        }
     }
 
     /// Stop or resume the heartbeat (fault "heartbeat stop").
@@ -251,11 +269,12 @@ impl VisionNode {
 
     fn publish(&mut self, now: Instant, m: Measurement, t_us: u64) {
         let age = (t_us - m.captured_us).min(u64::from(u16::MAX)) as u16;
+        let status = self.status();
         let od = self.node.od_mut();
         let _ = od.set_i32(0x2000, 1, to_i32(m.measured.y * 1e6));
         let _ = od.set_i32(0x2000, 2, to_i32(m.measured.z * 1e6));
         let _ = od.set_i32(0x2000, 3, to_i32(m.measured.beta.to_degrees() * 1e6));
-        let _ = od.set_u8(0x2001, 0, STATUS_VALID | STATUS_LEFT_OK | STATUS_RIGHT_OK);
+        let _ = od.set_u8(0x2001, 0, status);
         let _ = od.set_u16(0x2002, 0, m.frame as u16);
         let _ = od.set_u16(0x2004, 0, age);
         self.node.notify_changed_all(

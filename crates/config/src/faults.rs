@@ -4,6 +4,7 @@
 //! ```toml
 //! [[simulation.fault]]
 //! kind = "drive_fault"   # drive_fault | heartbeat_stop | drive_reboot | frame_loss | late_tpdo | bus_off
+//!                        # | vision_occluded
 //! at_s = 2.0             # when it starts, on `clock`
 //! clock = "sync"         # sync (default): simulated time, SYNC count * canopen.cycle_us;
 //!                        # protocol: seconds since the simulator started (its `now`)
@@ -11,7 +12,8 @@
 //!                        # frame_loss, late_tpdo: optional, default every node of the simulator)
 //! code = 0x2310          # drive_fault: 0x603F / EMCY error code (default 0x5000)
 //! duration_s = 0.5       # how long it lasts, always protocol time (bus_off: required;
-//!                        # heartbeat_stop, frame_loss, late_tpdo: default for ever)
+//!                        # heartbeat_stop, frame_loss, late_tpdo, vision_occluded: default
+//!                        # for ever)
 //! fraction = 0.1         # frame_loss: share of the frames sent that are dropped, 0 < f <= 1
 //! every = 5              # late_tpdo: every n-th SYNC from the start (default 1)
 //! delay_us = 800         # late_tpdo: hold that SYNC's TPDOs this long; 0 (default) drops them
@@ -44,16 +46,20 @@ pub enum FaultKind {
     LateTpdo,
     /// No frame in or out for `duration_s`; then every node sends EMCY 0x8140.
     BusOff,
+    /// The vision node's marker is occluded: its frames go on, with the status 0x2001 "marker
+    /// occluded" and "pose valid" cleared (the noise stream moves as in a clean run).
+    VisionOccluded,
 }
 
 impl FaultKind {
-    pub const ALL: [FaultKind; 6] = [
+    pub const ALL: [FaultKind; 7] = [
         FaultKind::DriveFault,
         FaultKind::HeartbeatStop,
         FaultKind::DriveReboot,
         FaultKind::FrameLoss,
         FaultKind::LateTpdo,
         FaultKind::BusOff,
+        FaultKind::VisionOccluded,
     ];
 
     pub fn name(self) -> &'static str {
@@ -64,6 +70,7 @@ impl FaultKind {
             FaultKind::FrameLoss => "frame_loss",
             FaultKind::LateTpdo => "late_tpdo",
             FaultKind::BusOff => "bus_off",
+            FaultKind::VisionOccluded => "vision_occluded",
         }
     }
 }
@@ -177,7 +184,7 @@ impl SimFault {
             FaultKind::HeartbeatStop | FaultKind::DriveReboot => &[],
             FaultKind::FrameLoss => &["fraction"],
             FaultKind::LateTpdo => &["every", "delay_us"],
-            FaultKind::BusOff => &[],
+            FaultKind::BusOff | FaultKind::VisionOccluded => &[],
         };
         let given = [
             ("code", self.code.is_some()),
