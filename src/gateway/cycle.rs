@@ -132,10 +132,16 @@ impl<L: CycleLaw> Gateway<L> {
                 v.raw_status = Some(x as u8);
             }
             // The sample is complete when the PDO with the frame counter arrives; a frame whose
-            // status is not valid, or occluded, is counted and never used.
+            // status is not valid, or occluded, is counted and never used. Before the node's
+            // first valid frame it has measured nothing yet (hil-sim's TPDOs before the first
+            // capture): counted apart, no warning.
             if let Some(frame) = get(v.frame) {
                 let status = VisionStatus(v.raw_status.unwrap_or(VisionStatus::VALID));
                 if v.status.is_some() && !status.usable() {
+                    if v.sample.is_none() {
+                        self.stats.vision_not_ready += 1;
+                        return;
+                    }
                     self.stats.vision_rejected += 1;
                     if self.stats.vision_rejected == 1 {
                         let frame = frame as u16;
@@ -228,7 +234,7 @@ impl<L: CycleLaw> Gateway<L> {
         let mut input = LawInput {
             cycle: self.motion_cycle,
             vision: self.vision.sample,
-            vision_rejected: self.stats.vision_rejected,
+            vision_rejected: self.stats.vision_rejected + self.stats.vision_not_ready,
             ..LawInput::default()
         };
         for (((slot, d), home), units) in input

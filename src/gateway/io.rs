@@ -108,8 +108,9 @@ pub enum Warning {
     Emergency { node: NodeId, code: ErrorCode },
     /// An emergency of a node the configuration does not name (`safety.foreign_emcy = "warn"`).
     ForeignEmergency { node: NodeId, code: ErrorCode },
-    /// The first vision frame of the run whose status (0x2001) is not valid, or occluded: it
-    /// and every later such frame are not used (counted in [`GatewayStats::vision_rejected`]).
+    /// The first vision frame of the run whose status (0x2001) is not valid, or occluded, after
+    /// a valid one: it and every later such frame are not used (counted in
+    /// [`GatewayStats::vision_rejected`]).
     VisionRejected { frame: u16, status: VisionStatus },
     /// At the end of a run with rejected vision frames: how many.
     VisionRejectedTotal { frames: u64 },
@@ -191,8 +192,11 @@ pub struct GatewayStats {
     pub sdo_operations: u64,
     /// Frames ignored: of nodes the configuration does not name, extended and remote frames.
     pub foreign_frames: u64,
-    /// Vision frames not used: status (0x2001) not valid, or occluded.
+    /// Vision frames not used after the node's first valid one: status (0x2001) not valid, or
+    /// occluded.
     pub vision_rejected: u64,
+    /// Vision frames not used before the node's first valid one (it had measured nothing yet).
+    pub vision_not_ready: u64,
 }
 
 /// Settings derived from the configuration and the run's options.

@@ -45,8 +45,8 @@ pub struct LawInput {
     /// The last usable vision measurement, if any arrived yet (a frame whose status 0x2001
     /// is not valid, or occluded, is never one).
     pub vision: Option<PoseSample>,
-    /// Vision frames not used so far in the run (status not valid, or occluded): the
-    /// calibration counts those of its window.
+    /// Vision frames not used so far in the run (status not valid, or occluded; before the
+    /// node's first valid frame too): the calibration counts those of its window.
     pub vision_rejected: u64,
 }
 
