@@ -318,3 +318,34 @@ fn occlusion_in_the_calibration_beyond_the_fraction_stops_before_motion() {
     assert!((1000..1250).contains(&last), "{last}");
     assert!(gw.stats().vision_rejected > 0);
 }
+
+#[test]
+fn the_kernel_filters_pass_the_configured_cob_ids_and_every_emcy_only() {
+    let plan = testkit::lockstep::in_process_plan(config(), "circle", 0.0);
+    let gw = hilgate::run::gateway(&plan).expect("gateway");
+    let filters = gw.kernel_filters();
+    let pass = |f: &Frame| canbus::filter::matches_any(&filters, f);
+    let std = |id: u16| Frame::new(CanId::std(id), &[0; 8]).unwrap();
+    // Drive 1's TPDO 1, SDO response, heartbeat; the vision node's TPDO 1 and heartbeat.
+    for id in [0x181, 0x581, 0x701, 0x18A, 0x70A] {
+        assert!(gw.cob_ids().contains(&id), "{id:03X}");
+        assert!(pass(&std(id)), "{id:03X}");
+    }
+    // Every EMCY, a foreign one included (safety.foreign_emcy decides).
+    assert!(pass(&std(0x081)) && pass(&std(0x080 + u16::from(FOREIGN))));
+    // The foreign node's heartbeat and TPDO, a configured node's unused COB-ID, extended and
+    // remote frames with configured bits: blocked.
+    for id in [
+        0x700 + u16::from(FOREIGN),
+        0x180 + u16::from(FOREIGN),
+        0x601,
+    ] {
+        assert!(!pass(&std(id)), "{id:03X}");
+    }
+    for f in foreign_frames()
+        .into_iter()
+        .filter(|f| f.is_remote() || !matches!(f.id(), CanId::Standard(_)))
+    {
+        assert!(!pass(&f), "{f:?}");
+    }
+}

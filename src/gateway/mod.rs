@@ -131,6 +131,21 @@ impl<L: CycleLaw> Gateway<L> {
     pub fn cob_ids(&self) -> &[u16] {
         &self.cob_ids
     }
+    /// Kernel CAN acceptance filters (`CAN_RAW_FILTER`) for a SocketCAN shell: standard data
+    /// frames on [`cob_ids`](Self::cob_ids), plus every node's EMCY (0x080-0x0FF) so that
+    /// `safety.foreign_emcy` still sees a foreign emergency. Extended and remote frames never
+    /// pass. Allocates: call it before the cycle runs.
+    pub fn kernel_filters(&self) -> Vec<canbus::Filter> {
+        let emcy = canbus::Filter::masked(canopen::CanId::std(0x080), 0x780).data_only();
+        let mut f = vec![emcy];
+        f.extend(
+            self.cob_ids
+                .iter()
+                .filter(|&&c| !(0x080..=0x0FF).contains(&c))
+                .map(|&c| canbus::Filter::id(canopen::CanId::std(c)).data_only()),
+        );
+        f
+    }
     /// The scaling of the drive of `chain` (1..4).
     pub fn units(&self, chain: u8) -> DriveUnits {
         self.units[usize::from(chain.clamp(1, 4) - 1)]
