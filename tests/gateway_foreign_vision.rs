@@ -50,7 +50,7 @@ impl SimNetwork for Injecting {
         self.sim.handle_frame(now, frame);
         if frame.id() == CanId::std(0x080) && !frame.is_remote() {
             self.syncs += 1;
-            if self.syncs % EVERY_SYNCS == 0 {
+            if self.syncs.is_multiple_of(EVERY_SYNCS) {
                 self.queue.extend(self.frames.iter().rev());
             }
         }
