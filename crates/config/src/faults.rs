@@ -402,6 +402,18 @@ mod tests {
     use crate::{ConfigError, DEFAULT_TOML, from_toml_str, load_default};
 
     #[test]
+    fn a_vision_occlusion_parses_and_takes_no_drive_keys() {
+        let f: SimFault = "vision_occluded,at_s=3,duration_s=0.2".parse().unwrap();
+        assert_eq!(f.kind, FaultKind::VisionOccluded);
+        assert_eq!((f.at_s, f.duration_s), (3.0, Some(0.2)));
+        let config = load_default().unwrap();
+        assert!(f.problems(&config).is_empty());
+        let mut bad = f.clone();
+        bad.code = Some(0x2310);
+        assert_eq!(bad.problems(&config)[0].0, "code");
+    }
+
+    #[test]
     fn cli_specs_parse() {
         let f: SimFault = "drive_fault,at_s=2,node=2,code=0x2310".parse().unwrap();
         assert_eq!(f.kind, FaultKind::DriveFault);
