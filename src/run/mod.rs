@@ -89,6 +89,14 @@ pub struct Summary {
     pub syncs: u64,
     pub missed_tpdos: u64,
     pub saturations: u64,
+    /// Frames the gateway ignored: of nodes the configuration does not name, extended and
+    /// remote frames (docs/canopen.md, safety reactions).
+    pub foreign_frames: u64,
+    /// Vision frames not used after the node's first valid one: status 0x2001 not valid, or
+    /// occluded.
+    pub vision_rejected: u64,
+    /// Vision frames not used before the node's first valid one (it had measured nothing yet).
+    pub vision_not_ready: u64,
     /// The slider offsets of chains 1-3 found by the vision calibration before the motion
     /// (mm), if it ran (docs/control.md section 10c).
     pub vision_calibration_mm: Option<[f64; 3]>,
@@ -295,7 +303,9 @@ pub fn execute_observed(
             realtime_report = Some(result?);
         }
         (Target::Bus(iface), _) => {
-            let cfg = canbus::SocketCanConfig::new(iface);
+            // The kernel passes only what the gateway takes in (its COB-IDs, data frames) and
+            // every EMCY, so the foreign-EMCY policy still sees a foreign node's.
+            let cfg = canbus::SocketCanConfig::new(iface).with_filters(gw.kernel_filters());
             let mut bus = canbus::SocketCanBus::open(cfg).map_err(|e| {
                 RunError::Setup(format!(
                     "cannot open CAN interface `{iface}`: {e} (check `ip link show {iface}`)"
@@ -553,6 +563,9 @@ pub(crate) fn summarize(
         syncs: stats.syncs,
         missed_tpdos: stats.missed_tpdos,
         saturations: stats.saturations,
+        foreign_frames: stats.foreign_frames,
+        vision_rejected: stats.vision_rejected,
+        vision_not_ready: stats.vision_not_ready,
         vision_calibration_mm,
         log_records: log.as_ref().map(|l| l.records),
         log_dropped: log.as_ref().map(|l| l.dropped),
@@ -605,6 +618,10 @@ pub fn render(s: &Summary) -> String {
     out += &format!(
         "SYNCs {}, missed TPDOs {}, saturated commands {}\n",
         s.syncs, s.missed_tpdos, s.saturations
+    );
+    out += &format!(
+        "foreign frames ignored {}, vision frames rejected {} (before the first valid one {})\n",
+        s.foreign_frames, s.vision_rejected, s.vision_not_ready
     );
     if let Some(r) = &s.realtime {
         out += &r.render_line();
