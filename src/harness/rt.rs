@@ -4,8 +4,9 @@
 //! `mlockall(MCL_CURRENT | MCL_FUTURE)`, CPU affinity (`sched_setaffinity` on this thread),
 //! SCHED_FIFO at the priority (`pthread_setschedparam` through `thread-priority`), then the
 //! stack and heap prefaults. It never fails: what the OS refused is a [`Grant::Refused`] with
-//! its errno and how to grant it, in the [`RtReport`], which the run summary and the MCAP
-//! metadata carry and [`RtReport::warnings`] turns into the stderr warnings.
+//! its errno and how to grant it, in the [`RtReport`], which the run summary carries and
+//! [`RtReport::warnings`] turns into the stderr warnings. The MCAP metadata, written before
+//! this thread exists, has only what was asked (`realtime_asked`).
 //!
 //! This lives in `harness` beside the real-time shell because it is that shell's process
 //! policy (scheduling, memory), not a bus concern: `canbus` keeps the clock, this module keeps
