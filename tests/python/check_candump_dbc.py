@@ -26,7 +26,7 @@ the DBC, and the decoded physical values are compared with what the MCAP says:
        its statusword says "operation enabled";
      - the vision node's y, z (mm) and beta (deg) in effect when the cycle was computed
        equal /pose/measured, which has a record exactly in the cycle a measurement first
-       took effect in (one per vision frame).
+       took effect in (one per usable vision frame: status 0x2001 valid and not occluded).
 
 Needs `cantools` and `mcap` (target/venv from .ci/run). Exit 0 if every check passes, 1
 otherwise (each failure printed), 2 for unreadable input.
@@ -250,7 +250,11 @@ def main():
         if node == vision_node and base == 0x180:
             vision["y"], vision["z"] = fr["sig"]["y"], fr["sig"]["z"]
         elif node == vision_node and base == 0x280 and vision["y"] is not None:
-            latest = ((vision["y"], vision["z"], fr["sig"]["beta"]), None)
+            # status 0x2001: the gateway uses a sample only when it is valid (bit 0) and not
+            # occluded (bit 3); otherwise the last usable one stays in effect
+            status = int(fr["sig"]["status"])
+            if status & 0x01 and not status & 0x08:
+                latest = ((vision["y"], vision["z"], fr["sig"]["beta"]), None)
         elif node in chain_of and base == 0x200:
             cyc["rpdo"][chain_of[node]] = fr["sig"]
         elif node in chain_of and base in (0x180, 0x280):
