@@ -25,14 +25,22 @@ pub(crate) fn run(cmd: ConfigCmd) -> Result<(), CliError> {
             let origin = file
                 .map(|f| f.display().to_string())
                 .unwrap_or_else(|| "embedded config/default.toml".to_string());
-            let load = hilgate_config::BusLoad::of(&config);
-            say!(
-                "# {origin}: valid\n# cyclic bus load {:.1} % of {} bit/s at {} us (worst case, budget {} %)\n{text}",
-                load.load_pct,
-                config.canopen.bitrate_bps,
-                config.canopen.cycle_us,
-                config.canopen.bus_load_budget_pct
-            );
+            let co = &config.canopen;
+            let mut loads = String::new();
+            for (i, load) in hilgate_config::BusLoad::per_bus(&config).iter().enumerate() {
+                let bus = match co.bus.get(i) {
+                    Some(b) => format!(" on bus `{}` ({})", b.name, b.interface()),
+                    None => String::new(),
+                };
+                loads.push_str(&format!(
+                    "# cyclic bus load{bus} {:.1} % of {} bit/s at {} us (worst case, budget {} %)\n",
+                    load.load_pct,
+                    co.bus_bitrate(i),
+                    co.cycle_us,
+                    co.bus_load_budget_pct
+                ));
+            }
+            say!("# {origin}: valid\n{loads}{text}");
             Ok(())
         }
     }

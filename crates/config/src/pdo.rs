@@ -164,8 +164,33 @@ pub struct BusLoad {
 impl BusLoad {
     /// The cyclic traffic of `config` at its cycle and bit rate, worst case: SYNC, each
     /// drive's RPDOs and TPDOs by its mode, the vision node's TPDOs, and the heartbeats of
-    /// every node and the gateway, each weighted by how often it is sent per cycle.
+    /// every node and the gateway, each weighted by how often it is sent per cycle. With
+    /// several `[[canopen.bus]]`, the whole network as if on bus 0 (see [`BusLoad::per_bus`]).
     pub fn of(config: &crate::Config) -> BusLoad {
+        let co = &config.canopen;
+        BusLoad::of_nodes(config, co.bus_bitrate(0), |_| true)
+    }
+
+    /// The load of each bus (in `[[canopen.bus]]` order; one entry without any): the SYNC
+    /// and the gateway's heartbeat on every bus, each node's traffic on its own bus, against
+    /// that bus's bit rate.
+    pub fn per_bus(config: &crate::Config) -> Vec<BusLoad> {
+        let co = &config.canopen;
+        if co.bus.is_empty() {
+            return vec![BusLoad::of(config)];
+        }
+        let nodes = co.node_buses();
+        (0..co.bus_count())
+            .map(|i| {
+                BusLoad::of_nodes(config, co.bus_bitrate(i), |node| {
+                    nodes.iter().any(|&(n, b)| n == node && b == i)
+                })
+            })
+            .collect()
+    }
+
+    /// The traffic of the nodes `on_bus` takes, plus the SYNC and the gateway's heartbeat.
+    fn of_nodes(config: &crate::Config, bitrate_bps: u32, on_bus: impl Fn(u8) -> bool) -> BusLoad {
         let co = &config.canopen;
         let cycle_s = f64::from(co.cycle_us) * 1e-6;
         let bits = |len: usize| f64::from(canopen::frame::frame_bits(false, len as u8));
@@ -175,7 +200,9 @@ impl BusLoad {
             _ => 1.0,
         };
         let mut items = vec![("SYNC".to_string(), bits(0))];
-        for d in &co.drive {
+        let mut producers = 1; // the gateway
+        for d in co.drive.iter().filter(|d| on_bus(d.node_id)) {
+            producers += 1;
             let set = match d.mode {
                 crate::DriveMode::Csv => &co.pdo.csv,
                 crate::DriveMode::Cst => &co.pdo.cst,
@@ -187,18 +214,20 @@ impl BusLoad {
                 }
             }
         }
-        for p in &co.pdo.vision.tpdo {
-            let name = format!("vision node {} TPDO{}", co.vision.node_id, p.number);
-            items.push((name, bits(p.len_bytes()) * per_cycle(p)));
+        if on_bus(co.vision.node_id) {
+            producers += 1;
+            for p in &co.pdo.vision.tpdo {
+                let name = format!("vision node {} TPDO{}", co.vision.node_id, p.number);
+                items.push((name, bits(p.len_bytes()) * per_cycle(p)));
+            }
         }
-        let producers = co.drive.len() + 2; // drives, vision node, gateway
         let hb_per_cycle = cycle_s / (f64::from(co.heartbeat_producer_ms) * 1e-3);
         items.push((
             format!("{producers} heartbeats"),
             producers as f64 * bits(1) * hb_per_cycle,
         ));
         let bits_per_cycle: f64 = items.iter().map(|(_, b)| b).sum();
-        let load_pct = 100.0 * bits_per_cycle / (f64::from(co.bitrate_bps) * cycle_s);
+        let load_pct = 100.0 * bits_per_cycle / (f64::from(bitrate_bps) * cycle_s);
         BusLoad {
             items,
             bits_per_cycle,

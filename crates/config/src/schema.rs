@@ -263,6 +263,9 @@ pub struct DriveConfig {
     /// Expected identity (0x1018:01 and :02), checked at start-up.
     pub vendor_id: u32,
     pub product_code: u32,
+    /// The `[[canopen.bus]]` this drive is on (its `name`); absent: the only bus.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bus: Option<String>,
 }
 
 /// The vision node.
@@ -272,7 +275,35 @@ pub struct VisionConfig {
     pub node_id: u8,
     pub vendor_id: u32,
     pub product_code: u32,
+    /// The `[[canopen.bus]]` the vision node is on (its `name`); absent: the only bus.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bus: Option<String>,
 }
+
+/// One CAN bus of the network (`[[canopen.bus]]`): the gateway serves every configured bus
+/// from its one real-time loop (docs/canopen.md, "Several buses").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BusConfig {
+    /// What `bus = "NAME"` of a drive or of the vision node refers to.
+    pub name: String,
+    /// The SocketCAN interface (e.g. `can1`, `vcan1`); absent: the same as `name`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interface: Option<String>,
+    /// This bus's bit rate (bit/s); its cyclic load is checked against it and
+    /// `canopen.bus_load_budget_pct`.
+    pub bitrate_bps: u32,
+}
+
+impl BusConfig {
+    /// The interface to open: `interface`, or the bus's `name`.
+    pub fn interface(&self) -> &str {
+        self.interface.as_deref().unwrap_or(&self.name)
+    }
+}
+
+/// The default `canopen.max_sync_skew_us`.
+pub const DEFAULT_MAX_SYNC_SKEW_US: u32 = 200;
 
 /// The bus and the CANopen network.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -294,6 +325,15 @@ pub struct CanopenConfig {
     pub vision: VisionConfig,
     /// The PDO mappings the gateway configures by SDO at start-up.
     pub pdo: crate::pdo::PdoLayout,
+    /// The CAN buses (`[[canopen.bus]]`); none: one bus at `bitrate_bps`, on the interface
+    /// the command line names, as before buses could be configured.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub bus: Vec<BusConfig>,
+    /// With several buses: how far apart (us) the SYNCs of one cycle may be sent, first to
+    /// last bus. The gateway sends them back to back; a cycle whose SYNCs went out further
+    /// apart is counted (`BusSet::late_syncs`). Absent: [`DEFAULT_MAX_SYNC_SKEW_US`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_sync_skew_us: Option<u32>,
 }
 
 impl CanopenConfig {
@@ -301,6 +341,53 @@ impl CanopenConfig {
     #[must_use]
     pub fn cycle(&self) -> canopen::Duration {
         canopen::Duration::from_micros(u64::from(self.cycle_us))
+    }
+
+    /// How many buses the network has: the `[[canopen.bus]]` entries, or one without any.
+    pub fn bus_count(&self) -> usize {
+        self.bus.len().max(1)
+    }
+
+    /// The index (in `[[canopen.bus]]` order) of the bus named `name`; `None` names the only
+    /// bus (index 0). `Some` of a name no entry has gives `None`.
+    pub fn bus_index(&self, name: Option<&str>) -> Option<usize> {
+        match name {
+            None => Some(0),
+            Some(n) => self.bus.iter().position(|b| b.name == n),
+        }
+    }
+
+    /// The bit rate of bus `index` (`canopen.bitrate_bps` without `[[canopen.bus]]`).
+    pub fn bus_bitrate(&self, index: usize) -> u32 {
+        self.bus.get(index).map_or(self.bitrate_bps, |b| b.bitrate_bps)
+    }
+
+    /// The bus name of bus `index` for messages (`"bus"` without `[[canopen.bus]]`).
+    pub fn bus_name(&self, index: usize) -> &str {
+        self.bus.get(index).map_or("bus", |b| b.name.as_str())
+    }
+
+    /// Every configured node (drives in `[[canopen.drive]]` order, then the vision node) with
+    /// the index of its bus. Validation guarantees every name resolves; an unresolved one
+    /// (only in an unvalidated configuration) is put on bus 0.
+    pub fn node_buses(&self) -> Vec<(u8, usize)> {
+        let mut nodes: Vec<(u8, usize)> = self
+            .drive
+            .iter()
+            .map(|d| (d.node_id, self.bus_index(d.bus.as_deref()).unwrap_or(0)))
+            .collect();
+        nodes.push((
+            self.vision.node_id,
+            self.bus_index(self.vision.bus.as_deref()).unwrap_or(0),
+        ));
+        nodes
+    }
+
+    /// `max_sync_skew_us`, or its default.
+    pub fn max_sync_skew(&self) -> canopen::Duration {
+        canopen::Duration::from_micros(u64::from(
+            self.max_sync_skew_us.unwrap_or(DEFAULT_MAX_SYNC_SKEW_US),
+        ))
     }
 }
 

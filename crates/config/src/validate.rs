@@ -387,6 +387,7 @@ fn canopen(c: &mut Checker, config: &Config) {
     }
     node(c, "canopen.vision.node_id".to_string(), co.vision.node_id);
     node(c, "canopen.master_node_id".to_string(), co.master_node_id);
+    buses(c, config);
     pdo_layout(c, config);
 }
 
@@ -448,22 +449,112 @@ fn pdo_layout(c: &mut Checker, config: &Config) {
         }
     }
     if shape_ok && c.issues.is_empty() {
-        let load = crate::pdo::BusLoad::of(config);
-        let budget = config.canopen.bus_load_budget_pct;
-        if load.load_pct > budget {
+        let co = &config.canopen;
+        let budget = co.bus_load_budget_pct;
+        for (i, load) in crate::pdo::BusLoad::per_bus(config).iter().enumerate() {
+            if load.load_pct <= budget {
+                continue;
+            }
+            let (bus, rate_key) = if co.bus.is_empty() {
+                (String::new(), "canopen.bitrate_bps".to_string())
+            } else {
+                (
+                    format!(" `{}`", co.bus_name(i)),
+                    format!("canopen.bus[{i}].bitrate_bps"),
+                )
+            };
             c.push(
                 "canopen.bus_load_budget_pct",
                 format!(
-                    "the cyclic traffic needs {:.1} % of the bus at canopen.cycle_us = {} and \
-                     canopen.bitrate_bps = {} (worst case {:.0} bits per cycle), above the budget \
-                     of {budget} %; lengthen the cycle, raise the bit rate, or map fewer objects",
+                    "the cyclic traffic needs {:.1} % of the bus{bus} at canopen.cycle_us = {} and \
+                     {rate_key} = {} (worst case {:.0} bits per cycle), above the budget \
+                     of {budget} %; lengthen the cycle, raise the bit rate, map fewer objects{}",
                     load.load_pct,
-                    config.canopen.cycle_us,
-                    config.canopen.bitrate_bps,
-                    load.bits_per_cycle
+                    co.cycle_us,
+                    co.bus_bitrate(i),
+                    load.bits_per_cycle,
+                    if co.drive.len() > 1 {
+                        ", or split the drives over several [[canopen.bus]]"
+                    } else {
+                        ""
+                    }
                 ),
             );
         }
+    }
+}
+
+/// `[[canopen.bus]]`: names unique, interfaces valid, bit rates; every `bus = "NAME"` of a
+/// drive and of the vision node names one; `max_sync_skew_us` within a cycle.
+fn buses(c: &mut Checker, config: &Config) {
+    let co = &config.canopen;
+    let names: Vec<&str> = co.bus.iter().map(|b| b.name.as_str()).collect();
+    for (i, b) in co.bus.iter().enumerate() {
+        let key = format!("canopen.bus[{i}]");
+        if b.name.is_empty() {
+            c.push(format!("{key}.name"), "must not be empty".to_string());
+        } else if names[..i].contains(&b.name.as_str()) {
+            c.push(
+                format!("{key}.name"),
+                format!(
+                    "bus name `{}` is already used by canopen.bus[{}]; each bus needs its own name",
+                    b.name,
+                    names.iter().position(|n| *n == b.name).unwrap_or(0)
+                ),
+            );
+        }
+        let iface = b.interface();
+        if iface.is_empty() || iface.len() > 15 || iface.contains(['/', ' ']) {
+            c.push(
+                format!("{key}.interface"),
+                format!(
+                    "`{iface}` is not a network interface name (1 ..= 15 bytes, no `/` or space)"
+                ),
+            );
+        } else if co.bus[..i].iter().any(|o| o.interface() == iface) {
+            c.push(
+                format!("{key}.interface"),
+                format!("interface `{iface}` is already the interface of another bus"),
+            );
+        }
+        if !BITRATES.contains(&b.bitrate_bps) {
+            c.push(
+                format!("{key}.bitrate_bps"),
+                format!(
+                    "{} is not a CiA 301 bit rate; use one of {BITRATES:?}",
+                    b.bitrate_bps
+                ),
+            );
+        }
+    }
+    let refers = |c: &mut Checker, key: String, bus: Option<&str>| match bus {
+        Some(name) if co.bus.is_empty() => c.push(
+            key,
+            format!("names bus `{name}` but there is no [[canopen.bus]]; add one, or remove the key"),
+        ),
+        Some(name) if !names.contains(&name) => c.push(
+            key,
+            format!(
+                "names bus `{name}`, which no [[canopen.bus]] has; the buses are {names:?}"
+            ),
+        ),
+        None if co.bus.len() > 1 => c.push(
+            key,
+            format!("is missing: with several [[canopen.bus]] every node names its bus, one of {names:?}"),
+        ),
+        _ => {}
+    };
+    for (i, d) in co.drive.iter().enumerate() {
+        refers(c, format!("canopen.drive[{i}].bus"), d.bus.as_deref());
+    }
+    refers(c, "canopen.vision.bus".to_string(), co.vision.bus.as_deref());
+    if let Some(skew) = co.max_sync_skew_us {
+        c.int_range(
+            "canopen.max_sync_skew_us",
+            skew.into(),
+            1,
+            u64::from(co.cycle_us / 2).max(1),
+        );
     }
 }
 

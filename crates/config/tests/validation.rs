@@ -157,3 +157,121 @@ fn observer_settings_are_range_checked_and_default_when_absent() {
     assert_eq!(c.controller.f4_preload_n, 0.0);
     assert_eq!(c.controller.observer_disturbance_density, 1e8);
 }
+
+/// The default configuration on two 1 Mbit/s buses (interfaces vcan0, vcan1): drives 1 and 2
+/// on `a`, drives 3 and 4 and the vision node on `b`.
+fn two_buses(text: &str) -> String {
+    let buses = "[[canopen.bus]]\nname = \"a\"\ninterface = \"vcan0\"\nbitrate_bps = 1000000\n\n\
+                 [[canopen.bus]]\nname = \"b\"\ninterface = \"vcan1\"\nbitrate_bps = 1000000\n\n\
+                 [[canopen.drive]]";
+    let mut t = text.replacen("[[canopen.drive]]", buses, 1);
+    for (n, bus) in [(1, "a"), (2, "a"), (3, "b"), (4, "b")] {
+        let line = format!("chain = {n}\nnode_id = {n}\n");
+        assert!(t.contains(&line), "default.toml has no `{line}`");
+        t = t.replacen(&line, &format!("{line}bus = \"{bus}\"\n"), 1);
+    }
+    t.replacen(
+        "[canopen.vision]\nnode_id = 10\n",
+        "[canopen.vision]\nnode_id = 10\nbus = \"b\"\n",
+        1,
+    )
+}
+
+#[test]
+fn without_buses_the_network_is_one_bus_and_the_config_prints_as_before() {
+    let c = load_default().unwrap();
+    assert_eq!(c.canopen.bus_count(), 1);
+    assert!(c.canopen.node_buses().iter().all(|&(_, b)| b == 0));
+    let text = toml::to_string(&c).unwrap();
+    assert!(!text.contains("bus ="), "no bus key printed: {text}");
+    assert!(!text.contains("max_sync_skew_us"), "{text}");
+    assert_eq!(
+        hilgate_config::BusLoad::per_bus(&c),
+        vec![hilgate_config::BusLoad::of(&c)]
+    );
+}
+
+#[test]
+fn a_1_ms_cycle_refused_on_one_bus_is_accepted_on_two_with_the_drives_split() {
+    let one = with("cycle_us = 2000", "cycle_us = 1000");
+    let found = issues(&one);
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(found[0].contains("needs 144.5 % of the bus at"), "{found:?}");
+    assert!(found[0].contains("split the drives"), "{found:?}");
+
+    let c = from_toml_str(&two_buses(&one), "two.toml").expect("two buses carry 1 ms");
+    assert_eq!(c.canopen.bus_count(), 2);
+    assert_eq!(c.canopen.bus[0].interface(), "vcan0");
+    assert_eq!(
+        c.canopen.node_buses(),
+        vec![(1, 0), (2, 0), (3, 1), (4, 1), (10, 1)]
+    );
+    let loads = hilgate_config::BusLoad::per_bus(&c);
+    // a: SYNC + 2 drives x (RPDO1, TPDO1, TPDO2: 115 bits each) + 3 heartbeats (2 drives,
+    // the gateway) x 65 bits x 1/100.
+    let a = 55.0 + 2.0 * 3.0 * 115.0 + 3.0 * 65.0 * 0.01;
+    // b: SYNC + drive 3 (3 x 115) + drive 4 (95 + 2 x 115) + vision (135 + 125) / 10 + 4
+    // heartbeats.
+    let b = 55.0 + 3.0 * 115.0 + 95.0 + 2.0 * 115.0 + 26.0 + 4.0 * 65.0 * 0.01;
+    assert!((loads[0].bits_per_cycle - a).abs() < 1e-9, "{:?}", loads[0]);
+    assert!((loads[1].bits_per_cycle - b).abs() < 1e-9, "{:?}", loads[1]);
+    assert!(loads.iter().all(|l| l.load_pct < 80.0), "{loads:?}");
+    // The whole network's worst case is the two buses' less one SYNC and one heartbeat of
+    // the gateway, which go on both.
+    let whole = hilgate_config::BusLoad::of(&c).bits_per_cycle;
+    assert!((a + b - 55.0 - 65.0 * 0.01 - whole).abs() < 1e-9, "{whole}");
+
+    // One of the two at 500 kbit/s is refused, and the message names that bus.
+    let slow_b = two_buses(&one).replacen(
+        "name = \"b\"\ninterface = \"vcan1\"\nbitrate_bps = 1000000",
+        "name = \"b\"\ninterface = \"vcan1\"\nbitrate_bps = 500000",
+        1,
+    );
+    let found = issues(&slow_b);
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(found[0].contains("of the bus `b`"), "{found:?}");
+    assert!(found[0].contains("canopen.bus[1].bitrate_bps = 500000"), "{found:?}");
+}
+
+#[test]
+fn bus_names_and_references_are_checked_and_name_the_key() {
+    let two = two_buses(DEFAULT_TOML);
+    let dup = two.replacen("name = \"b\"", "name = \"a\"", 1);
+    let found = issues(&dup);
+    assert!(
+        found.iter().any(|f| f.starts_with("canopen.bus[1].name: bus name `a` is already used by canopen.bus[0]")),
+        "{found:?}"
+    );
+    let unknown = two.replacen("node_id = 2\nbus = \"a\"", "node_id = 2\nbus = \"c\"", 1);
+    let found = issues(&unknown);
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(
+        found[0].starts_with("canopen.drive[1].bus: names bus `c`, which no [[canopen.bus]] has"),
+        "{found:?}"
+    );
+    let missing = two.replacen("node_id = 10\nbus = \"b\"\n", "node_id = 10\n", 1);
+    let found = issues(&missing);
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(found[0].starts_with("canopen.vision.bus: is missing"), "{found:?}");
+    let no_buses = with("node_id = 3\n", "node_id = 3\nbus = \"b\"\n");
+    let found = issues(&no_buses);
+    assert!(
+        found[0].starts_with("canopen.drive[2].bus: names bus `b` but there is no [[canopen.bus]]"),
+        "{found:?}"
+    );
+    // Node IDs are unique over the whole network, whatever bus each node is on.
+    let same_id = two.replacen("chain = 3\nnode_id = 3\n", "chain = 3\nnode_id = 1\n", 1);
+    let found = issues(&same_id);
+    assert!(
+        found.iter().any(|f| f.starts_with("canopen.drive[2].node_id: node ID 1 is already used by canopen.drive[0].node_id")),
+        "{found:?}"
+    );
+    let bad_skew = two.replacen("master_node_id = 127", "master_node_id = 127\nmax_sync_skew_us = 5000", 1);
+    let found = issues(&bad_skew);
+    assert!(
+        found[0].starts_with("canopen.max_sync_skew_us: 5000 is outside the allowed range 1 ..= 1000"),
+        "{found:?}"
+    );
+    let long_iface = two.replacen("interface = \"vcan1\"", "interface = \"a-very-long-can-name\"", 1);
+    assert!(issues(&long_iface)[0].starts_with("canopen.bus[1].interface:"));
+}
