@@ -29,6 +29,9 @@ pub struct Received {
 /// - **outputs**: [`poll_event`](Self::poll_event): bus-state events (error passive, bus-off,
 ///   restarted, link down/up), drained after every `recv`.
 /// - **getters**: [`now`](Self::now), [`stats`](Self::stats).
+/// - **several buses** ([`BusSet`](crate::BusSet)): [`tx_bus`](Self::tx_bus),
+///   [`rx_bus`](Self::rx_bus), [`send_on`](Self::send_on); a single bus answers `None` and
+///   sends everything on itself.
 ///
 /// # Time
 ///
@@ -71,6 +74,24 @@ pub trait Bus {
 
     /// Counters since the bus was created.
     fn stats(&self) -> BusStats;
+
+    /// On a set of buses: the member bus (its index) [`send`](Self::send) puts `frame` on;
+    /// `None` when it goes on every member (a broadcast), and always on a single bus.
+    fn tx_bus(&self, _frame: &Frame) -> Option<u8> {
+        None
+    }
+
+    /// On a set of buses: the member bus the frame the last [`recv`](Self::recv) returned came
+    /// on; `None` on a single bus.
+    fn rx_bus(&self) -> Option<u8> {
+        None
+    }
+
+    /// Sends `frame` on member bus `bus` of a set (`None`: where [`send`](Self::send) routes
+    /// it). A single bus sends it on itself, whatever `bus` says.
+    fn send_on(&mut self, _bus: Option<u8>, frame: &Frame) -> Result<(), BusError> {
+        self.send(frame)
+    }
 }
 
 impl<B: Bus + ?Sized> Bus for &mut B {
@@ -92,6 +113,15 @@ impl<B: Bus + ?Sized> Bus for &mut B {
     fn stats(&self) -> BusStats {
         (**self).stats()
     }
+    fn tx_bus(&self, frame: &Frame) -> Option<u8> {
+        (**self).tx_bus(frame)
+    }
+    fn rx_bus(&self) -> Option<u8> {
+        (**self).rx_bus()
+    }
+    fn send_on(&mut self, bus: Option<u8>, frame: &Frame) -> Result<(), BusError> {
+        (**self).send_on(bus, frame)
+    }
 }
 
 impl<B: Bus + ?Sized> Bus for Box<B> {
@@ -112,6 +142,15 @@ impl<B: Bus + ?Sized> Bus for Box<B> {
     }
     fn stats(&self) -> BusStats {
         (**self).stats()
+    }
+    fn tx_bus(&self, frame: &Frame) -> Option<u8> {
+        (**self).tx_bus(frame)
+    }
+    fn rx_bus(&self) -> Option<u8> {
+        (**self).rx_bus()
+    }
+    fn send_on(&mut self, bus: Option<u8>, frame: &Frame) -> Result<(), BusError> {
+        (**self).send_on(bus, frame)
     }
 }
 

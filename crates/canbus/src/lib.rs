@@ -11,12 +11,14 @@
 //! | [`FaultBus`] | seeded fault injection around any bus: drop, delay, duplicate, corrupt, reorder, bus-off windows |
 //! | [`ReplayBus`] | plays a candump log back, optionally asserting the frames sent against it |
 //! | [`Recorder`] | tees the frames of any bus into a candump log |
+//! | [`BusSet`] | several buses as one: each frame to its node's bus, broadcasts to all ([`Routes`]); over a [`MemoryEndpoint`] on several segments or a [`SocketCanSet`] |
 //!
 //! Kernel-style acceptance [`Filter`]s are shared by the SocketCAN and in-memory shells; bus
 //! state (error passive, bus-off, restarted, link down/up) comes out as [`BusEvent`]s from
 //! [`Bus::poll_event`]. The [`candump`] module reads and writes `candump -L` logs.
 
 pub mod bus;
+pub mod busset;
 pub mod candump;
 pub mod clock;
 pub mod event;
@@ -28,12 +30,13 @@ pub mod record;
 pub mod replay;
 
 pub use bus::{Bus, BusError, BusStats, IfaceName, Received};
+pub use busset::{BusSet, Members, RouteError, Routes, SocketCanSet, SyncSkew};
 pub use clock::{Clock, MonotonicClock, VirtualClock};
 pub use event::{BusEvent, BusEventKind, BusState, ErrorCounters, ErrorFrame};
 pub use fault::{FaultBus, FaultConfig, FaultSpec, FaultStats};
 pub use filter::Filter;
 pub use kernel::{ReopenPolicy, SocketCanBus, SocketCanConfig, TokioCanBus, TxRetry};
-pub use memory::{Advance, MemoryBus, MemoryEndpoint};
+pub use memory::{Advance, MAX_SEGMENTS, MemoryBus, MemoryEndpoint};
 pub use record::Recorder;
 pub use replay::{ReplayBus, ReplayConfig};
 

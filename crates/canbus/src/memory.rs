@@ -18,6 +18,16 @@
 //!   thread each own an endpoint (endpoints are `Send`). Frames are stamped from a shared
 //!   [`MonotonicClock`], and `recv(timeout)` really waits (on a condition variable) for a frame.
 //!
+//! # Several buses on one hub
+//!
+//! A hub carries up to 32 *segments*, separate buses that share its clock, its lock and its
+//! one sequence of sends: an endpoint is on one segment ([`MemoryBus::endpoint_on`]) or on
+//! several ([`MemoryBus::endpoint_on_segments`]: a gateway's sockets on every bus, as one
+//! endpoint). A frame sent on a segment reaches only the endpoints on that segment. An
+//! endpoint on several segments receives their frames in one queue, in the order of the sends
+//! across all of them, and knows which segment each came on; as a [`crate::Members`] it is the
+//! in-memory bus of a [`crate::BusSet`]. [`MemoryBus::endpoint`] is on segment 0.
+//!
 //! The hub is `Arc<Mutex<..>>` inside: cheap when uncontended, but a plain mutex (no priority
 //! inheritance), which is fine for simulation and not meant for production RT paths. Queues are
 //! allocated up front ([`MemoryBus::with_queue_capacity`]); a full queue drops the new frame and
@@ -89,8 +99,13 @@ pub struct TraceEntry {
     pub at: Instant,
     /// Index of the sending endpoint ([`MemoryEndpoint::index`]).
     pub from: usize,
+    /// The segment (bus) it was sent on.
+    pub segment: u8,
     pub frame: Frame,
 }
+
+/// The most segments (buses) a hub carries.
+pub const MAX_SEGMENTS: u8 = 32;
 
 #[derive(Debug, Clone)]
 enum TimeSource {
@@ -113,8 +128,11 @@ struct Slot {
     /// Receive queue capacity (frames).
     cap: usize,
     recv_own: bool,
+    /// Bit `s`: the endpoint is on segment `s`.
+    segments: u32,
     filters: Vec<Filter>,
-    queue: VecDeque<Received>,
+    /// Frames with the segment each came on.
+    queue: VecDeque<(u8, Received)>,
     events: VecDeque<BusEvent>,
     /// An event was queued that `recv` has not yet returned early for.
     notice: bool,
@@ -202,19 +220,45 @@ impl MemoryBus {
         self
     }
 
-    /// A new endpoint that receives every frame but its own.
+    /// A new endpoint on segment 0 that receives every frame but its own.
     pub fn endpoint(&self) -> MemoryEndpoint {
         self.endpoint_with(vec![Filter::ALL], false)
     }
 
+    /// A new endpoint on segment (bus) `segment` that receives every frame of it but its own.
+    ///
+    /// # Panics
+    /// If `segment` is not below [`MAX_SEGMENTS`].
+    pub fn endpoint_on(&self, segment: u8) -> MemoryEndpoint {
+        assert!(segment < MAX_SEGMENTS, "segment {segment} of a MemoryBus");
+        self.endpoint_on_segments(1 << segment, vec![Filter::ALL], false)
+    }
+
     /// A new endpoint with these acceptance filters (empty: receives nothing) that receives its
-    /// own frames if `recv_own`.
+    /// own frames if `recv_own`, on segment 0.
     pub fn endpoint_with(&self, filters: Vec<Filter>, recv_own: bool) -> MemoryEndpoint {
+        self.endpoint_on_segments(1, filters, recv_own)
+    }
+
+    /// A new endpoint on every segment of the mask `segments` (bit `s`: segment `s`; at least
+    /// one), with these filters, receiving its own frames if `recv_own`. [`Bus::send`] sends
+    /// on its lowest segment, [`MemoryEndpoint::send_on`] on any of them.
+    ///
+    /// # Panics
+    /// If `segments` is 0.
+    pub fn endpoint_on_segments(
+        &self,
+        segments: u32,
+        filters: Vec<Filter>,
+        recv_own: bool,
+    ) -> MemoryEndpoint {
+        assert!(segments != 0, "a MemoryEndpoint needs a segment");
         let mut hub = self.shared.lock();
         let slot = Slot {
             open: true,
             cap: hub.queue_capacity,
             recv_own,
+            segments,
             filters,
             queue: VecDeque::with_capacity(hub.queue_capacity),
             events: VecDeque::with_capacity(hub.event_capacity),
@@ -226,6 +270,8 @@ impl MemoryBus {
         MemoryEndpoint {
             shared: Arc::clone(&self.shared),
             index,
+            segments,
+            last_segment: segments.trailing_zeros() as u8,
         }
     }
 
@@ -297,6 +343,10 @@ impl MemoryBus {
 pub struct MemoryEndpoint {
     shared: Arc<Shared>,
     index: usize,
+    /// The segments it is on (a copy of its slot's, which never changes).
+    segments: u32,
+    /// The segment of the frame `recv` returned last.
+    last_segment: u8,
 }
 
 impl MemoryEndpoint {
@@ -326,20 +376,27 @@ impl MemoryEndpoint {
             shared: Arc::clone(&self.shared),
         }
     }
-}
 
-impl Drop for MemoryEndpoint {
-    fn drop(&mut self) {
-        let mut hub = self.shared.lock();
-        let slot = &mut hub.slots[self.index];
-        slot.open = false;
-        slot.queue.clear();
-        slot.events.clear();
+    /// The segments this endpoint is on (bit `s`: segment `s`).
+    pub fn segments(&self) -> u32 {
+        self.segments
     }
-}
 
-impl Bus for MemoryEndpoint {
-    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+    /// The segment of the frame the last `recv` returned (its lowest before any).
+    pub fn last_segment(&self) -> u8 {
+        self.last_segment
+    }
+
+    /// Sends `frame` on `segment`, which must be one of this endpoint's.
+    ///
+    /// # Panics
+    /// If this endpoint is not on `segment`.
+    pub fn send_on(&mut self, segment: u8, frame: &Frame) -> Result<(), BusError> {
+        assert!(
+            segment < MAX_SEGMENTS && self.segments & (1 << segment) != 0,
+            "MemoryEndpoint {} is not on segment {segment}",
+            self.index
+        );
         let mut hub = self.shared.lock();
         let at = match &self.shared.time {
             TimeSource::Virtual(clock) => match hub.advance.for_frame(frame) {
@@ -354,8 +411,9 @@ impl Bus for MemoryEndpoint {
         hub.seq += 1;
         let seq = hub.seq;
         let received = Received { at, frame: *frame };
+        let bit = 1u32 << segment;
         for (i, slot) in hub.slots.iter_mut().enumerate() {
-            if !slot.open || (i == self.index && !slot.recv_own) {
+            if !slot.open || slot.segments & bit == 0 || (i == self.index && !slot.recv_own) {
                 continue;
             }
             if !matches_any(&slot.filters, frame) {
@@ -365,7 +423,7 @@ impl Bus for MemoryEndpoint {
                 slot.stats.drops += 1;
                 continue;
             }
-            slot.queue.push_back(received);
+            slot.queue.push_back((segment, received));
         }
         hub.slots[self.index].stats.tx += 1;
         if let Some((cap, trace)) = hub.trace.as_mut() {
@@ -377,6 +435,7 @@ impl Bus for MemoryEndpoint {
                     seq,
                     at,
                     from: self.index,
+                    segment,
                     frame: *frame,
                 });
             }
@@ -386,16 +445,18 @@ impl Bus for MemoryEndpoint {
         Ok(())
     }
 
-    fn recv(&mut self, timeout: Option<Duration>) -> Result<Option<Received>, BusError> {
+    /// [`Bus::recv`], with the segment the frame came on.
+    pub fn recv_on(&mut self, timeout: Option<Duration>) -> Result<Option<(u8, Received)>, BusError> {
         let realtime = matches!(self.shared.time, TimeSource::Monotonic(_));
         let deadline = timeout
             .map(|d| std::time::Instant::now() + std::time::Duration::from_micros(d.as_micros()));
         let mut hub = self.shared.lock();
         loop {
             let slot = &mut hub.slots[self.index];
-            if let Some(r) = slot.queue.pop_front() {
+            if let Some((segment, r)) = slot.queue.pop_front() {
                 slot.stats.rx += 1;
-                return Ok(Some(r));
+                self.last_segment = segment;
+                return Ok(Some((segment, r)));
             }
             if slot.notice {
                 slot.notice = false;
@@ -423,6 +484,27 @@ impl Bus for MemoryEndpoint {
                 }
             };
         }
+    }
+}
+
+impl Drop for MemoryEndpoint {
+    fn drop(&mut self) {
+        let mut hub = self.shared.lock();
+        let slot = &mut hub.slots[self.index];
+        slot.open = false;
+        slot.queue.clear();
+        slot.events.clear();
+    }
+}
+
+impl Bus for MemoryEndpoint {
+    /// Sends on the endpoint's lowest segment (segment 0 for [`MemoryBus::endpoint`]).
+    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        self.send_on(self.segments.trailing_zeros() as u8, frame)
+    }
+
+    fn recv(&mut self, timeout: Option<Duration>) -> Result<Option<Received>, BusError> {
+        Ok(self.recv_on(timeout)?.map(|(_, r)| r))
     }
 
     fn poll_event(&mut self) -> Option<BusEvent> {

@@ -88,6 +88,7 @@ fn every_endpoint_sees_the_single_global_order() {
             seq: 2,
             at: Instant::ZERO,
             from: 1,
+            segment: 0,
             frame: expected[1]
         }
     );
