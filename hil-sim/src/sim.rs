@@ -52,7 +52,7 @@
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use canbus::{Bus, BusError, BusStats, Filter};
+use canbus::{Bus, BusError, BusStats, Filter, RouteError, Routes};
 use canopen::cia402::State;
 use canopen::od::ObjectDictionary;
 use canopen::{CanId, Duration, Frame, Instant, NodeId};
@@ -142,6 +142,13 @@ pub struct Simulator {
     delayed_seq: u64,
     stats: SimStats,
     last_now: Instant,
+    /// The bus of each drive (by chain, as `drives`), and of the vision node.
+    drive_bus: [u8; 4],
+    vision_bus: u8,
+    /// Bit `b`: bus `b` exists; all set in `sync_seen` completes a cycle's SYNC.
+    all_buses: u32,
+    /// The buses whose SYNC of the cycle under way has arrived.
+    sync_seen: u32,
 }
 
 fn input_of(command: DriveCommand) -> DriveInput {
@@ -201,6 +208,20 @@ impl Digest {
     }
 }
 
+/// The routes of the network `config` describes: each node on its `bus`, one bus without
+/// `[[canopen.bus]]`. The gateway's side and the simulator's route alike (docs/canopen.md).
+pub fn bus_routes(config: &Config) -> Result<Routes, RouteError> {
+    let co = &config.canopen;
+    if co.bus.is_empty() {
+        return Ok(Routes::single());
+    }
+    let mut routes = Routes::new(co.bus_count())?;
+    for (node, bus) in co.node_buses() {
+        routes.assign(node, bus)?;
+    }
+    Ok(routes)
+}
+
 impl Simulator {
     /// The simulator of `config`, every node powered on at `now` (boot-up messages after
     /// `simulation.boot_delay_ms`), the plant at rest at the initial pose, the faults of
@@ -221,6 +242,13 @@ impl Simulator {
         })?;
         let vision = VisionNode::new(vision_params)?;
         let faults = FaultInjector::new(&config.simulation.fault, config.simulation.seed, now);
+        let co = &config.canopen;
+        let bus_of = |name: Option<&str>| co.bus_index(name).unwrap_or(0).min(31) as u8;
+        let mut drive_bus = [0u8; 4];
+        for (chain, slot) in (1..=4u8).zip(drive_bus.iter_mut()) {
+            *slot = bus_of(config.drive(chain).and_then(|d| d.bus.as_deref()));
+        }
+        let buses = co.bus_count().min(32);
         let mut sim = Self {
             cycle_us: config.canopen.cycle().as_micros(),
             master: NodeId::new(config.canopen.master_node_id),
@@ -236,6 +264,14 @@ impl Simulator {
             delayed_seq: 0,
             stats: SimStats::default(),
             last_now: now,
+            drive_bus,
+            vision_bus: bus_of(co.vision.bus.as_deref()),
+            all_buses: if buses == 32 {
+                u32::MAX
+            } else {
+                (1u32 << buses) - 1
+            },
+            sync_seen: 0,
         };
         for i in 0..sim.drives.len() {
             sim.drives[i].power_on(now);
@@ -252,8 +288,23 @@ impl Simulator {
 
     // ---- inputs --------------------------------------------------------------------------
 
-    /// A frame from the bus, received at `now`.
+    /// A frame from the bus, received at `now`; with several buses (`[[canopen.bus]]`), a
+    /// frame every node sees at once (a SYNC completes the cycle's SYNC).
     pub fn handle_frame(&mut self, now: Instant, frame: &Frame) {
+        self.deliver(None, now, frame);
+    }
+
+    /// A frame received at `now` on bus `bus` (its index in `[[canopen.bus]]`): only the
+    /// nodes on that bus see it. A SYNC advances the plant (the cycle's steps above) once the
+    /// SYNC of every bus has arrived, at the last one's `now`: the buses' SYNCs of a cycle
+    /// are sent back to back (docs/canopen.md, "Several buses"), so no drive answers before
+    /// its own bus's SYNC, and the frames are those of one bus. With one bus this is
+    /// [`handle_frame`](Self::handle_frame).
+    pub fn handle_frame_on(&mut self, bus: u8, now: Instant, frame: &Frame) {
+        self.deliver(Some(bus), now, frame);
+    }
+
+    fn deliver(&mut self, bus: Option<u8>, now: Instant, frame: &Frame) {
         let now = self.clock(now);
         self.fault_timeouts(now);
         if self.faults.bus_off() {
@@ -262,12 +313,26 @@ impl Simulator {
         }
         self.stats.rx += 1;
         if frame.id() == SYNC_ID && !frame.is_remote() && frame.dlc() <= 1 {
+            if let Some(b) = bus
+                && self.all_buses != 1
+            {
+                self.sync_seen |= 1u32 << b.min(31);
+                if self.sync_seen & self.all_buses != self.all_buses {
+                    return;
+                }
+            }
+            self.sync_seen = 0;
             self.on_sync(now, frame);
         } else {
-            for d in &mut self.drives {
-                d.handle_frame(now, frame);
+            let on = |b: u8| bus.is_none_or(|x| x == b);
+            for (d, &b) in self.drives.iter_mut().zip(&self.drive_bus) {
+                if on(b) {
+                    d.handle_frame(now, frame);
+                }
             }
-            self.vision.handle_frame(now, frame);
+            if on(self.vision_bus) {
+                self.vision.handle_frame(now, frame);
+            }
             self.collect(now, false);
         }
         self.push_commands();
@@ -549,6 +614,15 @@ impl Simulator {
             .chain(core::iter::once(self.vision.node_id()))
     }
 
+    /// The bus (index in `[[canopen.bus]]`) of each node of the simulator.
+    pub fn node_buses(&self) -> impl Iterator<Item = (NodeId, u8)> + '_ {
+        self.drives
+            .iter()
+            .zip(self.drive_bus)
+            .map(|(d, b)| (d.node_id(), b))
+            .chain(core::iter::once((self.vision.node_id(), self.vision_bus)))
+    }
+
     /// Kernel acceptance filters for what the simulator consumes: NMT 0x000, SYNC 0x080,
     /// every COB-ID of its nodes (RPDOs 0x200..0x57F + node, SDO 0x600 + node, remote
     /// requests of its TPDOs) and the master's heartbeat 0x700 + `canopen.master_node_id`.
@@ -679,7 +753,10 @@ impl Simulator {
                 None => MAX_WAIT,
             };
             match bus.recv(Some(wait)) {
-                Ok(Some(r)) => self.handle_frame(r.at, &r.frame),
+                Ok(Some(r)) => match bus.rx_bus() {
+                    Some(b) => self.handle_frame_on(b, r.at, &r.frame),
+                    None => self.handle_frame(r.at, &r.frame),
+                },
                 Ok(None) => while bus.poll_event().is_some() {},
                 Err(e) if e.is_link_error() => report.link_errors += 1,
                 Err(e) => return Err(e.into()),

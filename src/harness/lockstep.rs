@@ -5,15 +5,26 @@
 //! [`canbus::FaultBus`] can be slipped in; the clock is the bus's [`VirtualClock`]. Nothing
 //! here reads the wall clock: the same inputs give the same frames, in the same order, at the
 //! same instants.
+//!
+//! Several buses ([`run_on_buses`]): each side is a [`BusSet`] over one endpoint on every
+//! segment of the hub, routed by the same [`Routes`], so every frame goes on its node's bus
+//! (broadcasts on all) and each side receives in the order of the sends; the network is
+//! told which bus a frame came on ([`SimNetwork::handle_frame_on`]), the observer which bus a
+//! frame was on ([`Observer::frame_on`]).
 
-use canbus::{Bus, BusError, MemoryBus, VirtualClock};
-use canopen::{Frame, Instant};
+use canbus::{Bus, BusError, BusSet, Filter, MemoryBus, RouteError, Routes, VirtualClock};
+use canopen::{Duration, Frame, Instant};
 
 use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Phase};
 
 /// A simulated network the harness can step: the device side of the bus.
 pub trait SimNetwork {
     fn handle_frame(&mut self, now: Instant, frame: &Frame);
+    /// A frame on bus `bus` of several; a network that does not know buses takes it as
+    /// [`handle_frame`](Self::handle_frame).
+    fn handle_frame_on(&mut self, _bus: u8, now: Instant, frame: &Frame) {
+        self.handle_frame(now, frame);
+    }
     fn handle_timeout(&mut self, now: Instant);
     fn poll_transmit(&mut self) -> Option<Frame>;
     fn poll_timeout(&self) -> Option<Instant>;
@@ -26,6 +37,9 @@ pub trait SimNetwork {
 impl SimNetwork for hil_sim::sim::Simulator {
     fn handle_frame(&mut self, now: Instant, frame: &Frame) {
         hil_sim::sim::Simulator::handle_frame(self, now, frame);
+    }
+    fn handle_frame_on(&mut self, bus: u8, now: Instant, frame: &Frame) {
+        hil_sim::sim::Simulator::handle_frame_on(self, bus, now, frame);
     }
     fn handle_timeout(&mut self, now: Instant) {
         hil_sim::sim::Simulator::handle_timeout(self, now);
@@ -53,6 +67,11 @@ pub use runlog::Call;
 pub trait Observer {
     /// A frame the gateway sent (when polled) or is about to handle (before `handle_frame`).
     fn frame(&mut self, _at: Instant, _dir: Direction, _frame: &Frame) {}
+    /// [`frame`](Self::frame), with the bus it was on when there are several (`None`: every
+    /// bus, or the only one). Observers that do not log buses keep this default.
+    fn frame_on(&mut self, at: Instant, dir: Direction, _bus: Option<u8>, frame: &Frame) {
+        self.frame(at, dir, frame);
+    }
     /// A call the harness is about to make on the gateway, with the `now` it passes.
     fn call(&mut self, _at: Instant, _call: Call) {}
     /// A gateway event; `truth` is the simulated pose at this instant, if any.
@@ -69,6 +88,8 @@ impl Observer for Ignore {}
 pub enum LockstepError {
     #[error("in-memory bus: {0}")]
     Bus(#[from] BusError),
+    #[error("bus routes: {0}")]
+    Routes(#[from] RouteError),
     #[error(
         "the run stalled at {at}: neither side has anything to do and the gateway is in {phase:?}"
     )]
@@ -96,11 +117,29 @@ pub fn run_until<L: CycleLaw, S: SimNetwork>(
     observer: &mut impl Observer,
     stop: Option<&std::sync::atomic::AtomicBool>,
 ) -> Result<Instant, LockstepError> {
+    run_on_buses(gateway, sim, limit, observer, stop, &Routes::single())
+}
+
+/// [`run_until`] over the buses of `routes` (`hil_sim::sim::bus_routes` of the
+/// configuration): one in-memory hub with a segment per bus. With one bus it is
+/// [`run_until`].
+pub fn run_on_buses<L: CycleLaw, S: SimNetwork>(
+    gateway: &mut Gateway<L>,
+    sim: &mut S,
+    limit: Instant,
+    observer: &mut impl Observer,
+    stop: Option<&std::sync::atomic::AtomicBool>,
+    routes: &Routes,
+) -> Result<Instant, LockstepError> {
     let mut stop_sent = false;
     let clock = VirtualClock::new(Instant::ZERO);
     let hub = MemoryBus::lockstep(clock.clone());
-    let mut gw_bus = hub.endpoint();
-    let mut sim_bus = hub.endpoint();
+    let segments = u32::MAX >> (32 - routes.bus_count());
+    // In virtual time every SYNC of a cycle is sent at one instant: no skew to bound.
+    let no_limit = Duration::from_secs(1);
+    let side = || hub.endpoint_on_segments(segments, vec![Filter::ALL], false);
+    let mut gw_bus = BusSet::new(side(), routes.clone(), no_limit)?;
+    let mut sim_bus = BusSet::new(side(), routes.clone(), no_limit)?;
     let mut now = clock.now();
     observer.call(now, Call::Timeout);
     gateway.handle_timeout(now);
@@ -109,12 +148,15 @@ pub fn run_until<L: CycleLaw, S: SimNetwork>(
         loop {
             let mut moved = false;
             while let Some(f) = gateway.poll_transmit() {
-                observer.frame(now, Direction::Tx, &f);
+                observer.frame_on(now, Direction::Tx, gw_bus.tx_bus(&f), &f);
                 gw_bus.send(&f)?;
                 moved = true;
             }
             while let Some(r) = sim_bus.try_recv()? {
-                sim.handle_frame(r.at, &r.frame);
+                match sim_bus.rx_bus() {
+                    Some(bus) => sim.handle_frame_on(bus, r.at, &r.frame),
+                    None => sim.handle_frame(r.at, &r.frame),
+                }
                 moved = true;
             }
             while let Some(f) = sim.poll_transmit() {
@@ -122,7 +164,7 @@ pub fn run_until<L: CycleLaw, S: SimNetwork>(
                 moved = true;
             }
             while let Some(r) = gw_bus.try_recv()? {
-                observer.frame(r.at, Direction::Rx, &r.frame);
+                observer.frame_on(r.at, Direction::Rx, gw_bus.rx_bus(), &r.frame);
                 gateway.handle_frame(r.at, &r.frame);
                 moved = true;
             }

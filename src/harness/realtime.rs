@@ -81,10 +81,14 @@ impl TraceProducer {
 
 impl Observer for TraceProducer {
     fn frame(&mut self, at: Instant, dir: Direction, frame: &Frame) {
+        self.frame_on(at, dir, None, frame);
+    }
+    fn frame_on(&mut self, at: Instant, dir: Direction, bus: Option<u8>, frame: &Frame) {
         self.push(TraceItem::Frame(runlog::TracedFrame {
             at,
             dir,
             frame: *frame,
+            bus,
         }));
     }
     fn call(&mut self, at: Instant, call: Call) {
@@ -128,7 +132,7 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
         let mut sent_at = None;
         while let Some(f) = gateway.poll_transmit() {
             let at = *sent_at.get_or_insert_with(|| bus.now());
-            trace.frame(at, Direction::Tx, &f);
+            trace.frame_on(at, Direction::Tx, bus.tx_bus(&f), &f);
             if bus.send(&f).is_err() {
                 // The gateway's own limits (missed TPDOs, heartbeats) react to a dead bus; the
                 // drives' heartbeat consumers stop them if the gateway cannot be heard.
@@ -160,7 +164,7 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
                 let wait = deadline.map(|d| d.saturating_duration_since(now));
                 match bus.recv(wait)? {
                     Some(r) => {
-                        trace.frame(r.at, Direction::Rx, &r.frame);
+                        trace.frame_on(r.at, Direction::Rx, bus.rx_bus(), &r.frame);
                         gateway.handle_frame(r.at, &r.frame);
                     }
                     None => while bus.poll_event().is_some() {},

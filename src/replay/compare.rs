@@ -384,6 +384,7 @@ mod tests {
             at: Instant::from_micros(t),
             dir: Direction::Tx,
             frame,
+            bus: None,
         }
     }
 

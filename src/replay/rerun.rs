@@ -319,5 +319,6 @@ fn tx(at: Instant, frame: Frame) -> TracedFrame {
         at,
         dir: Direction::Tx,
         frame,
+        bus: None,
     }
 }

@@ -280,7 +280,10 @@ pub fn execute_observed(
                 sink: &mut sink,
                 extra,
             };
-            let run = lockstep::run_until(&mut gw, &mut sim, limit, &mut tee, Some(&stop));
+            let routes = hil_sim::sim::bus_routes(&plan.config)
+                .map_err(|e| RunError::Setup(format!("canopen.bus: {e}")))?;
+            let run =
+                lockstep::run_on_buses(&mut gw, &mut sim, limit, &mut tee, Some(&stop), &routes);
             if let Err(e) = run {
                 return Err(RunError::Transport(e.to_string()));
             }
@@ -459,7 +462,7 @@ pub(crate) fn run_rt<B: Bus + Send>(
             }
             while let Ok(item) = trace_rx.pop() {
                 match item {
-                    realtime::TraceItem::Frame(f) => sink.frame(f.at, f.dir, &f.frame),
+                    realtime::TraceItem::Frame(f) => sink.frame_on(f.at, f.dir, f.bus, &f.frame),
                     realtime::TraceItem::Call { at, call } => sink.call(at, call),
                 }
             }
@@ -499,8 +502,17 @@ struct Tee<'a> {
 
 impl lockstep::Observer for Tee<'_> {
     fn frame(&mut self, at: Instant, dir: lockstep::Direction, frame: &canopen::Frame) {
-        self.sink.frame(at, dir, frame);
-        self.extra.frame(at, dir, frame);
+        self.frame_on(at, dir, None, frame);
+    }
+    fn frame_on(
+        &mut self,
+        at: Instant,
+        dir: lockstep::Direction,
+        bus: Option<u8>,
+        frame: &canopen::Frame,
+    ) {
+        self.sink.frame_on(at, dir, bus, frame);
+        self.extra.frame_on(at, dir, bus, frame);
     }
     fn event(&mut self, event: &crate::gateway::GatewayEvent, truth: Option<[f64; 3]>) {
         self.sink.event(event, truth);

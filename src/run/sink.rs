@@ -66,7 +66,14 @@ impl RunSink {
 
     /// A frame on the bus.
     pub fn frame(&mut self, at: Instant, dir: Direction, frame: &Frame) {
-        self.push(Record::Frame(FrameRecord::from_frame(at, dir, frame)));
+        self.frame_on(at, dir, None, frame);
+    }
+
+    /// A frame on bus `bus` of several (`None`: every bus, or the only one).
+    pub fn frame_on(&mut self, at: Instant, dir: Direction, bus: Option<u8>, frame: &Frame) {
+        self.push(Record::Frame(
+            FrameRecord::from_frame(at, dir, frame).on_bus(bus),
+        ));
         self.frames += 1;
     }
 
@@ -200,6 +207,9 @@ impl RunSink {
 impl crate::harness::lockstep::Observer for RunSink {
     fn frame(&mut self, at: Instant, dir: Direction, frame: &Frame) {
         RunSink::frame(self, at, dir, frame);
+    }
+    fn frame_on(&mut self, at: Instant, dir: Direction, bus: Option<u8>, frame: &Frame) {
+        RunSink::frame_on(self, at, dir, bus, frame);
     }
     fn call(&mut self, at: Instant, call: Call) {
         RunSink::call(self, at, call);

@@ -23,6 +23,9 @@ pub struct TracedFrame {
     pub dir: Direction,
     /// The frame.
     pub frame: Frame,
+    /// The bus it was on (index in `[[canopen.bus]]`); `None`: every bus of the run (the only
+    /// one, or all of them for a frame the gateway sent to all).
+    pub bus: Option<u8>,
 }
 
 /// One item of the gateway's trace: a frame or a call, in the order they happened.

@@ -75,6 +75,10 @@ pub struct FrameRecord {
     pub len: u8,
     /// The payload, zero past `len`. JSON carries only the first `len` bytes (none for RTR).
     pub data: [u8; 8],
+    /// The bus (index in `[[canopen.bus]]`) with several buses; absent: every bus of the run
+    /// (the only one, or all for a frame the gateway sent to all). Written only when set, so
+    /// one-bus logs are as before.
+    pub bus: Option<u8>,
 }
 
 impl FrameRecord {
@@ -89,12 +93,20 @@ impl FrameRecord {
             rtr: frame.is_remote(),
             len: frame.dlc(),
             data: frame.padded(),
+            bus: None,
         }
+    }
+
+    /// This record on bus `bus` (`None`: every bus of the run).
+    #[must_use]
+    pub fn on_bus(mut self, bus: Option<u8>) -> Self {
+        self.bus = bus;
+        self
     }
 
     /// The record of a traced frame.
     pub fn from_traced(f: &TracedFrame) -> Self {
-        FrameRecord::from_frame(f.at, f.dir, &f.frame)
+        FrameRecord::from_frame(f.at, f.dir, &f.frame).on_bus(f.bus)
     }
 
     /// The frame this record logged, with its time and direction.
@@ -103,6 +115,7 @@ impl FrameRecord {
             at: canopen::Instant::from_micros(self.t_us),
             dir: self.dir,
             frame: Frame::try_from(self)?,
+            bus: self.bus,
         })
     }
 
@@ -118,7 +131,7 @@ impl FrameRecord {
 
 impl Serialize for FrameRecord {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        let mut st = s.serialize_struct("FrameRecord", 7)?;
+        let mut st = s.serialize_struct("FrameRecord", 7 + usize::from(self.bus.is_some()))?;
         st.serialize_field("t_us", &self.t_us)?;
         st.serialize_field("dir", direction_name(self.dir))?;
         st.serialize_field("id", &self.id)?;
@@ -126,6 +139,9 @@ impl Serialize for FrameRecord {
         st.serialize_field("rtr", &self.rtr)?;
         st.serialize_field("len", &self.len)?;
         st.serialize_field("data", self.payload())?;
+        if let Some(bus) = self.bus {
+            st.serialize_field("bus", &bus)?;
+        }
         st.end()
     }
 }
@@ -185,6 +201,8 @@ struct FrameJson {
     rtr: bool,
     len: u8,
     data: Vec<u8>,
+    #[serde(default)]
+    bus: Option<u8>,
 }
 
 impl TryFrom<FrameJson> for FrameRecord {
@@ -216,6 +234,7 @@ impl TryFrom<FrameJson> for FrameRecord {
             rtr: j.rtr,
             len: j.len,
             data,
+            bus: j.bus,
         })
     }
 }
@@ -238,6 +257,12 @@ impl Payload for FrameRecord {
                 "maxItems": 8,
                 "description": "data bytes, `len` of them (none for RTR)",
             },
+            "bus": integer(
+                "the bus, as its index in [[canopen.bus]]; absent: every bus of the run (the \
+                 only one, or all of them for a frame sent to all)",
+                0,
+                31,
+            ),
         })
     }
 
