@@ -163,8 +163,8 @@ fn observer_settings_are_range_checked_and_default_when_absent() {
 fn two_buses(text: &str) -> String {
     let buses = "[[canopen.bus]]\nname = \"a\"\ninterface = \"vcan0\"\nbitrate_bps = 1000000\n\n\
                  [[canopen.bus]]\nname = \"b\"\ninterface = \"vcan1\"\nbitrate_bps = 1000000\n\n\
-                 [[canopen.drive]]";
-    let mut t = text.replacen("[[canopen.drive]]", buses, 1);
+                 [[canopen.drive]]\nchain = 1\n";
+    let mut t = text.replacen("\n[[canopen.drive]]\nchain = 1\n", &format!("\n{buses}"), 1);
     for (n, bus) in [(1, "a"), (2, "a"), (3, "b"), (4, "b")] {
         let line = format!("chain = {n}\nnode_id = {n}\n");
         assert!(t.contains(&line), "default.toml has no `{line}`");

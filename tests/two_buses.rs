@@ -1,0 +1,158 @@
+//! Two CAN buses (`[[canopen.bus]]`): a lockstep run over two in-memory buses, drives split
+//! 2 + 2, gives the one-bus run's summary to the last bit (the same frames, routed), its log
+//! says which bus each frame was on and replays identical; a 1 ms cycle that one 1 Mbit/s bus
+//! cannot carry is refused there and runs on two.
+
+mod support;
+
+use hilgate_config::DEFAULT_TOML;
+use runlog::{Direction, Record, RecordKind, RecordReader};
+use support::{hilgate, scratch};
+
+/// `text` (a configuration like config/default.toml) on two 1 Mbit/s buses `a` (vcan0:
+/// drives 1, 2) and `b` (vcan1: drives 3, 4 and the vision node on `vision_bus`).
+fn two_buses(text: &str, vision_bus: &str) -> String {
+    let buses = "[[canopen.bus]]\nname = \"a\"\ninterface = \"vcan0\"\nbitrate_bps = 1000000\n\n\
+                 [[canopen.bus]]\nname = \"b\"\ninterface = \"vcan1\"\nbitrate_bps = 1000000\n\n\
+                 [[canopen.drive]]\nchain = 1\n";
+    let mut t = text.replacen("\n[[canopen.drive]]\nchain = 1\n", &format!("\n{buses}"), 1);
+    for (n, bus) in [(1, "a"), (2, "a"), (3, "b"), (4, "b")] {
+        let line = format!("chain = {n}\nnode_id = {n}\n");
+        assert!(t.contains(&line), "default.toml has no `{line}`");
+        t = t.replacen(&line, &format!("{line}bus = \"{bus}\"\n"), 1);
+    }
+    let vision = "[canopen.vision]\nnode_id = 10\n";
+    assert!(t.contains(vision));
+    t.replacen(vision, &format!("{vision}bus = \"{vision_bus}\"\n"), 1)
+}
+
+/// Runs `hilgate run` in lockstep with `config` for 1.5 s of the circle; the summary (JSON)
+/// without its run folder, and the log's path.
+fn run(dir: &std::path::Path, name: &str, config: &str) -> (serde_json::Value, std::path::PathBuf) {
+    std::fs::create_dir_all(dir).unwrap();
+    let file = dir.join(format!("{name}.toml"));
+    std::fs::write(&file, config).unwrap();
+    let o = hilgate(&[
+        "run",
+        "--config",
+        file.to_str().unwrap(),
+        "--duration-s",
+        "1.5",
+        "--steady-after-s",
+        "0.5",
+        "--no-plots",
+        "--json",
+        "--name",
+        name,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        o.status.success(),
+        "{name}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let mut s: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    s.as_object_mut().unwrap().remove("run_folder");
+    (s, dir.join(name).join("run.mcap"))
+}
+
+/// Every `/can/frames` record: direction, identifier, data, bus.
+fn frames(log: &std::path::Path) -> Vec<(Direction, u32, Vec<u8>, Option<u8>)> {
+    let mut r = RecordReader::open(log)
+        .expect("run.mcap opens")
+        .only(&[RecordKind::Frame]);
+    let mut out = Vec::new();
+    while let Some(rec) = r.next_record().expect("run.mcap reads") {
+        if let Record::Frame(f) = rec.record {
+            out.push((f.dir, f.id, f.payload().to_vec(), f.bus));
+        }
+    }
+    out
+}
+
+#[test]
+fn a_lockstep_run_over_two_buses_gives_the_one_bus_summary_and_logs_each_frames_bus() {
+    let dir = scratch("two-buses", "split");
+    let (one, one_log) = run(&dir, "one", DEFAULT_TOML);
+    for vision in ["b", "a"] {
+        let (two, two_log) = run(&dir, &format!("two-{vision}"), &two_buses(DEFAULT_TOML, vision));
+        assert_eq!(one["outcome"], "completed", "{one}");
+        assert_eq!(two, one, "vision on {vision}: the summaries differ");
+
+        let a = frames(&one_log);
+        let b = frames(&two_log);
+        assert_eq!(a.len(), b.len(), "as many frames");
+        let strip = |v: &[(Direction, u32, Vec<u8>, Option<u8>)]| {
+            v.iter()
+                .map(|(d, i, x, _)| (*d, *i, x.clone()))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(strip(&a), strip(&b), "the same frames in the same order");
+        assert!(a.iter().all(|f| f.3.is_none()), "one bus: no bus field");
+        let vision_bus = if vision == "a" { 0 } else { 1 };
+        for (dir, id, data, bus) in &b {
+            // An NMT command goes to the bus of the node it addresses.
+            let node = match *id {
+                0x000 => data.get(1).copied().unwrap_or(0),
+                _ => (id & 0x7F) as u8,
+            };
+            let want = match node {
+                1 | 2 => Some(0),
+                3 | 4 => Some(1),
+                10 => Some(vision_bus),
+                _ => None, // SYNC, NMT to all and the gateway's heartbeat: on both
+            };
+            assert_eq!(*bus, want, "{dir:?} 0x{id:03X} {data:02X?}");
+        }
+        assert!(b.iter().any(|f| f.0 == Direction::Rx && f.3 == Some(0)));
+        assert!(b.iter().any(|f| f.0 == Direction::Rx && f.3 == Some(1)));
+
+        // The two-bus log replays bit for bit.
+        let r = hilgate(&["replay", "--json", two_log.to_str().unwrap()]);
+        let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap_or_else(|e| {
+            panic!("replay JSON ({e}): {}", String::from_utf8_lossy(&r.stderr))
+        });
+        assert_eq!(v["comparison"]["identical"], true, "{v}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_1_ms_cycle_is_refused_on_one_bus_and_runs_on_two() {
+    let dir = scratch("two-buses", "1ms");
+    std::fs::create_dir_all(&dir).unwrap();
+    let fast = DEFAULT_TOML.replacen("cycle_us = 2000", "cycle_us = 1000", 1);
+    let one = dir.join("one.toml");
+    std::fs::write(&one, &fast).unwrap();
+    let o = hilgate(&["config", "check", one.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("canopen.bus_load_budget_pct: the cyclic traffic needs 144.5 % of the bus"),
+        "{err}"
+    );
+    let o = hilgate(&["run", "--config", one.to_str().unwrap(), "--duration-s", "0.5"]);
+    assert_eq!(o.status.code(), Some(2), "refused before it runs");
+
+    let two_text = two_buses(&fast, "b");
+    let two = dir.join("two.toml");
+    std::fs::write(&two, &two_text).unwrap();
+    let o = hilgate(&["config", "check", two.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("# cyclic bus load on bus `a` (vcan0) 74.7 % of 1000000 bit/s at 1000 us"),
+        "{out}"
+    );
+    assert!(
+        out.contains("# cyclic bus load on bus `b` (vcan1) 75.4 % of 1000000 bit/s at 1000 us"),
+        "{out}"
+    );
+    let (s, _) = run(&dir, "fast", &two_text);
+    assert_eq!(s["outcome"], "completed", "{s}");
+    assert_eq!(s["cycle_us"], 1000, "{s}");
+    assert_eq!(s["missed_tpdos"], 0, "{s}");
+    assert!(s["syncs"].as_u64().unwrap() > 1500, "{s}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
