@@ -33,7 +33,8 @@ pub(crate) struct ReplayArgs {
     /// Also write the replayed gateway's log (frames, calls, cycles, controller state) here.
     #[arg(long, value_name = "FILE", conflicts_with = "to")]
     out: Option<PathBuf>,
-    /// Play the recorded frames onto this SocketCAN interface at their recorded timing.
+    /// Play the recorded frames onto this SocketCAN interface at their recorded timing; a log
+    /// of several buses onto one interface per bus, `IFACE,IFACE` in `[[canopen.bus]]` order.
     #[arg(long, value_name = "IFACE")]
     to: Option<String>,
     /// Playback time scale: 2 plays twice as fast (with --to).
@@ -197,14 +198,31 @@ fn play(
     options: &PlaybackOptions,
     json: bool,
 ) -> Result<(), CliError> {
-    // Send only: no data frames in.
-    let cfg = canbus::SocketCanConfig::new(iface).with_filters(Vec::new());
-    let mut bus = canbus::SocketCanBus::open(cfg).map_err(|e| {
-        CliError::bad_input(format!(
-            "cannot open CAN interface `{iface}`: {e} (check `ip link show {iface}`)"
-        ))
-    })?;
-    let stats = replay::play(&rec.frames, &mut bus, options).map_err(replay_error)?;
+    // Send only: no data frames in. Several interfaces (`--to vcan0,vcan1`): one per bus of
+    // the log, in `[[canopen.bus]]` order, each frame onto the bus it was on.
+    let clock = canbus::MonotonicClock::new();
+    let mut sockets = Vec::new();
+    for one in iface.split(',') {
+        let cfg = canbus::SocketCanConfig::new(one)
+            .with_filters(Vec::new())
+            .with_clock(clock);
+        sockets.push(canbus::SocketCanBus::open(cfg).map_err(|e| {
+            CliError::bad_input(format!(
+                "cannot open CAN interface `{one}`: {e} (check `ip link show {one}`)"
+            ))
+        })?);
+    }
+    let stats = if sockets.len() == 1 {
+        let mut bus = sockets.remove(0);
+        replay::play(&rec.frames, &mut bus, options).map_err(replay_error)?
+    } else {
+        let n = sockets.len();
+        let bad = |e: canbus::RouteError| CliError::bad_input(format!("--to {iface}: {e}"));
+        let routes = canbus::Routes::new(n).map_err(bad)?;
+        let set = canbus::SocketCanSet::new(sockets).map_err(bad)?;
+        let mut bus = canbus::BusSet::new(set, routes, canopen::Duration::from_secs(1)).map_err(bad)?;
+        replay::play(&rec.frames, &mut bus, options).map_err(replay_error)?
+    };
     if json {
         #[derive(Serialize)]
         struct Played<'a> {

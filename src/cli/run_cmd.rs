@@ -41,9 +41,11 @@ pub(crate) struct RunArgs {
     /// Name of the run folder (default: controller-trajectory-seed-time).
     #[arg(long)]
     name: Option<String>,
-    /// SocketCAN interface with real drives or `hil-sim --bus IFACE`.
-    #[arg(long, value_name = "IFACE")]
-    bus: Option<String>,
+    /// SocketCAN interface with real drives or `hil-sim --bus IFACE`. With several
+    /// `[[canopen.bus]]`: `--bus` alone opens the interfaces the configuration names, or give
+    /// it once per bus, in `[[canopen.bus]]` order, to open these instead.
+    #[arg(long, value_name = "IFACE", num_args = 0..=1, default_missing_value = "")]
+    bus: Vec<String>,
     /// Print the summary as one JSON object.
     #[arg(long)]
     json: bool,
@@ -134,8 +136,8 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
             "--steady-after-s: give a non-negative number of seconds",
         ));
     }
-    let target = match &args.bus {
-        Some(iface) => Target::Bus(iface.clone()),
+    let target = match bus_interfaces(&args.bus, &config)? {
+        Some(ifaces) => Target::Bus(ifaces),
         None => Target::InProcess,
     };
     let pacing = match (args.lockstep, args.realtime, &target) {
@@ -235,4 +237,35 @@ fn figures(plan: &RunPlan, stop: &Arc<AtomicBool>, quiet: bool) -> Result<(), Cl
         );
     }
     Ok(())
+}
+
+/// The interfaces `--bus` asks for, joined by `,` (one per bus, in `[[canopen.bus]]` order);
+/// `None` without `--bus` (the in-process simulator).
+fn bus_interfaces(given: &[String], config: &hilgate_config::Config) -> Result<Option<String>, CliError> {
+    let buses = &config.canopen.bus;
+    match given {
+        [] => Ok(None),
+        [one] if one.is_empty() => {
+            if buses.is_empty() {
+                return Err(CliError::bad_input(
+                    "--bus without an interface: the configuration has no [[canopen.bus]]; name \
+                     the interface (--bus can0)",
+                ));
+            }
+            let ifaces: Vec<&str> = buses.iter().map(|b| b.interface()).collect();
+            Ok(Some(ifaces.join(",")))
+        }
+        list => {
+            let want = config.canopen.bus_count();
+            if list.len() != want || list.iter().any(|i| i.is_empty() || i.contains(',')) {
+                return Err(CliError::bad_input(format!(
+                    "--bus given {} time(s): the configuration has {want} bus(es); give one \
+                     interface per [[canopen.bus]] in order, or --bus alone for the interfaces \
+                     it names",
+                    list.len()
+                )));
+            }
+            Ok(Some(list.join(",")))
+        }
+    }
 }

@@ -4,6 +4,10 @@
 //! the bus's time when playback begins. Each wait is computed from that absolute instant, so
 //! the time a send or a wake-up takes never accumulates: a late frame is sent at once and
 //! the next one is on time again.
+//!
+//! A log of several buses (`/can/frames` with `bus`) plays each frame onto the bus it was on
+//! when `bus` is a [`canbus::BusSet`] of as many buses ([`Bus::send_on`]); a frame without a
+//! bus (one sent to every bus) goes on all of them, and on a single bus everything goes on it.
 
 use canbus::Bus;
 use canopen::{Duration, Instant};
@@ -119,7 +123,7 @@ pub fn play<B: Bus>(
         stats.worst_late_us = stats
             .worst_late_us
             .max(now.saturating_duration_since(due).as_micros());
-        bus.send(&f.frame)?;
+        bus.send_on(f.bus, &f.frame)?;
         first_sent.get_or_insert(now);
         last_sent = now;
         stats.frames += 1;
@@ -139,5 +143,39 @@ fn wait_until<B: Bus>(bus: &B, due: Instant) {
         }
         let left = due.saturating_duration_since(now).as_micros();
         std::thread::sleep(std::time::Duration::from_micros(left));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use canbus::{BusSet, Filter, MemoryBus, MonotonicClock, Routes};
+    use canopen::{CanId, Frame};
+
+    #[test]
+    fn a_two_bus_log_plays_each_frame_onto_its_bus_and_a_frame_sent_to_all_onto_both() {
+        let hub = MemoryBus::realtime(MonotonicClock::new());
+        let player = hub.endpoint_on_segments(0b11, vec![Filter::ALL], false);
+        let mut set = BusSet::new(player, Routes::new(2).unwrap(), Duration::ZERO).unwrap();
+        let mut a = hub.endpoint_on(0);
+        let mut b = hub.endpoint_on(1);
+        let f = |id: u16, bus: Option<u8>| TracedFrame {
+            at: Instant::ZERO,
+            dir: Direction::Tx,
+            frame: Frame::new(CanId::std(id), &[]).unwrap(),
+            bus,
+        };
+        let frames = [f(0x080, None), f(0x201, Some(0)), f(0x203, Some(1))];
+        let stats = play(&frames, &mut set, &PlaybackOptions::default()).unwrap();
+        assert_eq!(stats.frames, 3);
+        let ids = |e: &mut canbus::MemoryEndpoint| {
+            let mut v = Vec::new();
+            while let Some(r) = e.try_recv().unwrap() {
+                v.push(r.frame.id().raw());
+            }
+            v
+        };
+        assert_eq!(ids(&mut a), vec![0x080, 0x201]);
+        assert_eq!(ids(&mut b), vec![0x080, 0x203]);
     }
 }

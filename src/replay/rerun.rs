@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use canopen::{Frame, Instant};
 use hilgate_config::{Config, ControllerKind};
+use canbus::Routes;
 use runlog::{Call, Direction, TraceItem, TracedFrame};
 
 use super::ReplayError;
@@ -181,7 +182,13 @@ pub fn rerun_observed<O: Observer>(
         None => None,
     };
     let mut obs = make(&plan, &gw);
-    let mut hub = Events { rec, obs: &mut obs };
+    // The buses the replayed gateway's frames go on, as the shells routed them.
+    let routes = hil_sim::sim::bus_routes(&plan.config).unwrap_or_else(|_| Routes::single());
+    let mut hub = Events {
+        rec,
+        obs: &mut obs,
+        routes: &routes,
+    };
     let mut sent = Vec::new();
     let mut inputs = 0u64;
     let mut last = Instant::ZERO;
@@ -193,7 +200,7 @@ pub fn rerun_observed<O: Observer>(
             TraceItem::Frame(f) if f.dir == Direction::Rx => {
                 inputs += 1;
                 if let Some(s) = sink {
-                    s.frame(f.at, Direction::Rx, &f.frame);
+                    s.frame_on(f.at, Direction::Rx, f.bus, &f.frame);
                 }
                 gw.handle_frame(f.at, &f.frame);
                 last = f.at;
@@ -267,6 +274,7 @@ pub fn rerun_observed<O: Observer>(
 struct Events<'a, O> {
     rec: &'a Recording,
     obs: &'a mut O,
+    routes: &'a Routes,
 }
 
 impl<O: Observer> Events<'_, O> {
@@ -292,10 +300,14 @@ fn drain<O: Observer>(
     hub: &mut Events<'_, O>,
 ) {
     while let Some(frame) = gw.poll_transmit() {
+        let bus = match hub.routes.bus_count() {
+            1 => None,
+            _ => hub.routes.route(&frame),
+        };
         if let Some(s) = sink.as_deref_mut() {
-            s.frame(at, Direction::Tx, &frame);
+            s.frame_on(at, Direction::Tx, bus, &frame);
         }
-        sent.push(tx(at, frame));
+        sent.push(tx(at, frame, bus));
     }
     drain_events(gw, sink, hub);
 }
@@ -314,11 +326,11 @@ fn drain_events<O: Observer>(
     }
 }
 
-fn tx(at: Instant, frame: Frame) -> TracedFrame {
+fn tx(at: Instant, frame: Frame, bus: Option<u8>) -> TracedFrame {
     TracedFrame {
         at,
         dir: Direction::Tx,
         frame,
-        bus: None,
+        bus,
     }
 }

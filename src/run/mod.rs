@@ -35,7 +35,8 @@ use summary::{ChainStats, PoseErrors, SummaryBuilder};
 pub enum Target {
     /// The in-process simulator over the in-memory bus.
     InProcess,
-    /// A SocketCAN interface.
+    /// A SocketCAN interface; with several `[[canopen.bus]]`, one per bus in their order,
+    /// joined by `,`.
     Bus(String),
 }
 
@@ -288,6 +289,31 @@ pub fn execute_observed(
                 return Err(RunError::Transport(e.to_string()));
             }
         }
+        (Target::InProcess, Pacing::RealTime) if plan.config.canopen.bus_count() > 1 => {
+            // Several buses: a hub segment per bus, each side a BusSet (docs/realtime.md).
+            let routes = hil_sim::sim::bus_routes(&plan.config)
+                .map_err(|e| RunError::Setup(format!("canopen.bus: {e}")))?;
+            let hub = MemoryBus::realtime(MonotonicClock::new());
+            let segments = u32::MAX >> (32 - routes.bus_count());
+            let side = || {
+                let ep = hub.endpoint_on_segments(segments, vec![canbus::Filter::ALL], false);
+                canbus::BusSet::new(ep, routes.clone(), plan.config.canopen.max_sync_skew())
+                    .map_err(|e| RunError::Setup(format!("canopen.bus: {e}")))
+            };
+            let mut gw_bus = side()?;
+            let sim = SimThread::start(&plan.config, side()?)?;
+            let result = run_rt(
+                &mut gw,
+                &mut gw_bus,
+                &stop,
+                &mut sink,
+                extra,
+                &rt_policy(plan),
+            );
+            sim.stop();
+            warn_sync_skew(&plan.config, gw_bus.sync_skew());
+            realtime_report = Some(result?);
+        }
         (Target::InProcess, Pacing::RealTime) => {
             let clock = MonotonicClock::new();
             let hub = MemoryBus::realtime(clock);
@@ -304,6 +330,36 @@ pub fn execute_observed(
             );
             sim.stop();
             realtime_report = Some(result?);
+        }
+        (Target::Bus(ifaces), _) if ifaces.contains(',') => {
+            // Several buses: every interface on one clock, one BusSet (docs/realtime.md).
+            let routes = hil_sim::sim::bus_routes(&plan.config)
+                .map_err(|e| RunError::Setup(format!("canopen.bus: {e}")))?;
+            let clock = MonotonicClock::new();
+            let mut sockets = Vec::new();
+            for iface in ifaces.split(',') {
+                let cfg = canbus::SocketCanConfig::new(iface)
+                    .with_filters(gw.kernel_filters())
+                    .with_clock(clock);
+                sockets.push(canbus::SocketCanBus::open(cfg).map_err(|e| {
+                    RunError::Setup(format!(
+                        "cannot open CAN interface `{iface}`: {e} (check `ip link show {iface}`)"
+                    ))
+                })?);
+            }
+            let set = canbus::SocketCanSet::new(sockets)
+                .map_err(|e| RunError::Setup(format!("canopen.bus: {e}")))?;
+            let mut bus = canbus::BusSet::new(set, routes, plan.config.canopen.max_sync_skew())
+                .map_err(|e| RunError::Setup(format!("--bus {ifaces}: {e}")))?;
+            realtime_report = Some(run_rt(
+                &mut gw,
+                &mut bus,
+                &stop,
+                &mut sink,
+                extra,
+                &rt_policy(plan),
+            )?);
+            warn_sync_skew(&plan.config, bus.sync_skew());
         }
         (Target::Bus(iface), _) => {
             // The kernel passes only what the gateway takes in (its COB-IDs, data frames) and
@@ -358,9 +414,27 @@ pub(crate) struct SimThread {
     thread: std::thread::JoinHandle<()>,
 }
 
+/// A warning on stderr when SYNC broadcasts of a multi-bus run went out further apart than
+/// `canopen.max_sync_skew_us`.
+fn warn_sync_skew(config: &Config, skew: canbus::SyncSkew) {
+    if skew.late > 0 {
+        eprintln!(
+            "hilgate run: warning: {} of {} SYNC broadcasts went out more than \
+             canopen.max_sync_skew_us = {} us apart over the buses (worst {} us)",
+            skew.late,
+            skew.syncs,
+            config.canopen.max_sync_skew().as_micros(),
+            skew.worst.as_micros()
+        );
+    }
+}
+
 impl SimThread {
     /// Builds the simulator of `config` and starts it on `bus`.
-    pub(crate) fn start(config: &Config, bus: canbus::MemoryEndpoint) -> Result<Self, RunError> {
+    pub(crate) fn start(
+        config: &Config,
+        bus: impl Bus + Send + 'static,
+    ) -> Result<Self, RunError> {
         let mut sim = hil_sim::sim::Simulator::new(config, bus.now())
             .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
         let stop = Arc::new(AtomicBool::new(false));

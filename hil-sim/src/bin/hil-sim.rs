@@ -3,7 +3,12 @@
 //!
 //! ```text
 //! hil-sim --bus vcan0 [--config FILE] [--fault SPEC]... [--verbose]
+//! hil-sim --config two-buses.toml [--bus vcan0 --bus vcan1] ...
 //! ```
+//!
+//! With several `[[canopen.bus]]` in the configuration, hil-sim opens every bus (their
+//! `interface`s, or the `--bus` given once per bus in `[[canopen.bus]]` order), puts each node
+//! on its bus and waits on all of them with one `ppoll(2)`.
 //!
 //! Exit status: 0 after SIGINT/SIGTERM, 1 when the bus fails, 2 for bad input (arguments,
 //! configuration, fault specs, an interface that does not exist).
@@ -13,7 +18,7 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use canbus::{BusError, MonotonicClock, SocketCanBus, SocketCanConfig};
+use canbus::{Bus, BusError, BusSet, MonotonicClock, SocketCanBus, SocketCanConfig, SocketCanSet};
 use clap::Parser;
 use hil_sim::sim::{RunReport, Simulator};
 use hilgate_config::{Config, ConfigError, SimFault};
@@ -23,9 +28,10 @@ use nix::sys::signal::{SigSet, Signal};
 #[derive(Debug, Parser)]
 #[command(name = "hil-sim", version)]
 struct Args {
-    /// SocketCAN interface, e.g. vcan0 or can0.
+    /// SocketCAN interface, e.g. vcan0 or can0. With several [[canopen.bus]]: once per bus in
+    /// their order (default: the interfaces the configuration names).
     #[arg(long, value_name = "IFACE")]
-    bus: String,
+    bus: Vec<String>,
     /// Configuration file (default: the embedded config/default.toml).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
@@ -133,21 +139,26 @@ fn status_line(sim: &Simulator, report: &RunReport) {
     );
 }
 
-fn run(args: &Args) -> Result<(), Failure> {
-    let config = load(args)?;
-    let stop = Arc::new(AtomicBool::new(false));
-    catch_signals(stop.clone())?;
-    let clock = MonotonicClock::new();
-    let mut sim = Simulator::new(&config, clock.now()).map_err(|e| {
-        bad_input(format!(
-            "the configuration does not make a simulator: {e} (check [simulation] and [canopen])"
-        ))
-    })?;
-    let cfg = SocketCanConfig::new(&args.bus)
-        .with_filters(sim.filters())
-        .with_clock(clock);
-    let iface = &args.bus;
-    let bus = SocketCanBus::open(cfg).map_err(|e| match e {
+/// The interfaces to open, one per bus in `[[canopen.bus]]` order.
+fn interfaces(args: &Args, config: &Config) -> Result<Vec<String>, Failure> {
+    let buses = &config.canopen.bus;
+    match args.bus.as_slice() {
+        [] if buses.is_empty() => Err(bad_input(
+            "--bus IFACE is needed: the configuration has no [[canopen.bus]]".to_string(),
+        )),
+        [] => Ok(buses.iter().map(|b| b.interface().to_string()).collect()),
+        given if given.len() == config.canopen.bus_count() => Ok(given.to_vec()),
+        given => Err(bad_input(format!(
+            "--bus given {} time(s): the configuration has {} bus(es); give one per \
+             [[canopen.bus]] in order, or none for the interfaces it names",
+            given.len(),
+            config.canopen.bus_count()
+        ))),
+    }
+}
+
+fn open_error(iface: &str, e: BusError) -> Failure {
+    match e {
         BusError::NoDevice { .. } => bad_input(format!(
             "--bus {iface}: no such CAN interface; create it (ip link add dev {iface} type vcan && \
              ip link set {iface} up) or name another"
@@ -163,7 +174,42 @@ fn run(args: &Args) -> Result<(), Failure> {
                  modprobe vcan can-raw)"
             ),
         },
+    }
+}
+
+fn run(args: &Args) -> Result<(), Failure> {
+    let config = load(args)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    catch_signals(stop.clone())?;
+    let clock = MonotonicClock::new();
+    let mut sim = Simulator::new(&config, clock.now()).map_err(|e| {
+        bad_input(format!(
+            "the configuration does not make a simulator: {e} (check [simulation] and [canopen])"
+        ))
     })?;
+    let ifaces = interfaces(args, &config)?;
+    let open = |iface: &str| {
+        let cfg = SocketCanConfig::new(iface)
+            .with_filters(sim.filters())
+            .with_clock(clock);
+        SocketCanBus::open(cfg).map_err(|e| open_error(iface, e))
+    };
+    let bus: Box<dyn Bus + Send> = if let [iface] = ifaces.as_slice() {
+        Box::new(open(iface)?)
+    } else {
+        let mut sockets = Vec::with_capacity(ifaces.len());
+        for iface in &ifaces {
+            sockets.push(open(iface)?);
+        }
+        let routes = hil_sim::sim::bus_routes(&config)
+            .map_err(|e| bad_input(format!("[[canopen.bus]]: {e}")))?;
+        let set = SocketCanSet::new(sockets).map_err(|e| bad_input(format!("--bus: {e}")))?;
+        Box::new(
+            BusSet::new(set, routes, config.canopen.max_sync_skew())
+                .map_err(|e| bad_input(format!("--bus: {e}")))?,
+        )
+    };
+    let iface = &ifaces.join(",");
     if args.verbose {
         let nodes: Vec<String> = sim.node_ids().map(|n| n.to_string()).collect();
         eprintln!(
