@@ -156,3 +156,45 @@ fn a_1_ms_cycle_is_refused_on_one_bus_and_runs_on_two() {
     assert!(s["syncs"].as_u64().unwrap() > 1500, "{s}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_paced_run_over_two_in_memory_buses_logs_frames_of_both_and_replays_identical() {
+    // Nothing here is timed: a loaded machine may fault the paced run (late TPDOs); what it
+    // logged up to there is on both buses and replays all the same.
+    let dir = scratch("two-buses", "paced");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("two.toml");
+    std::fs::write(&file, two_buses(DEFAULT_TOML, "b")).unwrap();
+    let o = hilgate(&[
+        "run",
+        "--realtime",
+        "--config",
+        file.to_str().unwrap(),
+        "--duration-s",
+        "0.2",
+        "--no-plots",
+        "--json",
+        "--name",
+        "paced",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+        panic!("one JSON object ({e}): {}", String::from_utf8_lossy(&o.stderr))
+    });
+    assert!(s["syncs"].as_u64().unwrap() > 0, "{s}");
+    let log = dir.join("paced").join("run.mcap");
+    let f = frames(&log);
+    for bus in [0, 1] {
+        assert!(
+            f.iter().any(|x| x.0 == Direction::Rx && x.3 == Some(bus)),
+            "frames received on bus {bus}"
+        );
+    }
+    assert!(f.iter().any(|x| x.1 == 0x080 && x.3.is_none()), "SYNC to both");
+    let r = hilgate(&["replay", "--json", log.to_str().unwrap()]);
+    let v: serde_json::Value = serde_json::from_slice(&r.stdout)
+        .unwrap_or_else(|e| panic!("replay JSON ({e}): {}", String::from_utf8_lossy(&r.stderr)));
+    assert_eq!(v["comparison"]["identical"], true, "{v}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -4,7 +4,9 @@
 //! # Method kinds and poll order
 //!
 //! - inputs: [`handle_frame`](Simulator::handle_frame)`(now, &frame)` for every frame on the
-//!   bus (the simulator never sees its own), [`handle_timeout`](Simulator::handle_timeout)
+//!   bus (the simulator never sees its own; with several buses
+//!   [`handle_frame_on`](Simulator::handle_frame_on)`(bus, now, &frame)`),
+//!   [`handle_timeout`](Simulator::handle_timeout)
 //!   `(now)` once `now` reaches [`poll_timeout`](Simulator::poll_timeout);
 //! - outputs, after every input: [`poll_transmit`](Simulator::poll_transmit) until `None`,
 //!   then [`poll_timeout`](Simulator::poll_timeout);
