@@ -220,7 +220,8 @@ fn play(
         let bad = |e: canbus::RouteError| CliError::bad_input(format!("--to {iface}: {e}"));
         let routes = canbus::Routes::new(n).map_err(bad)?;
         let set = canbus::SocketCanSet::new(sockets).map_err(bad)?;
-        let mut bus = canbus::BusSet::new(set, routes, canopen::Duration::from_secs(1)).map_err(bad)?;
+        let mut bus =
+            canbus::BusSet::new(set, routes, canopen::Duration::from_secs(1)).map_err(bad)?;
         replay::play(&rec.frames, &mut bus, options).map_err(replay_error)?
     };
     if json {

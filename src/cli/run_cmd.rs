@@ -241,7 +241,10 @@ fn figures(plan: &RunPlan, stop: &Arc<AtomicBool>, quiet: bool) -> Result<(), Cl
 
 /// The interfaces `--bus` asks for, joined by `,` (one per bus, in `[[canopen.bus]]` order);
 /// `None` without `--bus` (the in-process simulator).
-fn bus_interfaces(given: &[String], config: &hilgate_config::Config) -> Result<Option<String>, CliError> {
+fn bus_interfaces(
+    given: &[String],
+    config: &hilgate_config::Config,
+) -> Result<Option<String>, CliError> {
     let buses = &config.canopen.bus;
     match given {
         [] => Ok(None),

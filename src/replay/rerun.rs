@@ -3,9 +3,9 @@
 
 use std::path::PathBuf;
 
+use canbus::Routes;
 use canopen::{Frame, Instant};
 use hilgate_config::{Config, ControllerKind};
-use canbus::Routes;
 use runlog::{Call, Direction, TraceItem, TracedFrame};
 
 use super::ReplayError;

@@ -431,10 +431,7 @@ fn warn_sync_skew(config: &Config, skew: canbus::SyncSkew) {
 
 impl SimThread {
     /// Builds the simulator of `config` and starts it on `bus`.
-    pub(crate) fn start(
-        config: &Config,
-        bus: impl Bus + Send + 'static,
-    ) -> Result<Self, RunError> {
+    pub(crate) fn start(config: &Config, bus: impl Bus + Send + 'static) -> Result<Self, RunError> {
         let mut sim = hil_sim::sim::Simulator::new(config, bus.now())
             .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
         let stop = Arc::new(AtomicBool::new(false));

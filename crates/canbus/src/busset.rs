@@ -288,9 +288,8 @@ impl Members for SocketCanSet {
                 continue;
             };
             // Entries past `n` repeat the first socket and are not passed to ppoll.
-            let mut polls: [PollFd<'_>; MAX_SEGMENTS as usize] = core::array::from_fn(|i| {
-                PollFd::new(fds[i].unwrap_or(first), PollFlags::POLLIN)
-            });
+            let mut polls: [PollFd<'_>; MAX_SEGMENTS as usize] =
+                core::array::from_fn(|i| PollFd::new(fds[i].unwrap_or(first), PollFlags::POLLIN));
             let ts = left.map(|l| TimeSpec::from(std::time::Duration::from_micros(l.as_micros())));
             match ppoll(&mut polls[..n], ts, None) {
                 Ok(_) | Err(Errno::EINTR) => {}
@@ -495,10 +494,7 @@ mod tests {
         assert_eq!(r.route(&ext), None);
         assert_eq!(Routes::single().route(&f(0x080, &[])), Some(0));
         let mut r = routes();
-        assert_eq!(
-            r.assign(3, 0),
-            Err(RouteError::Twice { node: 3, bus: 1 })
-        );
+        assert_eq!(r.assign(3, 0), Err(RouteError::Twice { node: 3, bus: 1 }));
         assert_eq!(
             r.assign(5, 2),
             Err(RouteError::Bus {

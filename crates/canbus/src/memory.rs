@@ -446,7 +446,10 @@ impl MemoryEndpoint {
     }
 
     /// [`Bus::recv`], with the segment the frame came on.
-    pub fn recv_on(&mut self, timeout: Option<Duration>) -> Result<Option<(u8, Received)>, BusError> {
+    pub fn recv_on(
+        &mut self,
+        timeout: Option<Duration>,
+    ) -> Result<Option<(u8, Received)>, BusError> {
         let realtime = matches!(self.shared.time, TimeSource::Monotonic(_));
         let deadline = timeout
             .map(|d| std::time::Instant::now() + std::time::Duration::from_micros(d.as_micros()));

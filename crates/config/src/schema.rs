@@ -359,7 +359,9 @@ impl CanopenConfig {
 
     /// The bit rate of bus `index` (`canopen.bitrate_bps` without `[[canopen.bus]]`).
     pub fn bus_bitrate(&self, index: usize) -> u32 {
-        self.bus.get(index).map_or(self.bitrate_bps, |b| b.bitrate_bps)
+        self.bus
+            .get(index)
+            .map_or(self.bitrate_bps, |b| b.bitrate_bps)
     }
 
     /// The bus name of bus `index` for messages (`"bus"` without `[[canopen.bus]]`).

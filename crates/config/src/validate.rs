@@ -527,7 +527,8 @@ fn buses(c: &mut Checker, config: &Config) {
             );
         }
     }
-    let refers = |c: &mut Checker, key: String, bus: Option<&str>| match bus {
+    let refers = |c: &mut Checker, key: String, bus: Option<&str>| {
+        match bus {
         Some(name) if co.bus.is_empty() => c.push(
             key,
             format!("names bus `{name}` but there is no [[canopen.bus]]; add one, or remove the key"),
@@ -543,11 +544,16 @@ fn buses(c: &mut Checker, config: &Config) {
             format!("is missing: with several [[canopen.bus]] every node names its bus, one of {names:?}"),
         ),
         _ => {}
+    }
     };
     for (i, d) in co.drive.iter().enumerate() {
         refers(c, format!("canopen.drive[{i}].bus"), d.bus.as_deref());
     }
-    refers(c, "canopen.vision.bus".to_string(), co.vision.bus.as_deref());
+    refers(
+        c,
+        "canopen.vision.bus".to_string(),
+        co.vision.bus.as_deref(),
+    );
     if let Some(skew) = co.max_sync_skew_us {
         c.int_range(
             "canopen.max_sync_skew_us",

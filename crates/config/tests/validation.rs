@@ -196,7 +196,10 @@ fn a_1_ms_cycle_refused_on_one_bus_is_accepted_on_two_with_the_drives_split() {
     let one = with("cycle_us = 2000", "cycle_us = 1000");
     let found = issues(&one);
     assert_eq!(found.len(), 1, "{found:?}");
-    assert!(found[0].contains("needs 144.5 % of the bus at"), "{found:?}");
+    assert!(
+        found[0].contains("needs 144.5 % of the bus at"),
+        "{found:?}"
+    );
     assert!(found[0].contains("split the drives"), "{found:?}");
 
     let c = from_toml_str(&two_buses(&one), "two.toml").expect("two buses carry 1 ms");
@@ -230,7 +233,10 @@ fn a_1_ms_cycle_refused_on_one_bus_is_accepted_on_two_with_the_drives_split() {
     let found = issues(&slow_b);
     assert_eq!(found.len(), 1, "{found:?}");
     assert!(found[0].contains("of the bus `b`"), "{found:?}");
-    assert!(found[0].contains("canopen.bus[1].bitrate_bps = 500000"), "{found:?}");
+    assert!(
+        found[0].contains("canopen.bus[1].bitrate_bps = 500000"),
+        "{found:?}"
+    );
 }
 
 #[test]
@@ -239,7 +245,8 @@ fn bus_names_and_references_are_checked_and_name_the_key() {
     let dup = two.replacen("name = \"b\"", "name = \"a\"", 1);
     let found = issues(&dup);
     assert!(
-        found.iter().any(|f| f.starts_with("canopen.bus[1].name: bus name `a` is already used by canopen.bus[0]")),
+        found.iter().any(|f| f
+            .starts_with("canopen.bus[1].name: bus name `a` is already used by canopen.bus[0]")),
         "{found:?}"
     );
     let unknown = two.replacen("node_id = 2\nbus = \"a\"", "node_id = 2\nbus = \"c\"", 1);
@@ -252,7 +259,10 @@ fn bus_names_and_references_are_checked_and_name_the_key() {
     let missing = two.replacen("node_id = 10\nbus = \"b\"\n", "node_id = 10\n", 1);
     let found = issues(&missing);
     assert_eq!(found.len(), 1, "{found:?}");
-    assert!(found[0].starts_with("canopen.vision.bus: is missing"), "{found:?}");
+    assert!(
+        found[0].starts_with("canopen.vision.bus: is missing"),
+        "{found:?}"
+    );
     let no_buses = with("node_id = 3\n", "node_id = 3\nbus = \"b\"\n");
     let found = issues(&no_buses);
     assert!(
@@ -263,15 +273,26 @@ fn bus_names_and_references_are_checked_and_name_the_key() {
     let same_id = two.replacen("chain = 3\nnode_id = 3\n", "chain = 3\nnode_id = 1\n", 1);
     let found = issues(&same_id);
     assert!(
-        found.iter().any(|f| f.starts_with("canopen.drive[2].node_id: node ID 1 is already used by canopen.drive[0].node_id")),
+        found.iter().any(|f| f.starts_with(
+            "canopen.drive[2].node_id: node ID 1 is already used by canopen.drive[0].node_id"
+        )),
         "{found:?}"
     );
-    let bad_skew = two.replacen("master_node_id = 127", "master_node_id = 127\nmax_sync_skew_us = 5000", 1);
+    let bad_skew = two.replacen(
+        "master_node_id = 127",
+        "master_node_id = 127\nmax_sync_skew_us = 5000",
+        1,
+    );
     let found = issues(&bad_skew);
     assert!(
-        found[0].starts_with("canopen.max_sync_skew_us: 5000 is outside the allowed range 1 ..= 1000"),
+        found[0]
+            .starts_with("canopen.max_sync_skew_us: 5000 is outside the allowed range 1 ..= 1000"),
         "{found:?}"
     );
-    let long_iface = two.replacen("interface = \"vcan1\"", "interface = \"a-very-long-can-name\"", 1);
+    let long_iface = two.replacen(
+        "interface = \"vcan1\"",
+        "interface = \"a-very-long-can-name\"",
+        1,
+    );
     assert!(issues(&long_iface)[0].starts_with("canopen.bus[1].interface:"));
 }
