@@ -285,6 +285,13 @@ mod tests {
             r#"{"t_us":2000,"dir":"rx","id":385,"extended":false,"rtr":false,"len":3,"data":[1,2,3]}"#
         );
         crate::record::test_util::assert_matches_schema(&r);
+        // With a bus (several [[canopen.bus]]), `bus` comes last, and reads back.
+        let on = r.on_bus(Some(1));
+        let text = serde_json::to_string(&on).unwrap();
+        assert!(text.ends_with(r#""data":[1,2,3],"bus":1}"#), "{text}");
+        crate::record::test_util::assert_matches_schema(&on);
+        assert_eq!(serde_json::from_str::<FrameRecord>(&text).unwrap(), on);
+        assert_eq!(on.traced().unwrap().bus, Some(1));
         let rtr = FrameRecord::from_frame(
             Instant::ZERO,
             Direction::Tx,

@@ -255,8 +255,8 @@ pub(crate) fn t_us() -> Value {
 pub(crate) mod test_util {
     use super::*;
 
-    /// The serialised keys of `value` equal the schema's properties, and every required key
-    /// is a property.
+    /// The serialised keys of `value` equal the schema's properties but for optional ones
+    /// the value leaves out, and every required key is a property.
     pub(crate) fn assert_matches_schema<P: Payload>(value: &P) {
         let json = serde_json::to_value(value).unwrap();
         let keys: std::collections::BTreeSet<&str> = json
@@ -272,10 +272,16 @@ pub(crate) mod test_util {
             .keys()
             .map(String::as_str)
             .collect();
+        let left_out: std::collections::BTreeSet<&str> = schema_keys
+            .difference(&keys)
+            .copied()
+            .filter(|k| !P::required().contains(k))
+            .collect();
+        let keys: std::collections::BTreeSet<&str> = keys.union(&left_out).copied().collect();
         assert_eq!(
             keys,
             schema_keys,
-            "{}: serialised keys vs schema properties",
+            "{}: serialised keys (and optional ones left out) vs schema properties",
             P::SCHEMA_NAME
         );
         for r in P::required() {
