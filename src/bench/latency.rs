@@ -19,6 +19,7 @@ use nix::sys::time::TimeSpec;
 use serde::Serialize;
 
 use crate::harness::rt::{self, AbsoluteSleep, RtReport, RtRequest};
+pub use crate::run::timing::{histogram, percentile_us};
 
 /// The sleep the bench measures.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -66,16 +67,6 @@ pub struct Report {
     pub histogram: Vec<(u64, u64)>,
 }
 
-/// Nearest-rank percentile `q` (0..=1) of sorted `ns`, in us; 0 when empty.
-#[must_use]
-pub fn percentile_us(sorted_ns: &[u64], q: f64) -> f64 {
-    if sorted_ns.is_empty() {
-        return 0.0;
-    }
-    let rank = (q * sorted_ns.len() as f64).ceil() as usize;
-    sorted_ns[rank.clamp(1, sorted_ns.len()) - 1] as f64 / 1e3
-}
-
 /// The percentiles of latencies `ns` (any order).
 #[must_use]
 pub fn percentiles(ns: &mut [u64]) -> Percentiles {
@@ -86,17 +77,6 @@ pub fn percentiles(ns: &mut [u64]) -> Percentiles {
         p999_us: percentile_us(ns, 0.999),
         max_us: ns.last().map_or(0.0, |&m| m as f64 / 1e3),
     }
-}
-
-fn histogram(ns: &[u64]) -> Vec<(u64, u64)> {
-    let mut counts = [0u64; 64];
-    for &v in ns {
-        let us = v / 1000;
-        let k = if us == 0 { 0 } else { us.ilog2() as usize };
-        counts[k] += 1;
-    }
-    let last = counts.iter().rposition(|&c| c > 0).unwrap_or(0);
-    (0..=last).map(|k| (1u64 << k, counts[k])).collect()
 }
 
 /// Why the bench could not run.

@@ -163,6 +163,12 @@ impl<L: CycleLaw> Gateway<L> {
     }
 
     /// SYNC out: a cycle opens.
+    ///
+    /// Paced, the SYNCs keep to a grid: SYNC k+1 is due one period after SYNC k was *due*
+    /// (not after it went out), so a late wake-up never shifts the cycles that follow, and
+    /// the law computes 3/4 of a period after the SYNC was due. A wake-up so late that one or
+    /// more grid points have passed skips them ([`GatewayStats::skipped_syncs`]) and
+    /// computes a quarter period before the next point at the latest (docs/realtime.md).
     pub(super) fn send_sync(&mut self, now: Instant) {
         let _ = self.tx.push_back(SyncRepr { counter: None }.emit());
         self.stats.syncs += 1;
@@ -170,20 +176,38 @@ impl<L: CycleLaw> Gateway<L> {
         for d in &mut self.drives {
             d.received = 0;
         }
-        let compute_by = match self.settings.pacing {
-            Pacing::RealTime => {
-                now + Duration::from_micros(self.settings.cycle.as_micros() * 3 / 4)
-            }
-            Pacing::Lockstep => now + self.settings.lockstep_tpdo_timeout,
+        let (compute_by, next_sync) = match self.settings.pacing {
+            Pacing::RealTime => self.paced_grid(now),
+            Pacing::Lockstep => (now + self.settings.lockstep_tpdo_timeout, None),
         };
         self.open = Some(OpenCycle {
             at: now,
             compute_by,
         });
-        self.next_sync = match self.settings.pacing {
-            Pacing::RealTime => Some(now + self.settings.cycle),
-            Pacing::Lockstep => None,
+        self.next_sync = next_sync;
+    }
+
+    /// Paced: when to compute and when the next SYNC is due, for a SYNC sent at `now` that was
+    /// due at `self.next_sync` (see [`send_sync`](Self::send_sync)).
+    fn paced_grid(&mut self, now: Instant) -> (Instant, Option<Instant>) {
+        let period = self.settings.cycle.as_micros().max(1);
+        let due = self.next_sync.unwrap_or(now).min(now);
+        let mut next = due + Duration::from_micros(period);
+        if next <= now {
+            let behind = (now - next).as_micros() / period + 1;
+            self.stats.skipped_syncs += behind;
+            next += Duration::from_micros(behind * period);
+        }
+        let on_grid = due + Duration::from_micros(period * 3 / 4);
+        let latest = Instant::from_micros(next.as_micros().saturating_sub(period / 4));
+        let compute_by = if on_grid > now {
+            on_grid
+        } else {
+            (now + Duration::from_micros(period / 4))
+                .min(latest)
+                .max(now)
         };
+        (compute_by, Some(next))
     }
 
     /// The cycle's work: sequencers, law, limits, RPDOs, the record.

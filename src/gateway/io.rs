@@ -32,6 +32,17 @@ pub enum Phase {
     Done,
 }
 
+impl Phase {
+    /// The phases in which SYNC runs (enable, run, the controlled and the safe stop): the
+    /// real-time loop sleeps to its deadlines then, and measures its timing.
+    pub const fn is_cyclic(self) -> bool {
+        matches!(
+            self,
+            Phase::Enable | Phase::Run | Phase::Ramp | Phase::SafeStop
+        )
+    }
+}
+
 /// Why the run ended.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Outcome {
@@ -197,6 +208,9 @@ pub struct GatewayStats {
     pub vision_rejected: u64,
     /// Vision frames not used before the node's first valid one (it had measured nothing yet).
     pub vision_not_ready: u64,
+    /// Paced: SYNC periods skipped because the gateway woke more than a period late (the
+    /// grid is kept; see docs/realtime.md). Always 0 in lockstep.
+    pub skipped_syncs: u64,
 }
 
 /// Settings derived from the configuration and the run's options.

@@ -118,6 +118,10 @@ impl<L: CycleLaw> Gateway<L> {
     pub fn stats(&self) -> GatewayStats {
         self.stats
     }
+    /// The SYNC period (`canopen.cycle_us`).
+    pub fn cycle(&self) -> canopen::Duration {
+        self.settings.cycle
+    }
     pub fn law(&self) -> &L {
         &self.law
     }

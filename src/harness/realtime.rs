@@ -2,26 +2,52 @@
 //!
 //! The thread (after ethercrab's examples) is named and set up by [`super::rt::apply`] from
 //! `[realtime]` (SCHED_FIFO, CPU, mlockall, prefaults; what was refused is reported, not
-//! fatal, unless `--require-rt`). It waits for the gateway's next deadline *in the bus's
-//! receive call*: each pass recomputes the wait as the absolute [`Gateway::poll_timeout`]
-//! minus `now`, and hands it to [`Bus::recv`] as a relative timeout (`ppoll(2)` on SocketCAN,
-//! a condition variable on the in-memory bus), so a frame wakes it early and waits never
-//! accumulate drift, but the sleep itself is relative, not `clock_nanosleep(TIMER_ABSTIME)`.
-//! On each wake at or after a deadline it records the wake-up latency (now minus the deadline,
-//! us) in [`RtCounters`]. In the cycle it neither allocates, locks nor logs: every [`GatewayEvent`] goes out
-//! through a wait-free single-producer queue ([`rtrb`]) to the non-real-time side, which logs,
-//! writes the MCAP file and builds the summary. With [`run_traced`], every frame and every call
-//! on the gateway go out the same way through a second queue ([`TraceProducer`]), so the log
-//! holds every input of the run (`hilgate replay`). A full queue drops items and counts them;
-//! it never blocks the cycle.
+//! fatal, unless `--require-rt`).
+//!
+//! # How it waits
+//!
+//! - **While SYNC runs** ([`Phase::is_cyclic`]: enable, run, the stops) the loop sleeps to
+//!   the gateway's next deadline ([`Gateway::poll_timeout`]: the SYNC, 3/4 of a period later
+//!   the computation, heartbeats) with `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`
+//!   ([`AbsoluteSleep`]), reads the clock at once (the wake-up latency: now minus the
+//!   deadline, what cyclictest measures), then takes in the frames that arrived meanwhile
+//!   without waiting ([`Bus::try_recv`]: each stamped by the kernel on arrival) up to the
+//!   deadline, and hands the gateway the timeout. A frame stamped after the deadline waits for
+//!   the pass after it. So frames never wake the thread in the cycle: the TPDOs are read at
+//!   the compute deadline, EMCYs and heartbeats at the next deadline (at most 3/4 of a period
+//!   later).
+//! - **Before** (boot, SDO configuration, NMT start) it waits in the bus's receive call
+//!   ([`Bus::recv`], `ppoll(2)` on SocketCAN, a condition variable on the in-memory bus) with
+//!   the timeout recomputed from the absolute deadline each pass, so each SDO answer is
+//!   handled when it arrives.
+//!
+//! # What it measures
+//!
+//! Per cycle, a [`LoopTiming`] travels with the gateway's cycle record ([`RtEvent`]): the
+//! wake-up latency at the SYNC and at the compute deadline (ns), compute (the compute wake-up
+//! to the last frame of that pass, the RPDOs, handed to the socket), SYNC to the last RPDO
+//! (the two send calls: no bus here gives kernel TX stamps) and deadline overruns (the last
+//! RPDO after the next SYNC was due, or SYNC periods skipped), counted apart from missed
+//! TPDOs. Clock readings are `CLOCK_MONOTONIC` (`std::time::Instant`) at nanosecond
+//! resolution.
+//!
+//! # What it does not do in the cycle
+//!
+//! It neither allocates, locks nor logs: every event goes out through a wait-free
+//! single-producer queue ([`rtrb`]) to the non-real-time side, which logs, writes the MCAP
+//! file and builds the summary. With [`run_traced`], every frame and every call on the gateway
+//! go out the same way through a second queue ([`TraceProducer`]), so the log holds every
+//! input of the run (`hilgate replay`). A full queue drops items and counts them; it never
+//! blocks the cycle.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
-use canbus::{Bus, BusError};
-use canopen::{Frame, Instant};
+use canbus::{Bus, BusError, MonotonicClock, Received};
+use canopen::{CanId, Frame, Instant};
 
 use super::lockstep::{Call, Direction, Ignore, Observer};
+use super::rt::AbsoluteSleep;
 use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Phase};
 
 /// Counters the real-time loop shares with the other side.
@@ -29,15 +55,38 @@ use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Phase};
 pub struct RtCounters {
     /// Events dropped because the queue was full.
     pub dropped_events: AtomicU64,
-    /// Worst lateness of a wake-up against its deadline (us).
-    pub worst_wake_late_us: AtomicU64,
-    /// The last wake-up's lateness against its deadline (us): now minus the deadline, read
-    /// when the loop, after the bus wait and the frames it sends, finds the deadline passed.
-    pub last_wake_late_us: AtomicU64,
-    /// Wake-ups at or after a deadline (the ones [`RtCounters::last_wake_late_us`] measures).
+    /// Wake-ups at a deadline while SYNC runs (each one measured).
     pub deadline_wakes: AtomicU64,
+    /// The worst of them: now minus the deadline (ns).
+    pub worst_wake_late_ns: AtomicU64,
     /// Bus errors on send (each also reported as a warning event if the queue has room).
     pub send_errors: AtomicU64,
+}
+
+/// What the loop measured of one cycle (the shell's figures; the gateway's own record of the
+/// cycle is [`crate::gateway::CycleRecord`]). `None`: that moment was not a measured wake-up
+/// (a SYNC sent while starting the cycle, before the loop slept to a deadline).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LoopTiming {
+    /// The SYNC's wake-up: actual minus deadline (ns).
+    pub sync_wake_ns: Option<i64>,
+    /// The compute wake-up: actual minus deadline (ns).
+    pub compute_wake_ns: Option<i64>,
+    /// The compute wake-up to the last frame of that pass handed to the bus (ns).
+    pub compute_ns: Option<u64>,
+    /// The SYNC's send call to the last RPDO's send call (ns).
+    pub sync_to_last_rpdo_ns: Option<u64>,
+    /// The last RPDO went out after the next SYNC was due, or SYNC periods were skipped
+    /// before this cycle's SYNC ([`crate::gateway::GatewayStats::skipped_syncs`]).
+    pub overrun: bool,
+}
+
+/// What the real-time loop hands the other side: a gateway event and, with a cycle record,
+/// the loop's timing of that cycle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RtEvent {
+    pub event: GatewayEvent,
+    pub timing: Option<LoopTiming>,
 }
 
 /// Why the loop ended early.
@@ -45,6 +94,8 @@ pub struct RtCounters {
 pub enum RtError {
     #[error("CAN bus: {0}")]
     Bus(#[from] BusError),
+    #[error("clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME): {0}")]
+    Sleep(nix::errno::Errno),
 }
 
 /// One item of the real-time loop's trace: a frame or a call, in the order they happened
@@ -92,16 +143,47 @@ impl Observer for TraceProducer {
     }
 }
 
-/// Runs `gateway` on `bus` on the calling thread until the gateway is done. `stop` asks for a
-/// controlled stop (set by the SIGINT/SIGTERM handler); `events` receives every event.
+/// Runs `gateway` on `bus` on the calling thread until the gateway is done. `clock` is the
+/// bus's clock (its [`Bus::now`]: the deadlines are on it); `stop` asks for a controlled stop
+/// (set by the SIGINT/SIGTERM handler); `events` receives every event.
 pub fn run<L: CycleLaw, B: Bus>(
     gateway: &mut Gateway<L>,
     bus: &mut B,
+    clock: MonotonicClock,
     stop: &AtomicBool,
-    events: &mut rtrb::Producer<GatewayEvent>,
+    events: &mut rtrb::Producer<RtEvent>,
     counters: &RtCounters,
 ) -> Result<Instant, RtError> {
-    run_traced(gateway, bus, stop, events, counters, &mut Ignore)
+    run_traced(gateway, bus, clock, stop, events, counters, &mut Ignore)
+}
+
+/// A measured wake-up at a deadline.
+#[derive(Debug, Clone, Copy)]
+struct Wake {
+    deadline: Instant,
+    /// When the loop found itself awake (`CLOCK_MONOTONIC`).
+    at: std::time::Instant,
+    late_ns: i64,
+}
+
+/// The cycle the loop is timing: opened by a SYNC sent after a measured wake-up.
+#[derive(Debug, Clone, Copy)]
+struct OpenTiming {
+    sync_deadline: Option<Instant>,
+    sync_wake_ns: Option<i64>,
+    sync_sent: std::time::Instant,
+    skipped_before: u64,
+}
+
+/// The sends of one pass: the SYNC's send call, the last send call.
+#[derive(Debug, Clone, Copy, Default)]
+struct Sent {
+    sync: Option<std::time::Instant>,
+    last: Option<std::time::Instant>,
+}
+
+fn signed_ns(d: std::time::Duration) -> i64 {
+    i64::try_from(d.as_nanos()).unwrap_or(i64::MAX)
 }
 
 /// [`run`], telling `trace` every frame and every call on the gateway with the exact `now`
@@ -109,12 +191,19 @@ pub fn run<L: CycleLaw, B: Bus>(
 pub fn run_traced<L: CycleLaw, B: Bus>(
     gateway: &mut Gateway<L>,
     bus: &mut B,
+    clock: MonotonicClock,
     stop: &AtomicBool,
-    events: &mut rtrb::Producer<GatewayEvent>,
+    events: &mut rtrb::Producer<RtEvent>,
     counters: &RtCounters,
     trace: &mut impl Observer,
 ) -> Result<Instant, RtError> {
+    let sleep = AbsoluteSleep::new(clock).map_err(RtError::Sleep)?;
+    let period = clock.to_std(Instant::ZERO + gateway.cycle()) - clock.epoch();
     let mut stop_sent = false;
+    let mut wake: Option<Wake> = None;
+    let mut open: Option<OpenTiming> = None;
+    // A frame stamped after the deadline the loop woke for: handled after that timeout.
+    let mut pending: Option<Received> = None;
     let start = bus.now();
     trace.call(start, Call::Timeout);
     gateway.handle_timeout(start);
@@ -125,36 +214,81 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
             trace.call(now, Call::Stop);
             gateway.request_stop(now);
         }
-        let mut sent_at = None;
-        while let Some(f) = gateway.poll_transmit() {
-            let at = *sent_at.get_or_insert_with(|| bus.now());
-            trace.frame(at, Direction::Tx, &f);
-            if bus.send(&f).is_err() {
-                // The gateway's own limits (missed TPDOs, heartbeats) react to a dead bus; the
-                // drives' heartbeat consumers stop them if the gateway cannot be heard.
-                counters.send_errors.fetch_add(1, Ordering::Relaxed);
-            }
+        let sent = transmit(gateway, bus, trace, counters);
+        let woke = wake.take();
+        if let Some(at) = sent.sync {
+            open = Some(OpenTiming {
+                sync_deadline: woke.map(|w| w.deadline),
+                sync_wake_ns: woke.map(|w| w.late_ns),
+                sync_sent: at,
+                skipped_before: gateway.stats().skipped_syncs,
+            });
         }
-        while let Some(ev) = gateway.poll_event() {
-            if events.push(ev).is_err() {
+        while let Some(event) = gateway.poll_event() {
+            let timing = match (&event, woke) {
+                (GatewayEvent::Cycle(_), Some(w)) => open.take().map(|o| {
+                    let last = sent.last.unwrap_or(w.at);
+                    let next_sync_due = o.sync_deadline.map(|d| clock.to_std(d) + period);
+                    LoopTiming {
+                        sync_wake_ns: o.sync_wake_ns,
+                        compute_wake_ns: Some(w.late_ns),
+                        compute_ns: Some(last.saturating_duration_since(w.at).as_nanos() as u64),
+                        sync_to_last_rpdo_ns: Some(
+                            last.saturating_duration_since(o.sync_sent).as_nanos() as u64,
+                        ),
+                        overrun: next_sync_due.is_some_and(|due| last > due)
+                            || gateway.stats().skipped_syncs > o.skipped_before,
+                    }
+                }),
+                // Not after a measured wake-up (the cycle started before the loop slept to
+                // deadlines): nothing was measured.
+                (GatewayEvent::Cycle(_), None) => {
+                    open = None;
+                    None
+                }
+                _ => None,
+            };
+            if events.push(RtEvent { event, timing }).is_err() {
                 counters.dropped_events.fetch_add(1, Ordering::Relaxed);
             }
         }
         if gateway.phase() == Phase::Done {
             return Ok(bus.now());
         }
+        if let Some(r) = pending.take() {
+            trace.frame(r.at, Direction::Rx, &r.frame);
+            gateway.handle_frame(r.at, &r.frame);
+            continue;
+        }
         let now = bus.now();
-        match gateway.poll_timeout() {
-            Some(deadline) if deadline <= now => {
-                let late = now.saturating_duration_since(deadline).as_micros();
-                counters
-                    .worst_wake_late_us
-                    .fetch_max(late, Ordering::Relaxed);
-                counters.last_wake_late_us.store(late, Ordering::Relaxed);
-                counters.deadline_wakes.fetch_add(1, Ordering::Relaxed);
+        let deadline = gateway.poll_timeout();
+        match deadline {
+            Some(d) if d <= now => {
+                // Already late (the previous pass ran past it): measured like a sleep's.
+                if gateway.phase().is_cyclic() {
+                    let at = std::time::Instant::now();
+                    wake = Some(measured(counters, d, at, at - clock.to_std(d)));
+                }
                 trace.call(now, Call::Timeout);
                 gateway.handle_timeout(now);
-                continue;
+            }
+            Some(d) if gateway.phase().is_cyclic() => {
+                let late = sleep.sleep_until_instant(d).map_err(RtError::Sleep)?;
+                let at = clock.to_std(d) + late;
+                wake = Some(measured(counters, d, at, late));
+                while let Some(r) = take_frame(bus)? {
+                    if r.at > d {
+                        pending = Some(r);
+                        break;
+                    }
+                    trace.frame(r.at, Direction::Rx, &r.frame);
+                    gateway.handle_frame(r.at, &r.frame);
+                }
+                // The clock may not have reached `d` on the bus's microsecond scale if the
+                // sleep's nanosecond deadline rounded down: the gateway acts at `d` then.
+                let now = bus.now().max(d);
+                trace.call(now, Call::Timeout);
+                gateway.handle_timeout(now);
             }
             deadline => {
                 let wait = deadline.map(|d| d.saturating_duration_since(now));
@@ -168,6 +302,68 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
             }
         }
     }
+}
+
+/// Records a measured wake-up in the counters.
+fn measured(
+    counters: &RtCounters,
+    deadline: Instant,
+    at: std::time::Instant,
+    late: std::time::Duration,
+) -> Wake {
+    let late_ns = signed_ns(late);
+    counters.deadline_wakes.fetch_add(1, Ordering::Relaxed);
+    counters
+        .worst_wake_late_ns
+        .fetch_max(late_ns as u64, Ordering::Relaxed);
+    Wake {
+        deadline,
+        at,
+        late_ns,
+    }
+}
+
+/// The next frame already received, without waiting; bus events queued meanwhile are drained.
+fn take_frame<B: Bus>(bus: &mut B) -> Result<Option<Received>, BusError> {
+    loop {
+        if let Some(r) = bus.try_recv()? {
+            return Ok(Some(r));
+        }
+        // `Ok(None)` may only mean an event was queued: drain it and look once more.
+        let mut any = false;
+        while bus.poll_event().is_some() {
+            any = true;
+        }
+        if !any {
+            return Ok(None);
+        }
+    }
+}
+
+/// Hands every frame the gateway has to send to the bus, timing the send calls.
+fn transmit<L: CycleLaw, B: Bus>(
+    gateway: &mut Gateway<L>,
+    bus: &mut B,
+    trace: &mut impl Observer,
+    counters: &RtCounters,
+) -> Sent {
+    let mut sent = Sent::default();
+    let mut traced_at = None;
+    while let Some(f) = gateway.poll_transmit() {
+        let at = *traced_at.get_or_insert_with(|| bus.now());
+        trace.frame(at, Direction::Tx, &f);
+        if f.id() == CanId::std(canopen::node::cob::SYNC) {
+            // The SYNC counts from its send call; the last frame to the return of its call.
+            sent.sync = Some(std::time::Instant::now());
+        }
+        if bus.send(&f).is_err() {
+            // The gateway's own limits (missed TPDOs, heartbeats) react to a dead bus; the
+            // drives' heartbeat consumers stop them if the gateway cannot be heard.
+            counters.send_errors.fetch_add(1, Ordering::Relaxed);
+        }
+        sent.last = Some(std::time::Instant::now());
+    }
+    sent
 }
 
 /// The SIGINT/SIGTERM flag: set once a signal arrives; a second signal ends the process

@@ -12,6 +12,7 @@
 
 mod sink;
 pub mod summary;
+pub mod timing;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -105,6 +106,9 @@ pub struct Summary {
     /// What the real-time thread asked for and was granted (paced runs; null in lockstep,
     /// which has no real-time thread).
     pub realtime: Option<crate::harness::rt::RtReport>,
+    /// The cycle timing the real-time loop measured (paced runs; null in lockstep, where
+    /// nothing keeps time): docs/realtime.md.
+    pub timing: Option<timing::TimingSummary>,
     pub run_folder: String,
 }
 
@@ -254,6 +258,23 @@ pub fn execute_observed(
     stop: Arc<AtomicBool>,
     extra: &mut dyn lockstep::Observer,
 ) -> Result<Summary, RunError> {
+    execute_inner(plan, stop, extra).map(|(summary, _)| summary)
+}
+
+/// [`execute`], with the real-time loop's timing of every cycle (for `hilgate bench logging`,
+/// which pools them over runs; empty in lockstep).
+pub fn execute_timed(
+    plan: &RunPlan,
+    stop: Arc<AtomicBool>,
+) -> Result<(Summary, timing::TimingBuilder), RunError> {
+    execute_inner(plan, stop, &mut lockstep::Ignore)
+}
+
+fn execute_inner(
+    plan: &RunPlan,
+    stop: Arc<AtomicBool>,
+    extra: &mut dyn lockstep::Observer,
+) -> Result<(Summary, timing::TimingBuilder), RunError> {
     std::fs::create_dir_all(&plan.folder).map_err(|source| RunError::Folder {
         path: plan.folder.clone(),
         source,
@@ -294,6 +315,7 @@ pub fn execute_observed(
             let result = run_rt(
                 &mut gw,
                 &mut gw_bus,
+                clock,
                 &stop,
                 &mut sink,
                 extra,
@@ -311,9 +333,11 @@ pub fn execute_observed(
                     "cannot open CAN interface `{iface}`: {e} (check `ip link show {iface}`)"
                 ))
             })?;
+            let clock = bus.clock();
             realtime_report = Some(run_rt(
                 &mut gw,
                 &mut bus,
+                clock,
                 &stop,
                 &mut sink,
                 extra,
@@ -342,11 +366,14 @@ pub fn execute_observed(
         log_stats,
         calibration,
     );
-    summary.realtime = realtime_report;
+    if let Some((report, counters)) = realtime_report {
+        summary.realtime = Some(report);
+        summary.timing = Some(sink.timing.summary(&counters, gw.stats().skipped_syncs));
+    }
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     write(&plan.folder.join("summary.json"), &json)?;
     write(&plan.folder.join("summary.txt"), &render(&summary))?;
-    Ok(summary)
+    Ok((summary, sink.timing))
 }
 
 /// hil-sim paced in real time on its own thread, on an endpoint of a real-time in-memory bus.
@@ -405,15 +432,17 @@ fn refused_message(report: &crate::harness::rt::RtReport) -> String {
 /// ([`crate::harness::rt::apply`]; each refusal is a warning on stderr saying how to grant it,
 /// or, with `policy.require`, a set-up error before the gateway runs). Its events, and the
 /// frames and calls it traces (`realtime::run_traced`, for `/can/frames` and
-/// `/gateway/calls`), stream to `sink` on this thread. Returns what the set-up was granted.
+/// `/gateway/calls`), stream to `sink` on this thread. `clock` is the bus's clock. Returns
+/// what the set-up was granted and the loop's counters.
 pub(crate) fn run_rt<B: Bus + Send>(
     gw: &mut Gateway<ControlLaw>,
     bus: &mut B,
+    clock: MonotonicClock,
     stop: &Arc<AtomicBool>,
     sink: &mut RunSink,
     extra: &mut dyn lockstep::Observer,
     policy: &RtPolicy,
-) -> Result<crate::harness::rt::RtReport, RunError> {
+) -> Result<(crate::harness::rt::RtReport, timing::RtCounterValues), RunError> {
     let (mut tx, mut rx) = rtrb::RingBuffer::new(1 << 14);
     // About 10 frames and calls per 2 ms cycle: 1 << 16 items is 13 s of slack.
     let (mut trace, mut trace_rx) = realtime::TraceProducer::new(1 << 16);
@@ -432,7 +461,8 @@ pub(crate) fn run_rt<B: Bus + Send>(
                 let r = if refused {
                     Ok(None)
                 } else {
-                    realtime::run_traced(gw, bus, stop, &mut tx, &counters, &mut trace).map(Some)
+                    realtime::run_traced(gw, bus, clock, stop, &mut tx, &counters, &mut trace)
+                        .map(Some)
                 };
                 done.store(true, Ordering::Release);
                 r
@@ -464,8 +494,8 @@ pub(crate) fn run_rt<B: Bus + Send>(
                 }
             }
             while let Ok(ev) = rx.pop() {
-                sink.event(&ev, None);
-                extra.event(&ev, None);
+                sink.rt_event(&ev);
+                extra.event(&ev.event, None);
             }
             if finished {
                 break;
@@ -486,9 +516,10 @@ pub(crate) fn run_rt<B: Bus + Send>(
         sink.trace_gap(bus.now(), trace.dropped());
     }
     result?;
-    granted
+    let report = granted
         .into_inner()
-        .ok_or_else(|| RunError::Setup("the real-time thread ended before its set-up".into()))
+        .ok_or_else(|| RunError::Setup("the real-time thread ended before its set-up".into()))?;
+    Ok((report, timing::RtCounterValues::from(&counters)))
 }
 
 /// The run's sink first, then the caller's observer.
@@ -570,6 +601,7 @@ pub(crate) fn summarize(
         log_records: log.as_ref().map(|l| l.records),
         log_dropped: log.as_ref().map(|l| l.dropped),
         realtime: None,
+        timing: None,
         run_folder: plan.folder.display().to_string(),
     }
 }
@@ -626,6 +658,9 @@ pub fn render(s: &Summary) -> String {
     if let Some(r) = &s.realtime {
         out += &r.render_line();
         out += "\n";
+    }
+    if let Some(t) = &s.timing {
+        out += &timing::render(t);
     }
     out += &format!("run folder: {}\n", s.run_folder);
     out

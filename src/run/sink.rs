@@ -9,7 +9,9 @@ use runlog::{
 };
 
 use super::summary::SummaryBuilder;
+use super::timing::TimingBuilder;
 use crate::gateway::{CycleRecord, GatewayEvent, Outcome};
+use crate::harness::realtime::{LoopTiming, RtEvent};
 
 /// Event code of "the real-time trace queue dropped items": the log misses frames or calls,
 /// so the run cannot be replayed exactly (docs/mcap.md).
@@ -20,6 +22,8 @@ pub const TRACE_GAP_CODE: u16 = 30;
 pub struct RunSink {
     log: Option<LogProducer>,
     pub summary: SummaryBuilder,
+    /// The real-time loop's timing of each cycle (paced runs; empty in lockstep).
+    pub timing: TimingBuilder,
     pub outcome: Option<Outcome>,
     quiet: bool,
     /// Frame records offered to the log so far (`frames_before` of the next call).
@@ -28,6 +32,8 @@ pub struct RunSink {
     wait_when_full: bool,
     /// Frame counter of the last vision sample logged on `/pose/measured`.
     last_vision_frame: Option<u16>,
+    /// The loop's timing of the cycle record being handled ([`RunSink::rt_event`]).
+    timing_of_cycle: Option<LoopTiming>,
 }
 
 fn us(t: Instant) -> u64 {
@@ -39,11 +45,13 @@ impl RunSink {
         RunSink {
             log,
             summary,
+            timing: TimingBuilder::default(),
             outcome: None,
             quiet,
             frames: 0,
             wait_when_full: false,
             last_vision_frame: None,
+            timing_of_cycle: None,
         }
     }
 
@@ -88,6 +96,13 @@ impl RunSink {
         self.text(at, Level::Error, TRACE_GAP_CODE, &text);
     }
 
+    /// An event from the real-time loop: the gateway's, with the loop's timing of the cycle.
+    pub fn rt_event(&mut self, ev: &RtEvent) {
+        self.timing_of_cycle = ev.timing;
+        self.event(&ev.event, None);
+        self.timing_of_cycle = None;
+    }
+
     /// A gateway event; `truth` is the simulated pose at this instant, if known.
     pub fn event(&mut self, ev: &GatewayEvent, truth: Option<[f64; 3]>) {
         match ev {
@@ -129,18 +144,20 @@ impl RunSink {
     fn cycle(&mut self, c: &CycleRecord, truth: Option<[f64; 3]>) {
         self.summary.add(c, truth);
         let t = us(c.sync_at);
-        let compute_ns = c
-            .computed_at
-            .saturating_duration_since(c.sync_at)
-            .as_micros()
-            * 1000;
+        // Measured only by the real-time loop: null in lockstep (docs/realtime.md).
+        let timing = self.timing_of_cycle;
+        if let Some(lt) = &timing {
+            self.timing.add(lt);
+        }
         self.push(Record::Cycle(CycleTiming {
             t_us: t,
             cycle: c.sync,
-            wake_latency_ns: 0,
-            compute_ns,
-            sync_to_tx_ns: compute_ns,
-            overrun: c.missed != 0,
+            wake_latency_ns: timing.and_then(|t| t.sync_wake_ns),
+            compute_wake_latency_ns: timing.and_then(|t| t.compute_wake_ns),
+            compute_ns: timing.and_then(|t| t.compute_ns),
+            sync_to_tx_ns: timing.and_then(|t| t.sync_to_last_rpdo_ns),
+            overrun: timing.map(|t| t.overrun),
+            missed_tpdos: c.missed,
             queue_dropped: 0,
         }));
         let Some(_) = c.motion_cycle else { return };

@@ -29,10 +29,12 @@
 //! producer.push(Record::Cycle(CycleTiming {
 //!     t_us: 2000,
 //!     cycle: 1,
-//!     wake_latency_ns: 3100,
-//!     compute_ns: 41_000,
-//!     sync_to_tx_ns: 95_000,
-//!     overrun: false,
+//!     wake_latency_ns: Some(3100),
+//!     compute_wake_latency_ns: Some(2900),
+//!     compute_ns: Some(41_000),
+//!     sync_to_tx_ns: Some(95_000),
+//!     overrun: Some(false),
+//!     missed_tpdos: 0,
 //!     queue_dropped: 0,
 //! }));
 //! // After the RT thread stopped:

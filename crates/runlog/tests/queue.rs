@@ -11,10 +11,12 @@ fn cycle(k: u64) -> Record {
     Record::Cycle(CycleTiming {
         t_us: 2000 * k,
         cycle: k,
-        wake_latency_ns: 0,
-        compute_ns: 0,
-        sync_to_tx_ns: 0,
-        overrun: false,
+        wake_latency_ns: None,
+        compute_wake_latency_ns: None,
+        compute_ns: None,
+        sync_to_tx_ns: None,
+        overrun: None,
+        missed_tpdos: 0,
         queue_dropped: u64::MAX, // replaced by push
     })
 }

@@ -79,10 +79,16 @@ pub fn cycle_records(k: u64) -> Vec<Record> {
     v.push(Record::Cycle(CycleTiming {
         t_us: t,
         cycle: k,
-        wake_latency_ns: (k % 7) as i64 * 1000 - 3000,
-        compute_ns: 40_000 + k % 100,
-        sync_to_tx_ns: 90_000,
-        overrun: k.is_multiple_of(97),
+        wake_latency_ns: Some((k % 7) as i64 * 1000 - 3000),
+        compute_wake_latency_ns: if k.is_multiple_of(2) {
+            Some(2000)
+        } else {
+            None
+        },
+        compute_ns: Some(40_000 + k % 100),
+        sync_to_tx_ns: Some(90_000),
+        overrun: Some(k.is_multiple_of(97)),
+        missed_tpdos: (k % 16) as u8,
         queue_dropped: 12345, // replaced by push
     }));
     if k.is_multiple_of(50) {
