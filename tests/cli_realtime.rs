@@ -119,9 +119,38 @@ fn a_refused_cpu_warns_how_to_grant_it_and_require_rt_refuses_to_run() {
     assert_eq!(rt["priority"]["asked"], 80, "{v}");
     assert_eq!(rt["priority"]["status"], "granted", "{v}");
     assert_eq!(rt["mlockall"]["status"], "granted", "{v}");
+    assert_eq!(v["simulator_realtime"]["priority"]["asked"], 70, "{v}");
+    // The loop's timing: percentiles of what it measured, with the histograms.
+    let t = &v["timing"];
+    assert!(t["cycles"].as_u64().unwrap() > 0, "{v}");
+    for figure in ["wake_latency_us", "compute_us", "sync_to_last_rpdo_us"] {
+        let f = &t[figure];
+        let q = |k: &str| f[k].as_f64().unwrap_or_else(|| panic!("{figure}.{k}: {v}"));
+        assert!(
+            q("p50") <= q("p99") && q("p99") <= q("p999") && q("p999") <= q("max"),
+            "{figure}: {f}"
+        );
+        let counted: u64 = f["histogram"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|b| b[1].as_u64().unwrap())
+            .sum();
+        assert_eq!(counted, f["samples"].as_u64().unwrap(), "{figure}: {f}");
+    }
+    assert!(
+        t["sync_to_last_rpdo_source"]
+            .as_str()
+            .unwrap()
+            .contains("send calls")
+    );
     let txt = std::fs::read_to_string(out.join("lenient/summary.txt")).unwrap();
     assert!(
         txt.contains("real time: SCHED_FIFO 80 granted, CPU 1000 REFUSED (EINVAL"),
+        "{txt}"
+    );
+    assert!(
+        txt.contains("wake-up latency histogram (us: cycles)"),
         "{txt}"
     );
     let _ = std::fs::remove_dir_all(&out);
@@ -144,5 +173,6 @@ fn a_lockstep_run_has_no_realtime_report() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(v["realtime"].is_null(), "{v}");
+    assert!(v["timing"].is_null(), "lockstep measures no timing: {v}");
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -404,3 +404,41 @@ fn speed_and_following_error_limits_quick_stop_every_drive() {
         drives_safe(&sim);
     }
 }
+
+/// A boot-up stamped before the gateway's NMT reset communication (queued since the node's
+/// power-on, as on a paced run whose simulator started first) is not the answer to the reset:
+/// the node counts as present only by the boot-up after it, and a heartbeat alone does not
+/// make it present, so the reset's boot-up is never taken for a reboot during configuration.
+#[test]
+fn a_boot_up_from_before_the_reset_does_not_count() {
+    use canopen::{CanId, Frame};
+    let config = kit::config();
+    let mut gw = kit::gateway(&config, Hold::default());
+    let t = |ms: u64| Instant::from_millis(ms);
+    gw.handle_timeout(t(10));
+    let boot_up = |node: u16| Frame::from_array(CanId::std(0x700 + node), [0x00]);
+    let heartbeat = |node: u16| Frame::from_array(CanId::std(0x700 + node), [0x7F]);
+    gw.handle_frame(t(2), &boot_up(1));
+    gw.handle_frame(t(12), &heartbeat(2));
+    let mut seen = vec![];
+    while let Some(ev) = gw.poll_event() {
+        if let GatewayEvent::NodeSeen { node, .. } = ev {
+            seen.push(node.get());
+        }
+    }
+    assert!(seen.is_empty(), "neither counts: {seen:?}");
+    for node in [1, 2] {
+        gw.handle_frame(t(13), &boot_up(node));
+    }
+    while let Some(ev) = gw.poll_event() {
+        if let GatewayEvent::NodeSeen { node, .. } = ev {
+            seen.push(node.get());
+        }
+    }
+    assert_eq!(seen, [1, 2], "the boot-ups after the reset count");
+    assert_eq!(
+        gw.phase(),
+        Phase::Boot,
+        "nodes 3, 4 and the vision node are still missing"
+    );
+}

@@ -8,9 +8,9 @@
 //! - [`Primitive::Nanosleep`]: `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`
 //!   ([`crate::harness::rt::AbsoluteSleep`]), cyclictest's own;
 //! - [`Primitive::Ppoll`]: `ppoll(2)` on no descriptor with the timeout recomputed from the
-//!   absolute deadline before each call: the way the gateway's loop waits on SocketCAN
-//!   (`crate::harness::realtime`), a relative sleep rounded by the kernel's timer slack
-//!   (none at SCHED_FIFO).
+//!   absolute deadline before each call: the way the gateway's loop waits on SocketCAN before
+//!   SYNC runs (`crate::harness::realtime`; while SYNC runs it uses the absolute sleep), a
+//!   relative sleep rounded by the kernel's timer slack (none at SCHED_FIFO).
 
 use std::time::{Duration, Instant};
 

@@ -50,8 +50,8 @@ pub(crate) enum BenchCmd {
         /// Pin the thread to this CPU (default: `[realtime] cpu`).
         #[arg(long, value_name = "C")]
         cpu: Option<usize>,
-        /// The sleep: nanosleep (clock_nanosleep TIMER_ABSTIME) or ppoll (the gateway loop's
-        /// bus wait, timeout recomputed from the absolute deadline).
+        /// The sleep: nanosleep (clock_nanosleep TIMER_ABSTIME, the gateway loop's sleep while
+        /// SYNC runs) or ppoll (its bus wait before, timeout recomputed from the deadline).
         #[arg(long, default_value = "nanosleep", value_name = "nanosleep|ppoll")]
         primitive: String,
         /// Print the report as one JSON object.

@@ -13,8 +13,9 @@
 //!
 //! # Phases
 //!
-//! 1. **Boot**: NMT reset communication to all, then wait for a boot-up or heartbeat of every
-//!    configured node (`canopen.boot_timeout_ms`; the fault names the missing nodes).
+//! 1. **Boot**: NMT reset communication to all, then wait for the boot-up (stamped after the
+//!    reset) of every configured node (`canopen.boot_timeout_ms`; the fault names the missing
+//!    nodes).
 //! 2. **Configure**: per node, by SDO: identity (0x1000 profile, 0x1018 vendor and product)
 //!    against the configuration, the PDO mappings by the CiA 301 procedure, the mode (CSV for
 //!    chains 1-3, CST for chain 4), the interpolation period, the rated torque, heartbeats both
@@ -94,6 +95,9 @@ pub struct Gateway<L: CycleLaw> {
     hb_tx: HeartbeatProducer,
     emcy: EmcyConsumer,
     started: bool,
+    /// When the NMT reset communication went out (`settings.reset_at_start`): a node counts as
+    /// present only by a boot-up stamped after it (docs/canopen.md, start-up).
+    reset_at: Option<Instant>,
     next_sync: Option<Instant>,
     open: Option<OpenCycle>,
     sync_count: u64,

@@ -136,7 +136,11 @@ impl<L: CycleLaw> Gateway<L> {
             match ev {
                 NmtMasterEvent::BootUp { node, .. } | NmtMasterEvent::Rebooted { node } => {
                     if matches!(self.phase, Phase::Boot) {
-                        self.mark_present(now, node);
+                        // A boot-up from before the reset (queued since power-on) is not the
+                        // answer to it: the node boots up again after the reset.
+                        if self.reset_at.is_none_or(|t| now >= t) {
+                            self.mark_present(now, node);
+                        }
                     } else if self.phase != Phase::Done {
                         self.mark_lost(node);
                         self.fault(now, GatewayFault::NodeRebooted { node: node.get() });
@@ -147,7 +151,13 @@ impl<L: CycleLaw> Gateway<L> {
         }
         while let Some(ev) = self.hb.poll_event() {
             match ev {
-                HeartbeatEvent::Started { node, .. } => self.mark_present(now, node),
+                // After a reset communication only the boot-up says the node has reset: a
+                // heartbeat may have left it before the reset arrived.
+                HeartbeatEvent::Started { node, .. } => {
+                    if self.reset_at.is_none() {
+                        self.mark_present(now, node);
+                    }
+                }
                 HeartbeatEvent::TimedOut { node, timeout, .. } => {
                     if !matches!(self.phase, Phase::Boot | Phase::Configure | Phase::Done) {
                         self.mark_lost(node);

@@ -105,6 +105,7 @@ impl<L: CycleLaw> Gateway<L> {
             hb_tx,
             emcy: EmcyConsumer::default(),
             started: false,
+            reset_at: None,
             next_sync: None,
             open: None,
             sync_count: 0,
@@ -129,6 +130,7 @@ impl<L: CycleLaw> Gateway<L> {
         self.hb_tx.set_state(NmtState::Operational);
         if self.settings.reset_at_start {
             let _ = self.nmt.reset_communication(Target::All);
+            self.reset_at = Some(now);
         }
         for n in &self.nodes {
             let _ = self.hb.expect_boot(now, n.id, self.settings.boot_timeout);

@@ -14,7 +14,8 @@
 //!
 //! [`AbsoluteSleep`] sleeps to absolute `CLOCK_MONOTONIC` deadlines with
 //! `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`, on the same clock (and epoch) as
-//! [`canbus::MonotonicClock`]; `hilgate bench latency` measures it and the loop's bus wait.
+//! [`canbus::MonotonicClock`]: the real-time loop's sleep while SYNC runs;
+//! `hilgate bench latency` measures it and the loop's bus wait before SYNC runs.
 
 use std::time::Duration as StdDuration;
 
@@ -54,6 +55,20 @@ impl From<&RealtimeConfig> for RtRequest {
 }
 
 impl RtRequest {
+    /// What the in-process simulator's thread asks for (`[realtime] simulator_priority`,
+    /// `simulator_cpu`): its scheduling and placement only (mlockall is the process's, and
+    /// the gateway's thread asks for it).
+    #[must_use]
+    pub fn simulator(c: &RealtimeConfig) -> Self {
+        Self {
+            priority: c.simulator_priority,
+            cpu: c.simulator_cpu,
+            mlockall: false,
+            prefault_stack_kib: 0,
+            prefault_heap_kib: 0,
+        }
+    }
+
     /// The stack the thread needs for the prefault plus its own work (bytes): std's default
     /// 2 MiB, or the prefault and 1 MiB more.
     #[must_use]

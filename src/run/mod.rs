@@ -106,6 +106,8 @@ pub struct Summary {
     /// What the real-time thread asked for and was granted (paced runs; null in lockstep,
     /// which has no real-time thread).
     pub realtime: Option<crate::harness::rt::RtReport>,
+    /// The same for the in-process simulator's thread (paced in-process runs only).
+    pub simulator_realtime: Option<crate::harness::rt::RtReport>,
     /// The cycle timing the real-time loop measured (paced runs; null in lockstep, where
     /// nothing keeps time): docs/realtime.md.
     pub timing: Option<timing::TimingSummary>,
@@ -292,6 +294,7 @@ fn execute_inner(
         sink = sink.wait_when_full();
     }
     let mut realtime_report = None;
+    let mut simulator_report = None;
     match (&plan.target, plan.pacing) {
         (Target::InProcess, Pacing::Lockstep) => {
             let mut sim = hil_sim::sim::Simulator::new(&plan.config, Instant::ZERO)
@@ -321,7 +324,7 @@ fn execute_inner(
                 extra,
                 &rt_policy(plan),
             );
-            sim.stop();
+            simulator_report = sim.stop();
             realtime_report = Some(result?);
         }
         (Target::Bus(iface), _) => {
@@ -366,6 +369,7 @@ fn execute_inner(
         log_stats,
         calibration,
     );
+    summary.simulator_realtime = simulator_report;
     if let Some((report, counters)) = realtime_report {
         summary.realtime = Some(report);
         summary.timing = Some(sink.timing.summary(&counters, gw.stats().skipped_syncs));
@@ -376,10 +380,12 @@ fn execute_inner(
     Ok((summary, sink.timing))
 }
 
-/// hil-sim paced in real time on its own thread, on an endpoint of a real-time in-memory bus.
+/// hil-sim paced in real time on its own thread, on an endpoint of a real-time in-memory bus,
+/// set up by `[realtime] simulator_priority` / `simulator_cpu` (what was refused is a
+/// warning on stderr, as for the gateway's thread).
 pub(crate) struct SimThread {
     stop: Arc<AtomicBool>,
-    thread: std::thread::JoinHandle<()>,
+    thread: std::thread::JoinHandle<crate::harness::rt::RtReport>,
 }
 
 impl SimThread {
@@ -387,21 +393,27 @@ impl SimThread {
     pub(crate) fn start(config: &Config, bus: canbus::MemoryEndpoint) -> Result<Self, RunError> {
         let mut sim = hil_sim::sim::Simulator::new(config, bus.now())
             .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
+        let request = crate::harness::rt::RtRequest::simulator(&config.realtime);
         let stop = Arc::new(AtomicBool::new(false));
         let flag = Arc::clone(&stop);
         let thread = std::thread::Builder::new()
             .name("hil-sim".into())
             .spawn(move || {
+                let report = crate::harness::rt::apply(&request);
+                for w in report.warnings() {
+                    eprintln!("hilgate run: warning: simulator thread: {w}");
+                }
                 let _ = sim.run_realtime(bus, &flag);
+                report
             })
             .map_err(|e| RunError::Setup(format!("cannot start the simulator thread: {e}")))?;
         Ok(Self { stop, thread })
     }
 
-    /// Stops the simulator and waits for its thread.
-    pub(crate) fn stop(self) {
+    /// Stops the simulator and waits for its thread; what its set-up was granted.
+    pub(crate) fn stop(self) -> Option<crate::harness::rt::RtReport> {
         self.stop.store(true, Ordering::Relaxed);
-        let _ = self.thread.join();
+        self.thread.join().ok()
     }
 }
 
@@ -601,6 +613,7 @@ pub(crate) fn summarize(
         log_records: log.as_ref().map(|l| l.records),
         log_dropped: log.as_ref().map(|l| l.dropped),
         realtime: None,
+        simulator_realtime: None,
         timing: None,
         run_folder: plan.folder.display().to_string(),
     }
@@ -658,6 +671,9 @@ pub fn render(s: &Summary) -> String {
     if let Some(r) = &s.realtime {
         out += &r.render_line();
         out += "\n";
+    }
+    if let Some(r) = &s.simulator_realtime {
+        out += &format!("simulator thread: {}\n", r.render_line());
     }
     if let Some(t) = &s.timing {
         out += &timing::render(t);

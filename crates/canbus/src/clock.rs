@@ -5,9 +5,9 @@
 //!
 //! - [`MonotonicClock`]: `CLOCK_MONOTONIC` (Rust's [`std::time::Instant`] on Linux) measured
 //!   from an epoch captured once, normally at gateway start. The real-time thread's deadlines
-//!   are on the same clock (it waits in the bus's receive call with a timeout recomputed from
-//!   the absolute deadline each pass; `hilgate bench latency` also measures an absolute
-//!   `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)` on it), so share one `MonotonicClock`
+//!   are on the same clock (while SYNC runs it sleeps to them with
+//!   `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`; before, it waits in the bus's receive
+//!   call with a timeout recomputed from the absolute deadline), so share one `MonotonicClock`
 //!   (it is `Copy`) between the RT thread and every bus it drives; use
 //!   [`MonotonicClock::to_std`] to turn a core deadline back into a `std` instant.
 //! - [`VirtualClock`]: a counter the caller sets, for lockstep simulation and replay. It is

@@ -32,6 +32,16 @@ pub struct RealtimeConfig {
     /// Heap allocated, touched and freed before the loop (KiB); 0: none.
     #[serde(default = "default_prefault_heap_kib")]
     pub prefault_heap_kib: u32,
+    /// The in-process simulator's thread on a paced in-process run (`hilgate run
+    /// --realtime`): SCHED_FIFO priority 1..=99 below the gateway's, 0: SCHED_OTHER. It
+    /// answers every SYNC within the cycle, so it must not wait behind ordinary threads (the
+    /// log writer, a build); it sleeps between frames, so the gateway's thread still preempts
+    /// it. Ignored with `--bus` (no simulator in the process).
+    #[serde(default = "default_simulator_priority")]
+    pub simulator_priority: u8,
+    /// Pin the simulator's thread to this CPU; absent: not pinned.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub simulator_cpu: Option<usize>,
 }
 
 fn default_priority() -> u8 {
@@ -39,6 +49,9 @@ fn default_priority() -> u8 {
 }
 fn default_mlockall() -> bool {
     true
+}
+fn default_simulator_priority() -> u8 {
+    70
 }
 fn default_prefault_stack_kib() -> u32 {
     512
@@ -56,6 +69,8 @@ impl Default for RealtimeConfig {
             mlockall: default_mlockall(),
             prefault_stack_kib: default_prefault_stack_kib(),
             prefault_heap_kib: default_prefault_heap_kib(),
+            simulator_priority: default_simulator_priority(),
+            simulator_cpu: None,
         }
     }
 }
@@ -72,6 +87,29 @@ pub(crate) fn check_realtime(c: &mut Checker, r: &RealtimeConfig) {
     }
     if let Some(cpu) = r.cpu {
         c.int_range("realtime.cpu", cpu as u64, 0, MAX_CPU as u64);
+    }
+    if r.simulator_priority > 99 {
+        c.push(
+            "realtime.simulator_priority",
+            format!(
+                "{} is outside the allowed range 0 ..= 99 (1..=99: SCHED_FIFO, 0: SCHED_OTHER)",
+                r.simulator_priority
+            ),
+        );
+    } else if r.priority > 0 && r.simulator_priority >= r.priority {
+        c.push(
+            "realtime.simulator_priority",
+            format!(
+                "{} is not below realtime.priority {}: the gateway's thread must preempt the \
+                 simulator's (set it lower, e.g. {})",
+                r.simulator_priority,
+                r.priority,
+                r.priority.saturating_sub(10).max(1)
+            ),
+        );
+    }
+    if let Some(cpu) = r.simulator_cpu {
+        c.int_range("realtime.simulator_cpu", cpu as u64, 0, MAX_CPU as u64);
     }
     c.int_range(
         "realtime.prefault_stack_kib",
@@ -128,6 +166,25 @@ mod tests {
                 "realtime.prefault_heap_kib: 40000 is outside the allowed range 0 ..= 32768",
             ]
         );
+    }
+
+    #[test]
+    fn the_simulator_runs_below_the_gateway() {
+        let e = from_toml_str(
+            &with_realtime("priority = 80\nsimulator_priority = 80"),
+            "test",
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("realtime.simulator_priority: 80 is not below"),
+            "{e}"
+        );
+        let c = from_toml_str(
+            &with_realtime("priority = 0\nsimulator_priority = 0"),
+            "test",
+        );
+        assert!(c.is_ok(), "both SCHED_OTHER is allowed");
     }
 
     #[test]
