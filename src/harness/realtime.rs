@@ -353,8 +353,9 @@ fn transmit<L: CycleLaw, B: Bus>(
         let at = *traced_at.get_or_insert_with(|| bus.now());
         trace.frame(at, Direction::Tx, &f);
         if f.id() == CanId::std(canopen::node::cob::SYNC) {
-            // The SYNC counts from its send call; the last frame to the return of its call.
-            sent.sync = Some(std::time::Instant::now());
+            // The SYNC counts from its send call (the first, if one goes to each of several
+            // buses); the last frame to the return of its call.
+            sent.sync.get_or_insert_with(std::time::Instant::now);
         }
         if bus.send(&f).is_err() {
             // The gateway's own limits (missed TPDOs, heartbeats) react to a dead bus; the
