@@ -12,6 +12,7 @@
 
 mod sink;
 pub mod summary;
+pub mod timing;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -106,6 +107,11 @@ pub struct Summary {
     /// What the real-time thread asked for and was granted (paced runs; null in lockstep,
     /// which has no real-time thread).
     pub realtime: Option<crate::harness::rt::RtReport>,
+    /// The same for the in-process simulator's thread (paced in-process runs only).
+    pub simulator_realtime: Option<crate::harness::rt::RtReport>,
+    /// The cycle timing the real-time loop measured (paced runs; null in lockstep, where
+    /// nothing keeps time): docs/realtime.md.
+    pub timing: Option<timing::TimingSummary>,
     pub run_folder: String,
 }
 
@@ -255,6 +261,23 @@ pub fn execute_observed(
     stop: Arc<AtomicBool>,
     extra: &mut dyn lockstep::Observer,
 ) -> Result<Summary, RunError> {
+    execute_inner(plan, stop, extra).map(|(summary, _)| summary)
+}
+
+/// [`execute`], with the real-time loop's timing of every cycle (for `hilgate bench logging`,
+/// which pools them over runs; empty in lockstep).
+pub fn execute_timed(
+    plan: &RunPlan,
+    stop: Arc<AtomicBool>,
+) -> Result<(Summary, timing::TimingBuilder), RunError> {
+    execute_inner(plan, stop, &mut lockstep::Ignore)
+}
+
+fn execute_inner(
+    plan: &RunPlan,
+    stop: Arc<AtomicBool>,
+    extra: &mut dyn lockstep::Observer,
+) -> Result<(Summary, timing::TimingBuilder), RunError> {
     std::fs::create_dir_all(&plan.folder).map_err(|source| RunError::Folder {
         path: plan.folder.clone(),
         source,
@@ -272,6 +295,7 @@ pub fn execute_observed(
         sink = sink.wait_when_full();
     }
     let mut realtime_report = None;
+    let mut simulator_report = None;
     match (&plan.target, plan.pacing) {
         (Target::InProcess, Pacing::Lockstep) => {
             let mut sim = hil_sim::sim::Simulator::new(&plan.config, Instant::ZERO)
@@ -293,7 +317,8 @@ pub fn execute_observed(
             // Several buses: a hub segment per bus, each side a BusSet (docs/realtime.md).
             let routes = hil_sim::sim::bus_routes(&plan.config)
                 .map_err(|e| RunError::Setup(format!("canopen.bus: {e}")))?;
-            let hub = MemoryBus::realtime(MonotonicClock::new());
+            let clock = MonotonicClock::new();
+            let hub = MemoryBus::realtime(clock);
             let segments = u32::MAX >> (32 - routes.bus_count());
             let side = || {
                 let ep = hub.endpoint_on_segments(segments, vec![canbus::Filter::ALL], false);
@@ -305,12 +330,13 @@ pub fn execute_observed(
             let result = run_rt(
                 &mut gw,
                 &mut gw_bus,
+                clock,
                 &stop,
                 &mut sink,
                 extra,
                 &rt_policy(plan),
             );
-            sim.stop();
+            simulator_report = sim.stop();
             warn_sync_skew(&plan.config, gw_bus.sync_skew());
             realtime_report = Some(result?);
         }
@@ -323,12 +349,13 @@ pub fn execute_observed(
             let result = run_rt(
                 &mut gw,
                 &mut gw_bus,
+                clock,
                 &stop,
                 &mut sink,
                 extra,
                 &rt_policy(plan),
             );
-            sim.stop();
+            simulator_report = sim.stop();
             realtime_report = Some(result?);
         }
         (Target::Bus(ifaces), _) if ifaces.contains(',') => {
@@ -354,6 +381,7 @@ pub fn execute_observed(
             realtime_report = Some(run_rt(
                 &mut gw,
                 &mut bus,
+                clock,
                 &stop,
                 &mut sink,
                 extra,
@@ -370,9 +398,11 @@ pub fn execute_observed(
                     "cannot open CAN interface `{iface}`: {e} (check `ip link show {iface}`)"
                 ))
             })?;
+            let clock = bus.clock();
             realtime_report = Some(run_rt(
                 &mut gw,
                 &mut bus,
+                clock,
                 &stop,
                 &mut sink,
                 extra,
@@ -401,17 +431,23 @@ pub fn execute_observed(
         log_stats,
         calibration,
     );
-    summary.realtime = realtime_report;
+    summary.simulator_realtime = simulator_report;
+    if let Some((report, counters)) = realtime_report {
+        summary.realtime = Some(report);
+        summary.timing = Some(sink.timing.summary(&counters, gw.stats().skipped_syncs));
+    }
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     write(&plan.folder.join("summary.json"), &json)?;
     write(&plan.folder.join("summary.txt"), &render(&summary))?;
-    Ok(summary)
+    Ok((summary, sink.timing))
 }
 
-/// hil-sim paced in real time on its own thread, on an endpoint of a real-time in-memory bus.
+/// hil-sim paced in real time on its own thread, on an endpoint of a real-time in-memory bus,
+/// set up by `[realtime] simulator_priority` / `simulator_cpu` (what was refused is a
+/// warning on stderr, as for the gateway's thread).
 pub(crate) struct SimThread {
     stop: Arc<AtomicBool>,
-    thread: std::thread::JoinHandle<()>,
+    thread: std::thread::JoinHandle<crate::harness::rt::RtReport>,
 }
 
 /// A warning on stderr when SYNC broadcasts of a multi-bus run went out further apart than
@@ -434,21 +470,27 @@ impl SimThread {
     pub(crate) fn start(config: &Config, bus: impl Bus + Send + 'static) -> Result<Self, RunError> {
         let mut sim = hil_sim::sim::Simulator::new(config, bus.now())
             .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
+        let request = crate::harness::rt::RtRequest::simulator(&config.realtime);
         let stop = Arc::new(AtomicBool::new(false));
         let flag = Arc::clone(&stop);
         let thread = std::thread::Builder::new()
             .name("hil-sim".into())
             .spawn(move || {
+                let report = crate::harness::rt::apply(&request);
+                for w in report.warnings() {
+                    eprintln!("hilgate run: warning: simulator thread: {w}");
+                }
                 let _ = sim.run_realtime(bus, &flag);
+                report
             })
             .map_err(|e| RunError::Setup(format!("cannot start the simulator thread: {e}")))?;
         Ok(Self { stop, thread })
     }
 
-    /// Stops the simulator and waits for its thread.
-    pub(crate) fn stop(self) {
+    /// Stops the simulator and waits for its thread; what its set-up was granted.
+    pub(crate) fn stop(self) -> Option<crate::harness::rt::RtReport> {
         self.stop.store(true, Ordering::Relaxed);
-        let _ = self.thread.join();
+        self.thread.join().ok()
     }
 }
 
@@ -479,15 +521,17 @@ fn refused_message(report: &crate::harness::rt::RtReport) -> String {
 /// ([`crate::harness::rt::apply`]; each refusal is a warning on stderr saying how to grant it,
 /// or, with `policy.require`, a set-up error before the gateway runs). Its events, and the
 /// frames and calls it traces (`realtime::run_traced`, for `/can/frames` and
-/// `/gateway/calls`), stream to `sink` on this thread. Returns what the set-up was granted.
+/// `/gateway/calls`), stream to `sink` on this thread. `clock` is the bus's clock. Returns
+/// what the set-up was granted and the loop's counters.
 pub(crate) fn run_rt<B: Bus + Send>(
     gw: &mut Gateway<ControlLaw>,
     bus: &mut B,
+    clock: MonotonicClock,
     stop: &Arc<AtomicBool>,
     sink: &mut RunSink,
     extra: &mut dyn lockstep::Observer,
     policy: &RtPolicy,
-) -> Result<crate::harness::rt::RtReport, RunError> {
+) -> Result<(crate::harness::rt::RtReport, timing::RtCounterValues), RunError> {
     let (mut tx, mut rx) = rtrb::RingBuffer::new(1 << 14);
     // About 10 frames and calls per 2 ms cycle: 1 << 16 items is 13 s of slack.
     let (mut trace, mut trace_rx) = realtime::TraceProducer::new(1 << 16);
@@ -506,7 +550,8 @@ pub(crate) fn run_rt<B: Bus + Send>(
                 let r = if refused {
                     Ok(None)
                 } else {
-                    realtime::run_traced(gw, bus, stop, &mut tx, &counters, &mut trace).map(Some)
+                    realtime::run_traced(gw, bus, clock, stop, &mut tx, &counters, &mut trace)
+                        .map(Some)
                 };
                 done.store(true, Ordering::Release);
                 r
@@ -538,8 +583,8 @@ pub(crate) fn run_rt<B: Bus + Send>(
                 }
             }
             while let Ok(ev) = rx.pop() {
-                sink.event(&ev, None);
-                extra.event(&ev, None);
+                sink.rt_event(&ev);
+                extra.event(&ev.event, None);
             }
             if finished {
                 break;
@@ -560,9 +605,10 @@ pub(crate) fn run_rt<B: Bus + Send>(
         sink.trace_gap(bus.now(), trace.dropped());
     }
     result?;
-    granted
+    let report = granted
         .into_inner()
-        .ok_or_else(|| RunError::Setup("the real-time thread ended before its set-up".into()))
+        .ok_or_else(|| RunError::Setup("the real-time thread ended before its set-up".into()))?;
+    Ok((report, timing::RtCounterValues::from(&counters)))
 }
 
 /// The run's sink first, then the caller's observer.
@@ -653,6 +699,8 @@ pub(crate) fn summarize(
         log_records: log.as_ref().map(|l| l.records),
         log_dropped: log.as_ref().map(|l| l.dropped),
         realtime: None,
+        simulator_realtime: None,
+        timing: None,
         run_folder: plan.folder.display().to_string(),
     }
 }
@@ -709,6 +757,12 @@ pub fn render(s: &Summary) -> String {
     if let Some(r) = &s.realtime {
         out += &r.render_line();
         out += "\n";
+    }
+    if let Some(r) = &s.simulator_realtime {
+        out += &format!("simulator thread: {}\n", r.render_line());
+    }
+    if let Some(t) = &s.timing {
+        out += &timing::render(t);
     }
     out += &format!("run folder: {}\n", s.run_folder);
     out
