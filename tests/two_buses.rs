@@ -219,3 +219,32 @@ fn a_paced_run_over_two_in_memory_buses_logs_frames_of_both_and_replays_identica
     assert_eq!(v["comparison"]["identical"], true, "{v}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn bus_flags_that_do_not_fit_the_configured_buses_are_refused_before_any_bus_opens() {
+    let dir = scratch("two-buses", "flags");
+    std::fs::create_dir_all(&dir).unwrap();
+    let two = dir.join("two.toml");
+    std::fs::write(&two, two_buses(DEFAULT_TOML, "b")).unwrap();
+    let cases: [(&[&str], &str); 3] = [
+        (
+            &["run", "--bus"],
+            "the configuration has no [[canopen.bus]]",
+        ),
+        (
+            &["run", "--bus", "vcan0", "--bus", "vcan1"],
+            "--bus given 2 time(s): the configuration has 1 bus(es)",
+        ),
+        (
+            &["run", "--config", two.to_str().unwrap(), "--bus", "vcan0"],
+            "--bus given 1 time(s): the configuration has 2 bus(es)",
+        ),
+    ];
+    for (args, want) in cases {
+        let o = hilgate(args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
