@@ -39,6 +39,17 @@ fn a_paced_run_logs_its_frames_on_can_frames() {
             .find(|t| t.topic == topic)
             .map_or(0, |t| t.message_count)
     };
+    // What was granted and the timing are known only at the end: the `run_end` metadata.
+    let end = info
+        .metadata
+        .iter()
+        .find(|m| m.name == runlog::META_RUN_END)
+        .expect("a run_end metadata record");
+    let granted: serde_json::Value =
+        serde_json::from_str(&end.entries["realtime_granted"]).expect("JSON");
+    assert_eq!(granted, s["realtime"], "the summary's realtime report");
+    let timing: serde_json::Value = serde_json::from_str(&end.entries["timing"]).expect("JSON");
+    assert_eq!(timing, s["timing"], "the summary's timing");
     // Each cycle sends a SYNC and four RPDOs; start-up adds NMT, SDO and the boot-ups.
     let frames = count("/can/frames");
     assert!(

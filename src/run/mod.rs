@@ -348,11 +348,34 @@ fn execute_inner(
             )?);
         }
     }
+    let timing_summary = realtime_report
+        .as_ref()
+        .map(|(_, counters)| sink.timing.summary(counters, gw.stats().skipped_syncs));
     let mut log_stats = None;
     if let (Some(p), Some(w)) = (sink.take_log(), writer) {
         drop(p);
+        // What is known only now: what the real-time set-up was granted, the cycle timing.
+        let mut end = std::collections::BTreeMap::new();
+        if let Some((report, _)) = &realtime_report {
+            end.insert(
+                "realtime_granted".to_string(),
+                serde_json::to_string(report).unwrap_or_default(),
+            );
+        }
+        if let Some(r) = &simulator_report {
+            end.insert(
+                "simulator_realtime_granted".to_string(),
+                serde_json::to_string(r).unwrap_or_default(),
+            );
+        }
+        if let Some(t) = &timing_summary {
+            end.insert(
+                "timing".to_string(),
+                serde_json::to_string(t).unwrap_or_default(),
+            );
+        }
         log_stats = Some(
-            w.finish()
+            w.finish_with(end)
                 .map_err(|e| RunError::Log(format!("run.mcap: {e}")))?,
         );
     }
@@ -370,10 +393,8 @@ fn execute_inner(
         calibration,
     );
     summary.simulator_realtime = simulator_report;
-    if let Some((report, counters)) = realtime_report {
-        summary.realtime = Some(report);
-        summary.timing = Some(sink.timing.summary(&counters, gw.stats().skipped_syncs));
-    }
+    summary.realtime = realtime_report.map(|(report, _)| report);
+    summary.timing = timing_summary;
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     write(&plan.folder.join("summary.json"), &json)?;
     write(&plan.folder.join("summary.txt"), &render(&summary))?;

@@ -31,7 +31,7 @@ pub struct TopicInfo {
 /// One metadata record.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct MetadataInfo {
-    /// Its name (`config`, `run`, `run_stats` in hilgate logs).
+    /// Its name (`config`, `run`, `run_end`, `run_stats` in hilgate logs).
     pub name: String,
     /// Its key-value pairs.
     pub entries: BTreeMap<String, String>,

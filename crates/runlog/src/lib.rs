@@ -56,7 +56,7 @@ mod writer;
 
 pub use canopen::Direction;
 pub use info::{Info, MetadataInfo, TopicInfo, info};
-pub use metadata::{META_CONFIG, META_RUN, META_RUN_STATS, RunMetadata, TimeBase};
+pub use metadata::{META_CONFIG, META_RUN, META_RUN_END, META_RUN_STATS, RunMetadata, TimeBase};
 pub use read::{Contents, LoggedRecord, Message, RecordReader, read_messages};
 pub use record::{
     Call, CallRecord, ChainRecord, CycleTiming, DriveMode, EVENT_TEXT_CAPACITY, EventRecord,

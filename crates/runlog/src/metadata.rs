@@ -1,5 +1,5 @@
 //! What a run log says about its run: the MCAP metadata records `config`, `run` and, at the
-//! end, `run_stats`.
+//! end, `run_stats` and (when the caller gives it) `run_end`.
 
 use std::collections::BTreeMap;
 
@@ -9,6 +9,10 @@ pub const META_CONFIG: &str = "config";
 pub const META_RUN: &str = "run";
 /// Metadata record name: written by `finish`: records, messages, drops, duration.
 pub const META_RUN_STATS: &str = "run_stats";
+/// Metadata record name: what the caller knows only at the end of the run
+/// ([`crate::RunLogger::finish_with`]): in hilgate logs what the real-time set-up was granted
+/// (`realtime_granted`) and the measured cycle timing (`timing`), as JSON.
+pub const META_RUN_END: &str = "run_end";
 
 /// What the time stamps of a run mean. Every `t_us` (and so every MCAP log_time and
 /// publish_time, in ns) is in this base; it is recorded in the `run` metadata as `time_base`.

@@ -122,6 +122,8 @@ struct Shared {
     dropped: AtomicU64,
     /// Set by `finish`: drain both queues, write the summary, exit.
     stop: AtomicBool,
+    /// The `run_end` metadata `finish_with` hands the writer thread before stopping it.
+    end: std::sync::Mutex<Option<std::collections::BTreeMap<String, String>>>,
 }
 
 /// The real-time side: owns the producer end of the wait-free ring buffer.
@@ -276,6 +278,7 @@ impl RunLogger {
         let shared = Arc::new(Shared {
             dropped: AtomicU64::new(0),
             stop: AtomicBool::new(false),
+            end: std::sync::Mutex::new(None),
         });
         let worker = Worker {
             mcap,
@@ -336,6 +339,18 @@ impl RunLogger {
     /// Records pushed after this call starts may or may not be written: stop the real-time
     /// thread first.
     pub fn finish(mut self) -> Result<RunStats, LogError> {
+        self.stop()
+    }
+
+    /// [`finish`](Self::finish), writing `end` as the `run_end` metadata record first (what
+    /// is known only once the run is over; an empty map writes no record).
+    pub fn finish_with(
+        mut self,
+        end: std::collections::BTreeMap<String, String>,
+    ) -> Result<RunStats, LogError> {
+        if !end.is_empty() {
+            *self.shared.end.lock().unwrap_or_else(|e| e.into_inner()) = Some(end);
+        }
         self.stop()
     }
 
@@ -542,6 +557,19 @@ impl Worker {
         if let Some((a, b)) = self.t_us_range {
             m.insert("first_t_us".to_owned(), a.to_string());
             m.insert("last_t_us".to_owned(), b.to_string());
+        }
+        let end = self
+            .shared
+            .end
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .take();
+        if let Some(end) = end {
+            let meta = Metadata {
+                name: crate::metadata::META_RUN_END.to_owned(),
+                metadata: end,
+            };
+            self.mcap.write_metadata(&meta).map_err(|e| self.err(e))?;
         }
         let meta = Metadata {
             name: META_RUN_STATS.to_owned(),
