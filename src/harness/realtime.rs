@@ -263,19 +263,19 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
         let now = bus.now();
         let deadline = gateway.poll_timeout();
         match deadline {
-            Some(d) if d <= now => {
-                // Already late (the previous pass ran past it): measured like a sleep's.
-                if gateway.phase().is_cyclic() {
-                    let at = std::time::Instant::now();
-                    wake = Some(measured(counters, d, at, at - clock.to_std(d)));
-                }
+            Some(d) if d <= now && !gateway.phase().is_cyclic() => {
                 trace.call(now, Call::Timeout);
                 gateway.handle_timeout(now);
             }
             Some(d) if gateway.phase().is_cyclic() => {
-                let late = sleep.sleep_until_instant(d).map_err(RtError::Sleep)?;
-                let at = clock.to_std(d) + late;
-                wake = Some(measured(counters, d, at, late));
+                if d > now {
+                    let late = sleep.sleep_until_instant(d).map_err(RtError::Sleep)?;
+                    wake = Some(measured(counters, d, clock.to_std(d) + late, late));
+                } else {
+                    // Already late (the previous pass ran past it): measured like a sleep's.
+                    let at = std::time::Instant::now();
+                    wake = Some(measured(counters, d, at, at - clock.to_std(d)));
+                }
                 while let Some(r) = take_frame(bus)? {
                     if r.at > d {
                         pending = Some(r);
