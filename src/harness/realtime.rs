@@ -289,6 +289,15 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
                     }
                     trace.frame_on(r.at, Direction::Rx, on, &r.frame);
                     gateway.handle_frame(r.at, &r.frame);
+                    if gateway.phase() == Phase::Done {
+                        break;
+                    }
+                }
+                // A frame can finish the run (the last TPDO of a safe stop): nothing more goes
+                // to a finished gateway (a timeout would send its heartbeat, which a replay,
+                // stopping at the end, never sends).
+                if gateway.phase() == Phase::Done {
+                    continue;
                 }
                 // The clock may not have reached `d` on the bus's microsecond scale if the
                 // sleep's nanosecond deadline rounded down: the gateway acts at `d` then.
