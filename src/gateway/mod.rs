@@ -126,6 +126,10 @@ impl<L: CycleLaw> Gateway<L> {
     pub fn cycle(&self) -> canopen::Duration {
         self.settings.cycle
     }
+    /// Paced or lockstep.
+    pub fn pacing(&self) -> Pacing {
+        self.settings.pacing
+    }
     pub fn law(&self) -> &L {
         &self.law
     }

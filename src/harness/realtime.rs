@@ -6,7 +6,7 @@
 //!
 //! # How it waits
 //!
-//! - **While SYNC runs** ([`Phase::is_cyclic`]: enable, run, the stops) the loop sleeps to
+//! - **While SYNC runs paced** ([`Phase::is_cyclic`]: enable, run, the stops) the loop sleeps to
 //!   the gateway's next deadline ([`Gateway::poll_timeout`]: the SYNC, 3/4 of a period later
 //!   the computation, heartbeats) with `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`
 //!   ([`AbsoluteSleep`]), reads the clock at once (the wake-up latency: now minus the
@@ -16,7 +16,8 @@
 //!   the pass after it. So frames never wake the thread in the cycle: the TPDOs are read at
 //!   the compute deadline, EMCYs and heartbeats at the next deadline (at most 3/4 of a period
 //!   later).
-//! - **Before** (boot, SDO configuration, NMT start) it waits in the bus's receive call
+//! - **Before** (boot, SDO configuration, NMT start), and throughout a lockstep run on a real
+//!   bus (`--lockstep`: the law runs when the last TPDO arrives), it waits in the bus's receive call
 //!   ([`Bus::recv`], `ppoll(2)` on SocketCAN, a condition variable on the in-memory bus) with
 //!   the timeout recomputed from the absolute deadline each pass, so each SDO answer is
 //!   handled when it arrives.
@@ -48,7 +49,7 @@ use canopen::{CanId, Frame, Instant};
 
 use super::lockstep::{Call, Direction, Ignore, Observer};
 use super::rt::AbsoluteSleep;
-use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Phase};
+use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Pacing, Phase};
 
 /// Counters the real-time loop shares with the other side.
 #[derive(Debug, Default)]
@@ -263,11 +264,11 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
         let now = bus.now();
         let deadline = gateway.poll_timeout();
         match deadline {
-            Some(d) if d <= now && !gateway.phase().is_cyclic() => {
+            Some(d) if d <= now && !sleeps_to_deadlines(gateway) => {
                 trace.call(now, Call::Timeout);
                 gateway.handle_timeout(now);
             }
-            Some(d) if gateway.phase().is_cyclic() => {
+            Some(d) if sleeps_to_deadlines(gateway) => {
                 if d > now {
                     let late = sleep.sleep_until_instant(d).map_err(RtError::Sleep)?;
                     wake = Some(measured(counters, d, clock.to_std(d) + late, late));
@@ -302,6 +303,13 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
             }
         }
     }
+}
+
+/// The regime of the pass (module docs): paced and SYNC running. A lockstep gateway on a
+/// real bus (`--bus IFACE --lockstep`) computes when the last TPDO arrives, so it always waits
+/// on the bus.
+fn sleeps_to_deadlines<L: CycleLaw>(gateway: &Gateway<L>) -> bool {
+    gateway.pacing() == Pacing::RealTime && gateway.phase().is_cyclic()
 }
 
 /// Records a measured wake-up in the counters.
