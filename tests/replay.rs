@@ -247,6 +247,7 @@ fn bad_input_is_one_line_and_exit_status_2() {
         rtr: false,
         len: 0,
         data: [0; 8],
+        not_sent: None,
     })));
     drop(p);
     logger.finish().unwrap();
@@ -306,6 +307,7 @@ fn frame(t_us: u64, dir: Direction, id: u16, data: &[u8]) -> TracedFrame {
         at: Instant::from_micros(t_us),
         dir,
         frame: Frame::new(CanId::std(id), data).unwrap(),
+        not_sent: None,
     }
 }
 

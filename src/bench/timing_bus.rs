@@ -145,4 +145,8 @@ impl<B: Bus> Bus for TimingBus<B> {
     fn stats(&self) -> BusStats {
         self.inner.stats()
     }
+
+    fn iface(&self) -> canbus::IfaceName {
+        self.inner.iface()
+    }
 }

@@ -38,6 +38,9 @@ pub(super) struct DriveIo {
     pub(super) missed: u32,
     /// Rebooted or silent: no TPDOs to wait for, no safe state to wait for.
     pub(super) lost: bool,
+    /// The shell can reach the drive: its bus is not bus-off and its link is up. Cleared by a
+    /// bus loss (`bus.rs`); an unreachable drive is left to its heartbeat consumer.
+    pub(super) reachable: bool,
     pub(super) seq: Sequencer,
     pub(super) controlword: u16,
 }
@@ -46,6 +49,11 @@ impl DriveIo {
     /// Whether every TPDO that comes on each SYNC arrived in this cycle.
     pub(super) fn complete(&self) -> bool {
         self.received & self.expected == self.expected
+    }
+
+    /// Lost (rebooted, silent) or unreachable (its bus lost): nothing to wait for from it.
+    pub(super) fn gone(&self) -> bool {
+        self.lost || !self.reachable
     }
 }
 
@@ -200,7 +208,7 @@ impl<L: CycleLaw> Gateway<L> {
             && self
                 .drives
                 .iter()
-                .all(|d| d.lost || matches!(d.seq.status(), SequencerStatus::Safe { .. }))
+                .all(|d| d.gone() || matches!(d.seq.status(), SequencerStatus::Safe { .. }))
         {
             let outcome = self.outcome.take().unwrap_or(Outcome::Stopped);
             self.send_rpdos(&output, motion_cycle, open, now, &input, missed);

@@ -1,5 +1,8 @@
 //! Why a gateway run stopped short: every reason names the node or chain and what to check.
 
+use core::fmt;
+
+use canbus::IfaceName;
 use canopen::cia402::State;
 use canopen::sdo::SdoError;
 
@@ -92,6 +95,72 @@ pub enum GatewayFault {
     Law(#[from] LawFault),
     #[error("node {node}: drive did not reach a safe state within {waited_ms} ms")]
     SafeStateTimeout { node: u8, waited_ms: u64 },
-    #[error("CAN bus: {0}")]
-    Bus(String),
+    /// The bus went bus-off or its link down mid-run (`Gateway::handle_bus_event`): the
+    /// drives the shell could still reach were quick-stopped, the others are left to their
+    /// heartbeat consumers (0x1016, the abort-connection reaction 0x6007 = quick stop).
+    #[error(
+        "CAN interface {iface}: {loss}; quick stop sent to {reached}, {left} left to their \
+         heartbeat consumers"
+    )]
+    BusLost {
+        iface: IfaceName,
+        loss: BusLoss,
+        /// Enabled drives that were reachable and got the quick stop.
+        reached: ChainSet,
+        /// Drives the gateway could not reach.
+        left: ChainSet,
+    },
+}
+
+/// How a bus was lost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BusLoss {
+    /// The controller went bus-off (TX error counter past 255).
+    BusOff,
+    /// The interface went down or away (`ENETDOWN`, `ENODEV`).
+    LinkDown,
+}
+
+impl fmt::Display for BusLoss {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            BusLoss::BusOff => "the controller is bus-off",
+            BusLoss::LinkDown => "the link is down",
+        })
+    }
+}
+
+/// A set of chains (1..=4), bit `chain - 1`; displayed "chains 1, 2" or "no drive", without
+/// allocating.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ChainSet(pub u8);
+
+impl ChainSet {
+    /// Adds `chain` (1..=8).
+    pub fn insert(&mut self, chain: u8) {
+        self.0 |= 1 << (chain.clamp(1, 8) - 1);
+    }
+    /// Whether `chain` is in the set.
+    pub fn contains(self, chain: u8) -> bool {
+        (1..=8).contains(&chain) && self.0 & (1 << (chain - 1)) != 0
+    }
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+}
+
+impl fmt::Display for ChainSet {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.is_empty() {
+            return f.write_str("no drive");
+        }
+        let one = self.0.count_ones() == 1;
+        f.write_str(if one { "chain " } else { "chains " })?;
+        let mut sep = "";
+        for c in (1..=8).filter(|&c| self.contains(c)) {
+            write!(f, "{sep}{c}")?;
+            sep = ", ";
+        }
+        Ok(())
+    }
 }

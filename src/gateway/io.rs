@@ -7,7 +7,9 @@ use canopen::wire::emcy::ErrorCode;
 use canopen::{Duration, Instant, NodeId};
 use hilgate_config::{Config, ForeignEmcy};
 
-use super::fault::GatewayFault;
+use canbus::{BusState, ErrorCounters, IfaceName};
+
+use super::fault::{BusLoss, ChainSet, GatewayFault};
 use super::law_seam::{LawInput, LawOutput};
 
 /// How the cycle is paced.
@@ -114,6 +116,38 @@ pub enum Warning {
     VisionRejected { frame: u16, status: VisionStatus },
     /// At the end of a run with rejected vision frames: how many.
     VisionRejectedTotal { frames: u64 },
+    /// The bus's controller changed fault-confinement state without losing the bus
+    /// (error-active, warning, passive): the run goes on.
+    BusState {
+        iface: IfaceName,
+        state: BusState,
+        counters: Option<ErrorCounters>,
+    },
+    /// The controller lost frames in its RX and/or TX buffer.
+    BusOverflow {
+        iface: IfaceName,
+        rx: bool,
+        tx: bool,
+    },
+    /// Bus errors (protocol violations, lost arbitration, TX timeouts, transceiver): `count`
+    /// since the last such warning, at most one a second; `classes` the `CAN_ERR_*` bits seen.
+    BusErrors {
+        iface: IfaceName,
+        count: u64,
+        classes: u32,
+        counters: Option<ErrorCounters>,
+    },
+    /// The controller restarted after bus-off, or the link is up again: the run is not
+    /// resumed (motion never resumes by itself).
+    BusRecovered { iface: IfaceName, link: bool },
+    /// A bus was lost: which enabled drives got the quick stop and which are left to their
+    /// heartbeat consumers.
+    BusLost {
+        iface: IfaceName,
+        loss: BusLoss,
+        reached: ChainSet,
+        left: ChainSet,
+    },
 }
 
 /// The vision node's status byte (object 0x2001, `config/vision.eds`).
@@ -172,6 +206,64 @@ impl std::fmt::Display for Warning {
                 "vision frame {frame} has status {status}: not used; later such frames are \
                  counted, not logged"
             ),
+            Warning::BusState {
+                iface,
+                state,
+                counters,
+            } => {
+                write!(
+                    f,
+                    "CAN interface {iface}: controller {}",
+                    state_name(*state)
+                )?;
+                if let Some(c) = counters {
+                    write!(f, " (TX errors {}, RX errors {})", c.tx, c.rx)?;
+                }
+                f.write_str("; the run goes on")
+            }
+            Warning::BusOverflow { iface, rx, tx } => write!(
+                f,
+                "CAN interface {iface}: controller {} buffer overflow, frames lost",
+                match (rx, tx) {
+                    (true, true) => "RX and TX",
+                    (false, true) => "TX",
+                    _ => "RX",
+                }
+            ),
+            Warning::BusErrors {
+                iface,
+                count,
+                classes,
+                counters,
+            } => {
+                write!(
+                    f,
+                    "CAN interface {iface}: {count} bus error(s), classes 0x{classes:X}"
+                )?;
+                if let Some(c) = counters {
+                    write!(f, " (TX errors {}, RX errors {})", c.tx, c.rx)?;
+                }
+                f.write_str("; at most one such line a second")
+            }
+            Warning::BusRecovered { iface, link } => write!(
+                f,
+                "CAN interface {iface}: {}; the run is not resumed",
+                if *link {
+                    "link up again"
+                } else {
+                    "controller restarted after bus-off"
+                }
+            ),
+            Warning::BusLost {
+                iface,
+                loss,
+                reached,
+                left,
+            } => write!(
+                f,
+                "CAN interface {iface}: {loss}: quick stop sent to {reached}; {left} left to \
+                 their heartbeat consumers"
+            ),
             Warning::VisionRejectedTotal { frames } => {
                 write!(
                     f,
@@ -179,6 +271,16 @@ impl std::fmt::Display for Warning {
                 )
             }
         }
+    }
+}
+
+/// The name of a fault-confinement state in the log.
+pub(super) fn state_name(s: BusState) -> &'static str {
+    match s {
+        BusState::ErrorActive => "error-active",
+        BusState::ErrorWarning => "error-warning",
+        BusState::ErrorPassive => "error-passive",
+        BusState::BusOff => "bus-off",
     }
 }
 
@@ -197,6 +299,10 @@ pub struct GatewayStats {
     pub vision_rejected: u64,
     /// Vision frames not used before the node's first valid one (it had measured nothing yet).
     pub vision_not_ready: u64,
+    /// Bus-state events handed to the gateway (`handle_bus_event`).
+    pub bus_events: u64,
+    /// Of those, plain bus errors (protocol, arbitration, TX timeout, transceiver).
+    pub bus_errors: u64,
 }
 
 /// Settings derived from the configuration and the run's options.

@@ -2,7 +2,8 @@
 //!
 //! Like the protocol core it drives, [`Gateway`] never touches a socket or a clock:
 //!
-//! - **inputs**: [`handle_frame`](Gateway::handle_frame), [`handle_timeout`](Gateway::handle_timeout);
+//! - **inputs**: [`handle_frame`](Gateway::handle_frame), [`handle_timeout`](Gateway::handle_timeout),
+//!   [`handle_bus_event`](Gateway::handle_bus_event);
 //! - **mutators**: [`request_stop`](Gateway::request_stop) (SIGINT/SIGTERM: controlled stop);
 //! - **outputs**, polled in this order after every input: [`poll_transmit`](Gateway::poll_transmit),
 //!   [`poll_timeout`](Gateway::poll_timeout), [`poll_event`](Gateway::poll_event);
@@ -40,9 +41,11 @@
 //! them is split by phase: `startup.rs` (the tables built from the configuration; boot,
 //! configure, NMT start), `cycle.rs` (SYNC, TPDOs in, the law, RPDOs out, the record),
 //! `safety.rs` (faults, the controlled and the safe stop, the limits, lost nodes, deadlines);
+//! `bus.rs` the reactions to bus states and link faults;
 //! `io.rs` holds what goes in and out besides frames, `law_seam.rs` the [`CycleLaw`] seam,
 //! `plan.rs` the start-up SDO plans, `process.rs` the process data and drive units.
 
+mod bus;
 mod cycle;
 mod error;
 mod fault;
@@ -54,7 +57,7 @@ mod safety;
 mod startup;
 
 pub use error::SetupError;
-pub use fault::GatewayFault;
+pub use fault::{BusLoss, ChainSet, GatewayFault};
 pub use io::{
     CycleRecord, GatewayEvent, GatewayStats, Outcome, Pacing, Phase, Settings, VisionStatus,
     Warning,
@@ -100,6 +103,8 @@ pub struct Gateway<L: CycleLaw> {
     motion_cycle: u64,
     outcome: Option<Outcome>,
     stop_requested: bool,
+    /// Plain bus errors since the last warning about them (`bus.rs`).
+    bus_errors: bus::BusErrorWindow,
     stats: GatewayStats,
     tx: heapless::Deque<Frame, 128>,
     events: heapless::Deque<GatewayEvent, 128>,
@@ -196,7 +201,7 @@ impl<L: CycleLaw> Gateway<L> {
         let complete = self
             .drives
             .iter()
-            .all(|d| d.lost || d.received & d.expected == d.expected);
+            .all(|d| d.gone() || d.received & d.expected == d.expected);
         if self.open.is_some() && complete && self.settings.pacing == Pacing::Lockstep {
             self.compute(now);
         }
@@ -217,6 +222,25 @@ impl<L: CycleLaw> Gateway<L> {
         if self.open.is_some_and(|open| now >= open.compute_by) {
             self.compute(now);
         }
+        self.process(now);
+    }
+
+    /// A bus-state event of the bus on `iface` (the shell drains [`canbus::Bus::poll_event`]
+    /// after every receive and hands each event here, `now` its stamp or later). Bus-off or
+    /// link down in the run: every reachable drive quick-stopped, the others left to their
+    /// heartbeat consumers, the run ends with [`GatewayFault::BusLost`]; before the cycle
+    /// runs the start-up is abandoned. Error-warning, error-passive, overflows and bus errors
+    /// are warnings (bus errors at most one a second, counted in
+    /// [`GatewayStats::bus_errors`]); a restart or link-up never resumes the run. See
+    /// docs/canopen.md, "Bus states and link faults".
+    pub fn handle_bus_event(
+        &mut self,
+        now: Instant,
+        iface: canbus::IfaceName,
+        event: &canbus::BusEvent,
+    ) {
+        self.ensure_started(now);
+        self.on_bus_event(now, iface, event);
         self.process(now);
     }
 

@@ -109,7 +109,7 @@ impl<L: CycleLaw> Gateway<L> {
         if kind == ShutdownKind::QuickStop {
             // Do not wait for the next cycle (its TPDOs may never come): quick stop now, with
             // every target zero. The sequencers take over from the next cycle on.
-            for d in &mut self.drives {
+            for d in self.drives.iter_mut().filter(|d| d.reachable) {
                 d.controlword = canopen::cia402::Controlword::QUICK_STOP.0;
                 let target = match d.mode {
                     DriveMode::Csv => Value::I32(0),
@@ -213,7 +213,7 @@ impl<L: CycleLaw> Gateway<L> {
             && let Some(d) = self
                 .drives
                 .iter()
-                .find(|d| !d.lost && !matches!(d.seq.status(), SequencerStatus::Safe { .. }))
+                .find(|d| !d.gone() && !matches!(d.seq.status(), SequencerStatus::Safe { .. }))
         {
             let waited_ms = self.settings.safe_state_timeout.as_millis();
             let node = d.node.get();

@@ -10,6 +10,7 @@ use canopen::sdo::{ClientConfig, ClientEvent, RequestId, SdoClient};
 use canopen::{Duration, Instant, NodeId};
 use hilgate_config::{Config, DriveMode};
 
+use super::bus;
 use super::cycle::{DriveIo, VisionIo, mode_of};
 use super::plan::{self, Expect, SdoOp};
 use super::process::{self, DriveUnits, Pdo, obj};
@@ -111,6 +112,7 @@ impl<L: CycleLaw> Gateway<L> {
             motion_cycle: 0,
             outcome: None,
             stop_requested: false,
+            bus_errors: bus::BusErrorWindow::default(),
             stats: GatewayStats::default(),
             tx: heapless::Deque::new(),
             events: heapless::Deque::new(),
@@ -398,6 +400,7 @@ impl DriveIo {
             torque_permille: 0,
             missed: 0,
             lost: false,
+            reachable: true,
             seq: Sequencer::new(seq_cfg),
             controlword: 0,
         };

@@ -55,6 +55,9 @@ pub trait Observer {
     fn frame(&mut self, _at: Instant, _dir: Direction, _frame: &Frame) {}
     /// A call the harness is about to make on the gateway, with the `now` it passes.
     fn call(&mut self, _at: Instant, _call: Call) {}
+    /// A frame the gateway sent that the bus refused (not on the wire), with the errno the
+    /// bus gave; the real-time shell reports it here instead of [`frame`](Self::frame).
+    fn not_sent(&mut self, _at: Instant, _frame: &Frame, _errno: Option<i32>) {}
     /// A gateway event; `truth` is the simulated pose at this instant, if any.
     fn event(&mut self, _event: &GatewayEvent, _truth: Option<[f64; 3]>) {}
 }

@@ -14,12 +14,27 @@
 //! on the gateway go out the same way through a second queue ([`TraceProducer`]), so the log
 //! holds every input of the run (`hilgate replay`). A full queue drops items and counts them;
 //! it never blocks the cycle.
+//!
+//! # Faults of the bus
+//!
+//! Bus-state events ([`Bus::poll_event`], drained whenever `recv` returns without a frame or
+//! a call on the bus fails) go to [`Gateway::handle_bus_event`] with the bus's interface, each
+//! traced as a [`Call::Bus`] so that replay makes the same call. A link error from `recv` or
+//! `send` (`ENETDOWN`, `ENODEV`) does not end the loop: it is the `LinkDown` event (made here if
+//! the bus queued none) and the gateway's reaction, and the loop runs until the gateway is
+//! done (bounded by its safe stop's own deadlines). Other bus errors end it as before.
+//!
+//! A frame the bus refuses (`ENOBUFS` with [`canbus::TxRetry::NONE`], bus-off, link down) is
+//! traced as not sent, with the errno ([`Observer::not_sent`]; `/can/frames` `"sent": false`),
+//! counted in [`RtCounters::tx_not_sent`]; the thread never sleeps or retries on it
+//! (docs/realtime.md, "The TX path").
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
-use canbus::{Bus, BusError};
+use canbus::{Bus, BusError, BusEvent, BusEventKind, IfaceName};
 use canopen::{Frame, Instant};
+use runlog::{BusCall, BusCallEvent, IfaceLabel};
 
 use super::lockstep::{Call, Direction, Ignore, Observer};
 use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Phase};
@@ -36,8 +51,14 @@ pub struct RtCounters {
     pub last_wake_late_us: AtomicU64,
     /// Wake-ups at or after a deadline (the ones [`RtCounters::last_wake_late_us`] measures).
     pub deadline_wakes: AtomicU64,
-    /// Bus errors on send (each also reported as a warning event if the queue has room).
+    /// Bus errors on send: the frames not sent ([`RtCounters::tx_not_sent`] counts the same).
     pub send_errors: AtomicU64,
+    /// Frames the gateway sent that the bus refused (traced as not sent).
+    pub tx_not_sent: AtomicU64,
+    /// Link errors from `recv` (the loop went on).
+    pub recv_link_errors: AtomicU64,
+    /// Bus-state events handed to the gateway.
+    pub bus_events: AtomicU64,
 }
 
 /// Why the loop ended early.
@@ -85,10 +106,106 @@ impl Observer for TraceProducer {
             at,
             dir,
             frame: *frame,
+            not_sent: None,
         }));
     }
     fn call(&mut self, at: Instant, call: Call) {
         self.push(TraceItem::Call { at, call });
+    }
+    fn not_sent(&mut self, at: Instant, frame: &Frame, errno: Option<i32>) {
+        self.push(TraceItem::Frame(runlog::TracedFrame {
+            at,
+            dir: Direction::Tx,
+            frame: *frame,
+            not_sent: Some(runlog::NotSent { errno }),
+        }));
+    }
+}
+
+/// The trace of a bus event: its error frame (or the one a controller would send for it), or
+/// the link change. Replay rebuilds the event with [`bus_event_of`].
+pub fn bus_call(iface: IfaceName, ev: &BusEvent) -> BusCall {
+    let event = match (ev.kind, ev.error_frame) {
+        (BusEventKind::LinkDown, _) => BusCallEvent::LinkDown,
+        (BusEventKind::LinkUp, _) => BusCallEvent::LinkUp,
+        (_, Some(f)) => BusCallEvent::ErrorFrame {
+            class: f.class(),
+            data: *f.data(),
+        },
+        (kind, None) => {
+            let f = canbus::ErrorFrame::equivalent(kind);
+            BusCallEvent::ErrorFrame {
+                class: f.class(),
+                data: *f.data(),
+            }
+        }
+    };
+    BusCall {
+        iface: IfaceLabel::new(iface.as_str()),
+        event,
+    }
+}
+
+/// The bus event a traced [`BusCall`] reports, stamped `at`, and its interface.
+pub fn bus_event_of(at: Instant, call: &BusCall) -> (IfaceName, BusEvent) {
+    let iface = IfaceName::new(call.iface.as_str()).unwrap_or(IfaceName::MEMORY);
+    let ev = match call.event {
+        BusCallEvent::LinkDown => BusEvent::new(at, BusEventKind::LinkDown),
+        BusCallEvent::LinkUp => BusEvent::new(at, BusEventKind::LinkUp),
+        BusCallEvent::ErrorFrame { class, data } => {
+            BusEvent::from_error_frame(at, canbus::ErrorFrame::new(class, data))
+        }
+    };
+    (iface, ev)
+}
+
+/// Hands every queued bus event to the gateway, each traced first. `link_down` tracks
+/// whether the gateway was told the link is down.
+fn drain_bus_events<L: CycleLaw, B: Bus>(
+    gateway: &mut Gateway<L>,
+    bus: &mut B,
+    counters: &RtCounters,
+    trace: &mut impl Observer,
+    link_down: &mut bool,
+) {
+    let iface = bus.iface();
+    while let Some(ev) = bus.poll_event() {
+        match ev.kind {
+            BusEventKind::LinkDown => *link_down = true,
+            BusEventKind::LinkUp => *link_down = false,
+            _ => {}
+        }
+        hand_over(gateway, bus.now(), iface, &ev, counters, trace);
+    }
+}
+
+fn hand_over<L: CycleLaw>(
+    gateway: &mut Gateway<L>,
+    now: Instant,
+    iface: IfaceName,
+    ev: &BusEvent,
+    counters: &RtCounters,
+    trace: &mut impl Observer,
+) {
+    counters.bus_events.fetch_add(1, Ordering::Relaxed);
+    trace.call(now, Call::Bus(bus_call(iface, ev)));
+    gateway.handle_bus_event(now, iface, ev);
+}
+
+/// A link error with no `LinkDown` event told: the gateway gets one now.
+fn link_lost<L: CycleLaw, B: Bus>(
+    gateway: &mut Gateway<L>,
+    bus: &mut B,
+    counters: &RtCounters,
+    trace: &mut impl Observer,
+    link_down: &mut bool,
+) {
+    drain_bus_events(gateway, bus, counters, trace, link_down);
+    if !*link_down {
+        *link_down = true;
+        let now = bus.now();
+        let ev = BusEvent::new(now, BusEventKind::LinkDown);
+        hand_over(gateway, now, bus.iface(), &ev, counters, trace);
     }
 }
 
@@ -115,6 +232,7 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
     trace: &mut impl Observer,
 ) -> Result<Instant, RtError> {
     let mut stop_sent = false;
+    let mut link_down = false;
     let start = bus.now();
     trace.call(start, Call::Timeout);
     gateway.handle_timeout(start);
@@ -126,14 +244,30 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
             gateway.request_stop(now);
         }
         let mut sent_at = None;
+        let mut refused = None;
         while let Some(f) = gateway.poll_transmit() {
             let at = *sent_at.get_or_insert_with(|| bus.now());
-            trace.frame(at, Direction::Tx, &f);
-            if bus.send(&f).is_err() {
-                // The gateway's own limits (missed TPDOs, heartbeats) react to a dead bus; the
-                // drives' heartbeat consumers stop them if the gateway cannot be heard.
-                counters.send_errors.fetch_add(1, Ordering::Relaxed);
+            match bus.send(&f) {
+                Ok(()) => trace.frame(at, Direction::Tx, &f),
+                Err(e) => {
+                    // Not on the wire: traced so, never retried or waited for here. The
+                    // gateway's own limits (missed TPDOs, heartbeats) judge the loss; a lost
+                    // bus is its event, handed over below.
+                    counters.send_errors.fetch_add(1, Ordering::Relaxed);
+                    counters.tx_not_sent.fetch_add(1, Ordering::Relaxed);
+                    trace.not_sent(at, &f, e.errno());
+                    refused = Some(e.is_link_error());
+                }
             }
+        }
+        match refused {
+            Some(true) => link_lost(gateway, bus, counters, trace, &mut link_down),
+            Some(false) => drain_bus_events(gateway, bus, counters, trace, &mut link_down),
+            None => {}
+        }
+        if refused.is_some() {
+            // The reaction's frames (and its events) go out in this pass.
+            continue;
         }
         while let Some(ev) = gateway.poll_event() {
             if events.push(ev).is_err() {
@@ -158,12 +292,19 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
             }
             deadline => {
                 let wait = deadline.map(|d| d.saturating_duration_since(now));
-                match bus.recv(wait)? {
-                    Some(r) => {
+                match bus.recv(wait) {
+                    Ok(Some(r)) => {
                         trace.frame(r.at, Direction::Rx, &r.frame);
                         gateway.handle_frame(r.at, &r.frame);
                     }
-                    None => while bus.poll_event().is_some() {},
+                    Ok(None) => {
+                        drain_bus_events(gateway, bus, counters, trace, &mut link_down);
+                    }
+                    Err(e) if e.is_link_error() => {
+                        counters.recv_link_errors.fetch_add(1, Ordering::Relaxed);
+                        link_lost(gateway, bus, counters, trace, &mut link_down);
+                    }
+                    Err(e) => return Err(e.into()),
                 }
             }
         }

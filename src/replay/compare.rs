@@ -383,6 +383,7 @@ mod tests {
         TracedFrame {
             at: Instant::from_micros(t),
             dir: Direction::Tx,
+            not_sent: None,
             frame,
         }
     }

@@ -102,7 +102,10 @@ pub fn play<B: Bus>(
         played_span_us: 0,
         worst_late_us: 0,
     };
-    let mut selected = frames.iter().filter(|f| options.frames.takes(f.dir));
+    // A frame the bus refused when it was recorded (`"sent": false`) never was on the wire.
+    let mut selected = frames
+        .iter()
+        .filter(|f| f.on_wire() && options.frames.takes(f.dir));
     let Some(first) = selected.next() else {
         return Ok(stats);
     };

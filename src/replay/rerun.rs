@@ -183,6 +183,7 @@ pub fn rerun_observed<O: Observer>(
     let mut obs = make(&plan, &gw);
     let mut hub = Events { rec, obs: &mut obs };
     let mut sent = Vec::new();
+    let recorded_tx: Vec<TracedFrame> = rec.sent().copied().collect();
     let mut inputs = 0u64;
     let mut last = Instant::ZERO;
     let mut done_early = false;
@@ -199,7 +200,7 @@ pub fn rerun_observed<O: Observer>(
                 last = f.at;
             }
             TraceItem::Frame(f) => {
-                drain(&mut gw, f.at, &mut sent, sink, &mut hub);
+                drain(&mut gw, f.at, &mut sent, &recorded_tx, sink, &mut hub);
                 last = f.at;
             }
             TraceItem::Call { at, call } => {
@@ -210,6 +211,10 @@ pub fn rerun_observed<O: Observer>(
                 match call {
                     Call::Timeout => gw.handle_timeout(at),
                     Call::Stop => gw.request_stop(at),
+                    Call::Bus(b) => {
+                        let (iface, ev) = crate::harness::realtime::bus_event_of(at, &b);
+                        gw.handle_bus_event(at, iface, &ev);
+                    }
                 }
                 last = at;
             }
@@ -226,13 +231,13 @@ pub fn rerun_observed<O: Observer>(
                 })
                 .unwrap_or(last);
             let sink = out.as_mut().map(|(s, _)| s);
-            drain(&mut gw, at, &mut sent, sink, &mut hub);
+            drain(&mut gw, at, &mut sent, &recorded_tx, sink, &mut hub);
             done_early = inputs < recorded_inputs(rec);
             break;
         }
     }
     let sink = out.as_mut().map(|(s, _)| s);
-    drain(&mut gw, last, &mut sent, sink, &mut hub);
+    drain(&mut gw, last, &mut sent, &recorded_tx, sink, &mut hub);
     let log = match out {
         Some((mut sink, logger)) => {
             drop(sink.take_log());
@@ -288,14 +293,22 @@ fn drain<O: Observer>(
     gw: &mut Gateway<ControlLaw>,
     at: Instant,
     sent: &mut Vec<TracedFrame>,
+    recorded_tx: &[TracedFrame],
     mut sink: Option<&mut RunSink>,
     hub: &mut Events<'_, O>,
 ) {
     while let Some(frame) = gw.poll_transmit() {
+        // A frame the recording says the bus refused is what it was: not on the wire (the
+        // replayed gateway sent the same frame at the same place; only the bus differs).
+        let mut f = tx(at, frame);
+        f.not_sent = recorded_tx
+            .get(sent.len())
+            .filter(|r| r.frame == frame)
+            .and_then(|r| r.not_sent);
         if let Some(s) = sink.as_deref_mut() {
-            s.frame(at, Direction::Tx, &frame);
+            s.traced_frame(&f);
         }
-        sent.push(tx(at, frame));
+        sent.push(f);
     }
     drain_events(gw, sink, hub);
 }
@@ -319,5 +332,6 @@ fn tx(at: Instant, frame: Frame) -> TracedFrame {
         at,
         dir: Direction::Tx,
         frame,
+        not_sent: None,
     }
 }

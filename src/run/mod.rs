@@ -27,7 +27,7 @@ use crate::control::CycleController;
 use crate::control::calibrate::CalibrationSettings;
 use crate::gateway::{Gateway, GatewayStats, Outcome, Pacing, Settings};
 use crate::harness::{lockstep, realtime};
-pub use sink::{RunSink, TRACE_GAP_CODE};
+pub use sink::{NOT_SENT_CODE, RunSink, TRACE_GAP_CODE};
 use summary::{ChainStats, PoseErrors, SummaryBuilder};
 
 /// Where the drives are.
@@ -105,7 +105,33 @@ pub struct Summary {
     /// What the real-time thread asked for and was granted (paced runs; null in lockstep,
     /// which has no real-time thread).
     pub realtime: Option<crate::harness::rt::RtReport>,
+    /// Bus events and frames not sent; absent when there were none (docs/realtime.md).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bus: Option<BusSummary>,
     pub run_folder: String,
+}
+
+/// What the bus did to the run: present in the summary only when something happened.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct BusSummary {
+    /// TX frames the bus refused (`/can/frames` `"sent": false`).
+    pub tx_not_sent: u64,
+    /// Bus-state events handed to the gateway (states, restarts, link changes, bus errors).
+    pub bus_events: u64,
+    /// Of those, plain bus errors.
+    pub bus_errors: u64,
+}
+
+impl BusSummary {
+    /// `None` when nothing happened (the summary then has no `bus` key).
+    pub fn of(tx_not_sent: u64, stats: &GatewayStats) -> Option<BusSummary> {
+        let s = BusSummary {
+            tx_not_sent,
+            bus_events: stats.bus_events,
+            bus_errors: stats.bus_errors,
+        };
+        (s.tx_not_sent + s.bus_events > 0).then_some(s)
+    }
 }
 
 /// Why a run could not be made.
@@ -305,12 +331,19 @@ pub fn execute_observed(
         (Target::Bus(iface), _) => {
             // The kernel passes only what the gateway takes in (its COB-IDs, data frames) and
             // every EMCY, so the foreign-EMCY policy still sees a foreign node's.
-            let cfg = canbus::SocketCanConfig::new(iface).with_filters(gw.kernel_filters());
+            // The real-time thread never retries a full TX queue: the frame is logged as not
+            // sent (docs/realtime.md, "The TX path").
+            let cfg = canbus::SocketCanConfig::new(iface)
+                .with_filters(gw.kernel_filters())
+                .with_tx_retry(canbus::TxRetry::NONE);
             let mut bus = canbus::SocketCanBus::open(cfg).map_err(|e| {
                 RunError::Setup(format!(
                     "cannot open CAN interface `{iface}`: {e} (check `ip link show {iface}`)"
                 ))
             })?;
+            for w in bus.tx_capacity().check(tx_burst(&plan.config)) {
+                eprintln!("hilgate run: warning: {w}");
+            }
             realtime_report = Some(run_rt(
                 &mut gw,
                 &mut bus,
@@ -343,10 +376,18 @@ pub fn execute_observed(
         calibration,
     );
     summary.realtime = realtime_report;
+    summary.bus = BusSummary::of(sink.tx_not_sent, &gw.stats());
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     write(&plan.folder.join("summary.json"), &json)?;
     write(&plan.folder.join("summary.txt"), &render(&summary))?;
     Ok(summary)
+}
+
+/// The most frames the gateway hands the socket at once: a cycle's SYNC, one RPDO per drive
+/// and its heartbeat; the start-up's NMT command and one SDO request per node (the drives and
+/// the vision node) come to the same.
+fn tx_burst(config: &Config) -> u32 {
+    config.canopen.drive.len() as u32 + 2
 }
 
 /// hil-sim paced in real time on its own thread, on an endpoint of a real-time in-memory bus.
@@ -459,7 +500,7 @@ pub(crate) fn run_rt<B: Bus + Send>(
             }
             while let Ok(item) = trace_rx.pop() {
                 match item {
-                    realtime::TraceItem::Frame(f) => sink.frame(f.at, f.dir, &f.frame),
+                    realtime::TraceItem::Frame(f) => sink.traced_frame(&f),
                     realtime::TraceItem::Call { at, call } => sink.call(at, call),
                 }
             }
@@ -509,6 +550,10 @@ impl lockstep::Observer for Tee<'_> {
     fn call(&mut self, at: Instant, call: lockstep::Call) {
         lockstep::Observer::call(self.sink, at, call);
         self.extra.call(at, call);
+    }
+    fn not_sent(&mut self, at: Instant, frame: &canopen::Frame, errno: Option<i32>) {
+        lockstep::Observer::not_sent(self.sink, at, frame, errno);
+        self.extra.not_sent(at, frame, errno);
     }
 }
 
@@ -570,6 +615,7 @@ pub(crate) fn summarize(
         log_records: log.as_ref().map(|l| l.records),
         log_dropped: log.as_ref().map(|l| l.dropped),
         realtime: None,
+        bus: None,
         run_folder: plan.folder.display().to_string(),
     }
 }
@@ -626,6 +672,12 @@ pub fn render(s: &Summary) -> String {
     if let Some(r) = &s.realtime {
         out += &r.render_line();
         out += "\n";
+    }
+    if let Some(b) = &s.bus {
+        out += &format!(
+            "bus: {} frame(s) not sent, {} bus event(s) ({} bus errors)\n",
+            b.tx_not_sent, b.bus_events, b.bus_errors
+        );
     }
     out += &format!("run folder: {}\n", s.run_folder);
     out

@@ -28,7 +28,14 @@ pub struct RunSink {
     wait_when_full: bool,
     /// Frame counter of the last vision sample logged on `/pose/measured`.
     last_vision_frame: Option<u16>,
+    /// TX frames the bus refused (logged `"sent": false`).
+    pub tx_not_sent: u64,
+    /// When the last not-sent warning went to `/events` (at most one a second).
+    not_sent_warned_at: Option<Instant>,
 }
+
+/// Event code of "a frame was not sent" (docs/mcap.md).
+pub const NOT_SENT_CODE: u16 = 31;
 
 fn us(t: Instant) -> u64 {
     t.as_micros()
@@ -44,6 +51,8 @@ impl RunSink {
             frames: 0,
             wait_when_full: false,
             last_vision_frame: None,
+            tx_not_sent: 0,
+            not_sent_warned_at: None,
         }
     }
 
@@ -68,6 +77,32 @@ impl RunSink {
     pub fn frame(&mut self, at: Instant, dir: Direction, frame: &Frame) {
         self.push(Record::Frame(FrameRecord::from_frame(at, dir, frame)));
         self.frames += 1;
+    }
+
+    /// A traced frame: sent, received, or refused by the bus (then counted, and a warning on
+    /// `/events` at most once a second).
+    pub fn traced_frame(&mut self, f: &runlog::TracedFrame) {
+        self.push(Record::Frame(FrameRecord::from_traced(f)));
+        self.frames += 1;
+        if let Some(n) = f.not_sent {
+            self.tx_not_sent += 1;
+            if self
+                .not_sent_warned_at
+                .is_none_or(|t| f.at.saturating_duration_since(t).as_micros() >= 1_000_000)
+            {
+                self.not_sent_warned_at = Some(f.at);
+                let errno = n
+                    .errno
+                    .map(|e| format!("{}", nix::errno::Errno::from_raw(e)))
+                    .unwrap_or_else(|| "no errno".into());
+                let text = format!(
+                    "frame 0x{:03X} not sent ({errno}); {} not sent so far",
+                    f.frame.id().raw(),
+                    self.tx_not_sent
+                );
+                self.text(f.at, Level::Warn, NOT_SENT_CODE, &text);
+            }
+        }
     }
 
     /// A call on the gateway (`/gateway/calls`), placed after the frames logged so far.
@@ -203,6 +238,14 @@ impl crate::harness::lockstep::Observer for RunSink {
     }
     fn call(&mut self, at: Instant, call: Call) {
         RunSink::call(self, at, call);
+    }
+    fn not_sent(&mut self, at: Instant, frame: &Frame, errno: Option<i32>) {
+        self.traced_frame(&runlog::TracedFrame {
+            at,
+            dir: Direction::Tx,
+            frame: *frame,
+            not_sent: Some(runlog::NotSent { errno }),
+        });
     }
     fn event(&mut self, event: &GatewayEvent, truth: Option<[f64; 3]>) {
         RunSink::event(self, event, truth);

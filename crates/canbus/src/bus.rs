@@ -71,6 +71,12 @@ pub trait Bus {
 
     /// Counters since the bus was created.
     fn stats(&self) -> BusStats;
+
+    /// The interface this bus is (what a fault or an event names): the SocketCAN interface,
+    /// or [`IfaceName::MEMORY`] for the in-memory and other buses without one.
+    fn iface(&self) -> IfaceName {
+        IfaceName::MEMORY
+    }
 }
 
 impl<B: Bus + ?Sized> Bus for &mut B {
@@ -92,6 +98,9 @@ impl<B: Bus + ?Sized> Bus for &mut B {
     fn stats(&self) -> BusStats {
         (**self).stats()
     }
+    fn iface(&self) -> IfaceName {
+        (**self).iface()
+    }
 }
 
 impl<B: Bus + ?Sized> Bus for Box<B> {
@@ -112,6 +121,9 @@ impl<B: Bus + ?Sized> Bus for Box<B> {
     }
     fn stats(&self) -> BusStats {
         (**self).stats()
+    }
+    fn iface(&self) -> IfaceName {
+        (**self).iface()
     }
 }
 
@@ -143,6 +155,26 @@ pub struct IfaceName {
 }
 
 impl IfaceName {
+    /// The name of buses without an interface (in-memory, replay): `memory`.
+    pub const MEMORY: IfaceName = IfaceName::from_static("memory");
+
+    /// `name` as a constant; panics (at compile time in a `const`) if it is empty or longer
+    /// than 15 bytes.
+    pub const fn from_static(name: &'static str) -> Self {
+        let bytes = name.as_bytes();
+        assert!(!bytes.is_empty() && bytes.len() <= 15, "1..=15 bytes");
+        let mut buf = [0u8; 15];
+        let mut i = 0;
+        while i < bytes.len() {
+            buf[i] = bytes[i];
+            i += 1;
+        }
+        Self {
+            len: bytes.len() as u8,
+            buf,
+        }
+    }
+
     /// `None` if `name` is empty or longer than 15 bytes.
     pub fn new(name: &str) -> Option<Self> {
         let bytes = name.as_bytes();
@@ -188,10 +220,14 @@ pub enum BusError {
     /// The reopen policy's attempt limit was reached; only an explicit `reopen()` tries again.
     #[error("gave up reopening CAN interface {iface} after {attempts} attempts; call reopen()")]
     ReopenGaveUp { iface: IfaceName, attempts: u32 },
-    /// The kernel's TX queue stayed full (`ENOBUFS`) through all retries; the frame was not
-    /// sent. Raise the interface's `txqueuelen`, send less, or raise the retry budget.
-    #[error("CAN TX queue full (ENOBUFS) after {retries} retries; frame dropped")]
-    TxQueueFull { retries: u32 },
+    /// The kernel's TX queue stayed full (`ENOBUFS`, or `EAGAIN` when the socket's send
+    /// buffer is full) through all retries; the frame was not sent. Raise the interface's
+    /// `txqueuelen` (`ip link set IFACE txqueuelen 100`), send less, or raise the retry budget.
+    #[error(
+        "CAN TX queue full ({}) after {retries} retries; frame not sent",
+        errno_name(*errno)
+    )]
+    TxQueueFull { retries: u32, errno: i32 },
     /// The (simulated) controller is bus-off: nothing can be sent.
     #[error("CAN controller is bus-off; nothing can be sent until it restarts")]
     BusOff,
@@ -218,7 +254,41 @@ pub enum BusError {
     },
 }
 
+/// The symbolic name of the two backpressure errnos (others by number): no allocation.
+fn errno_name(errno: i32) -> ErrnoName {
+    ErrnoName(errno)
+}
+
+/// Displays `ENOBUFS`, `EAGAIN`, or `errno N`.
+#[derive(Debug, Clone, Copy)]
+struct ErrnoName(i32);
+
+impl fmt::Display for ErrnoName {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.0 {
+            libc::ENOBUFS => f.write_str("ENOBUFS"),
+            libc::EAGAIN => f.write_str("EAGAIN"),
+            libc::ENETDOWN => f.write_str("ENETDOWN"),
+            libc::ENODEV => f.write_str("ENODEV"),
+            n => write!(f, "errno {n}"),
+        }
+    }
+}
+
 impl BusError {
+    /// The operating-system error number behind this error, when there is one: `ENOBUFS` or
+    /// `EAGAIN` for [`TxQueueFull`](Self::TxQueueFull), `ENETDOWN`, `ENODEV`, the source's
+    /// for [`Io`](Self::Io). `None` for a simulated bus-off, replay and id errors.
+    pub fn errno(&self) -> Option<i32> {
+        match self {
+            Self::TxQueueFull { errno, .. } => Some(*errno),
+            Self::NetDown { .. } => Some(libc::ENETDOWN),
+            Self::NoDevice { .. } | Self::ReopenGaveUp { .. } => Some(libc::ENODEV),
+            Self::Io { source, .. } => source.raw_os_error(),
+            _ => None,
+        }
+    }
+
     /// True for errors after which the bus itself is unusable until reopened (`NetDown`,
     /// `NoDevice`, `ReopenGaveUp`).
     pub fn is_link_error(&self) -> bool {

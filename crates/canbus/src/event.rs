@@ -49,12 +49,26 @@ pub const CAN_ERR_CRTL_ACTIVE: u8 = 0x40;
 /// `data[2]` of a [`CAN_ERR_PROT`] frame: active error announcement.
 pub const CAN_ERR_PROT_ACTIVE: u8 = 0x40;
 
-/// The classes every bus in this crate asks for by default: controller state changes, bus-off,
-/// restart and TX timeouts. Protocol, ACK and bus errors ([`CAN_ERR_PROT`], [`CAN_ERR_ACK`],
-/// [`CAN_ERR_BUSERROR`]) are left out: on a bus without a second node they arrive for every
-/// transmission attempt.
-pub const DEFAULT_ERROR_MASK: u32 =
-    CAN_ERR_TX_TIMEOUT | CAN_ERR_CRTL | CAN_ERR_BUSOFF | CAN_ERR_RESTARTED;
+/// The classes every bus in this crate asks for by default (issue 11 item 4): controller
+/// state changes (warning, passive, active again, overflows: [`CAN_ERR_CRTL`]), bus-off,
+/// restart, TX timeout, lost arbitration, protocol violations, transceiver status, and the
+/// error counters where the driver reports them.
+///
+/// [`CAN_ERR_ACK`] and [`CAN_ERR_BUSERROR`] are left out: on a bus without a second node
+/// every transmission attempt ends in an ACK error, so they would arrive thousands of times
+/// a second and say nothing the state changes do not. Some drivers mark such an attempt
+/// [`CAN_ERR_PROT`] too, so protocol errors can still flood: the SocketCAN shell then merges
+/// consecutive plain bus errors into one queued event (its queue is fixed-size, nothing
+/// allocates, and a flood never pushes a state change out), and the gateway warns about bus
+/// errors at most once a second, with the count (docs/canopen.md, "Bus states").
+pub const DEFAULT_ERROR_MASK: u32 = CAN_ERR_TX_TIMEOUT
+    | CAN_ERR_LOSTARB
+    | CAN_ERR_CRTL
+    | CAN_ERR_PROT
+    | CAN_ERR_TRX
+    | CAN_ERR_BUSOFF
+    | CAN_ERR_RESTARTED
+    | CAN_ERR_CNT;
 
 /// Every error class.
 pub const ALL_ERROR_CLASSES: u32 = 0x1FFF_FFFF;
@@ -166,6 +180,27 @@ impl ErrorFrame {
             BusState::ErrorActive => {
                 Self::new(CAN_ERR_CRTL, [0, CAN_ERR_CRTL_ACTIVE, 0, 0, 0, 0, 0, 0])
             }
+        }
+    }
+
+    /// An error frame that decodes to `kind` (without counters), for events a simulation
+    /// queued by kind alone; link events have none and give a plain bus error.
+    pub const fn equivalent(kind: BusEventKind) -> Self {
+        match kind {
+            BusEventKind::State(s) => Self::for_state(s),
+            BusEventKind::Restarted => Self::restarted(),
+            BusEventKind::Overflow { rx, tx } => {
+                let mut d = 0;
+                if rx {
+                    d |= CAN_ERR_CRTL_RX_OVERFLOW;
+                }
+                if tx {
+                    d |= CAN_ERR_CRTL_TX_OVERFLOW;
+                }
+                Self::new(CAN_ERR_CRTL, [0, d, 0, 0, 0, 0, 0, 0])
+            }
+            BusEventKind::BusError { classes } => Self::new(classes, [0; 8]),
+            BusEventKind::LinkDown | BusEventKind::LinkUp => Self::new(0, [0; 8]),
         }
     }
 
@@ -324,6 +359,16 @@ mod tests {
             BusState::BusOff,
         ] {
             assert_eq!(ErrorFrame::for_state(s).kind(), BusEventKind::State(s));
+        }
+        for kind in [
+            BusEventKind::State(BusState::ErrorPassive),
+            BusEventKind::Restarted,
+            BusEventKind::Overflow { rx: true, tx: true },
+            BusEventKind::BusError {
+                classes: CAN_ERR_PROT | CAN_ERR_LOSTARB,
+            },
+        ] {
+            assert_eq!(ErrorFrame::equivalent(kind).kind(), kind);
         }
         assert_eq!(
             format!("{:?}", ErrorFrame::restarted()),

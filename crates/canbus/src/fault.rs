@@ -27,6 +27,21 @@
 //! discarded and counted). Entering and leaving a window queues the events a controller's
 //! error frames would give: `State(BusOff)`, then `Restarted`.
 //!
+//! **Link-down windows** ([`FaultConfig::link_down`]): the interface is lost as on
+//! `ip link set IFACE down`: `send` fails with [`BusError::NetDown`] naming the wrapped bus's
+//! [`Bus::iface`], `recv` discards what arrives and, once its wait is over, fails the same way
+//! (as the SocketCAN shell does while it waits to reopen). Entering and leaving a window queue
+//! [`BusEventKind::LinkDown`] and [`BusEventKind::LinkUp`].
+//!
+//! **Error frames** ([`FaultConfig::error_frames`]): each is queued as the event a controller's
+//! error frame gives, at its instant (error-passive, warning, a bus error).
+//!
+//! **TX queue full** ([`FaultConfig::tx_queue_full`]): with its probability a `send` fails
+//! with [`BusError::TxQueueFull`] (`ENOBUFS`, no retry) and the frame is not sent, as the
+//! SocketCAN shell does with [`TxRetry::NONE`](crate::TxRetry::NONE). It is drawn before the
+//! TX faults, and only when its probability is non-zero, so configurations without it draw
+//! the same sequence as before.
+//!
 //! Held frames (delay, reorder) move only when the wrapper is called: on every `send` and
 //! `recv`, or explicitly with [`FaultBus::flush`]. [`FaultBus::next_wakeup`] tells a lockstep
 //! harness when something becomes due.
@@ -37,8 +52,8 @@ use canopen::{Duration, Frame, Instant};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::bus::{Bus, BusError, BusStats, Received};
-use crate::event::{BusEvent, BusState, ErrorFrame};
+use crate::bus::{Bus, BusError, BusStats, IfaceName, Received};
+use crate::event::{BusEvent, BusEventKind, BusState, ErrorFrame};
 use crate::filter::{Filter, matches_any};
 
 /// One fault's probability and the frames it applies to.
@@ -126,6 +141,12 @@ pub struct FaultConfig {
     pub tx: DirectionFaults,
     /// Bus-off windows.
     pub bus_off: Vec<Window>,
+    /// Link-down windows (the interface lost, then back).
+    pub link_down: Vec<Window>,
+    /// Error frames queued as events at their instants, in order.
+    pub error_frames: Vec<(Instant, ErrorFrame)>,
+    /// Sends refused as if the kernel's TX queue were full (`ENOBUFS`).
+    pub tx_queue_full: FaultSpec,
     /// Longest a reordered frame waits for a successor. Default 100 ms.
     pub reorder_max_hold: Duration,
 }
@@ -138,12 +159,31 @@ impl FaultConfig {
             rx: DirectionFaults::default(),
             tx: DirectionFaults::default(),
             bus_off: Vec::new(),
+            link_down: Vec::new(),
+            error_frames: Vec::new(),
+            tx_queue_full: FaultSpec::never(),
             reorder_max_hold: Duration::from_millis(100),
         }
     }
     /// Adds a bus-off window.
     pub fn with_bus_off(mut self, start: Instant, duration: Duration) -> Self {
         self.bus_off.push(Window { start, duration });
+        self
+    }
+    /// Adds a link-down window.
+    pub fn with_link_down(mut self, start: Instant, duration: Duration) -> Self {
+        self.link_down.push(Window { start, duration });
+        self
+    }
+    /// Adds an error frame, reported at `at`.
+    pub fn with_error_frame(mut self, at: Instant, frame: ErrorFrame) -> Self {
+        self.error_frames.push((at, frame));
+        self.error_frames.sort_by_key(|(t, _)| *t);
+        self
+    }
+    /// Sends refused with `ENOBUFS` with this probability (and filter).
+    pub fn with_tx_queue_full(mut self, spec: FaultSpec) -> Self {
+        self.tx_queue_full = spec;
         self
     }
 }
@@ -174,6 +214,16 @@ pub struct FaultStats {
     pub bus_off_discarded: u64,
     /// Held (delayed or reordered) TX frames the wrapped bus refused when they were released.
     pub tx_release_failed: u64,
+    /// Link-down windows entered.
+    pub link_down_windows: u64,
+    /// Sends refused with [`BusError::NetDown`] in a link-down window.
+    pub link_down_rejected: u64,
+    /// Frames received in a link-down window (discarded).
+    pub link_down_discarded: u64,
+    /// Sends refused with [`BusError::TxQueueFull`].
+    pub tx_queue_full: u64,
+    /// Error frames reported.
+    pub error_frames: u64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -207,6 +257,9 @@ pub struct FaultBus<B> {
     tx_out: Vec<Pending>,
     tx_held: Option<Held>,
     in_bus_off: bool,
+    in_link_down: bool,
+    /// Error frames of the configuration already reported.
+    error_frames_done: usize,
     events: VecDeque<BusEvent>,
     /// An event was queued that `recv` has not yet returned early for.
     notice: bool,
@@ -246,6 +299,8 @@ impl<B: Bus> FaultBus<B> {
             tx_out: Vec::with_capacity(64),
             tx_held: None,
             in_bus_off: false,
+            in_link_down: false,
+            error_frames_done: 0,
             events: VecDeque::with_capacity(16),
             notice: false,
             stats: FaultStats::default(),
@@ -301,14 +356,54 @@ impl<B: Bus> FaultBus<B> {
         let hold = self.cfg.reorder_max_hold;
         t = earliest(t, self.rx_held.map(|h| h.since + hold));
         t = earliest(t, self.tx_held.map(|h| h.since + hold));
-        for w in &self.cfg.bus_off {
+        for w in self.cfg.bus_off.iter().chain(&self.cfg.link_down) {
             if w.start > now {
                 t = earliest(t, Some(w.start));
             } else if w.end() > now {
                 t = earliest(t, Some(w.end()));
             }
         }
+        if let Some((at, _)) = self.cfg.error_frames.get(self.error_frames_done) {
+            t = earliest(t, Some(*at));
+        }
         t
+    }
+
+    /// Whether a link-down window is active now.
+    pub fn is_link_down(&self) -> bool {
+        let now = self.inner.now();
+        self.cfg.link_down.iter().any(|w| w.contains(now))
+    }
+
+    fn net_down(&self) -> BusError {
+        BusError::NetDown {
+            iface: self.inner.iface(),
+        }
+    }
+
+    /// Enters or leaves link-down windows, and reports the error frames that are due.
+    fn update_link(&mut self, now: Instant) {
+        while let Some((at, ef)) = self.cfg.error_frames.get(self.error_frames_done).copied()
+            && at <= now
+        {
+            self.error_frames_done += 1;
+            self.stats.error_frames += 1;
+            self.events.push_back(BusEvent::from_error_frame(at, ef));
+            self.notice = true;
+        }
+        let active = self.cfg.link_down.iter().any(|w| w.contains(now));
+        if active == self.in_link_down {
+            return;
+        }
+        self.in_link_down = active;
+        self.notice = true;
+        let kind = if active {
+            self.stats.link_down_windows += 1;
+            BusEventKind::LinkDown
+        } else {
+            BusEventKind::LinkUp
+        };
+        self.events.push_back(BusEvent::new(now, kind));
     }
 
     /// Releases everything held now: delayed and reordered TX frames are sent, held RX frames
@@ -465,6 +560,7 @@ impl<B: Bus> FaultBus<B> {
     fn tick(&mut self) -> Instant {
         let now = self.inner.now();
         self.update_bus_off(now);
+        self.update_link(now);
         self.expire_held(now);
         if !self.in_bus_off {
             self.flush_due_tx(now);
@@ -476,9 +572,20 @@ impl<B: Bus> FaultBus<B> {
 impl<B: Bus> Bus for FaultBus<B> {
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
         let now = self.tick();
+        if self.in_link_down {
+            self.stats.link_down_rejected += 1;
+            return Err(self.net_down());
+        }
         if self.in_bus_off {
             self.stats.bus_off_rejected += 1;
             return Err(BusError::BusOff);
+        }
+        if self.cfg.tx_queue_full.roll(&mut self.rng, frame) {
+            self.stats.tx_queue_full += 1;
+            return Err(BusError::TxQueueFull {
+                retries: 0,
+                errno: libc::ENOBUFS,
+            });
         }
         let faults = &self.cfg.tx;
         self.stats.tx.seen += 1;
@@ -545,9 +652,28 @@ impl<B: Bus> Bus for FaultBus<B> {
         loop {
             let now = self.tick();
             if self.notice {
-                // A bus-off window began or ended: let the caller drain the event.
+                // A bus-off or link-down window began or ended, or an error frame is due: let
+                // the caller drain the event.
                 self.notice = false;
                 return Ok(None);
+            }
+            if self.in_link_down {
+                // Nothing is received while the link is down; once the caller's wait is over
+                // (or the window ends) the error, as from the SocketCAN shell.
+                let end = self
+                    .cfg
+                    .link_down
+                    .iter()
+                    .filter(|w| w.contains(now))
+                    .map(|w| w.end())
+                    .max();
+                let wait = earliest(deadline, end).map(|t| t.saturating_duration_since(now));
+                match self.inner.recv(wait)? {
+                    Some(_) => self.stats.link_down_discarded += 1,
+                    None if end.is_some_and(|e| self.inner.now() >= e) => {}
+                    None => return Err(self.net_down()),
+                }
+                continue;
             }
             if self.in_bus_off {
                 // Nothing is received while bus-off: drain and discard until the window or
@@ -597,6 +723,7 @@ impl<B: Bus> Bus for FaultBus<B> {
     fn poll_event(&mut self) -> Option<BusEvent> {
         let now = self.inner.now();
         self.update_bus_off(now);
+        self.update_link(now);
         self.events.pop_front().or_else(|| self.inner.poll_event())
     }
 
@@ -609,7 +736,15 @@ impl<B: Bus> Bus for FaultBus<B> {
     fn stats(&self) -> BusStats {
         let mut s = self.inner.stats();
         s.rx = self.delivered;
-        s.drops += self.stats.rx.dropped + self.stats.tx.dropped + self.stats.bus_off_discarded;
+        s.drops += self.stats.rx.dropped
+            + self.stats.tx.dropped
+            + self.stats.bus_off_discarded
+            + self.stats.link_down_discarded;
+        s.error_frames += self.stats.error_frames;
         s
+    }
+
+    fn iface(&self) -> IfaceName {
+        self.inner.iface()
     }
 }

@@ -32,7 +32,7 @@ pub use clock::{Clock, MonotonicClock, VirtualClock};
 pub use event::{BusEvent, BusEventKind, BusState, ErrorCounters, ErrorFrame};
 pub use fault::{FaultBus, FaultConfig, FaultSpec, FaultStats};
 pub use filter::Filter;
-pub use kernel::{ReopenPolicy, SocketCanBus, SocketCanConfig, TokioCanBus, TxRetry};
+pub use kernel::{ReopenPolicy, SocketCanBus, SocketCanConfig, TokioCanBus, TxCapacity, TxRetry};
 pub use memory::{Advance, MemoryBus, MemoryEndpoint};
 pub use record::Recorder;
 pub use replay::{ReplayBus, ReplayConfig};

@@ -120,4 +120,8 @@ impl<B: Bus, W: Write> Bus for Recorder<B, W> {
     fn stats(&self) -> BusStats {
         self.inner.stats()
     }
+
+    fn iface(&self) -> crate::bus::IfaceName {
+        self.inner.iface()
+    }
 }

@@ -29,6 +29,7 @@ fn frame(k: u64) -> Record {
         rtr: false,
         len: 8,
         data: [0x37, 0x16, (k & 0xFF) as u8, 2, 3, 4, 5, 6],
+        not_sent: None,
     })
 }
 

@@ -57,14 +57,14 @@ pub use info::{Info, MetadataInfo, TopicInfo, info};
 pub use metadata::{META_CONFIG, META_RUN, META_RUN_STATS, RunMetadata, TimeBase};
 pub use read::{Contents, LoggedRecord, Message, RecordReader, read_messages};
 pub use record::{
-    Call, CallRecord, ChainRecord, CycleTiming, DriveMode, EVENT_TEXT_CAPACITY, EventRecord,
-    EventText, FrameRecord, FrameRecordError, Level, PoseRecord, PoseSource, RECORD_SIZE, Record,
-    RecordKind,
+    BusCall, BusCallEvent, Call, CallRecord, ChainRecord, CycleTiming, DriveMode,
+    EVENT_TEXT_CAPACITY, EventRecord, EventText, FrameRecord, FrameRecordError, IfaceLabel, Level,
+    PoseRecord, PoseSource, RECORD_SIZE, Record, RecordKind,
 };
 pub use recover::{RecoverError, RecoverStats, recover};
 pub use scan::{ReadError, Truncation};
 pub use topics::{MESSAGE_ENCODING, SCHEMA_ENCODING, TOPICS, TopicSpec, schema};
-pub use trace::{TraceItem, TracedFrame};
+pub use trace::{NotSent, TraceItem, TracedFrame};
 pub use writer::{
     LogConfig, LogError, LogProducer, LogSender, RunLogger, RunStats, WRITER_THREAD_NAME,
 };

@@ -23,6 +23,34 @@ pub struct TracedFrame {
     pub dir: Direction,
     /// The frame.
     pub frame: Frame,
+    /// A frame the gateway sent that the bus refused (`None`: sent, or received). Logged on
+    /// `/can/frames` as `"sent": false` with the errno; replay does not expect it on the wire.
+    pub not_sent: Option<NotSent>,
+}
+
+impl TracedFrame {
+    /// A frame sent or received (as the bus took it).
+    pub const fn new(at: Instant, dir: Direction, frame: Frame) -> Self {
+        TracedFrame {
+            at,
+            dir,
+            frame,
+            not_sent: None,
+        }
+    }
+
+    /// Whether the frame went on the wire (received, or accepted by the bus).
+    pub const fn on_wire(&self) -> bool {
+        self.not_sent.is_none()
+    }
+}
+
+/// Why a frame the gateway polled out did not go on the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct NotSent {
+    /// The OS error of the refused send (`ENOBUFS` 105, `ENETDOWN` 100, ...); `None` when the
+    /// bus gave none (a simulated bus-off).
+    pub errno: Option<i32>,
 }
 
 /// One item of the gateway's trace: a frame or a call, in the order they happened.

@@ -51,6 +51,7 @@ fn write_the_sample_run_log() {
         rtr: true,
         len: 2,
         data: [0; 8],
+        not_sent: None,
     };
     assert!(push_wait(&mut p, Record::Frame(rtr)));
     let stats = logger.finish().unwrap();

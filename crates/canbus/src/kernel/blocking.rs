@@ -10,7 +10,7 @@ use socketcan::{CanSocket, Socket};
 
 use super::{Core, ErrClass, Rx, SocketCanConfig, check_up, classify, configure, open_error};
 use super::{from_socketcan, to_socketcan};
-use crate::bus::{Bus, BusError, BusStats, Received};
+use crate::bus::{Bus, BusError, BusStats, IfaceName, Received};
 use crate::clock::MonotonicClock;
 use crate::event::{BusEvent, BusState};
 
@@ -70,6 +70,12 @@ impl SocketCanBus {
     /// timerfd. It changes on every reopen.
     pub fn fd(&self) -> Option<BorrowedFd<'_>> {
         self.sock.as_ref().map(|s| s.as_fd())
+    }
+
+    /// The interface's TX queue (`/sys/class/net/IFACE/tx_queue_len`) and the socket's send
+    /// buffer (`SO_SNDBUF`), for the start-up check against the frames a cycle sends.
+    pub fn tx_capacity(&self) -> super::TxCapacity {
+        super::TxCapacity::of(self.core.iface, self.sock.as_ref().map(|s| s.as_fd()))
     }
 
     /// Tries an automatic reopen if one is due.
@@ -133,7 +139,8 @@ impl Bus for SocketCanBus {
                 ErrClass::QueueFull | ErrClass::WouldBlock => {
                     if retries >= self.core.cfg.tx_retry.retries {
                         self.core.stats.drops += 1;
-                        return Err(BusError::TxQueueFull { retries });
+                        let errno = err.raw_os_error().unwrap_or(libc::ENOBUFS);
+                        return Err(BusError::TxQueueFull { retries, errno });
                     }
                     retries += 1;
                     self.core.stats.enobufs_retries += 1;
@@ -239,5 +246,9 @@ impl Bus for SocketCanBus {
 
     fn stats(&self) -> BusStats {
         self.core.stats
+    }
+
+    fn iface(&self) -> IfaceName {
+        self.core.iface
     }
 }

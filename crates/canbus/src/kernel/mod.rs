@@ -24,7 +24,9 @@
 //!
 //! - `ENOBUFS` (and `EAGAIN`) on write is backpressure: the TX queue (`txqueuelen`) is full.
 //!   The frame is retried [`TxRetry::retries`] times after [`TxRetry::pause`] each, every retry
-//!   counted in [`BusStats::enobufs_retries`]; then [`BusError::TxQueueFull`].
+//!   counted in [`BusStats::enobufs_retries`]; then [`BusError::TxQueueFull`] with the errno.
+//!   The real-time thread opens its bus with [`TxRetry::NONE`]: it never sleeps on a full
+//!   queue, the frame is not sent and the caller logs it so (docs/realtime.md, "The TX path").
 //! - `ENETDOWN` (interface down) and `ENODEV` (interface removed) are returned as
 //!   [`BusError::NetDown`] / [`BusError::NoDevice`]; the socket is closed, a
 //!   [`BusEventKind::LinkDown`] event is queued, and later calls reopen it by name with
@@ -132,6 +134,16 @@ pub struct TxRetry {
     pub pause: Duration,
 }
 
+impl TxRetry {
+    /// No retry: a full queue fails the send at once with [`BusError::TxQueueFull`]
+    /// (`retries: 0`), never sleeping. The real-time thread's policy: a frame the kernel
+    /// cannot take this cycle is reported as not sent, not waited for.
+    pub const NONE: TxRetry = TxRetry {
+        retries: 0,
+        pause: Duration::ZERO,
+    };
+}
+
 impl Default for TxRetry {
     fn default() -> Self {
         Self {
@@ -163,6 +175,67 @@ impl Default for ReopenPolicy {
             max_backoff: Duration::from_secs(1),
             max_attempts: None,
         }
+    }
+}
+
+/// What the kernel can hold of this socket's transmissions: read at start-up and compared
+/// with the frames a cycle sends ([`TxCapacity::check`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TxCapacity {
+    pub iface: IfaceName,
+    /// The interface's `txqueuelen` (`None`: sysfs does not say). 0 on vcan, which has no
+    /// queue and never reports `ENOBUFS`.
+    pub txqueuelen: Option<u32>,
+    /// The socket's `SO_SNDBUF` (bytes, as the kernel reports it: twice the set value).
+    pub sndbuf: Option<usize>,
+}
+
+/// Bytes of send buffer a queued CAN frame takes (the skb's true size, rounded up; the kernel
+/// charges the socket for each frame until the driver has sent it).
+pub const SNDBUF_PER_FRAME: usize = 1024;
+
+impl TxCapacity {
+    fn of(iface: IfaceName, fd: Option<std::os::fd::BorrowedFd<'_>>) -> Self {
+        let txqueuelen =
+            std::fs::read_to_string(format!("/sys/class/net/{}/tx_queue_len", iface.as_str()))
+                .ok()
+                .and_then(|t| t.trim().parse().ok());
+        let sndbuf = fd.and_then(|fd| {
+            nix::sys::socket::getsockopt(&fd, nix::sys::socket::sockopt::SndBuf).ok()
+        });
+        Self {
+            iface,
+            txqueuelen,
+            sndbuf,
+        }
+    }
+
+    /// Warnings when a burst of `burst` frames (the most the gateway hands the socket at once:
+    /// one cycle's SYNC, RPDOs and heartbeat, or the start-up's NMT and SDO requests) does not
+    /// fit twice in the TX queue or the send buffer; each names the interface and the fix.
+    pub fn check(&self, burst: u32) -> Vec<String> {
+        let mut out = Vec::new();
+        let iface = self.iface;
+        if let Some(q) = self.txqueuelen
+            && q > 0
+            && q < 2 * burst
+        {
+            out.push(format!(
+                "CAN interface {iface}: txqueuelen {q} is less than twice the {burst} frames the \
+                 gateway sends at once: frames will be refused (ENOBUFS) and logged as not sent; \
+                 raise it: `ip link set {iface} txqueuelen 100`"
+            ));
+        }
+        if let Some(b) = self.sndbuf
+            && b < 2 * burst as usize * SNDBUF_PER_FRAME
+        {
+            out.push(format!(
+                "CAN interface {iface}: the socket's send buffer (SO_SNDBUF {b} bytes) holds fewer \
+                 than twice the {burst} frames the gateway sends at once: raise \
+                 net.core.wmem_default (`sysctl -w net.core.wmem_default=212992`)"
+            ));
+        }
+        out
     }
 }
 
@@ -394,12 +467,40 @@ impl Core {
         at
     }
 
+    /// Queues `ev`. A plain bus error right behind another one still queued is merged into it
+    /// (classes or-ed, the newer stamp and counters; counted in [`BusStats::drops`]), so a
+    /// flood of protocol errors takes one slot. A full queue drops its oldest plain bus error
+    /// if it has one, else its oldest event, so a flood never pushes out a state change.
     fn push_event(&mut self, ev: BusEvent) {
         if let Some(s) = ev.state() {
             self.state = s;
         }
+        if let BusEventKind::BusError { classes } = ev.kind
+            && let Some(last) = self.events.back_mut()
+            && let BusEventKind::BusError { classes: before } = last.kind
+        {
+            last.kind = BusEventKind::BusError {
+                classes: before | classes,
+            };
+            last.at = ev.at;
+            last.counters = ev.counters.or(last.counters);
+            last.error_frame = ev.error_frame;
+            self.stats.drops += 1;
+            return;
+        }
         if self.events.len() >= self.cfg.event_capacity.max(1) {
-            self.events.pop_front();
+            let plain = self
+                .events
+                .iter()
+                .position(|e| matches!(e.kind, BusEventKind::BusError { .. }));
+            match plain {
+                Some(i) => {
+                    self.events.remove(i);
+                }
+                None => {
+                    self.events.pop_front();
+                }
+            }
             self.stats.drops += 1;
         }
         self.events.push_back(ev);
@@ -613,6 +714,51 @@ mod tests {
         core.reopened();
         assert_eq!(core.stats.reopens, 1);
         assert!(core.down.is_none());
+    }
+
+    #[test]
+    fn a_small_tx_queue_or_send_buffer_is_a_warning_naming_the_fix() {
+        let iface = IfaceName::new("can0").unwrap();
+        let cap = |txqueuelen, sndbuf| TxCapacity {
+            iface,
+            txqueuelen,
+            sndbuf,
+        };
+        assert!(cap(Some(100), Some(212_992)).check(6).is_empty());
+        assert!(cap(Some(0), None).check(6).is_empty(), "vcan: no queue");
+        let w = cap(Some(10), Some(4096)).check(6);
+        assert_eq!(w.len(), 2, "{w:?}");
+        assert!(w[0].contains("can0: txqueuelen 10"), "{}", w[0]);
+        assert!(w[0].contains("ip link set can0 txqueuelen 100"), "{}", w[0]);
+        assert!(w[1].contains("SO_SNDBUF 4096"), "{}", w[1]);
+    }
+
+    #[test]
+    fn a_flood_of_bus_errors_takes_one_slot_and_never_pushes_out_a_state_change() {
+        let mut cfg = SocketCanConfig::new("vcan0");
+        cfg.event_capacity = 2;
+        let mut core = Core::new(cfg).unwrap();
+        let at = Instant::from_micros;
+        let prot = ErrorFrame::new(crate::event::CAN_ERR_PROT, [0, 0, 0x08, 0x19, 0, 0, 0, 0]);
+        let passive = ErrorFrame::for_state(BusState::ErrorPassive);
+        core.push_event(BusEvent::from_error_frame(at(1), passive));
+        for t in 2..1000 {
+            core.push_event(BusEvent::from_error_frame(at(t), prot));
+        }
+        assert_eq!(core.events.len(), 2);
+        assert_eq!(core.stats.drops, 997);
+        let busoff = ErrorFrame::for_state(BusState::BusOff);
+        core.push_event(BusEvent::from_error_frame(at(1000), busoff));
+        let kinds: Vec<_> = core.events.iter().map(|e| e.kind).collect();
+        assert_eq!(
+            kinds,
+            [
+                BusEventKind::State(BusState::ErrorPassive),
+                BusEventKind::State(BusState::BusOff)
+            ],
+            "the full queue dropped the merged bus error, not a state change"
+        );
+        assert_eq!(core.state, BusState::BusOff);
     }
 
     impl Core {

@@ -125,7 +125,8 @@ impl TokioCanBus {
                 ErrClass::QueueFull | ErrClass::WouldBlock => {
                     if retries >= self.core.cfg.tx_retry.retries {
                         self.core.stats.drops += 1;
-                        return Err(BusError::TxQueueFull { retries });
+                        let errno = err.raw_os_error().unwrap_or(libc::ENOBUFS);
+                        return Err(BusError::TxQueueFull { retries, errno });
                     }
                     retries += 1;
                     self.core.stats.enobufs_retries += 1;

@@ -6,7 +6,7 @@ use serde::ser::{Serialize, SerializeStruct, Serializer};
 use serde_json::{Value, json};
 
 use super::{Payload, boolean, integer, one_of, t_us};
-use crate::trace::TracedFrame;
+use crate::trace::{NotSent, TracedFrame};
 
 /// The name of a direction in `hilgate.CanFrame` messages.
 pub(crate) const fn direction_name(dir: Direction) -> &'static str {
@@ -75,6 +75,9 @@ pub struct FrameRecord {
     pub len: u8,
     /// The payload, zero past `len`. JSON carries only the first `len` bytes (none for RTR).
     pub data: [u8; 8],
+    /// A TX frame the bus refused: JSON `"sent": false` and `"errno"` (absent when the bus
+    /// gave none). Both fields are absent for a frame that was sent (every log before them).
+    pub not_sent: Option<NotSent>,
 }
 
 impl FrameRecord {
@@ -89,12 +92,16 @@ impl FrameRecord {
             rtr: frame.is_remote(),
             len: frame.dlc(),
             data: frame.padded(),
+            not_sent: None,
         }
     }
 
-    /// The record of a traced frame.
+    /// The record of a traced frame (a not-sent one included).
     pub fn from_traced(f: &TracedFrame) -> Self {
-        FrameRecord::from_frame(f.at, f.dir, &f.frame)
+        FrameRecord {
+            not_sent: f.not_sent,
+            ..FrameRecord::from_frame(f.at, f.dir, &f.frame)
+        }
     }
 
     /// The frame this record logged, with its time and direction.
@@ -103,6 +110,7 @@ impl FrameRecord {
             at: canopen::Instant::from_micros(self.t_us),
             dir: self.dir,
             frame: Frame::try_from(self)?,
+            not_sent: self.not_sent,
         })
     }
 
@@ -126,6 +134,12 @@ impl Serialize for FrameRecord {
         st.serialize_field("rtr", &self.rtr)?;
         st.serialize_field("len", &self.len)?;
         st.serialize_field("data", self.payload())?;
+        if let Some(n) = self.not_sent {
+            st.serialize_field("sent", &false)?;
+            if let Some(errno) = n.errno {
+                st.serialize_field("errno", &errno)?;
+            }
+        }
         st.end()
     }
 }
@@ -185,6 +199,11 @@ struct FrameJson {
     rtr: bool,
     len: u8,
     data: Vec<u8>,
+    /// Absent: sent (every log before the field).
+    #[serde(default)]
+    sent: Option<bool>,
+    #[serde(default)]
+    errno: Option<i32>,
 }
 
 impl TryFrom<FrameJson> for FrameRecord {
@@ -216,6 +235,7 @@ impl TryFrom<FrameJson> for FrameRecord {
             rtr: j.rtr,
             len: j.len,
             data,
+            not_sent: (j.sent == Some(false)).then_some(NotSent { errno: j.errno }),
         })
     }
 }
@@ -238,6 +258,14 @@ impl Payload for FrameRecord {
                 "maxItems": 8,
                 "description": "data bytes, `len` of them (none for RTR)",
             },
+            "sent": boolean(
+                "false: a tx frame the bus refused (not on the wire); absent: sent or received"
+            ),
+            "errno": integer(
+                "with sent = false: the OS error of the refused send (105 ENOBUFS, 100 ENETDOWN)",
+                0,
+                4095,
+            ),
         })
     }
 
@@ -298,6 +326,35 @@ mod tests {
             );
             assert_eq!(FrameRecord::from_traced(&t), r);
         }
+    }
+
+    #[test]
+    fn a_not_sent_frame_says_so_and_a_sent_one_is_written_as_before() {
+        let f = Frame::new(CanId::std(0x201), &[1, 2]).unwrap();
+        let mut r = FrameRecord::from_frame(Instant::from_micros(7), Direction::Tx, &f);
+        let sent = serde_json::to_string(&r).unwrap();
+        assert!(!sent.contains("sent") && !sent.contains("errno"), "{sent}");
+        r.not_sent = Some(NotSent { errno: Some(105) });
+        let json = serde_json::to_string(&r).unwrap();
+        assert_eq!(
+            json,
+            r#"{"t_us":7,"dir":"tx","id":513,"extended":false,"rtr":false,"len":2,"data":[1,2],"sent":false,"errno":105}"#
+        );
+        crate::record::test_util::assert_matches_schema(&r);
+        let back: FrameRecord = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, r);
+        assert!(!back.traced().unwrap().on_wire());
+        r.not_sent = Some(NotSent { errno: None });
+        let back: FrameRecord = serde_json::from_slice(&serde_json::to_vec(&r).unwrap()).unwrap();
+        assert_eq!(back.not_sent, Some(NotSent { errno: None }));
+        // An old record (no field) and an explicit "sent": true read as sent.
+        let old: FrameRecord = serde_json::from_str(&sent).unwrap();
+        assert_eq!(old.not_sent, None);
+        let explicit: FrameRecord = serde_json::from_str(
+            r#"{"t_us":7,"dir":"tx","id":513,"extended":false,"rtr":false,"len":2,"data":[1,2],"sent":true}"#,
+        )
+        .unwrap();
+        assert!(explicit.traced().unwrap().on_wire());
     }
 
     fn read(json: &str) -> Result<FrameRecord, serde_json::Error> {

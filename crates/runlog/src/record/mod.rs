@@ -24,6 +24,7 @@ mod event;
 mod frame;
 mod pose;
 
+pub use call::{BusCall, BusCallEvent, IfaceLabel};
 pub use call::{Call, CallRecord};
 pub use chain::{ChainRecord, DriveMode};
 pub use cycle::CycleTiming;

@@ -49,6 +49,7 @@ pub fn cycle_records(k: u64) -> Vec<Record> {
             rtr: false,
             len: data.len() as u8,
             data: d,
+            not_sent: None,
         })
     };
     let mut v = vec![f(Direction::Tx, 0x080, &[])];
