@@ -280,6 +280,29 @@ pub fn execute_observed(
     stop: Arc<AtomicBool>,
     extra: &mut dyn lockstep::Observer,
 ) -> Result<Summary, RunError> {
+    execute_inner(plan, stop, extra, None)
+}
+
+/// [`execute`] of an in-process plan through the real-time loop (`harness::realtime`, the
+/// simulator on its own thread, whatever the pacing: in lockstep pacing the next SYNC waits
+/// for the commands) with `faults` injected between the gateway and the in-memory bus
+/// ([`canbus::FaultBus`]; its instants count from the start of the run): the tests of
+/// bus-off, error-passive, link down and ENOBUFS, with the run's own log and summary. Plans
+/// on a SocketCAN bus run without faults.
+pub fn execute_faulted(
+    plan: &RunPlan,
+    stop: Arc<AtomicBool>,
+    faults: canbus::FaultConfig,
+) -> Result<Summary, RunError> {
+    execute_inner(plan, stop, &mut lockstep::Ignore, Some(faults))
+}
+
+fn execute_inner(
+    plan: &RunPlan,
+    stop: Arc<AtomicBool>,
+    extra: &mut dyn lockstep::Observer,
+    faults: Option<canbus::FaultConfig>,
+) -> Result<Summary, RunError> {
     std::fs::create_dir_all(&plan.folder).map_err(|source| RunError::Folder {
         path: plan.folder.clone(),
         source,
@@ -298,7 +321,7 @@ pub fn execute_observed(
     }
     let mut realtime_report = None;
     match (&plan.target, plan.pacing) {
-        (Target::InProcess, Pacing::Lockstep) => {
+        (Target::InProcess, Pacing::Lockstep) if faults.is_none() => {
             let mut sim = hil_sim::sim::Simulator::new(&plan.config, Instant::ZERO)
                 .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
             let limit = Instant::ZERO + Duration::from_secs(24 * 3600);
@@ -311,20 +334,32 @@ pub fn execute_observed(
                 return Err(RunError::Transport(e.to_string()));
             }
         }
-        (Target::InProcess, Pacing::RealTime) => {
+        // Paced, or with faults injected: the real-time loop (in lockstep pacing the next SYNC
+        // still waits for the commands, as over vcan).
+        (Target::InProcess, _) => {
             let clock = MonotonicClock::new();
             let hub = MemoryBus::realtime(clock);
             let mut gw_bus = hub.endpoint();
             let sim_bus = hub.endpoint();
             let sim = SimThread::start(&plan.config, sim_bus)?;
-            let result = run_rt(
-                &mut gw,
-                &mut gw_bus,
-                &stop,
-                &mut sink,
-                extra,
-                &rt_policy(plan),
-            );
+            let result = match faults {
+                None => run_rt(
+                    &mut gw,
+                    &mut gw_bus,
+                    &stop,
+                    &mut sink,
+                    extra,
+                    &rt_policy(plan),
+                ),
+                Some(f) => run_rt(
+                    &mut gw,
+                    &mut canbus::FaultBus::new(gw_bus, f),
+                    &stop,
+                    &mut sink,
+                    extra,
+                    &rt_policy(plan),
+                ),
+            };
             sim.stop();
             realtime_report = Some(result?);
         }
