@@ -328,6 +328,12 @@ impl<B: Bus> FaultBus<B> {
         &self.cfg
     }
 
+    /// The configuration, to add windows and error frames at run time (instants on the wrapped
+    /// bus's clock; keep `error_frames` sorted). Nothing allocates unless the lists grow.
+    pub fn config_mut(&mut self) -> &mut FaultConfig {
+        &mut self.cfg
+    }
+
     /// Replaces the fault probabilities at run time (the generator keeps its state).
     pub fn set_faults(&mut self, rx: DirectionFaults, tx: DirectionFaults) {
         self.cfg.rx = rx;
