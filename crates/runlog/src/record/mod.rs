@@ -256,8 +256,9 @@ pub(crate) fn t_us() -> Value {
 pub(crate) mod test_util {
     use super::*;
 
-    /// The serialised keys of `value` equal the schema's properties, and every required key
-    /// is a property.
+    /// Every serialised key of `value` is a schema property, every required property is
+    /// serialised (optional ones, like `/can/frames`' `sent`, may be absent), and every
+    /// required key is a property.
     pub(crate) fn assert_matches_schema<P: Payload>(value: &P) {
         let json = serde_json::to_value(value).unwrap();
         let keys: std::collections::BTreeSet<&str> = json
@@ -273,12 +274,18 @@ pub(crate) mod test_util {
             .keys()
             .map(String::as_str)
             .collect();
-        assert_eq!(
-            keys,
-            schema_keys,
-            "{}: serialised keys vs schema properties",
+        assert!(
+            keys.is_subset(&schema_keys),
+            "{}: serialised keys {keys:?} vs schema properties {schema_keys:?}",
             P::SCHEMA_NAME
         );
+        for r in P::required() {
+            assert!(
+                keys.contains(r),
+                "{}: required `{r}` is not serialised",
+                P::SCHEMA_NAME
+            );
+        }
         for r in P::required() {
             assert!(
                 schema_keys.contains(r),

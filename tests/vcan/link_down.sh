@@ -1,0 +1,98 @@
+#!/usr/bin/env bash
+# tests/vcan/link_down.sh — the link lost under a run: `hilgate run --bus vcan0` against
+# `hil-sim --bus vcan0 -v`; once the cycle runs, `ip link set vcan0 down` and, a second later,
+# up again. The run must end with the fault naming vcan0 and the link (not a transport error),
+# with a finished run.mcap that `hilgate replay` finds identical, and hil-sim's drives must be
+# out of operation enabled: the gateway reached none, their heartbeat consumers stopped them.
+#
+# The gateway runs the real-time loop in lockstep pacing (`--lockstep`: the next SYNC waits for
+# the commands): a strictly paced 2 ms cycle does not hold in the TCG guest (see
+# lockstep_two_process.sh), and what is tested here, the loop's reaction to ENETDOWN, is the
+# same code in either pacing. Run by scripts/test-all's vcan phase (exit 0 passes, 77 skips).
+set -uo pipefail
+
+. tests/vcan/lib/common.bash
+need_bins "$SIM" "$GW"
+need_iface "$IFACE"
+need_tool candump
+
+# Heartbeats supervise wall-clock time and a TCG guest stalls: 2 s consumers (the drives'
+# quick stop after the link loss then comes 2 s later).
+sed 's/^heartbeat_consumer_timeout_ms = .*/heartbeat_consumer_timeout_ms = 2000/' \
+    config/default.toml >"$tmp/config.toml"
+
+candump -L "$IFACE" >"$tmp/bus.log" 2>"$tmp/candump.err" &
+dump_pid=$!
+wait_listening "$dump_pid"
+"$SIM" --bus "$IFACE" --config "$tmp/config.toml" -v >"$tmp/sim.log" 2>&1 &
+sim_pid=$!
+sleep 1
+"$GW" run --lockstep --duration-s 60 --json --config "$tmp/config.toml" --out "$tmp" \
+    --name linkdown --bus "$IFACE" >"$tmp/run.json" 2>"$tmp/run.err" &
+gw_pid=$!
+
+# The cycle runs: RPDOs of chain 1 (0x201) with the controlword "enable operation" (0x000F)
+# have gone out for a while.
+waited=0
+until [ "$(grep -c ' 201#0F00' "$tmp/bus.log" 2>/dev/null)" -ge 200 ]; do
+    sleep 1
+    waited=$((waited + 1))
+    if [ "$waited" -ge 400 ] || ! kill -0 "$gw_pid" 2>/dev/null; then
+        echo "FAIL: the cycle never ran (waited ${waited} s):"
+        cat "$tmp/run.err"; tail -5 "$tmp/sim.log"; exit 1
+    fi
+done
+echo "the cycle runs after ${waited} s: taking $IFACE down"
+ip link set "$IFACE" down
+sleep 1
+ip link set "$IFACE" up
+echo "$IFACE up again"
+
+waited=0
+while kill -0 "$gw_pid" 2>/dev/null; do
+    sleep 1
+    waited=$((waited + 1))
+    if [ "$waited" -ge 120 ]; then
+        echo "FAIL: the gateway did not end within 120 s of the link loss"; cat "$tmp/run.err"
+        exit 1
+    fi
+done
+wait "$gw_pid"
+status=$?
+check "the run exited with the fault status (1), not a set-up error: $status" "[ $status -eq 1 ]"
+cat "$tmp/run.err"
+
+# The drives: once their heartbeat consumers (2 s) have seen the gateway gone, and a status
+# line (every second of bus time) later.
+sleep 5
+kill "$sim_pid" 2>/dev/null; wait "$sim_pid" 2>/dev/null
+kill "$dump_pid" 2>/dev/null; wait "$dump_pid" 2>/dev/null
+last=$(grep 'drives ' "$tmp/sim.log" | tail -1)
+echo "hil-sim's last status: $last"
+check "hil-sim reports its drives" "[ -n \"\$last\" ]"
+check "no hil-sim drive is left in operation enabled" \
+    "! printf '%s' \"\$last\" | grep -q 'operation enabled'"
+
+python3 - "$tmp/linkdown/summary.json" "$IFACE" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1]))
+iface = sys.argv[2]
+fault = s.get("fault") or ""
+ok = (s["outcome"] == "faulted" and fault.startswith(f"CAN interface {iface}: the link is down")
+      and "left to their heartbeat consumers" in fault)
+print(("PASS: " if ok else "FAIL: ") + f"the run ended with the link fault naming {iface}: "
+      f"{s['outcome']}: {fault}")
+bus = s.get("bus") or {}
+ok2 = bus.get("bus_events", 0) >= 1
+print(("PASS: " if ok2 else "FAIL: ") + f"the summary counts the bus events: {bus}")
+sys.exit(0 if ok and ok2 else 1)
+PY
+check "the summary (above)" "[ $? -eq 0 ]"
+
+if "$GW" replay "$tmp/linkdown/run.mcap" --json >"$tmp/replay.json" 2>"$tmp/replay.err"; then
+    pass "the run's MCAP is finished and replays identical"
+else
+    fail "the replay of the run: $(cat "$tmp/replay.err")"
+    head -c 2000 "$tmp/replay.json"
+fi
+finish
