@@ -150,6 +150,25 @@ pub enum Warning {
     },
 }
 
+impl Warning {
+    /// The `/events` code of the warning (docs/mcap.md): 10 for the node and vision warnings,
+    /// 40..=44 for the bus's (state, overflow, bus errors, recovered, lost), so a reader can
+    /// pick them without parsing the text.
+    pub const fn code(&self) -> u16 {
+        match self {
+            Warning::Emergency { .. }
+            | Warning::ForeignEmergency { .. }
+            | Warning::VisionRejected { .. }
+            | Warning::VisionRejectedTotal { .. } => 10,
+            Warning::BusState { .. } => 40,
+            Warning::BusOverflow { .. } => 41,
+            Warning::BusErrors { .. } => 42,
+            Warning::BusRecovered { .. } => 43,
+            Warning::BusLost { .. } => 44,
+        }
+    }
+}
+
 /// The vision node's status byte (object 0x2001, `config/vision.eds`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct VisionStatus(pub u8);

@@ -140,7 +140,7 @@ impl RunSink {
                 self.text(*at, Level::Info, 4, &format!("chain {chain} enabled"))
             }
             GatewayEvent::Warning { at, warning } => {
-                self.text(*at, Level::Warn, 10, &warning.to_string());
+                self.text(*at, Level::Warn, warning.code(), &warning.to_string());
             }
             GatewayEvent::Finished { at, outcome } => {
                 let (level, text) = match outcome {

@@ -42,6 +42,14 @@ until [ "$(grep -c ' 201#0F00' "$tmp/bus.log" 2>/dev/null)" -ge 200 ]; do
         cat "$tmp/run.err"; tail -5 "$tmp/sim.log"; exit 1
     fi
 done
+# hil-sim's status line (every second of bus time) shows the drives enabled before the loss.
+until grep 'drives ' "$tmp/sim.log" | tail -1 | grep -q '4:op/operation enabled'; do
+    sleep 1
+    waited=$((waited + 1))
+    [ "$waited" -ge 400 ] && { echo "FAIL: hil-sim never reported its drives enabled"; exit 1; }
+done
+before=$(grep 'drives ' "$tmp/sim.log" | tail -1)
+echo "hil-sim before: $before"
 echo "the cycle runs after ${waited} s: taking $IFACE down"
 ip link set "$IFACE" down
 sleep 1
@@ -69,7 +77,9 @@ kill "$sim_pid" 2>/dev/null; wait "$sim_pid" 2>/dev/null
 kill "$dump_pid" 2>/dev/null; wait "$dump_pid" 2>/dev/null
 last=$(grep 'drives ' "$tmp/sim.log" | tail -1)
 echo "hil-sim's last status: $last"
-check "hil-sim reports its drives" "[ -n \"\$last\" ]"
+check "hil-sim's drives were all enabled before the link loss" \
+    "[ \"\$(printf '%s' \"\$before\" | grep -o 'op/operation enabled' | wc -l)\" -eq 4 ]"
+check "hil-sim reports its drives after it" "[ -n \"\$last\" ] && [ \"\$last\" != \"\$before\" ]"
 check "no hil-sim drive is left in operation enabled" \
     "! printf '%s' \"\$last\" | grep -q 'operation enabled'"
 
