@@ -228,7 +228,8 @@ fn after_a_bus_off_the_simulated_drives_stop_on_their_heartbeat_consumers() {
     let config = config();
     let plan = plan("sim", 5.0);
     let mut gw = hilgate::run::gateway(&plan).expect("gateway");
-    let hub = MemoryBus::realtime(MonotonicClock::new());
+    let clock = MonotonicClock::new();
+    let hub = MemoryBus::realtime(clock);
     let sim_bus = hub.endpoint();
     let mut sim = hil_sim::sim::Simulator::new(&config, sim_bus.now()).expect("sim");
     let stop_sim = Arc::new(AtomicBool::new(false));
@@ -245,8 +246,10 @@ fn after_a_bus_off_the_simulated_drives_stop_on_their_heartbeat_consumers() {
     let (mut trace, mut trace_rx) = TraceProducer::new(1 << 17);
     let counters = RtCounters::default();
     let stop = AtomicBool::new(false);
-    realtime::run_traced(&mut gw, &mut bus, &stop, &mut tx, &counters, &mut trace)
-        .expect("the loop ends with the gateway, not an error");
+    realtime::run_traced(
+        &mut gw, &mut bus, clock, &stop, &mut tx, &counters, &mut trace,
+    )
+    .expect("the loop ends with the gateway, not an error");
     assert_eq!(gw.phase(), Phase::Done);
     assert_eq!(
         gw.outcome(),
@@ -260,7 +263,7 @@ fn after_a_bus_off_the_simulated_drives_stop_on_their_heartbeat_consumers() {
     let mut saw_run = false;
     while let Ok(ev) = rx.pop() {
         saw_run |= matches!(
-            ev,
+            ev.event,
             GatewayEvent::PhaseChanged {
                 phase: Phase::Run,
                 ..

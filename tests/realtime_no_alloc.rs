@@ -27,7 +27,8 @@ fn the_real_time_loop_allocates_nothing_through_warnings_refused_frames_and_a_bu
     let mut plan = testkit::lockstep::in_process_plan(config.clone(), "circle", 0.0);
     plan.pacing = Pacing::Lockstep;
     let mut gw = hilgate::run::gateway(&plan).expect("gateway");
-    let hub = MemoryBus::realtime(MonotonicClock::new());
+    let clock = MonotonicClock::new();
+    let hub = MemoryBus::realtime(clock);
     let sim_bus = hub.endpoint();
     let mut sim = hil_sim::sim::Simulator::new(&config, sim_bus.now()).expect("sim");
     let stop_sim = Arc::new(AtomicBool::new(false));
@@ -48,8 +49,11 @@ fn the_real_time_loop_allocates_nothing_through_warnings_refused_frames_and_a_bu
         while let Some(f) = gw.poll_transmit() {
             bus.send(&f).expect("send");
         }
-        while let Some(ev) = gw.poll_event() {
-            let _ = events.push(ev);
+        while let Some(event) = gw.poll_event() {
+            let _ = events.push(realtime::RtEvent {
+                event,
+                timing: None,
+            });
         }
         let now = bus.now();
         match gw.poll_timeout() {
@@ -105,6 +109,7 @@ fn the_real_time_loop_allocates_nothing_through_warnings_refused_frames_and_a_bu
         result = Some(realtime::run_traced(
             &mut gw,
             &mut bus,
+            clock,
             &stop,
             &mut events,
             &counters,
@@ -152,7 +157,10 @@ fn the_real_time_loop_allocates_nothing_through_warnings_refused_frames_and_a_bu
     );
     let mut warnings = 0;
     while let Ok(ev) = events_rx.pop() {
-        warnings += usize::from(matches!(ev, hilgate::gateway::GatewayEvent::Warning { .. }));
+        warnings += usize::from(matches!(
+            ev.event,
+            hilgate::gateway::GatewayEvent::Warning { .. }
+        ));
     }
     assert!(warnings >= 3, "{warnings}");
 }

@@ -34,6 +34,17 @@ pub enum Phase {
     Done,
 }
 
+impl Phase {
+    /// The phases in which SYNC runs (enable, run, the controlled and the safe stop): the
+    /// real-time loop sleeps to its deadlines then, and measures its timing.
+    pub const fn is_cyclic(self) -> bool {
+        matches!(
+            self,
+            Phase::Enable | Phase::Run | Phase::Ramp | Phase::SafeStop
+        )
+    }
+}
+
 /// Why the run ended.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Outcome {
@@ -322,6 +333,9 @@ pub struct GatewayStats {
     pub bus_events: u64,
     /// Of those, plain bus errors (protocol, arbitration, TX timeout, transceiver).
     pub bus_errors: u64,
+    /// Paced: SYNC periods skipped because the gateway woke more than a period late (the
+    /// grid is kept; see docs/realtime.md). Always 0 in lockstep.
+    pub skipped_syncs: u64,
 }
 
 /// Settings derived from the configuration and the run's options.

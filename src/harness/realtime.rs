@@ -2,41 +2,69 @@
 //!
 //! The thread (after ethercrab's examples) is named and set up by [`super::rt::apply`] from
 //! `[realtime]` (SCHED_FIFO, CPU, mlockall, prefaults; what was refused is reported, not
-//! fatal, unless `--require-rt`). It waits for the gateway's next deadline *in the bus's
-//! receive call*: each pass recomputes the wait as the absolute [`Gateway::poll_timeout`]
-//! minus `now`, and hands it to [`Bus::recv`] as a relative timeout (`ppoll(2)` on SocketCAN,
-//! a condition variable on the in-memory bus), so a frame wakes it early and waits never
-//! accumulate drift, but the sleep itself is relative, not `clock_nanosleep(TIMER_ABSTIME)`.
-//! On each wake at or after a deadline it records the wake-up latency (now minus the deadline,
-//! us) in [`RtCounters`]. In the cycle it neither allocates, locks nor logs: every [`GatewayEvent`] goes out
-//! through a wait-free single-producer queue ([`rtrb`]) to the non-real-time side, which logs,
-//! writes the MCAP file and builds the summary. With [`run_traced`], every frame and every call
-//! on the gateway go out the same way through a second queue ([`TraceProducer`]), so the log
-//! holds every input of the run (`hilgate replay`). A full queue drops items and counts them;
-//! it never blocks the cycle.
+//! fatal, unless `--require-rt`).
+//!
+//! # How it waits
+//!
+//! - **While SYNC runs** ([`Phase::is_cyclic`]: enable, run, the stops) the loop sleeps to
+//!   the gateway's next deadline ([`Gateway::poll_timeout`]: the SYNC, 3/4 of a period later
+//!   the computation, heartbeats) with `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`
+//!   ([`AbsoluteSleep`]), reads the clock at once (the wake-up latency: now minus the
+//!   deadline, what cyclictest measures), then takes in the frames that arrived meanwhile
+//!   without waiting ([`Bus::try_recv`]: each stamped by the kernel on arrival) up to the
+//!   deadline, and hands the gateway the timeout. A frame stamped after the deadline waits for
+//!   the pass after it. So frames never wake the thread in the cycle: the TPDOs are read at
+//!   the compute deadline, EMCYs and heartbeats at the next deadline (at most 3/4 of a period
+//!   later).
+//! - **Before** (boot, SDO configuration, NMT start) it waits in the bus's receive call
+//!   ([`Bus::recv`], `ppoll(2)` on SocketCAN, a condition variable on the in-memory bus) with
+//!   the timeout recomputed from the absolute deadline each pass, so each SDO answer is
+//!   handled when it arrives.
+//!
+//! # What it measures
+//!
+//! Per cycle, a [`LoopTiming`] travels with the gateway's cycle record ([`RtEvent`]): the
+//! wake-up latency at the SYNC and at the compute deadline (ns), compute (the compute wake-up
+//! to the last frame of that pass, the RPDOs, handed to the socket), SYNC to the last RPDO
+//! (the two send calls: no bus here gives kernel TX stamps) and deadline overruns (the last
+//! RPDO after the next SYNC was due, or SYNC periods skipped), counted apart from missed
+//! TPDOs. Clock readings are `CLOCK_MONOTONIC` (`std::time::Instant`) at nanosecond
+//! resolution.
+//!
+//! # What it does not do in the cycle
+//!
+//! It neither allocates, locks nor logs: every event goes out through a wait-free
+//! single-producer queue ([`rtrb`]) to the non-real-time side, which logs, writes the MCAP
+//! file and builds the summary. With [`run_traced`], every frame and every call on the gateway
+//! go out the same way through a second queue ([`TraceProducer`]), so the log holds every
+//! input of the run (`hilgate replay`). A full queue drops items and counts them; it never
+//! blocks the cycle.
 //!
 //! # Faults of the bus
 //!
-//! Bus-state events ([`Bus::poll_event`], drained whenever `recv` returns without a frame or
-//! a call on the bus fails) go to [`Gateway::handle_bus_event`] with the bus's interface, each
-//! traced as a [`Call::Bus`] so that replay makes the same call. A link error from `recv` or
-//! `send` (`ENETDOWN`, `ENODEV`) does not end the loop: it is the `LinkDown` event (made here if
-//! the bus queued none) and the gateway's reaction, and the loop runs until the gateway is
-//! done (bounded by its safe stop's own deadlines). Other bus errors end it as before.
+//! Bus-state events ([`Bus::poll_event`], drained whenever a receive returns without a frame
+//! or a call on the bus fails) go to [`Gateway::handle_bus_event`] with the bus's interface,
+//! each traced as a [`Call::Bus`] so that replay makes the same call. A link error from a
+//! receive or a send (`ENETDOWN`, `ENODEV`) does not end the loop: it is the `LinkDown` event
+//! (made here if the bus queued none) and the gateway's reaction, and the loop runs until the
+//! gateway is done (bounded by its safe stop's own deadlines). Other bus errors end it as
+//! before.
 //!
 //! A frame the bus refuses (`ENOBUFS` with [`canbus::TxRetry::NONE`], bus-off, link down) is
 //! traced as not sent, with the errno ([`Observer::not_sent`]; `/can/frames` `"sent": false`),
 //! counted in [`RtCounters::tx_not_sent`]; the thread never sleeps or retries on it
-//! (docs/realtime.md, "The TX path").
+//! (docs/realtime.md, "The TX path"). The frames of the gateway's reaction go out in the same
+//! pass.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
-use canbus::{Bus, BusError, BusEvent, BusEventKind, IfaceName};
-use canopen::{Frame, Instant};
+use canbus::{Bus, BusError, BusEvent, BusEventKind, IfaceName, MonotonicClock, Received};
+use canopen::{CanId, Frame, Instant};
 use runlog::{BusCall, BusCallEvent, IfaceLabel};
 
 use super::lockstep::{Call, Direction, Ignore, Observer};
+use super::rt::AbsoluteSleep;
 use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Phase};
 
 /// Counters the real-time loop shares with the other side.
@@ -44,21 +72,44 @@ use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Phase};
 pub struct RtCounters {
     /// Events dropped because the queue was full.
     pub dropped_events: AtomicU64,
-    /// Worst lateness of a wake-up against its deadline (us).
-    pub worst_wake_late_us: AtomicU64,
-    /// The last wake-up's lateness against its deadline (us): now minus the deadline, read
-    /// when the loop, after the bus wait and the frames it sends, finds the deadline passed.
-    pub last_wake_late_us: AtomicU64,
-    /// Wake-ups at or after a deadline (the ones [`RtCounters::last_wake_late_us`] measures).
+    /// Wake-ups at a deadline while SYNC runs (each one measured).
     pub deadline_wakes: AtomicU64,
+    /// The worst of them: now minus the deadline (ns).
+    pub worst_wake_late_ns: AtomicU64,
     /// Bus errors on send: the frames not sent ([`RtCounters::tx_not_sent`] counts the same).
     pub send_errors: AtomicU64,
     /// Frames the gateway sent that the bus refused (traced as not sent).
     pub tx_not_sent: AtomicU64,
-    /// Link errors from `recv` (the loop went on).
+    /// Link errors from a receive (the loop went on).
     pub recv_link_errors: AtomicU64,
     /// Bus-state events handed to the gateway.
     pub bus_events: AtomicU64,
+}
+
+/// What the loop measured of one cycle (the shell's figures; the gateway's own record of the
+/// cycle is [`crate::gateway::CycleRecord`]). `None`: that moment was not a measured wake-up
+/// (a SYNC sent while starting the cycle, before the loop slept to a deadline).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LoopTiming {
+    /// The SYNC's wake-up: actual minus deadline (ns).
+    pub sync_wake_ns: Option<i64>,
+    /// The compute wake-up: actual minus deadline (ns).
+    pub compute_wake_ns: Option<i64>,
+    /// The compute wake-up to the last frame of that pass handed to the bus (ns).
+    pub compute_ns: Option<u64>,
+    /// The SYNC's send call to the last RPDO's send call (ns).
+    pub sync_to_last_rpdo_ns: Option<u64>,
+    /// The last RPDO went out after the next SYNC was due, or SYNC periods were skipped
+    /// before this cycle's SYNC ([`crate::gateway::GatewayStats::skipped_syncs`]).
+    pub overrun: bool,
+}
+
+/// What the real-time loop hands the other side: a gateway event and, with a cycle record,
+/// the loop's timing of that cycle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RtEvent {
+    pub event: GatewayEvent,
+    pub timing: Option<LoopTiming>,
 }
 
 /// Why the loop ended early.
@@ -66,6 +117,8 @@ pub struct RtCounters {
 pub enum RtError {
     #[error("CAN bus: {0}")]
     Bus(#[from] BusError),
+    #[error("clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME): {0}")]
+    Sleep(nix::errno::Errno),
 }
 
 /// One item of the real-time loop's trace: a frame or a call, in the order they happened
@@ -159,24 +212,33 @@ pub fn bus_event_of(at: Instant, call: &BusCall) -> (IfaceName, BusEvent) {
     (iface, ev)
 }
 
-/// Hands every queued bus event to the gateway, each traced first. `link_down` tracks
-/// whether the gateway was told the link is down.
+/// What the loop knows of the bus between passes.
+#[derive(Debug, Default)]
+struct BusWatch {
+    /// The gateway was told the link is down (and not up again).
+    link_down: bool,
+}
+
+/// Hands every queued bus event to the gateway, each traced first; whether there was one.
 fn drain_bus_events<L: CycleLaw, B: Bus>(
     gateway: &mut Gateway<L>,
     bus: &mut B,
     counters: &RtCounters,
     trace: &mut impl Observer,
-    link_down: &mut bool,
-) {
+    watch: &mut BusWatch,
+) -> bool {
     let iface = bus.iface();
+    let mut any = false;
     while let Some(ev) = bus.poll_event() {
+        any = true;
         match ev.kind {
-            BusEventKind::LinkDown => *link_down = true,
-            BusEventKind::LinkUp => *link_down = false,
+            BusEventKind::LinkDown => watch.link_down = true,
+            BusEventKind::LinkUp => watch.link_down = false,
             _ => {}
         }
         hand_over(gateway, bus.now(), iface, &ev, counters, trace);
     }
+    any
 }
 
 fn hand_over<L: CycleLaw>(
@@ -192,33 +254,83 @@ fn hand_over<L: CycleLaw>(
     gateway.handle_bus_event(now, iface, ev);
 }
 
-/// A link error with no `LinkDown` event told: the gateway gets one now.
+/// A link error: the queued events, and a `LinkDown` if the gateway was not told yet.
 fn link_lost<L: CycleLaw, B: Bus>(
     gateway: &mut Gateway<L>,
     bus: &mut B,
     counters: &RtCounters,
     trace: &mut impl Observer,
-    link_down: &mut bool,
+    watch: &mut BusWatch,
 ) {
-    drain_bus_events(gateway, bus, counters, trace, link_down);
-    if !*link_down {
-        *link_down = true;
+    drain_bus_events(gateway, bus, counters, trace, watch);
+    if !watch.link_down {
+        watch.link_down = true;
         let now = bus.now();
         let ev = BusEvent::new(now, BusEventKind::LinkDown);
         hand_over(gateway, now, bus.iface(), &ev, counters, trace);
     }
 }
 
-/// Runs `gateway` on `bus` on the calling thread until the gateway is done. `stop` asks for a
-/// controlled stop (set by the SIGINT/SIGTERM handler); `events` receives every event.
+/// A bus error from a receive: a link error is the gateway's to react to (`Ok`), any other
+/// ends the loop.
+fn on_recv_error<L: CycleLaw, B: Bus>(
+    e: BusError,
+    gateway: &mut Gateway<L>,
+    bus: &mut B,
+    counters: &RtCounters,
+    trace: &mut impl Observer,
+    watch: &mut BusWatch,
+) -> Result<(), BusError> {
+    if e.is_link_error() {
+        counters.recv_link_errors.fetch_add(1, Ordering::Relaxed);
+        link_lost(gateway, bus, counters, trace, watch);
+        Ok(())
+    } else {
+        Err(e)
+    }
+}
+
+/// Runs `gateway` on `bus` on the calling thread until the gateway is done. `clock` is the
+/// bus's clock (its [`Bus::now`]: the deadlines are on it); `stop` asks for a controlled stop
+/// (set by the SIGINT/SIGTERM handler); `events` receives every event.
 pub fn run<L: CycleLaw, B: Bus>(
     gateway: &mut Gateway<L>,
     bus: &mut B,
+    clock: MonotonicClock,
     stop: &AtomicBool,
-    events: &mut rtrb::Producer<GatewayEvent>,
+    events: &mut rtrb::Producer<RtEvent>,
     counters: &RtCounters,
 ) -> Result<Instant, RtError> {
-    run_traced(gateway, bus, stop, events, counters, &mut Ignore)
+    run_traced(gateway, bus, clock, stop, events, counters, &mut Ignore)
+}
+
+/// A measured wake-up at a deadline.
+#[derive(Debug, Clone, Copy)]
+struct Wake {
+    deadline: Instant,
+    /// When the loop found itself awake (`CLOCK_MONOTONIC`).
+    at: std::time::Instant,
+    late_ns: i64,
+}
+
+/// The cycle the loop is timing: opened by a SYNC sent after a measured wake-up.
+#[derive(Debug, Clone, Copy)]
+struct OpenTiming {
+    sync_deadline: Option<Instant>,
+    sync_wake_ns: Option<i64>,
+    sync_sent: std::time::Instant,
+    skipped_before: u64,
+}
+
+/// The sends of one pass: the SYNC's send call, the last send call.
+#[derive(Debug, Clone, Copy, Default)]
+struct Sent {
+    sync: Option<std::time::Instant>,
+    last: Option<std::time::Instant>,
+}
+
+fn signed_ns(d: std::time::Duration) -> i64 {
+    i64::try_from(d.as_nanos()).unwrap_or(i64::MAX)
 }
 
 /// [`run`], telling `trace` every frame and every call on the gateway with the exact `now`
@@ -226,13 +338,20 @@ pub fn run<L: CycleLaw, B: Bus>(
 pub fn run_traced<L: CycleLaw, B: Bus>(
     gateway: &mut Gateway<L>,
     bus: &mut B,
+    clock: MonotonicClock,
     stop: &AtomicBool,
-    events: &mut rtrb::Producer<GatewayEvent>,
+    events: &mut rtrb::Producer<RtEvent>,
     counters: &RtCounters,
     trace: &mut impl Observer,
 ) -> Result<Instant, RtError> {
+    let sleep = AbsoluteSleep::new(clock).map_err(RtError::Sleep)?;
+    let period = clock.to_std(Instant::ZERO + gateway.cycle()) - clock.epoch();
     let mut stop_sent = false;
-    let mut link_down = false;
+    let mut wake: Option<Wake> = None;
+    let mut open: Option<OpenTiming> = None;
+    // A frame stamped after the deadline the loop woke for: handled after that timeout.
+    let mut pending: Option<Received> = None;
+    let mut watch = BusWatch::default();
     let start = bus.now();
     trace.call(start, Call::Timeout);
     gateway.handle_timeout(start);
@@ -243,52 +362,81 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
             trace.call(now, Call::Stop);
             gateway.request_stop(now);
         }
-        let mut sent_at = None;
-        let mut refused = None;
-        while let Some(f) = gateway.poll_transmit() {
-            let at = *sent_at.get_or_insert_with(|| bus.now());
-            match bus.send(&f) {
-                Ok(()) => trace.frame(at, Direction::Tx, &f),
-                Err(e) => {
-                    // Not on the wire: traced so, never retried or waited for here. The
-                    // gateway's own limits (missed TPDOs, heartbeats) judge the loss; a lost
-                    // bus is its event, handed over below.
-                    counters.send_errors.fetch_add(1, Ordering::Relaxed);
-                    counters.tx_not_sent.fetch_add(1, Ordering::Relaxed);
-                    trace.not_sent(at, &f, e.errno());
-                    refused = Some(e.is_link_error());
+        let sent = transmit(gateway, bus, trace, counters, &mut watch);
+        let woke = wake.take();
+        if let Some(at) = sent.sync {
+            open = Some(OpenTiming {
+                sync_deadline: woke.map(|w| w.deadline),
+                sync_wake_ns: woke.map(|w| w.late_ns),
+                sync_sent: at,
+                skipped_before: gateway.stats().skipped_syncs,
+            });
+        }
+        while let Some(event) = gateway.poll_event() {
+            let timing = match (&event, woke) {
+                (GatewayEvent::Cycle(_), Some(w)) => open.take().map(|o| {
+                    let last = sent.last.unwrap_or(w.at);
+                    let next_sync_due = o.sync_deadline.map(|d| clock.to_std(d) + period);
+                    LoopTiming {
+                        sync_wake_ns: o.sync_wake_ns,
+                        compute_wake_ns: Some(w.late_ns),
+                        compute_ns: Some(last.saturating_duration_since(w.at).as_nanos() as u64),
+                        sync_to_last_rpdo_ns: Some(
+                            last.saturating_duration_since(o.sync_sent).as_nanos() as u64,
+                        ),
+                        overrun: next_sync_due.is_some_and(|due| last > due)
+                            || gateway.stats().skipped_syncs > o.skipped_before,
+                    }
+                }),
+                // Not after a measured wake-up (the cycle started before the loop slept to
+                // deadlines): nothing was measured.
+                (GatewayEvent::Cycle(_), None) => {
+                    open = None;
+                    None
                 }
-            }
-        }
-        match refused {
-            Some(true) => link_lost(gateway, bus, counters, trace, &mut link_down),
-            Some(false) => drain_bus_events(gateway, bus, counters, trace, &mut link_down),
-            None => {}
-        }
-        if refused.is_some() {
-            // The reaction's frames (and its events) go out in this pass.
-            continue;
-        }
-        while let Some(ev) = gateway.poll_event() {
-            if events.push(ev).is_err() {
+                _ => None,
+            };
+            if events.push(RtEvent { event, timing }).is_err() {
                 counters.dropped_events.fetch_add(1, Ordering::Relaxed);
             }
         }
         if gateway.phase() == Phase::Done {
             return Ok(bus.now());
         }
+        if let Some(r) = pending.take() {
+            trace.frame(r.at, Direction::Rx, &r.frame);
+            gateway.handle_frame(r.at, &r.frame);
+            continue;
+        }
         let now = bus.now();
-        match gateway.poll_timeout() {
-            Some(deadline) if deadline <= now => {
-                let late = now.saturating_duration_since(deadline).as_micros();
-                counters
-                    .worst_wake_late_us
-                    .fetch_max(late, Ordering::Relaxed);
-                counters.last_wake_late_us.store(late, Ordering::Relaxed);
-                counters.deadline_wakes.fetch_add(1, Ordering::Relaxed);
+        let deadline = gateway.poll_timeout();
+        match deadline {
+            Some(d) if d <= now => {
+                // Already late (the previous pass ran past it): measured like a sleep's.
+                if gateway.phase().is_cyclic() {
+                    let at = std::time::Instant::now();
+                    wake = Some(measured(counters, d, at, at - clock.to_std(d)));
+                }
                 trace.call(now, Call::Timeout);
                 gateway.handle_timeout(now);
-                continue;
+            }
+            Some(d) if gateway.phase().is_cyclic() => {
+                let late = sleep.sleep_until_instant(d).map_err(RtError::Sleep)?;
+                let at = clock.to_std(d) + late;
+                wake = Some(measured(counters, d, at, late));
+                while let Some(r) = take_frame(gateway, bus, counters, trace, &mut watch)? {
+                    if r.at > d {
+                        pending = Some(r);
+                        break;
+                    }
+                    trace.frame(r.at, Direction::Rx, &r.frame);
+                    gateway.handle_frame(r.at, &r.frame);
+                }
+                // The clock may not have reached `d` on the bus's microsecond scale if the
+                // sleep's nanosecond deadline rounded down: the gateway acts at `d` then.
+                let now = bus.now().max(d);
+                trace.call(now, Call::Timeout);
+                gateway.handle_timeout(now);
             }
             deadline => {
                 let wait = deadline.map(|d| d.saturating_duration_since(now));
@@ -298,13 +446,99 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
                         gateway.handle_frame(r.at, &r.frame);
                     }
                     Ok(None) => {
-                        drain_bus_events(gateway, bus, counters, trace, &mut link_down);
+                        drain_bus_events(gateway, bus, counters, trace, &mut watch);
                     }
-                    Err(e) if e.is_link_error() => {
-                        counters.recv_link_errors.fetch_add(1, Ordering::Relaxed);
-                        link_lost(gateway, bus, counters, trace, &mut link_down);
-                    }
-                    Err(e) => return Err(e.into()),
+                    Err(e) => on_recv_error(e, gateway, bus, counters, trace, &mut watch)?,
+                }
+            }
+        }
+    }
+}
+
+/// Records a measured wake-up in the counters.
+fn measured(
+    counters: &RtCounters,
+    deadline: Instant,
+    at: std::time::Instant,
+    late: std::time::Duration,
+) -> Wake {
+    let late_ns = signed_ns(late);
+    counters.deadline_wakes.fetch_add(1, Ordering::Relaxed);
+    counters
+        .worst_wake_late_ns
+        .fetch_max(late_ns as u64, Ordering::Relaxed);
+    Wake {
+        deadline,
+        at,
+        late_ns,
+    }
+}
+
+/// The next frame already received, without waiting; bus events queued meanwhile go to the
+/// gateway, and a link error is its to react to (then no frame).
+fn take_frame<L: CycleLaw, B: Bus>(
+    gateway: &mut Gateway<L>,
+    bus: &mut B,
+    counters: &RtCounters,
+    trace: &mut impl Observer,
+    watch: &mut BusWatch,
+) -> Result<Option<Received>, BusError> {
+    loop {
+        match bus.try_recv() {
+            Ok(Some(r)) => return Ok(Some(r)),
+            Ok(None) => {}
+            Err(e) => {
+                on_recv_error(e, gateway, bus, counters, trace, watch)?;
+                return Ok(None);
+            }
+        }
+        // `Ok(None)` may only mean an event was queued: hand it over and look once more.
+        if !drain_bus_events(gateway, bus, counters, trace, watch) {
+            return Ok(None);
+        }
+    }
+}
+
+/// Hands every frame the gateway has to send to the bus, timing the send calls. A frame the
+/// bus refuses is traced as not sent (never retried or waited for here); the bus events that
+/// came with the refusal (a lost link) go to the gateway at once, and the frames of its
+/// reaction go out in the same call.
+fn transmit<L: CycleLaw, B: Bus>(
+    gateway: &mut Gateway<L>,
+    bus: &mut B,
+    trace: &mut impl Observer,
+    counters: &RtCounters,
+    watch: &mut BusWatch,
+) -> Sent {
+    let mut sent = Sent::default();
+    let mut traced_at = None;
+    loop {
+        let mut refused = None;
+        while let Some(f) = gateway.poll_transmit() {
+            let at = *traced_at.get_or_insert_with(|| bus.now());
+            if f.id() == CanId::std(canopen::node::cob::SYNC) {
+                // The SYNC counts from its send call; the last frame to the return of its call.
+                sent.sync = Some(std::time::Instant::now());
+            }
+            match bus.send(&f) {
+                Ok(()) => trace.frame(at, Direction::Tx, &f),
+                Err(e) => {
+                    // The gateway's own limits (missed TPDOs, heartbeats) judge the loss; a
+                    // lost bus is its event, handed over below.
+                    counters.send_errors.fetch_add(1, Ordering::Relaxed);
+                    counters.tx_not_sent.fetch_add(1, Ordering::Relaxed);
+                    trace.not_sent(at, &f, e.errno());
+                    refused = Some(refused.unwrap_or(false) | e.is_link_error());
+                }
+            }
+            sent.last = Some(std::time::Instant::now());
+        }
+        match refused {
+            None => return sent,
+            Some(true) => link_lost(gateway, bus, counters, trace, watch),
+            Some(false) => {
+                if !drain_bus_events(gateway, bus, counters, trace, watch) {
+                    return sent;
                 }
             }
         }
