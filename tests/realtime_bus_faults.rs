@@ -110,21 +110,22 @@ fn bus_calls(records: &[Record]) -> usize {
 fn bus_off_mid_motion_ends_the_run_naming_the_interface_and_leaves_the_drives_to_their_heartbeat_consumers()
  {
     let _one = serial();
-    let plan = plan("busoff", 5.0);
-    let faults = FaultConfig::new(1).with_bus_off(at_s(1.5), Duration::from_secs(2));
+    let plan = plan("busoff", 8.0);
+    let faults = FaultConfig::new(1).with_bus_off(at_s(3.0), Duration::from_secs(2));
     let (summary, records) = run(&plan, faults);
     assert_eq!(summary.outcome, "faulted");
     let fault = summary.fault.as_deref().unwrap_or("");
     assert!(
-        fault.starts_with("CAN interface memory: the controller is bus-off")
-            && fault.contains("quick stop sent to no drive, chains 1, 2, 3, 4 left"),
+        fault
+            == "CAN memory bus-off: quick stop sent to no drive; chains 1, 2, 3, 4 left to their \
+                heartbeat consumers",
         "{fault}"
     );
     let ev = events(&records);
     assert!(ev.iter().any(|e| e == "phase Run"), "{ev:?}");
     assert!(
         ev.iter()
-            .any(|e| e.starts_with("fault: CAN interface memory")),
+            .any(|e| e.starts_with("fault: CAN memory bus-off")),
         "{ev:?}"
     );
     assert!(bus_calls(&records) >= 1);
@@ -159,7 +160,7 @@ fn error_passive_is_a_warning_and_the_run_completes() {
     let ev = events(&records);
     assert!(
         ev.iter().any(|e| e
-            == "CAN interface memory: controller error-passive (TX errors 128, RX errors 3); the run goes on"),
+            == "CAN memory: controller error-passive (TX errors 128, RX errors 3); the run goes on"),
         "{ev:?}"
     );
     assert!(
@@ -174,13 +175,13 @@ fn error_passive_is_a_warning_and_the_run_completes() {
 #[test]
 fn a_link_down_mid_run_becomes_the_fault_not_a_transport_error() {
     let _one = serial();
-    let plan = plan("linkdown", 5.0);
-    let faults = FaultConfig::new(3).with_link_down(at_s(1.5), Duration::from_millis(300));
+    let plan = plan("linkdown", 8.0);
+    let faults = FaultConfig::new(3).with_link_down(at_s(3.0), Duration::from_millis(300));
     let (summary, records) = run(&plan, faults);
     assert_eq!(summary.outcome, "faulted");
     let fault = summary.fault.as_deref().unwrap_or("");
     assert!(
-        fault.starts_with("CAN interface memory: the link is down;"),
+        fault.starts_with("CAN memory link down: quick stop sent to no drive;"),
         "{fault}"
     );
     let refused = not_sent(&records);
@@ -196,8 +197,11 @@ fn a_link_down_mid_run_becomes_the_fault_not_a_transport_error() {
 fn enobufs_frames_are_logged_not_sent_with_the_errno_and_the_run_goes_on() {
     let _one = serial();
     let plan = plan("enobufs", 1.0);
-    // One frame in fifty refused as by a full TX queue.
-    let faults = FaultConfig::new(4).with_tx_queue_full(FaultSpec::with_probability(0.02));
+    // One RPDO in fifty refused as by a full TX queue (the start-up's frames go through: this
+    // is about the cycle).
+    let rpdos = canbus::Filter::masked(canopen::CanId::std(0x200), 0x7F0);
+    let faults =
+        FaultConfig::new(4).with_tx_queue_full(FaultSpec::with_probability(0.02).only(vec![rpdos]));
     let (summary, records) = run(&plan, faults);
     let refused = not_sent(&records);
     assert!(refused.len() > 5, "{}", refused.len());
@@ -240,7 +244,7 @@ fn after_a_bus_off_the_simulated_drives_stop_on_their_heartbeat_consumers() {
     });
     let mut bus = FaultBus::new(
         hub.endpoint(),
-        FaultConfig::new(5).with_bus_off(at_s(1.2), Duration::from_secs(3)),
+        FaultConfig::new(5).with_bus_off(at_s(3.0), Duration::from_secs(3)),
     );
     let (mut tx, mut rx) = rtrb::RingBuffer::new(1 << 15);
     let (mut trace, mut trace_rx) = TraceProducer::new(1 << 17);

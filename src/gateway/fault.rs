@@ -99,8 +99,8 @@ pub enum GatewayFault {
     /// drives the shell could still reach were quick-stopped, the others are left to their
     /// heartbeat consumers (0x1016, the abort-connection reaction 0x6007 = quick stop).
     #[error(
-        "CAN interface {iface}: {loss}; quick stop sent to {reached}, {left} left to their \
-         heartbeat consumers"
+        "CAN {iface} {loss}: quick stop sent to {reached}; {left} left to their heartbeat \
+         consumers"
     )]
     BusLost {
         iface: IfaceName,
@@ -124,8 +124,8 @@ pub enum BusLoss {
 impl fmt::Display for BusLoss {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
-            BusLoss::BusOff => "the controller is bus-off",
-            BusLoss::LinkDown => "the link is down",
+            BusLoss::BusOff => "bus-off",
+            BusLoss::LinkDown => "link down",
         })
     }
 }

@@ -241,11 +241,7 @@ impl std::fmt::Display for Warning {
                 state,
                 counters,
             } => {
-                write!(
-                    f,
-                    "CAN interface {iface}: controller {}",
-                    state_name(*state)
-                )?;
+                write!(f, "CAN {iface}: controller {}", state_name(*state))?;
                 if let Some(c) = counters {
                     write!(f, " (TX errors {}, RX errors {})", c.tx, c.rx)?;
                 }
@@ -253,7 +249,7 @@ impl std::fmt::Display for Warning {
             }
             Warning::BusOverflow { iface, rx, tx } => write!(
                 f,
-                "CAN interface {iface}: controller {} buffer overflow, frames lost",
+                "CAN {iface}: controller {} buffer overflow, frames lost",
                 match (rx, tx) {
                     (true, true) => "RX and TX",
                     (false, true) => "TX",
@@ -268,16 +264,16 @@ impl std::fmt::Display for Warning {
             } => {
                 write!(
                     f,
-                    "CAN interface {iface}: {count} bus error(s), classes 0x{classes:X}"
+                    "CAN {iface}: {count} bus error(s), classes 0x{classes:X}"
                 )?;
                 if let Some(c) = counters {
                     write!(f, " (TX errors {}, RX errors {})", c.tx, c.rx)?;
                 }
-                f.write_str("; at most one such line a second")
+                f.write_str("; at most one line a second")
             }
             Warning::BusRecovered { iface, link } => write!(
                 f,
-                "CAN interface {iface}: {}; the run is not resumed",
+                "CAN {iface}: {}; the run is not resumed",
                 if *link {
                     "link up again"
                 } else {
@@ -291,8 +287,8 @@ impl std::fmt::Display for Warning {
                 left,
             } => write!(
                 f,
-                "CAN interface {iface}: {loss}: quick stop sent to {reached}; {left} left to \
-                 their heartbeat consumers"
+                "CAN {iface} {loss}: quick stop sent to {reached}; {left} left to their \
+                 heartbeat consumers"
             ),
             Warning::VisionRejectedTotal { frames } => {
                 write!(

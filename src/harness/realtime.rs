@@ -431,6 +431,14 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
                     }
                     trace.frame(r.at, Direction::Rx, &r.frame);
                     gateway.handle_frame(r.at, &r.frame);
+                    if gateway.phase() == Phase::Done {
+                        break;
+                    }
+                }
+                if gateway.phase() == Phase::Done {
+                    // A bus event or a frame ended the run: nothing more goes to the gateway
+                    // (as replay does); its last frames go out at the top of the loop.
+                    continue;
                 }
                 // The clock may not have reached `d` on the bus's microsecond scale if the
                 // sleep's nanosecond deadline rounded down: the gateway acts at `d` then.

@@ -88,7 +88,7 @@ import json, sys
 s = json.load(open(sys.argv[1]))
 iface = sys.argv[2]
 fault = s.get("fault") or ""
-ok = (s["outcome"] == "faulted" and fault.startswith(f"CAN interface {iface}: the link is down")
+ok = (s["outcome"] == "faulted" and fault.startswith(f"CAN {iface} link down: quick stop sent to no drive")
       and "left to their heartbeat consumers" in fault)
 print(("PASS: " if ok else "FAIL: ") + f"the run ended with the link fault naming {iface}: "
       f"{s['outcome']}: {fault}")

@@ -394,7 +394,24 @@ impl<B: Bus> FaultBus<B> {
         {
             self.error_frames_done += 1;
             self.stats.error_frames += 1;
-            self.events.push_back(BusEvent::from_error_frame(at, ef));
+            let ev = BusEvent::from_error_frame(at, ef);
+            // As the SocketCAN shell does: a plain bus error behind another still queued is
+            // merged into it, so a flood takes one slot (and the queue never grows).
+            match (ev.kind, self.events.back_mut()) {
+                (BusEventKind::BusError { classes }, Some(last))
+                    if matches!(last.kind, BusEventKind::BusError { .. }) =>
+                {
+                    if let BusEventKind::BusError { classes: before } = last.kind {
+                        last.kind = BusEventKind::BusError {
+                            classes: before | classes,
+                        };
+                    }
+                    last.at = ev.at;
+                    last.counters = ev.counters.or(last.counters);
+                    last.error_frame = ev.error_frame;
+                }
+                _ => self.events.push_back(ev),
+            }
             self.notice = true;
         }
         let active = self.cfg.link_down.iter().any(|w| w.contains(now));
