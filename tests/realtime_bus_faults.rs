@@ -1,5 +1,5 @@
 //! Bus states, link faults and a full TX queue through the real-time loop
-//! (`harness::realtime`, in lockstep pacing, the in-process simulator on its own thread over the in-memory
+//! (`harness::realtime`, paced, the in-process simulator on its own thread over the in-memory
 //! bus, faults injected by `canbus::FaultBus` between the gateway and the bus): each run ends
 //! with the drives safe and a finished MCAP that `hilgate replay` finds identical; the frames
 //! the bus refused are logged as not sent.
@@ -38,9 +38,7 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
 
 fn plan(name: &str, duration_s: f64) -> RunPlan {
     let mut plan = testkit::lockstep::in_process_plan(config(), "circle", 0.0);
-    // The real-time loop in lockstep pacing (the next SYNC waits for the commands): on this
-    // shared machine a strictly paced run can fault on its own timing (issue 11 item 7).
-    plan.pacing = Pacing::Lockstep;
+    plan.pacing = Pacing::RealTime;
     plan.duration_s = Some(duration_s);
     plan.mcap = true;
     plan.folder =

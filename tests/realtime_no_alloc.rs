@@ -25,7 +25,7 @@ fn the_real_time_loop_allocates_nothing_through_warnings_refused_frames_and_a_bu
     let mut config = testkit::lockstep::config();
     config.safety.max_missed_tpdo_cycles = 50;
     let mut plan = testkit::lockstep::in_process_plan(config.clone(), "circle", 0.0);
-    plan.pacing = Pacing::Lockstep;
+    plan.pacing = Pacing::RealTime;
     let mut gw = hilgate::run::gateway(&plan).expect("gateway");
     let clock = MonotonicClock::new();
     let hub = MemoryBus::realtime(clock);
