@@ -6,9 +6,11 @@
 # out of operation enabled: the gateway reached none, their heartbeat consumers stopped them.
 #
 # The gateway runs the real-time loop in lockstep pacing (`--lockstep`: the next SYNC waits for
-# the commands): a strictly paced 2 ms cycle does not hold in the TCG guest (see
-# lockstep_two_process.sh), and what is tested here, the loop's reaction to ENETDOWN, is the
-# same code in either pacing. Run by scripts/test-all's vcan phase (exit 0 passes, 77 skips).
+# the commands). Paced (`--realtime`, a SYNC every 2 ms) does not hold in the TCG guest: tried,
+# the plant diverged and a drive's speed monitoring (EMCY 0x8400) ended the run before the link
+# went down. What is tested here, the loop's and the gateway's reaction to ENETDOWN, is the
+# same code in either pacing (the in-process paced runs of tests/realtime_bus_faults.rs cover
+# it paced). Run by scripts/test-all's vcan phase (exit 0 passes, 77 skips).
 set -uo pipefail
 
 . tests/vcan/lib/common.bash
@@ -50,6 +52,9 @@ until grep 'drives ' "$tmp/sim.log" | tail -1 | grep -q '4:op/operation enabled'
 done
 before=$(grep 'drives ' "$tmp/sim.log" | tail -1)
 echo "hil-sim before: $before"
+if ! kill -0 "$gw_pid" 2>/dev/null; then
+    echo "FAIL: the run ended before the link loss:"; cat "$tmp/run.err"; exit 1
+fi
 echo "the cycle runs after ${waited} s: taking $IFACE down"
 ip link set "$IFACE" down
 sleep 1
