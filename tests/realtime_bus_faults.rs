@@ -74,6 +74,7 @@ fn run(plan: &RunPlan, faults: FaultConfig) -> (Summary, Vec<Record>) {
         text,
         String::from_utf8_lossy(&out.stderr)
     );
+    let _ = std::fs::remove_dir_all(&plan.folder);
     (summary, records)
 }
 
