@@ -248,6 +248,7 @@ fn bad_input_is_one_line_and_exit_status_2() {
         len: 0,
         data: [0; 8],
         bus: None,
+        not_sent: None,
     })));
     drop(p);
     logger.finish().unwrap();
@@ -308,6 +309,7 @@ fn frame(t_us: u64, dir: Direction, id: u16, data: &[u8]) -> TracedFrame {
         dir,
         frame: Frame::new(CanId::std(id), data).unwrap(),
         bus: None,
+        not_sent: None,
     }
 }
 

@@ -6,7 +6,7 @@
 //!
 //! # How it waits
 //!
-//! - **While SYNC runs** ([`Phase::is_cyclic`]: enable, run, the stops) the loop sleeps to
+//! - **While SYNC runs paced** ([`Phase::is_cyclic`]: enable, run, the stops) the loop sleeps to
 //!   the gateway's next deadline ([`Gateway::poll_timeout`]: the SYNC, 3/4 of a period later
 //!   the computation, heartbeats) with `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`
 //!   ([`AbsoluteSleep`]), reads the clock at once (the wake-up latency: now minus the
@@ -16,7 +16,8 @@
 //!   the pass after it. So frames never wake the thread in the cycle: the TPDOs are read at
 //!   the compute deadline, EMCYs and heartbeats at the next deadline (at most 3/4 of a period
 //!   later).
-//! - **Before** (boot, SDO configuration, NMT start) it waits in the bus's receive call
+//! - **Before** (boot, SDO configuration, NMT start), and throughout a lockstep run on a real
+//!   bus (`--lockstep`: the law runs when the last TPDO arrives), it waits in the bus's receive call
 //!   ([`Bus::recv`], `ppoll(2)` on SocketCAN, a condition variable on the in-memory bus) with
 //!   the timeout recomputed from the absolute deadline each pass, so each SDO answer is
 //!   handled when it arrives.
@@ -39,16 +40,33 @@
 //! go out the same way through a second queue ([`TraceProducer`]), so the log holds every
 //! input of the run (`hilgate replay`). A full queue drops items and counts them; it never
 //! blocks the cycle.
+//!
+//! # Faults of the bus
+//!
+//! Bus-state events ([`Bus::poll_event`], drained whenever a receive returns without a frame
+//! or a call on the bus fails) go to [`Gateway::handle_bus_event`] with the bus's interface,
+//! each traced as a [`Call::Bus`] so that replay makes the same call. A link error from a
+//! receive or a send (`ENETDOWN`, `ENODEV`) does not end the loop: it is the `LinkDown` event
+//! (made here if the bus queued none) and the gateway's reaction, and the loop runs until the
+//! gateway is done (bounded by its safe stop's own deadlines). Other bus errors end it as
+//! before.
+//!
+//! A frame the bus refuses (`ENOBUFS` with [`canbus::TxRetry::NONE`], bus-off, link down) is
+//! traced as not sent, with the errno ([`Observer::not_sent`]; `/can/frames` `"sent": false`),
+//! counted in [`RtCounters::tx_not_sent`]; the thread never sleeps or retries on it
+//! (docs/realtime.md, "The TX path"). The frames of the gateway's reaction go out in the same
+//! pass.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
-use canbus::{Bus, BusError, MonotonicClock, Received};
+use canbus::{Bus, BusError, BusEvent, BusEventKind, IfaceName, MonotonicClock, Received};
 use canopen::{CanId, Frame, Instant};
+use runlog::{BusCall, BusCallEvent, IfaceLabel};
 
 use super::lockstep::{Call, Direction, Ignore, Observer};
 use super::rt::AbsoluteSleep;
-use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Phase};
+use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Pacing, Phase};
 
 /// Counters the real-time loop shares with the other side.
 #[derive(Debug, Default)]
@@ -59,8 +77,14 @@ pub struct RtCounters {
     pub deadline_wakes: AtomicU64,
     /// The worst of them: now minus the deadline (ns).
     pub worst_wake_late_ns: AtomicU64,
-    /// Bus errors on send (each also reported as a warning event if the queue has room).
+    /// Bus errors on send: the frames not sent ([`RtCounters::tx_not_sent`] counts the same).
     pub send_errors: AtomicU64,
+    /// Frames the gateway sent that the bus refused (traced as not sent).
+    pub tx_not_sent: AtomicU64,
+    /// Link errors from a receive (the loop went on).
+    pub recv_link_errors: AtomicU64,
+    /// Bus-state events handed to the gateway.
+    pub bus_events: AtomicU64,
 }
 
 /// What the loop measured of one cycle (the shell's figures; the gateway's own record of the
@@ -140,10 +164,135 @@ impl Observer for TraceProducer {
             dir,
             frame: *frame,
             bus,
+            not_sent: None,
         }));
     }
     fn call(&mut self, at: Instant, call: Call) {
         self.push(TraceItem::Call { at, call });
+    }
+    fn not_sent(&mut self, at: Instant, frame: &Frame, errno: Option<i32>) {
+        self.push(TraceItem::Frame(runlog::TracedFrame {
+            at,
+            dir: Direction::Tx,
+            frame: *frame,
+            not_sent: Some(runlog::NotSent { errno }),
+            bus: None,
+        }));
+    }
+}
+
+/// The trace of a bus event: its error frame (or the one a controller would send for it), or
+/// the link change. Replay rebuilds the event with [`bus_event_of`].
+pub fn bus_call(iface: IfaceName, ev: &BusEvent) -> BusCall {
+    let event = match (ev.kind, ev.error_frame) {
+        (BusEventKind::LinkDown, _) => BusCallEvent::LinkDown,
+        (BusEventKind::LinkUp, _) => BusCallEvent::LinkUp,
+        (_, Some(f)) => BusCallEvent::ErrorFrame {
+            class: f.class(),
+            data: *f.data(),
+        },
+        (kind, None) => {
+            let f = canbus::ErrorFrame::equivalent(kind);
+            BusCallEvent::ErrorFrame {
+                class: f.class(),
+                data: *f.data(),
+            }
+        }
+    };
+    BusCall {
+        iface: IfaceLabel::new(iface.as_str()),
+        event,
+    }
+}
+
+/// The bus event a traced [`BusCall`] reports, stamped `at`, and its interface.
+pub fn bus_event_of(at: Instant, call: &BusCall) -> (IfaceName, BusEvent) {
+    let iface = IfaceName::new(call.iface.as_str()).unwrap_or(IfaceName::MEMORY);
+    let ev = match call.event {
+        BusCallEvent::LinkDown => BusEvent::new(at, BusEventKind::LinkDown),
+        BusCallEvent::LinkUp => BusEvent::new(at, BusEventKind::LinkUp),
+        BusCallEvent::ErrorFrame { class, data } => {
+            BusEvent::from_error_frame(at, canbus::ErrorFrame::new(class, data))
+        }
+    };
+    (iface, ev)
+}
+
+/// What the loop knows of the bus between passes.
+#[derive(Debug, Default)]
+struct BusWatch {
+    /// The gateway was told the link is down (and not up again).
+    link_down: bool,
+}
+
+/// Hands every queued bus event to the gateway, each traced first; whether there was one.
+fn drain_bus_events<L: CycleLaw, B: Bus>(
+    gateway: &mut Gateway<L>,
+    bus: &mut B,
+    counters: &RtCounters,
+    trace: &mut impl Observer,
+    watch: &mut BusWatch,
+) -> bool {
+    let iface = bus.iface();
+    let mut any = false;
+    while let Some(ev) = bus.poll_event() {
+        any = true;
+        match ev.kind {
+            BusEventKind::LinkDown => watch.link_down = true,
+            BusEventKind::LinkUp => watch.link_down = false,
+            _ => {}
+        }
+        hand_over(gateway, bus.now(), iface, &ev, counters, trace);
+    }
+    any
+}
+
+fn hand_over<L: CycleLaw>(
+    gateway: &mut Gateway<L>,
+    now: Instant,
+    iface: IfaceName,
+    ev: &BusEvent,
+    counters: &RtCounters,
+    trace: &mut impl Observer,
+) {
+    counters.bus_events.fetch_add(1, Ordering::Relaxed);
+    trace.call(now, Call::Bus(bus_call(iface, ev)));
+    gateway.handle_bus_event(now, iface, ev);
+}
+
+/// A link error: the queued events, and a `LinkDown` if the gateway was not told yet.
+fn link_lost<L: CycleLaw, B: Bus>(
+    gateway: &mut Gateway<L>,
+    bus: &mut B,
+    counters: &RtCounters,
+    trace: &mut impl Observer,
+    watch: &mut BusWatch,
+) {
+    drain_bus_events(gateway, bus, counters, trace, watch);
+    if !watch.link_down {
+        watch.link_down = true;
+        let now = bus.now();
+        let ev = BusEvent::new(now, BusEventKind::LinkDown);
+        hand_over(gateway, now, bus.iface(), &ev, counters, trace);
+    }
+}
+
+/// A bus error from a receive: a link error is the gateway's to react to (`Ok`), any other
+/// ends the loop.
+fn on_recv_error<L: CycleLaw, B: Bus>(
+    e: BusError,
+    gateway: &mut Gateway<L>,
+    bus: &mut B,
+    counters: &RtCounters,
+    trace: &mut impl Observer,
+    watch: &mut BusWatch,
+) -> Result<(), BusError> {
+    if e.is_link_error() {
+        counters.recv_link_errors.fetch_add(1, Ordering::Relaxed);
+        link_lost(gateway, bus, counters, trace, watch);
+        Ok(())
+    } else {
+        Err(e)
     }
 }
 
@@ -209,6 +358,7 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
     // A frame stamped after the deadline the loop woke for: handled after that timeout.
     // (With several buses, the bus it came on.)
     let mut pending: Option<(Received, Option<u8>)> = None;
+    let mut watch = BusWatch::default();
     let start = bus.now();
     trace.call(start, Call::Timeout);
     gateway.handle_timeout(start);
@@ -219,7 +369,7 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
             trace.call(now, Call::Stop);
             gateway.request_stop(now);
         }
-        let sent = transmit(gateway, bus, trace, counters);
+        let sent = transmit(gateway, bus, trace, counters, &mut watch);
         let woke = wake.take();
         if let Some(at) = sent.sync {
             open = Some(OpenTiming {
@@ -268,11 +418,11 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
         let now = bus.now();
         let deadline = gateway.poll_timeout();
         match deadline {
-            Some(d) if d <= now && !gateway.phase().is_cyclic() => {
+            Some(d) if d <= now && !sleeps_to_deadlines(gateway) => {
                 trace.call(now, Call::Timeout);
                 gateway.handle_timeout(now);
             }
-            Some(d) if gateway.phase().is_cyclic() => {
+            Some(d) if sleeps_to_deadlines(gateway) => {
                 if d > now {
                     let late = sleep.sleep_until_instant(d).map_err(RtError::Sleep)?;
                     wake = Some(measured(counters, d, clock.to_std(d) + late, late));
@@ -281,7 +431,7 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
                     let at = std::time::Instant::now();
                     wake = Some(measured(counters, d, at, at - clock.to_std(d)));
                 }
-                while let Some(r) = take_frame(bus)? {
+                while let Some(r) = take_frame(gateway, bus, counters, trace, &mut watch)? {
                     let on = bus.rx_bus();
                     if r.at > d {
                         pending = Some((r, on));
@@ -293,10 +443,9 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
                         break;
                     }
                 }
-                // A frame can finish the run (the last TPDO of a safe stop): nothing more goes
-                // to a finished gateway (a timeout would send its heartbeat, which a replay,
-                // stopping at the end, never sends).
                 if gateway.phase() == Phase::Done {
+                    // A bus event or a frame ended the run: nothing more goes to the gateway
+                    // (as replay does); its last frames go out at the top of the loop.
                     continue;
                 }
                 // The clock may not have reached `d` on the bus's microsecond scale if the
@@ -307,16 +456,26 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
             }
             deadline => {
                 let wait = deadline.map(|d| d.saturating_duration_since(now));
-                match bus.recv(wait)? {
-                    Some(r) => {
+                match bus.recv(wait) {
+                    Ok(Some(r)) => {
                         trace.frame_on(r.at, Direction::Rx, bus.rx_bus(), &r.frame);
                         gateway.handle_frame(r.at, &r.frame);
                     }
-                    None => while bus.poll_event().is_some() {},
+                    Ok(None) => {
+                        drain_bus_events(gateway, bus, counters, trace, &mut watch);
+                    }
+                    Err(e) => on_recv_error(e, gateway, bus, counters, trace, &mut watch)?,
                 }
             }
         }
     }
+}
+
+/// The regime of the pass (module docs): paced and SYNC running. A lockstep gateway on a
+/// real bus (`--bus IFACE --lockstep`) computes when the last TPDO arrives, so it always waits
+/// on the bus.
+fn sleeps_to_deadlines<L: CycleLaw>(gateway: &Gateway<L>) -> bool {
+    gateway.pacing() == Pacing::RealTime && gateway.phase().is_cyclic()
 }
 
 /// Records a measured wake-up in the counters.
@@ -338,48 +497,76 @@ fn measured(
     }
 }
 
-/// The next frame already received, without waiting; bus events queued meanwhile are drained.
-fn take_frame<B: Bus>(bus: &mut B) -> Result<Option<Received>, BusError> {
+/// The next frame already received, without waiting; bus events queued meanwhile go to the
+/// gateway, and a link error is its to react to (then no frame).
+fn take_frame<L: CycleLaw, B: Bus>(
+    gateway: &mut Gateway<L>,
+    bus: &mut B,
+    counters: &RtCounters,
+    trace: &mut impl Observer,
+    watch: &mut BusWatch,
+) -> Result<Option<Received>, BusError> {
     loop {
-        if let Some(r) = bus.try_recv()? {
-            return Ok(Some(r));
+        match bus.try_recv() {
+            Ok(Some(r)) => return Ok(Some(r)),
+            Ok(None) => {}
+            Err(e) => {
+                on_recv_error(e, gateway, bus, counters, trace, watch)?;
+                return Ok(None);
+            }
         }
-        // `Ok(None)` may only mean an event was queued: drain it and look once more.
-        let mut any = false;
-        while bus.poll_event().is_some() {
-            any = true;
-        }
-        if !any {
+        // `Ok(None)` may only mean an event was queued: hand it over and look once more.
+        if !drain_bus_events(gateway, bus, counters, trace, watch) {
             return Ok(None);
         }
     }
 }
 
-/// Hands every frame the gateway has to send to the bus, timing the send calls.
+/// Hands every frame the gateway has to send to the bus, timing the send calls. A frame the
+/// bus refuses is traced as not sent (never retried or waited for here); the bus events that
+/// came with the refusal (a lost link) go to the gateway at once, and the frames of its
+/// reaction go out in the same call.
 fn transmit<L: CycleLaw, B: Bus>(
     gateway: &mut Gateway<L>,
     bus: &mut B,
     trace: &mut impl Observer,
     counters: &RtCounters,
+    watch: &mut BusWatch,
 ) -> Sent {
     let mut sent = Sent::default();
     let mut traced_at = None;
-    while let Some(f) = gateway.poll_transmit() {
-        let at = *traced_at.get_or_insert_with(|| bus.now());
-        trace.frame_on(at, Direction::Tx, bus.tx_bus(&f), &f);
-        if f.id() == CanId::std(canopen::node::cob::SYNC) {
-            // The SYNC counts from its send call (the first, if one goes to each of several
-            // buses); the last frame to the return of its call.
-            sent.sync.get_or_insert_with(std::time::Instant::now);
+    loop {
+        let mut refused = None;
+        while let Some(f) = gateway.poll_transmit() {
+            let at = *traced_at.get_or_insert_with(|| bus.now());
+            if f.id() == CanId::std(canopen::node::cob::SYNC) {
+                // The SYNC counts from its send call (the first, if one goes to each of several
+                // buses); the last frame to the return of its call.
+                sent.sync.get_or_insert_with(std::time::Instant::now);
+            }
+            match bus.send(&f) {
+                Ok(()) => trace.frame_on(at, Direction::Tx, bus.tx_bus(&f), &f),
+                Err(e) => {
+                    // The gateway's own limits (missed TPDOs, heartbeats) judge the loss; a
+                    // lost bus is its event, handed over below.
+                    counters.send_errors.fetch_add(1, Ordering::Relaxed);
+                    counters.tx_not_sent.fetch_add(1, Ordering::Relaxed);
+                    trace.not_sent(at, &f, e.errno());
+                    refused = Some(refused.unwrap_or(false) | e.is_link_error());
+                }
+            }
+            sent.last = Some(std::time::Instant::now());
         }
-        if bus.send(&f).is_err() {
-            // The gateway's own limits (missed TPDOs, heartbeats) react to a dead bus; the
-            // drives' heartbeat consumers stop them if the gateway cannot be heard.
-            counters.send_errors.fetch_add(1, Ordering::Relaxed);
+        match refused {
+            None => return sent,
+            Some(true) => link_lost(gateway, bus, counters, trace, watch),
+            Some(false) => {
+                if !drain_bus_events(gateway, bus, counters, trace, watch) {
+                    return sent;
+                }
+            }
         }
-        sent.last = Some(std::time::Instant::now());
     }
-    sent
 }
 
 /// The SIGINT/SIGTERM flag: set once a signal arrives; a second signal ends the process

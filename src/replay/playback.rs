@@ -106,7 +106,10 @@ pub fn play<B: Bus>(
         played_span_us: 0,
         worst_late_us: 0,
     };
-    let mut selected = frames.iter().filter(|f| options.frames.takes(f.dir));
+    // A frame the bus refused when it was recorded (`"sent": false`) never was on the wire.
+    let mut selected = frames
+        .iter()
+        .filter(|f| f.on_wire() && options.frames.takes(f.dir));
     let Some(first) = selected.next() else {
         return Ok(stats);
     };
@@ -164,6 +167,7 @@ mod tests {
             dir: Direction::Tx,
             frame: Frame::new(CanId::std(id), &[]).unwrap(),
             bus,
+            not_sent: None,
         };
         let frames = [f(0x080, None), f(0x201, Some(0)), f(0x203, Some(1))];
         let stats = play(&frames, &mut set, &PlaybackOptions::default()).unwrap();

@@ -190,6 +190,7 @@ pub fn rerun_observed<O: Observer>(
         routes: &routes,
     };
     let mut sent = Vec::new();
+    let recorded_tx: Vec<TracedFrame> = rec.sent().copied().collect();
     let mut inputs = 0u64;
     let mut last = Instant::ZERO;
     let mut done_early = false;
@@ -206,7 +207,7 @@ pub fn rerun_observed<O: Observer>(
                 last = f.at;
             }
             TraceItem::Frame(f) => {
-                drain(&mut gw, f.at, &mut sent, sink, &mut hub);
+                drain(&mut gw, f.at, &mut sent, &recorded_tx, sink, &mut hub);
                 last = f.at;
             }
             TraceItem::Call { at, call } => {
@@ -217,6 +218,10 @@ pub fn rerun_observed<O: Observer>(
                 match call {
                     Call::Timeout => gw.handle_timeout(at),
                     Call::Stop => gw.request_stop(at),
+                    Call::Bus(b) => {
+                        let (iface, ev) = crate::harness::realtime::bus_event_of(at, &b);
+                        gw.handle_bus_event(at, iface, &ev);
+                    }
                 }
                 last = at;
             }
@@ -233,13 +238,13 @@ pub fn rerun_observed<O: Observer>(
                 })
                 .unwrap_or(last);
             let sink = out.as_mut().map(|(s, _)| s);
-            drain(&mut gw, at, &mut sent, sink, &mut hub);
+            drain(&mut gw, at, &mut sent, &recorded_tx, sink, &mut hub);
             done_early = inputs < recorded_inputs(rec);
             break;
         }
     }
     let sink = out.as_mut().map(|(s, _)| s);
-    drain(&mut gw, last, &mut sent, sink, &mut hub);
+    drain(&mut gw, last, &mut sent, &recorded_tx, sink, &mut hub);
     let log = match out {
         Some((mut sink, logger)) => {
             drop(sink.take_log());
@@ -296,6 +301,7 @@ fn drain<O: Observer>(
     gw: &mut Gateway<ControlLaw>,
     at: Instant,
     sent: &mut Vec<TracedFrame>,
+    recorded_tx: &[TracedFrame],
     mut sink: Option<&mut RunSink>,
     hub: &mut Events<'_, O>,
 ) {
@@ -304,10 +310,17 @@ fn drain<O: Observer>(
             1 => None,
             _ => hub.routes.route(&frame),
         };
+        // A frame the recording says the bus refused is what it was: not on the wire (the
+        // replayed gateway sent the same frame at the same place; only the bus differs).
+        let mut f = tx(at, frame, bus);
+        f.not_sent = recorded_tx
+            .get(sent.len())
+            .filter(|r| r.frame == frame)
+            .and_then(|r| r.not_sent);
         if let Some(s) = sink.as_deref_mut() {
-            s.frame_on(at, Direction::Tx, bus, &frame);
+            s.traced_frame(&f);
         }
-        sent.push(tx(at, frame, bus));
+        sent.push(f);
     }
     drain_events(gw, sink, hub);
 }
@@ -332,5 +345,6 @@ fn tx(at: Instant, frame: Frame, bus: Option<u8>) -> TracedFrame {
         dir: Direction::Tx,
         frame,
         bus,
+        not_sent: None,
     }
 }

@@ -28,7 +28,7 @@ use crate::control::CycleController;
 use crate::control::calibrate::CalibrationSettings;
 use crate::gateway::{Gateway, GatewayStats, Outcome, Pacing, Settings};
 use crate::harness::{lockstep, realtime};
-pub use sink::{RunSink, TRACE_GAP_CODE};
+pub use sink::{NOT_SENT_CODE, RunSink, TRACE_GAP_CODE};
 use summary::{ChainStats, PoseErrors, SummaryBuilder};
 
 /// Where the drives are.
@@ -112,7 +112,33 @@ pub struct Summary {
     /// The cycle timing the real-time loop measured (paced runs; null in lockstep, where
     /// nothing keeps time): docs/realtime.md.
     pub timing: Option<timing::TimingSummary>,
+    /// Bus events and frames not sent; absent when there were none (docs/realtime.md).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bus: Option<BusSummary>,
     pub run_folder: String,
+}
+
+/// What the bus did to the run: present in the summary only when something happened.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct BusSummary {
+    /// TX frames the bus refused (`/can/frames` `"sent": false`).
+    pub tx_not_sent: u64,
+    /// Bus-state events handed to the gateway (states, restarts, link changes, bus errors).
+    pub bus_events: u64,
+    /// Of those, plain bus errors.
+    pub bus_errors: u64,
+}
+
+impl BusSummary {
+    /// `None` when nothing happened (the summary then has no `bus` key).
+    pub fn of(tx_not_sent: u64, stats: &GatewayStats) -> Option<BusSummary> {
+        let s = BusSummary {
+            tx_not_sent,
+            bus_events: stats.bus_events,
+            bus_errors: stats.bus_errors,
+        };
+        (s.tx_not_sent + s.bus_events > 0).then_some(s)
+    }
 }
 
 /// Why a run could not be made.
@@ -261,7 +287,7 @@ pub fn execute_observed(
     stop: Arc<AtomicBool>,
     extra: &mut dyn lockstep::Observer,
 ) -> Result<Summary, RunError> {
-    execute_inner(plan, stop, extra).map(|(summary, _)| summary)
+    execute_inner(plan, stop, extra, None).map(|(summary, _)| summary)
 }
 
 /// [`execute`], with the real-time loop's timing of every cycle (for `hilgate bench logging`,
@@ -270,13 +296,28 @@ pub fn execute_timed(
     plan: &RunPlan,
     stop: Arc<AtomicBool>,
 ) -> Result<(Summary, timing::TimingBuilder), RunError> {
-    execute_inner(plan, stop, &mut lockstep::Ignore)
+    execute_inner(plan, stop, &mut lockstep::Ignore, None)
+}
+
+/// [`execute`] of an in-process plan through the real-time loop (`harness::realtime`, the
+/// simulator on its own thread, whatever the pacing: in lockstep pacing the next SYNC waits
+/// for the commands) with `faults` injected between the gateway and the in-memory bus
+/// ([`canbus::FaultBus`]; its instants count from the start of the run): the tests of
+/// bus-off, error-passive, link down and ENOBUFS, with the run's own log and summary. Plans
+/// on a SocketCAN bus run without faults.
+pub fn execute_faulted(
+    plan: &RunPlan,
+    stop: Arc<AtomicBool>,
+    faults: canbus::FaultConfig,
+) -> Result<Summary, RunError> {
+    execute_inner(plan, stop, &mut lockstep::Ignore, Some(faults)).map(|(summary, _)| summary)
 }
 
 fn execute_inner(
     plan: &RunPlan,
     stop: Arc<AtomicBool>,
     extra: &mut dyn lockstep::Observer,
+    faults: Option<canbus::FaultConfig>,
 ) -> Result<(Summary, timing::TimingBuilder), RunError> {
     std::fs::create_dir_all(&plan.folder).map_err(|source| RunError::Folder {
         path: plan.folder.clone(),
@@ -297,7 +338,7 @@ fn execute_inner(
     let mut realtime_report = None;
     let mut simulator_report = None;
     match (&plan.target, plan.pacing) {
-        (Target::InProcess, Pacing::Lockstep) => {
+        (Target::InProcess, Pacing::Lockstep) if faults.is_none() => {
             let mut sim = hil_sim::sim::Simulator::new(&plan.config, Instant::ZERO)
                 .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
             let limit = Instant::ZERO + Duration::from_secs(24 * 3600);
@@ -313,7 +354,9 @@ fn execute_inner(
                 return Err(RunError::Transport(e.to_string()));
             }
         }
-        (Target::InProcess, Pacing::RealTime) if plan.config.canopen.bus_count() > 1 => {
+        (Target::InProcess, Pacing::RealTime)
+            if plan.config.canopen.bus_count() > 1 && faults.is_none() =>
+        {
             // Several buses: a hub segment per bus, each side a BusSet (docs/realtime.md).
             let routes = hil_sim::sim::bus_routes(&plan.config)
                 .map_err(|e| RunError::Setup(format!("canopen.bus: {e}")))?;
@@ -340,21 +383,34 @@ fn execute_inner(
             warn_sync_skew(&plan.config, gw_bus.sync_skew());
             realtime_report = Some(result?);
         }
-        (Target::InProcess, Pacing::RealTime) => {
+        // Paced, or with faults injected: the real-time loop (in lockstep pacing the next SYNC
+        // still waits for the commands, as over vcan).
+        (Target::InProcess, _) => {
             let clock = MonotonicClock::new();
             let hub = MemoryBus::realtime(clock);
             let mut gw_bus = hub.endpoint();
             let sim_bus = hub.endpoint();
             let sim = SimThread::start(&plan.config, sim_bus)?;
-            let result = run_rt(
-                &mut gw,
-                &mut gw_bus,
-                clock,
-                &stop,
-                &mut sink,
-                extra,
-                &rt_policy(plan),
-            );
+            let result = match faults {
+                None => run_rt(
+                    &mut gw,
+                    &mut gw_bus,
+                    clock,
+                    &stop,
+                    &mut sink,
+                    extra,
+                    &rt_policy(plan),
+                ),
+                Some(f) => run_rt(
+                    &mut gw,
+                    &mut canbus::FaultBus::new(gw_bus, f),
+                    clock,
+                    &stop,
+                    &mut sink,
+                    extra,
+                    &rt_policy(plan),
+                ),
+            };
             simulator_report = sim.stop();
             realtime_report = Some(result?);
         }
@@ -365,8 +421,10 @@ fn execute_inner(
             let clock = MonotonicClock::new();
             let mut sockets = Vec::new();
             for iface in ifaces.split(',') {
+                // As on one bus: no retry of a full TX queue (docs/realtime.md, "The TX path").
                 let cfg = canbus::SocketCanConfig::new(iface)
                     .with_filters(gw.kernel_filters())
+                    .with_tx_retry(canbus::TxRetry::NONE)
                     .with_clock(clock);
                 sockets.push(canbus::SocketCanBus::open(cfg).map_err(|e| {
                     RunError::Setup(format!(
@@ -392,13 +450,20 @@ fn execute_inner(
         (Target::Bus(iface), _) => {
             // The kernel passes only what the gateway takes in (its COB-IDs, data frames) and
             // every EMCY, so the foreign-EMCY policy still sees a foreign node's.
-            let cfg = canbus::SocketCanConfig::new(iface).with_filters(gw.kernel_filters());
+            // The real-time thread never retries a full TX queue: the frame is logged as not
+            // sent (docs/realtime.md, "The TX path").
+            let cfg = canbus::SocketCanConfig::new(iface)
+                .with_filters(gw.kernel_filters())
+                .with_tx_retry(canbus::TxRetry::NONE);
             let mut bus = canbus::SocketCanBus::open(cfg).map_err(|e| {
                 RunError::Setup(format!(
                     "cannot open CAN interface `{iface}`: {e} (check `ip link show {iface}`)"
                 ))
             })?;
             let clock = bus.clock();
+            for w in bus.tx_capacity().check(tx_burst(&plan.config)) {
+                eprintln!("hilgate run: warning: {w}");
+            }
             realtime_report = Some(run_rt(
                 &mut gw,
                 &mut bus,
@@ -457,10 +522,18 @@ fn execute_inner(
     summary.simulator_realtime = simulator_report;
     summary.realtime = realtime_report.map(|(report, _)| report);
     summary.timing = timing_summary;
+    summary.bus = BusSummary::of(sink.tx_not_sent, &gw.stats());
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     write(&plan.folder.join("summary.json"), &json)?;
     write(&plan.folder.join("summary.txt"), &render(&summary))?;
     Ok((summary, sink.timing))
+}
+
+/// The most frames the gateway hands the socket at once: a cycle's SYNC, one RPDO per drive
+/// and its heartbeat; the start-up's NMT command and one SDO request per node (the drives and
+/// the vision node) come to the same.
+fn tx_burst(config: &Config) -> u32 {
+    config.canopen.drive.len() as u32 + 2
 }
 
 /// hil-sim paced in real time on its own thread, on an endpoint of a real-time in-memory bus,
@@ -599,7 +672,7 @@ pub(crate) fn run_rt<B: Bus + Send>(
             }
             while let Ok(item) = trace_rx.pop() {
                 match item {
-                    realtime::TraceItem::Frame(f) => sink.frame_on(f.at, f.dir, f.bus, &f.frame),
+                    realtime::TraceItem::Frame(f) => sink.traced_frame(&f),
                     realtime::TraceItem::Call { at, call } => sink.call(at, call),
                 }
             }
@@ -659,6 +732,10 @@ impl lockstep::Observer for Tee<'_> {
     fn call(&mut self, at: Instant, call: lockstep::Call) {
         lockstep::Observer::call(self.sink, at, call);
         self.extra.call(at, call);
+    }
+    fn not_sent(&mut self, at: Instant, frame: &canopen::Frame, errno: Option<i32>) {
+        lockstep::Observer::not_sent(self.sink, at, frame, errno);
+        self.extra.not_sent(at, frame, errno);
     }
 }
 
@@ -722,6 +799,7 @@ pub(crate) fn summarize(
         realtime: None,
         simulator_realtime: None,
         timing: None,
+        bus: None,
         run_folder: plan.folder.display().to_string(),
     }
 }
@@ -784,6 +862,12 @@ pub fn render(s: &Summary) -> String {
     }
     if let Some(t) = &s.timing {
         out += &timing::render(t);
+    }
+    if let Some(b) = &s.bus {
+        out += &format!(
+            "bus: {} frame(s) not sent, {} bus event(s) ({} bus errors)\n",
+            b.tx_not_sent, b.bus_events, b.bus_errors
+        );
     }
     out += &format!("run folder: {}\n", s.run_folder);
     out

@@ -25,7 +25,7 @@ use nix::errno::Errno;
 use nix::poll::{PollFd, PollFlags, ppoll};
 use nix::sys::time::TimeSpec;
 
-use crate::bus::{Bus, BusError, BusStats, Received};
+use crate::bus::{Bus, BusError, BusStats, IfaceName, Received};
 use crate::event::BusEvent;
 use crate::kernel::SocketCanBus;
 use crate::memory::{MAX_SEGMENTS, MemoryEndpoint};
@@ -148,6 +148,10 @@ pub trait Members {
     fn now(&self) -> Instant;
     /// The counters of all buses, summed.
     fn stats(&self) -> BusStats;
+    /// The interface a fault or an event of the set names ([`Bus::iface`]).
+    fn iface(&self) -> IfaceName {
+        IfaceName::MEMORY
+    }
 }
 
 impl Members for MemoryEndpoint {
@@ -322,6 +326,11 @@ impl Members for SocketCanSet {
     fn stats(&self) -> BusStats {
         sum_stats(self.buses.iter().map(Bus::stats))
     }
+
+    /// Bus 0's: a set names one interface (the events of each socket name their own).
+    fn iface(&self) -> IfaceName {
+        Bus::iface(&self.buses[0])
+    }
 }
 
 fn sum_stats(stats: impl Iterator<Item = BusStats>) -> BusStats {
@@ -437,6 +446,10 @@ impl<M: Members> Bus for BusSet<M> {
 
     fn stats(&self) -> BusStats {
         self.members.stats()
+    }
+
+    fn iface(&self) -> IfaceName {
+        self.members.iface()
     }
 
     fn tx_bus(&self, frame: &Frame) -> Option<u8> {

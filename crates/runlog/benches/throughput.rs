@@ -30,6 +30,7 @@ fn frame(k: u64) -> Record {
         len: 8,
         data: [0x37, 0x16, (k & 0xFF) as u8, 2, 3, 4, 5, 6],
         bus: None,
+        not_sent: None,
     })
 }
 

@@ -52,6 +52,7 @@ fn write_the_sample_run_log() {
         len: 2,
         data: [0; 8],
         bus: None,
+        not_sent: None,
     };
     assert!(push_wait(&mut p, Record::Frame(rtr)));
     let stats = logger.finish().unwrap();

@@ -50,6 +50,7 @@ pub fn cycle_records(k: u64) -> Vec<Record> {
             len: data.len() as u8,
             data: d,
             bus: None,
+            not_sent: None,
         })
     };
     let mut v = vec![f(Direction::Tx, 0x080, &[])];
