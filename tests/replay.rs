@@ -247,6 +247,7 @@ fn bad_input_is_one_line_and_exit_status_2() {
         rtr: false,
         len: 0,
         data: [0; 8],
+        bus: None,
         not_sent: None,
     })));
     drop(p);
@@ -307,6 +308,7 @@ fn frame(t_us: u64, dir: Direction, id: u16, data: &[u8]) -> TracedFrame {
         at: Instant::from_micros(t_us),
         dir,
         frame: Frame::new(CanId::std(id), data).unwrap(),
+        bus: None,
         not_sent: None,
     }
 }

@@ -156,10 +156,14 @@ impl TraceProducer {
 
 impl Observer for TraceProducer {
     fn frame(&mut self, at: Instant, dir: Direction, frame: &Frame) {
+        self.frame_on(at, dir, None, frame);
+    }
+    fn frame_on(&mut self, at: Instant, dir: Direction, bus: Option<u8>, frame: &Frame) {
         self.push(TraceItem::Frame(runlog::TracedFrame {
             at,
             dir,
             frame: *frame,
+            bus,
             not_sent: None,
         }));
     }
@@ -172,6 +176,7 @@ impl Observer for TraceProducer {
             dir: Direction::Tx,
             frame: *frame,
             not_sent: Some(runlog::NotSent { errno }),
+            bus: None,
         }));
     }
 }
@@ -351,7 +356,8 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
     let mut wake: Option<Wake> = None;
     let mut open: Option<OpenTiming> = None;
     // A frame stamped after the deadline the loop woke for: handled after that timeout.
-    let mut pending: Option<Received> = None;
+    // (With several buses, the bus it came on.)
+    let mut pending: Option<(Received, Option<u8>)> = None;
     let mut watch = BusWatch::default();
     let start = bus.now();
     trace.call(start, Call::Timeout);
@@ -404,8 +410,8 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
         if gateway.phase() == Phase::Done {
             return Ok(bus.now());
         }
-        if let Some(r) = pending.take() {
-            trace.frame(r.at, Direction::Rx, &r.frame);
+        if let Some((r, on)) = pending.take() {
+            trace.frame_on(r.at, Direction::Rx, on, &r.frame);
             gateway.handle_frame(r.at, &r.frame);
             continue;
         }
@@ -426,11 +432,12 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
                     wake = Some(measured(counters, d, at, at - clock.to_std(d)));
                 }
                 while let Some(r) = take_frame(gateway, bus, counters, trace, &mut watch)? {
+                    let on = bus.rx_bus();
                     if r.at > d {
-                        pending = Some(r);
+                        pending = Some((r, on));
                         break;
                     }
-                    trace.frame(r.at, Direction::Rx, &r.frame);
+                    trace.frame_on(r.at, Direction::Rx, on, &r.frame);
                     gateway.handle_frame(r.at, &r.frame);
                     if gateway.phase() == Phase::Done {
                         break;
@@ -451,7 +458,7 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
                 let wait = deadline.map(|d| d.saturating_duration_since(now));
                 match bus.recv(wait) {
                     Ok(Some(r)) => {
-                        trace.frame(r.at, Direction::Rx, &r.frame);
+                        trace.frame_on(r.at, Direction::Rx, bus.rx_bus(), &r.frame);
                         gateway.handle_frame(r.at, &r.frame);
                     }
                     Ok(None) => {
@@ -538,7 +545,7 @@ fn transmit<L: CycleLaw, B: Bus>(
                 sent.sync.get_or_insert_with(std::time::Instant::now);
             }
             match bus.send(&f) {
-                Ok(()) => trace.frame(at, Direction::Tx, &f),
+                Ok(()) => trace.frame_on(at, Direction::Tx, bus.tx_bus(&f), &f),
                 Err(e) => {
                     // The gateway's own limits (missed TPDOs, heartbeats) judge the loss; a
                     // lost bus is its event, handed over below.

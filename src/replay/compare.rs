@@ -385,6 +385,7 @@ mod tests {
             dir: Direction::Tx,
             not_sent: None,
             frame,
+            bus: None,
         }
     }
 

@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 
+use canbus::Routes;
 use canopen::{Frame, Instant};
 use hilgate_config::{Config, ControllerKind};
 use runlog::{Call, Direction, TraceItem, TracedFrame};
@@ -181,7 +182,13 @@ pub fn rerun_observed<O: Observer>(
         None => None,
     };
     let mut obs = make(&plan, &gw);
-    let mut hub = Events { rec, obs: &mut obs };
+    // The buses the replayed gateway's frames go on, as the shells routed them.
+    let routes = hil_sim::sim::bus_routes(&plan.config).unwrap_or_else(|_| Routes::single());
+    let mut hub = Events {
+        rec,
+        obs: &mut obs,
+        routes: &routes,
+    };
     let mut sent = Vec::new();
     let recorded_tx: Vec<TracedFrame> = rec.sent().copied().collect();
     let mut inputs = 0u64;
@@ -194,7 +201,7 @@ pub fn rerun_observed<O: Observer>(
             TraceItem::Frame(f) if f.dir == Direction::Rx => {
                 inputs += 1;
                 if let Some(s) = sink {
-                    s.frame(f.at, Direction::Rx, &f.frame);
+                    s.frame_on(f.at, Direction::Rx, f.bus, &f.frame);
                 }
                 gw.handle_frame(f.at, &f.frame);
                 last = f.at;
@@ -272,6 +279,7 @@ pub fn rerun_observed<O: Observer>(
 struct Events<'a, O> {
     rec: &'a Recording,
     obs: &'a mut O,
+    routes: &'a Routes,
 }
 
 impl<O: Observer> Events<'_, O> {
@@ -298,9 +306,13 @@ fn drain<O: Observer>(
     hub: &mut Events<'_, O>,
 ) {
     while let Some(frame) = gw.poll_transmit() {
+        let bus = match hub.routes.bus_count() {
+            1 => None,
+            _ => hub.routes.route(&frame),
+        };
         // A frame the recording says the bus refused is what it was: not on the wire (the
         // replayed gateway sent the same frame at the same place; only the bus differs).
-        let mut f = tx(at, frame);
+        let mut f = tx(at, frame, bus);
         f.not_sent = recorded_tx
             .get(sent.len())
             .filter(|r| r.frame == frame)
@@ -327,11 +339,12 @@ fn drain_events<O: Observer>(
     }
 }
 
-fn tx(at: Instant, frame: Frame) -> TracedFrame {
+fn tx(at: Instant, frame: Frame, bus: Option<u8>) -> TracedFrame {
     TracedFrame {
         at,
         dir: Direction::Tx,
         frame,
+        bus,
         not_sent: None,
     }
 }

@@ -36,7 +36,8 @@ use summary::{ChainStats, PoseErrors, SummaryBuilder};
 pub enum Target {
     /// The in-process simulator over the in-memory bus.
     InProcess,
-    /// A SocketCAN interface.
+    /// A SocketCAN interface; with several `[[canopen.bus]]`, one per bus in their order,
+    /// joined by `,`.
     Bus(String),
 }
 
@@ -345,10 +346,42 @@ fn execute_inner(
                 sink: &mut sink,
                 extra,
             };
-            let run = lockstep::run_until(&mut gw, &mut sim, limit, &mut tee, Some(&stop));
+            let routes = hil_sim::sim::bus_routes(&plan.config)
+                .map_err(|e| RunError::Setup(format!("canopen.bus: {e}")))?;
+            let run =
+                lockstep::run_on_buses(&mut gw, &mut sim, limit, &mut tee, Some(&stop), &routes);
             if let Err(e) = run {
                 return Err(RunError::Transport(e.to_string()));
             }
+        }
+        (Target::InProcess, Pacing::RealTime)
+            if plan.config.canopen.bus_count() > 1 && faults.is_none() =>
+        {
+            // Several buses: a hub segment per bus, each side a BusSet (docs/realtime.md).
+            let routes = hil_sim::sim::bus_routes(&plan.config)
+                .map_err(|e| RunError::Setup(format!("canopen.bus: {e}")))?;
+            let clock = MonotonicClock::new();
+            let hub = MemoryBus::realtime(clock);
+            let segments = u32::MAX >> (32 - routes.bus_count());
+            let side = || {
+                let ep = hub.endpoint_on_segments(segments, vec![canbus::Filter::ALL], false);
+                canbus::BusSet::new(ep, routes.clone(), plan.config.canopen.max_sync_skew())
+                    .map_err(|e| RunError::Setup(format!("canopen.bus: {e}")))
+            };
+            let mut gw_bus = side()?;
+            let sim = SimThread::start(&plan.config, side()?)?;
+            let result = run_rt(
+                &mut gw,
+                &mut gw_bus,
+                clock,
+                &stop,
+                &mut sink,
+                extra,
+                &rt_policy(plan),
+            );
+            simulator_report = sim.stop();
+            warn_sync_skew(&plan.config, gw_bus.sync_skew());
+            realtime_report = Some(result?);
         }
         // Paced, or with faults injected: the real-time loop (in lockstep pacing the next SYNC
         // still waits for the commands, as over vcan).
@@ -380,6 +413,39 @@ fn execute_inner(
             };
             simulator_report = sim.stop();
             realtime_report = Some(result?);
+        }
+        (Target::Bus(ifaces), _) if ifaces.contains(',') => {
+            // Several buses: every interface on one clock, one BusSet (docs/realtime.md).
+            let routes = hil_sim::sim::bus_routes(&plan.config)
+                .map_err(|e| RunError::Setup(format!("canopen.bus: {e}")))?;
+            let clock = MonotonicClock::new();
+            let mut sockets = Vec::new();
+            for iface in ifaces.split(',') {
+                // As on one bus: no retry of a full TX queue (docs/realtime.md, "The TX path").
+                let cfg = canbus::SocketCanConfig::new(iface)
+                    .with_filters(gw.kernel_filters())
+                    .with_tx_retry(canbus::TxRetry::NONE)
+                    .with_clock(clock);
+                sockets.push(canbus::SocketCanBus::open(cfg).map_err(|e| {
+                    RunError::Setup(format!(
+                        "cannot open CAN interface `{iface}`: {e} (check `ip link show {iface}`)"
+                    ))
+                })?);
+            }
+            let set = canbus::SocketCanSet::new(sockets)
+                .map_err(|e| RunError::Setup(format!("canopen.bus: {e}")))?;
+            let mut bus = canbus::BusSet::new(set, routes, plan.config.canopen.max_sync_skew())
+                .map_err(|e| RunError::Setup(format!("--bus {ifaces}: {e}")))?;
+            realtime_report = Some(run_rt(
+                &mut gw,
+                &mut bus,
+                clock,
+                &stop,
+                &mut sink,
+                extra,
+                &rt_policy(plan),
+            )?);
+            warn_sync_skew(&plan.config, bus.sync_skew());
         }
         (Target::Bus(iface), _) => {
             // The kernel passes only what the gateway takes in (its COB-IDs, data frames) and
@@ -478,9 +544,24 @@ pub(crate) struct SimThread {
     thread: std::thread::JoinHandle<crate::harness::rt::RtReport>,
 }
 
+/// A warning on stderr when SYNC broadcasts of a multi-bus run went out further apart than
+/// `canopen.max_sync_skew_us`.
+fn warn_sync_skew(config: &Config, skew: canbus::SyncSkew) {
+    if skew.late > 0 {
+        eprintln!(
+            "hilgate run: warning: {} of {} SYNC broadcasts went out more than \
+             canopen.max_sync_skew_us = {} us apart over the buses (worst {} us)",
+            skew.late,
+            skew.syncs,
+            config.canopen.max_sync_skew().as_micros(),
+            skew.worst.as_micros()
+        );
+    }
+}
+
 impl SimThread {
     /// Builds the simulator of `config` and starts it on `bus`.
-    pub(crate) fn start(config: &Config, bus: canbus::MemoryEndpoint) -> Result<Self, RunError> {
+    pub(crate) fn start(config: &Config, bus: impl Bus + Send + 'static) -> Result<Self, RunError> {
         let mut sim = hil_sim::sim::Simulator::new(config, bus.now())
             .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
         let request = crate::harness::rt::RtRequest::simulator(&config.realtime);
@@ -632,8 +713,17 @@ struct Tee<'a> {
 
 impl lockstep::Observer for Tee<'_> {
     fn frame(&mut self, at: Instant, dir: lockstep::Direction, frame: &canopen::Frame) {
-        self.sink.frame(at, dir, frame);
-        self.extra.frame(at, dir, frame);
+        self.frame_on(at, dir, None, frame);
+    }
+    fn frame_on(
+        &mut self,
+        at: Instant,
+        dir: lockstep::Direction,
+        bus: Option<u8>,
+        frame: &canopen::Frame,
+    ) {
+        self.sink.frame_on(at, dir, bus, frame);
+        self.extra.frame_on(at, dir, bus, frame);
     }
     fn event(&mut self, event: &crate::gateway::GatewayEvent, truth: Option<[f64; 3]>) {
         self.sink.event(event, truth);

@@ -83,7 +83,14 @@ impl RunSink {
 
     /// A frame on the bus.
     pub fn frame(&mut self, at: Instant, dir: Direction, frame: &Frame) {
-        self.push(Record::Frame(FrameRecord::from_frame(at, dir, frame)));
+        self.frame_on(at, dir, None, frame);
+    }
+
+    /// A frame on bus `bus` of several (`None`: every bus, or the only one).
+    pub fn frame_on(&mut self, at: Instant, dir: Direction, bus: Option<u8>, frame: &Frame) {
+        self.push(Record::Frame(
+            FrameRecord::from_frame(at, dir, frame).on_bus(bus),
+        ));
         self.frames += 1;
     }
 
@@ -253,6 +260,9 @@ impl crate::harness::lockstep::Observer for RunSink {
     fn frame(&mut self, at: Instant, dir: Direction, frame: &Frame) {
         RunSink::frame(self, at, dir, frame);
     }
+    fn frame_on(&mut self, at: Instant, dir: Direction, bus: Option<u8>, frame: &Frame) {
+        RunSink::frame_on(self, at, dir, bus, frame);
+    }
     fn call(&mut self, at: Instant, call: Call) {
         RunSink::call(self, at, call);
     }
@@ -262,6 +272,7 @@ impl crate::harness::lockstep::Observer for RunSink {
             dir: Direction::Tx,
             frame: *frame,
             not_sent: Some(runlog::NotSent { errno }),
+            bus: None,
         });
     }
     fn event(&mut self, event: &GatewayEvent, truth: Option<[f64; 3]>) {

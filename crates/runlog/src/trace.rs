@@ -26,6 +26,9 @@ pub struct TracedFrame {
     /// A frame the gateway sent that the bus refused (`None`: sent, or received). Logged on
     /// `/can/frames` as `"sent": false` with the errno; replay does not expect it on the wire.
     pub not_sent: Option<NotSent>,
+    /// The bus it was on (index in `[[canopen.bus]]`); `None`: every bus of the run (the only
+    /// one, or all of them for a frame the gateway sent to all).
+    pub bus: Option<u8>,
 }
 
 impl TracedFrame {
@@ -36,6 +39,7 @@ impl TracedFrame {
             dir,
             frame,
             not_sent: None,
+            bus: None,
         }
     }
 

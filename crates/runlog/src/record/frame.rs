@@ -75,6 +75,10 @@ pub struct FrameRecord {
     pub len: u8,
     /// The payload, zero past `len`. JSON carries only the first `len` bytes (none for RTR).
     pub data: [u8; 8],
+    /// The bus (index in `[[canopen.bus]]`) with several buses; absent: every bus of the run
+    /// (the only one, or all for a frame the gateway sent to all). Written only when set, so
+    /// one-bus logs are as before.
+    pub bus: Option<u8>,
     /// A TX frame the bus refused: JSON `"sent": false` and `"errno"` (absent when the bus
     /// gave none). Both fields are absent for a frame that was sent (every log before them).
     pub not_sent: Option<NotSent>,
@@ -93,13 +97,22 @@ impl FrameRecord {
             len: frame.dlc(),
             data: frame.padded(),
             not_sent: None,
+            bus: None,
         }
     }
 
-    /// The record of a traced frame (a not-sent one included).
+    /// This record on bus `bus` (`None`: every bus of the run).
+    #[must_use]
+    pub fn on_bus(mut self, bus: Option<u8>) -> Self {
+        self.bus = bus;
+        self
+    }
+
+    /// The record of a traced frame (a not-sent one included, with its bus).
     pub fn from_traced(f: &TracedFrame) -> Self {
         FrameRecord {
             not_sent: f.not_sent,
+            bus: f.bus,
             ..FrameRecord::from_frame(f.at, f.dir, &f.frame)
         }
     }
@@ -110,6 +123,7 @@ impl FrameRecord {
             at: canopen::Instant::from_micros(self.t_us),
             dir: self.dir,
             frame: Frame::try_from(self)?,
+            bus: self.bus,
             not_sent: self.not_sent,
         })
     }
@@ -126,7 +140,7 @@ impl FrameRecord {
 
 impl Serialize for FrameRecord {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        let mut st = s.serialize_struct("FrameRecord", 7)?;
+        let mut st = s.serialize_struct("FrameRecord", 7 + usize::from(self.bus.is_some()))?;
         st.serialize_field("t_us", &self.t_us)?;
         st.serialize_field("dir", direction_name(self.dir))?;
         st.serialize_field("id", &self.id)?;
@@ -134,6 +148,9 @@ impl Serialize for FrameRecord {
         st.serialize_field("rtr", &self.rtr)?;
         st.serialize_field("len", &self.len)?;
         st.serialize_field("data", self.payload())?;
+        if let Some(bus) = self.bus {
+            st.serialize_field("bus", &bus)?;
+        }
         if let Some(n) = self.not_sent {
             st.serialize_field("sent", &false)?;
             if let Some(errno) = n.errno {
@@ -199,6 +216,8 @@ struct FrameJson {
     rtr: bool,
     len: u8,
     data: Vec<u8>,
+    #[serde(default)]
+    bus: Option<u8>,
     /// Absent: sent (every log before the field).
     #[serde(default)]
     sent: Option<bool>,
@@ -235,6 +254,7 @@ impl TryFrom<FrameJson> for FrameRecord {
             rtr: j.rtr,
             len: j.len,
             data,
+            bus: j.bus,
             not_sent: (j.sent == Some(false)).then_some(NotSent { errno: j.errno }),
         })
     }
@@ -258,6 +278,12 @@ impl Payload for FrameRecord {
                 "maxItems": 8,
                 "description": "data bytes, `len` of them (none for RTR)",
             },
+            "bus": integer(
+                "the bus, as its index in [[canopen.bus]]; absent: every bus of the run (the \
+                 only one, or all of them for a frame sent to all)",
+                0,
+                31,
+            ),
             "sent": boolean(
                 "false: a tx frame the bus refused (not on the wire); absent: sent or received"
             ),
@@ -288,6 +314,13 @@ mod tests {
             r#"{"t_us":2000,"dir":"rx","id":385,"extended":false,"rtr":false,"len":3,"data":[1,2,3]}"#
         );
         crate::record::test_util::assert_matches_schema(&r);
+        // With a bus (several [[canopen.bus]]), `bus` comes last, and reads back.
+        let on = r.on_bus(Some(1));
+        let text = serde_json::to_string(&on).unwrap();
+        assert!(text.ends_with(r#""data":[1,2,3],"bus":1}"#), "{text}");
+        crate::record::test_util::assert_matches_schema(&on);
+        assert_eq!(serde_json::from_str::<FrameRecord>(&text).unwrap(), on);
+        assert_eq!(on.traced().unwrap().bus, Some(1));
         let rtr = FrameRecord::from_frame(
             Instant::ZERO,
             Direction::Tx,
