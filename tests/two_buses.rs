@@ -196,6 +196,14 @@ fn a_paced_run_over_two_in_memory_buses_logs_frames_of_both_and_replays_identica
         )
     });
     assert!(s["outcome"].is_string(), "{s}");
+    // The SYNC skew over the buses is measured: one per SYNC broadcast, at most the widest.
+    let skew = &s["sync_skew"];
+    assert_eq!(skew["syncs"], s["syncs"], "{s}");
+    assert!(
+        skew["late"].as_u64().unwrap() <= skew["syncs"].as_u64().unwrap(),
+        "{s}"
+    );
+    assert_eq!(skew["limit_us"], 200, "{s}");
     let log = dir.join("paced").join("run.mcap");
     let f = frames(&log);
     for bus in [0, 1] {

@@ -109,6 +109,9 @@ pub struct Summary {
     pub realtime: Option<crate::harness::rt::RtReport>,
     /// The same for the in-process simulator's thread (paced in-process runs only).
     pub simulator_realtime: Option<crate::harness::rt::RtReport>,
+    /// Paced runs on several buses: how far apart each SYNC went out over the buses (null
+    /// on one bus and in lockstep).
+    pub sync_skew: Option<SyncSkewSummary>,
     /// The cycle timing the real-time loop measured (paced runs; null in lockstep, where
     /// nothing keeps time): docs/realtime.md.
     pub timing: Option<timing::TimingSummary>,
@@ -337,6 +340,7 @@ fn execute_inner(
     }
     let mut realtime_report = None;
     let mut simulator_report = None;
+    let mut sync_skew = None;
     match (&plan.target, plan.pacing) {
         (Target::InProcess, Pacing::Lockstep) if faults.is_none() => {
             let mut sim = hil_sim::sim::Simulator::new(&plan.config, Instant::ZERO)
@@ -380,7 +384,7 @@ fn execute_inner(
                 &rt_policy(plan),
             );
             simulator_report = sim.stop();
-            warn_sync_skew(&plan.config, gw_bus.sync_skew());
+            sync_skew = Some(sync_skew_summary(&plan.config, gw_bus.sync_skew()));
             realtime_report = Some(result?);
         }
         // Paced, or with faults injected: the real-time loop (in lockstep pacing the next SYNC
@@ -445,7 +449,7 @@ fn execute_inner(
                 extra,
                 &rt_policy(plan),
             )?);
-            warn_sync_skew(&plan.config, bus.sync_skew());
+            sync_skew = Some(sync_skew_summary(&plan.config, bus.sync_skew()));
         }
         (Target::Bus(iface), _) => {
             // The kernel passes only what the gateway takes in (its COB-IDs, data frames) and
@@ -520,6 +524,7 @@ fn execute_inner(
         calibration,
     );
     summary.simulator_realtime = simulator_report;
+    summary.sync_skew = sync_skew;
     summary.realtime = realtime_report.map(|(report, _)| report);
     summary.timing = timing_summary;
     summary.bus = BusSummary::of(sink.tx_not_sent, &gw.stats());
@@ -542,6 +547,31 @@ fn tx_burst(config: &Config) -> u32 {
 pub(crate) struct SimThread {
     stop: Arc<AtomicBool>,
     thread: std::thread::JoinHandle<crate::harness::rt::RtReport>,
+}
+
+/// `summary.json` `sync_skew`: how far apart the SYNCs of a paced multi-bus run went out
+/// (first to last send call of each broadcast; docs/canopen.md, several buses).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SyncSkewSummary {
+    /// SYNC broadcasts sent.
+    pub syncs: u64,
+    /// The widest one (us).
+    pub worst_us: u64,
+    /// Broadcasts wider than `limit_us` (`canopen.max_sync_skew_us`).
+    pub late: u64,
+    pub limit_us: u64,
+}
+
+/// The skew of a multi-bus run for the summary, and a warning on stderr when SYNC broadcasts
+/// went out further apart than `canopen.max_sync_skew_us`.
+fn sync_skew_summary(config: &Config, skew: canbus::SyncSkew) -> SyncSkewSummary {
+    warn_sync_skew(config, skew);
+    SyncSkewSummary {
+        syncs: skew.syncs,
+        worst_us: skew.worst.as_micros(),
+        late: skew.late,
+        limit_us: config.canopen.max_sync_skew().as_micros(),
+    }
 }
 
 /// A warning on stderr when SYNC broadcasts of a multi-bus run went out further apart than
@@ -798,6 +828,7 @@ pub(crate) fn summarize(
         log_dropped: log.as_ref().map(|l| l.dropped),
         realtime: None,
         simulator_realtime: None,
+        sync_skew: None,
         timing: None,
         bus: None,
         run_folder: plan.folder.display().to_string(),
@@ -862,6 +893,12 @@ pub fn render(s: &Summary) -> String {
     }
     if let Some(t) = &s.timing {
         out += &timing::render(t);
+    }
+    if let Some(k) = &s.sync_skew {
+        out += &format!(
+            "SYNC skew over the buses: worst {} us, {} of {} broadcasts over the {} us limit\n",
+            k.worst_us, k.late, k.syncs, k.limit_us
+        );
     }
     if let Some(b) = &s.bus {
         out += &format!(
