@@ -109,8 +109,8 @@ pub struct Summary {
     pub realtime: Option<crate::harness::rt::RtReport>,
     /// The same for the in-process simulator's thread (paced in-process runs only).
     pub simulator_realtime: Option<crate::harness::rt::RtReport>,
-    /// Paced runs on several buses: how far apart each SYNC went out over the buses (null
-    /// on one bus and in lockstep).
+    /// Runs on several buses through the real-time loop: how far apart each SYNC went out
+    /// over the buses (null on one bus and in an in-process lockstep run, in virtual time).
     pub sync_skew: Option<SyncSkewSummary>,
     /// The cycle timing the real-time loop measured (paced runs; null in lockstep, where
     /// nothing keeps time): docs/realtime.md.
@@ -549,7 +549,7 @@ pub(crate) struct SimThread {
     thread: std::thread::JoinHandle<crate::harness::rt::RtReport>,
 }
 
-/// `summary.json` `sync_skew`: how far apart the SYNCs of a paced multi-bus run went out
+/// `summary.json` `sync_skew`: how far apart the SYNCs of a multi-bus run went out
 /// (first to last send call of each broadcast; docs/canopen.md, several buses).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SyncSkewSummary {

@@ -73,10 +73,11 @@ v, m = (json.load(open(p)) for p in sys.argv[1:3])
 # Where the two runs differ by construction: the folder and the transport; the figures of the
 # true pose (in-process only: over vcan they are the encoders'), the log's record count (the
 # in-process log has /pose/actual), what the real-time threads were granted and their
-# measured timing (the vcan run's gateway is on its real-time thread even in lockstep; the
-# in-process lockstep run has none: null).
+# measured timing and SYNC skew over the buses (the vcan run's gateway is on its real-time
+# thread even in lockstep and sends on real sockets; the in-process lockstep run has none,
+# in virtual time: null).
 apart = {"run_folder", "target", "pose_source", "y", "z", "beta", "log_records",
-         "log_dropped", "realtime", "simulator_realtime", "timing"}
+         "log_dropped", "realtime", "simulator_realtime", "timing", "sync_skew"}
 fails = []
 for k in sorted(set(v) | set(m)):
     if k in apart:
