@@ -6,11 +6,9 @@
 
 use std::process::Command;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 
-use canbus::{
-    Bus, BusState, ErrorFrame, FaultBus, FaultConfig, FaultSpec, MemoryBus, MonotonicClock,
-};
+use canbus::{BusState, ErrorFrame, FaultBus, FaultConfig, FaultSpec, MemoryBus, MonotonicClock};
 use canopen::cia402::State;
 use canopen::{Duration, Instant};
 use hilgate::gateway::{BusLoss, ChainSet, GatewayEvent, GatewayFault, Outcome, Pacing, Phase};
@@ -233,14 +231,7 @@ fn after_a_bus_off_the_simulated_drives_stop_on_their_heartbeat_consumers() {
     let mut gw = hilgate::run::gateway(&plan).expect("gateway");
     let clock = MonotonicClock::new();
     let hub = MemoryBus::realtime(clock);
-    let sim_bus = hub.endpoint();
-    let mut sim = hil_sim::sim::Simulator::new(&config, sim_bus.now()).expect("sim");
-    let stop_sim = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&stop_sim);
-    let sim_thread = std::thread::spawn(move || {
-        let _ = sim.run_realtime(sim_bus, &flag);
-        sim
-    });
+    let sim = testkit::lockstep::PacedSim::start(&config, hub.endpoint());
     let mut bus = FaultBus::new(
         hub.endpoint(),
         FaultConfig::new(5).with_bus_off(at_s(3.0), Duration::from_secs(3)),
@@ -287,8 +278,7 @@ fn after_a_bus_off_the_simulated_drives_stop_on_their_heartbeat_consumers() {
     assert!(bus_calls >= 1);
     // Heartbeat consumer timeout (300 ms) and the quick stop's own time.
     std::thread::sleep(std::time::Duration::from_millis(900));
-    stop_sim.store(true, Ordering::Relaxed);
-    let sim = sim_thread.join().expect("sim thread");
+    let sim = sim.stop();
     for chain in 1..=4 {
         let s = sim.drive_state(chain);
         assert!(

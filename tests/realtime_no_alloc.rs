@@ -29,13 +29,7 @@ fn the_real_time_loop_allocates_nothing_through_warnings_refused_frames_and_a_bu
     let mut gw = hilgate::run::gateway(&plan).expect("gateway");
     let clock = MonotonicClock::new();
     let hub = MemoryBus::realtime(clock);
-    let sim_bus = hub.endpoint();
-    let mut sim = hil_sim::sim::Simulator::new(&config, sim_bus.now()).expect("sim");
-    let stop_sim = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&stop_sim);
-    let sim_thread = std::thread::spawn(move || {
-        let _ = sim.run_realtime(sim_bus, &flag);
-    });
+    let sim = testkit::lockstep::PacedSim::start(&config, hub.endpoint());
     let mut bus = FaultBus::new(hub.endpoint(), FaultConfig::new(11));
     let (mut events, mut events_rx) = rtrb::RingBuffer::new(1 << 15);
     let (mut trace, mut trace_rx) = TraceProducer::new(1 << 18);
@@ -117,9 +111,8 @@ fn the_real_time_loop_allocates_nothing_through_warnings_refused_frames_and_a_bu
         ));
     });
     foreign_stop.store(true, Ordering::Relaxed);
-    stop_sim.store(true, Ordering::Relaxed);
     let _ = foreign.join();
-    let _ = sim_thread.join();
+    sim.stop();
     result
         .expect("ran")
         .expect("the loop ends with the gateway");

@@ -6,8 +6,7 @@
 //! overrun with skipped SYNC periods, and in the run's percentiles. Nothing else is timed: a
 //! loaded machine adds latency but cannot take this one away.
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 
 use canbus::{Bus, BusError, BusEvent, BusStats, MemoryBus, MonotonicClock, Received};
 use canopen::{CanId, Duration, Frame, Instant};
@@ -65,19 +64,12 @@ fn an_injected_late_wake_up_appears_in_the_cycle_timing() {
         inner: hub.endpoint(),
         syncs: 0,
     };
-    let sim_bus = hub.endpoint();
-    let mut sim = hil_sim::sim::Simulator::new(&plan.config, sim_bus.now()).expect("simulator");
-    let sim_stop = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&sim_stop);
-    let sim_thread = std::thread::spawn(move || {
-        let _ = sim.run_realtime(sim_bus, &flag);
-    });
+    let sim = testkit::lockstep::PacedSim::start(&plan.config, hub.endpoint());
     let (mut tx, mut rx) = rtrb::RingBuffer::<RtEvent>::new(1 << 16);
     let counters = RtCounters::default();
     let stop = AtomicBool::new(false);
     let result = realtime::run(&mut gw, &mut bus, clock, &stop, &mut tx, &counters);
-    sim_stop.store(true, Ordering::Relaxed);
-    sim_thread.join().expect("simulator thread");
+    sim.stop();
     result.expect("the loop ends with the gateway");
     assert!(
         bus.syncs > STALL_AT,

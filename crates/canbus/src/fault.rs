@@ -282,6 +282,15 @@ fn flip_bit(rng: &mut ChaCha8Rng, frame: &Frame) -> Option<Frame> {
     Frame::new(frame.id(), &data[..frame.dlc() as usize]).ok()
 }
 
+/// The latest end of the `windows` that contain `now` (`None`: `now` is in none of them).
+fn window_end(windows: &[Window], now: Instant) -> Option<Instant> {
+    windows
+        .iter()
+        .filter(|w| w.contains(now))
+        .map(|w| w.end())
+        .max()
+}
+
 fn earliest(a: Option<Instant>, b: Option<Instant>) -> Option<Instant> {
     canopen::time::earliest(a, b)
 }
@@ -683,13 +692,7 @@ impl<B: Bus> Bus for FaultBus<B> {
             if self.in_link_down {
                 // Nothing is received while the link is down; once the caller's wait is over
                 // (or the window ends) the error, as from the SocketCAN shell.
-                let end = self
-                    .cfg
-                    .link_down
-                    .iter()
-                    .filter(|w| w.contains(now))
-                    .map(|w| w.end())
-                    .max();
+                let end = window_end(&self.cfg.link_down, now);
                 let wait = earliest(deadline, end).map(|t| t.saturating_duration_since(now));
                 match self.inner.recv(wait)? {
                     Some(_) => self.stats.link_down_discarded += 1,
@@ -701,13 +704,7 @@ impl<B: Bus> Bus for FaultBus<B> {
             if self.in_bus_off {
                 // Nothing is received while bus-off: drain and discard until the window or
                 // the caller's wait ends.
-                let end = self
-                    .cfg
-                    .bus_off
-                    .iter()
-                    .filter(|w| w.contains(now))
-                    .map(|w| w.end())
-                    .max();
+                let end = window_end(&self.cfg.bus_off, now);
                 let wait = earliest(deadline, end).map(|t| t.saturating_duration_since(now));
                 match self.inner.recv(wait)? {
                     Some(_) => self.stats.bus_off_discarded += 1,

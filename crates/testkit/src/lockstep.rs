@@ -87,3 +87,32 @@ pub fn in_process_plan(config: Config, trajectory_name: &str, steady_after_s: f6
         require_rt: false,
     }
 }
+
+/// The in-process simulator of `config` paced in real time on its own thread over `bus` (an
+/// endpoint of a real-time in-memory bus), as `hilgate run --realtime` runs it: for the tests
+/// that drive the real-time loop themselves. [`PacedSim::stop`] ends it and hands it back.
+#[derive(Debug)]
+pub struct PacedSim {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: std::thread::JoinHandle<Simulator>,
+}
+
+impl PacedSim {
+    /// Builds the simulator at `bus`'s now and starts its thread.
+    pub fn start(config: &Config, bus: impl canbus::Bus + Send + 'static) -> PacedSim {
+        let mut sim = Simulator::new(config, bus.now()).expect("simulator");
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let flag = std::sync::Arc::clone(&stop);
+        let thread = std::thread::spawn(move || {
+            let _ = sim.run_realtime(bus, &flag);
+            sim
+        });
+        PacedSim { stop, thread }
+    }
+
+    /// Stops the simulator and waits for its thread; the simulator as it ended.
+    pub fn stop(self) -> Simulator {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.thread.join().expect("the simulator thread")
+    }
+}
