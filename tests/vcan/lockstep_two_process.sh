@@ -85,18 +85,5 @@ sys.exit(1 if fails else 0)
 PY
 check "the vcan run's figures equal the in-memory run's, and are non-zero (above)" "[ $? -eq 0 ]"
 # The vcan run's log replays bit for bit: the same gateway, fed the recorded frames and calls.
-if ! "$GW" replay "$tmp/vcan/run.mcap" --json >"$tmp/replay.json" 2>"$tmp/replay.err"; then
-    echo "FAIL: the replay of the vcan run differs or failed:"; cat "$tmp/replay.err"
-    head -c 2000 "$tmp/replay.json"; exit 1
-fi
-python3 - "$tmp/replay.json" <<'PY'
-import json, sys
-r = json.load(open(sys.argv[1]))
-c = r["comparison"]
-ok = c["identical"] and r["pacing"] == "lockstep" and c["frames_compared"] > 1000
-print(("PASS: " if ok else "FAIL: ")
-      + f"replay of the vcan run: {c['frames_compared']} frames, identical {c['identical']}")
-sys.exit(0 if ok else 1)
-PY
-check "the vcan run's log replays bit for bit (above)" "[ $? -eq 0 ]"
+check_lockstep_replay "$tmp/vcan/run.mcap" "the vcan run"
 finish

@@ -127,18 +127,5 @@ PY
 check "frames were on both interfaces, each node's on its own bus (above)" "[ $? -eq 0 ]"
 
 # The log says which bus each frame was on, and replays bit for bit.
-if ! "$GW" replay "$tmp/vcan/run.mcap" --json >"$tmp/replay.json" 2>"$tmp/replay.err"; then
-    echo "FAIL: the replay of the two-bus vcan run differs or failed:"; cat "$tmp/replay.err"
-    head -c 2000 "$tmp/replay.json"; exit 1
-fi
-python3 - "$tmp/replay.json" <<'PY'
-import json, sys
-r = json.load(open(sys.argv[1]))
-c = r["comparison"]
-ok = c["identical"] and r["pacing"] == "lockstep" and c["frames_compared"] > 1000
-print(("PASS: " if ok else "FAIL: ")
-      + f"replay of the two-bus vcan run: {c['frames_compared']} frames, identical {c['identical']}")
-sys.exit(0 if ok else 1)
-PY
-check "the two-bus vcan run's log replays bit for bit (above)" "[ $? -eq 0 ]"
+check_lockstep_replay "$tmp/vcan/run.mcap" "the two-bus vcan run"
 finish

@@ -87,6 +87,27 @@ check() {
     shift
     if eval "$*"; then pass "$what"; else fail "$what"; fi
 }
+# check_lockstep_replay LOG WHAT: the lockstep run log LOG replays bit for bit (`hilgate
+# replay`: the same gateway fed the recorded frames and calls; more than 1000 frames compared,
+# all identical). WHAT names the run in the messages ("the vcan run"). A replay that fails to
+# run ends the script.
+check_lockstep_replay() {
+    local log=$1 what=$2 rc=0
+    if ! "$GW" replay "$log" --json >"$tmp/replay.json" 2>"$tmp/replay.err"; then
+        echo "FAIL: the replay of $what differs or failed:"; cat "$tmp/replay.err"
+        head -c 2000 "$tmp/replay.json"; exit 1
+    fi
+    python3 - "$tmp/replay.json" "$what" <<'PY' || rc=$?
+import json, sys
+r = json.load(open(sys.argv[1]))
+c = r["comparison"]
+ok = c["identical"] and r["pacing"] == "lockstep" and c["frames_compared"] > 1000
+print(("PASS: " if ok else "FAIL: ")
+      + f"replay of {sys.argv[2]}: {c['frames_compared']} frames, identical {c['identical']}")
+sys.exit(0 if ok else 1)
+PY
+    check "$what's log replays bit for bit (above)" "[ $rc -eq 0 ]"
+}
 finish() {
     if [ "$fails" -eq 0 ]; then
         echo "$VCAN_TEST: PASS (all checks passed)"
