@@ -19,7 +19,7 @@ use nix::sys::time::TimeSpec;
 use serde::Serialize;
 
 use crate::harness::rt::{self, AbsoluteSleep, RtReport, RtRequest};
-pub use crate::run::timing::{histogram, percentile_us};
+use crate::run::timing::{histogram, percentile_us};
 
 /// The sleep the bench measures.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

@@ -135,11 +135,6 @@ impl TimingBuilder {
         self.overruns += other.overruns;
     }
 
-    /// Whether any cycle came with timing.
-    pub fn is_empty(&self) -> bool {
-        self.cycles == 0
-    }
-
     /// The summary, with the loop's counters and the gateway's skipped SYNCs.
     pub fn summary(&self, counters: &RtCounterValues, skipped_syncs: u64) -> TimingSummary {
         TimingSummary {
