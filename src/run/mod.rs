@@ -230,7 +230,14 @@ pub(crate) fn logger(
         .collect(),
     };
     let path = plan.folder.join("run.mcap");
-    runlog::RunLogger::create(&path, &meta)
+    let log_config = runlog::LogConfig {
+        compression: match plan.config.log.compression {
+            hilgate_config::LogCompression::Zstd => runlog::Compression::Zstd,
+            hilgate_config::LogCompression::None => runlog::Compression::None,
+        },
+        ..runlog::LogConfig::default()
+    };
+    runlog::RunLogger::create_with(&path, &meta, &log_config)
         .map(Some)
         .map_err(|e| RunError::Log(format!("cannot create {}: {e}", path.display())))
 }

@@ -10,6 +10,7 @@
 mod error;
 pub mod faults;
 mod load;
+mod log;
 pub mod pdo;
 mod realtime;
 pub mod schema;
@@ -20,6 +21,7 @@ mod validate;
 pub use error::{ConfigError, Issue};
 pub use faults::{FaultClock, FaultKind, SimFault, SimFaultParseError};
 pub use load::{DEFAULT_TOML, from_toml_str, load_default, load_file};
+pub use log::{LogCompression, LogSection};
 pub use pdo::{
     BusLoad, MapEntry, MapEntryError, MapEntryProblem, PdoConfig, PdoLayout, PdoSet, default_cob_id,
 };

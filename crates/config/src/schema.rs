@@ -24,6 +24,10 @@ pub struct Config {
     /// The paced runs' real-time thread; absent: [`RealtimeConfig::default`].
     #[serde(default)]
     pub realtime: crate::realtime::RealtimeConfig,
+    /// How `run.mcap` is written; absent: [`crate::LogSection::default`] (zstd chunks).
+    /// Written back out only when it is not the default.
+    #[serde(default, skip_serializing_if = "crate::LogSection::is_default")]
+    pub log: crate::LogSection,
 }
 
 /// The gateway's reactions: limits that trigger a quick stop of every drive, and the

@@ -296,3 +296,40 @@ fn bus_names_and_references_are_checked_and_name_the_key() {
     );
     assert!(issues(&long_iface)[0].starts_with("canopen.bus[1].interface:"));
 }
+
+#[test]
+fn log_compression_defaults_to_zstd_and_a_bad_value_names_the_key() {
+    use hilgate_config::LogCompression;
+    assert_eq!(
+        load_default().unwrap().log.compression,
+        LogCompression::Zstd
+    );
+    let c = from_toml_str(
+        &with("compression = \"zstd\"", "compression = \"none\""),
+        "t.toml",
+    )
+    .unwrap();
+    assert_eq!(c.log.compression, LogCompression::None);
+    // A file written before `[log]` existed loads, with zstd.
+    let old = with("[log]\n", "").replace("compression = \"zstd\"\n", "");
+    assert!(!old.contains("[log]"));
+    let c = from_toml_str(&old, "old.toml").expect("loads without [log]");
+    assert_eq!(c.log.compression, LogCompression::Zstd);
+    // The default is not written back: the resolved configuration is what it was before.
+    assert!(!toml::to_string(&c).unwrap().contains("[log]"));
+    let err = from_toml_str(
+        &with("compression = \"zstd\"", "compression = \"lz5\""),
+        "t.toml",
+    )
+    .unwrap_err();
+    let msg = err.to_string();
+    assert!(matches!(err, ConfigError::Parse { .. }), "{msg}");
+    assert!(msg.contains("compression") && msg.contains("lz5"), "{msg}");
+    assert!(msg.contains("`zstd`") && msg.contains("`none`"), "{msg}");
+    let err = from_toml_str(
+        &with("compression = \"zstd\"", "compresion = \"zstd\""),
+        "t.toml",
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("compresion"), "{err}");
+}

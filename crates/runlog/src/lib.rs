@@ -68,5 +68,6 @@ pub use scan::{ReadError, Truncation};
 pub use topics::{MESSAGE_ENCODING, SCHEMA_ENCODING, TOPICS, TopicSpec, schema};
 pub use trace::{NotSent, TraceItem, TracedFrame};
 pub use writer::{
-    LogConfig, LogError, LogProducer, LogSender, RunLogger, RunStats, WRITER_THREAD_NAME,
+    Compression, LogConfig, LogError, LogProducer, LogSender, RunLogger, RunStats,
+    WRITER_THREAD_NAME,
 };

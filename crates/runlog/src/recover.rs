@@ -10,7 +10,7 @@ use mcap::records::Record;
 
 use crate::scan::{Item, ReadError, Scanner, Truncation};
 use crate::sink::FileSink;
-use crate::writer::mcap_options;
+use crate::writer::{Compression, mcap_options};
 
 /// What `recover` kept.
 #[derive(Debug, Clone, PartialEq, Eq, Default, serde::Serialize)]
@@ -120,9 +120,13 @@ fn copy(mut scanner: Scanner, file: File, output: &Path) -> Result<RecoverStats,
         path: output.to_path_buf(),
         source,
     };
-    let mut w = mcap_options(mcap::WriteOptions::DEFAULT_CHUNK_SIZE)
-        .create(FileSink::new(file, false))
-        .map_err(werr)?;
+    // The recovered copy is compressed as new logs are, whatever the input's chunks were.
+    let mut w = mcap_options(
+        mcap::WriteOptions::DEFAULT_CHUNK_SIZE,
+        Compression::default(),
+    )
+    .create(FileSink::new(file, false))
+    .map_err(werr)?;
     let mut c = Copier::default();
     while let Some(item) = scanner.next_item()? {
         match item {

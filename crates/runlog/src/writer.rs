@@ -45,6 +45,38 @@ pub struct LogConfig {
     pub sync_on_flush: bool,
     /// How long the writer thread sleeps when both queues are empty. Default 1 ms.
     pub idle_sleep: Duration,
+    /// How chunks are compressed. Default [`Compression::Zstd`].
+    pub compression: Compression,
+}
+
+/// How the chunks of a log are compressed (docs/mcap.md, "The file"). Every reader of this
+/// crate, `hilgate replay`/`plot`, Foxglove and python `mcap` with `zstandard` read both.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub enum Compression {
+    /// zstd at its default level (3), compressed in the writer thread (no zstd worker
+    /// threads, so nothing else competes with the real-time thread). The default: a run's
+    /// JSON shrinks about tenfold.
+    #[default]
+    Zstd,
+    /// Uncompressed chunks, as every log before 2026-12-20.
+    None,
+}
+
+impl Compression {
+    /// The MCAP `compression` string of the chunks (`"zstd"`, `""`).
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Compression::Zstd => "zstd",
+            Compression::None => "",
+        }
+    }
+
+    fn to_mcap(self) -> Option<mcap::Compression> {
+        match self {
+            Compression::Zstd => Some(mcap::Compression::Zstd),
+            Compression::None => None,
+        }
+    }
 }
 
 impl Default for LogConfig {
@@ -56,6 +88,7 @@ impl Default for LogConfig {
             flush_interval: Duration::from_secs(1),
             sync_on_flush: false,
             idle_sleep: Duration::from_millis(1),
+            compression: Compression::default(),
         }
     }
 }
@@ -253,7 +286,7 @@ impl RunLogger {
             path: path.clone(),
             source,
         };
-        let mut mcap = mcap_options(config.chunk_size)
+        let mut mcap = mcap_options(config.chunk_size, config.compression)
             .create(FileSink::new(file, config.sync_on_flush))
             .map_err(werr)?;
         let channel_ids = declare_topics(&mut mcap).map_err(werr)?;
@@ -387,12 +420,14 @@ fn validate(c: &LogConfig) -> Result<(), LogError> {
     Err(LogError::Config { what })
 }
 
-/// The MCAP writer options of every file this crate writes: uncompressed chunks buffered
-/// whole in memory and written in one piece (never rewound), with message indexes and a
-/// full summary.
-pub(crate) fn mcap_options(chunk_size: u64) -> mcap::WriteOptions {
+/// The MCAP writer options of every file this crate writes: chunks (compressed as asked)
+/// buffered whole in memory and written in one piece (never rewound), with message indexes
+/// and a full summary. zstd runs in the calling thread (`compression_threads(0)`): no worker
+/// threads, and the same bytes whatever the machine's core count.
+pub(crate) fn mcap_options(chunk_size: u64, compression: Compression) -> mcap::WriteOptions {
     mcap::WriteOptions::new()
-        .compression(None)
+        .compression(compression.to_mcap())
+        .compression_threads(0)
         .use_chunks(true)
         .chunk_size(Some(chunk_size))
         .disable_seeking(true)

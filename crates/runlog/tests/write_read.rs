@@ -441,3 +441,59 @@ fn read_messages_gives_every_message_in_file_order_and_stops_at_a_cut() {
     assert!(n > 0 && n < want.len(), "{n} of {}", want.len());
     assert!(contents.metadata("run_stats").is_none());
 }
+
+#[test]
+fn chunks_are_zstd_by_default_and_hold_the_same_messages_as_uncompressed_ones() {
+    let dir = tempdir();
+    let (zstd, plain) = (dir.path().join("zstd.mcap"), dir.path().join("none.mcap"));
+    let small = LogConfig {
+        chunk_size: 64 << 10,
+        ..LogConfig::default()
+    };
+    assert_eq!(small.compression, runlog::Compression::Zstd);
+    let z = write_log(&zstd, 300, &small);
+    let n = write_log(
+        &plain,
+        300,
+        &LogConfig {
+            compression: runlog::Compression::None,
+            ..small.clone()
+        },
+    );
+    let compression_of = |path: &std::path::Path| -> BTreeSet<String> {
+        summary(path)
+            .chunk_indexes
+            .iter()
+            .map(|ci| ci.compression.clone())
+            .collect()
+    };
+    assert_eq!(compression_of(&zstd), BTreeSet::from(["zstd".to_string()]));
+    assert_eq!(compression_of(&plain), BTreeSet::from([String::new()]));
+    assert!(z.chunks > 1, "{} chunks", z.chunks);
+    assert!(
+        z.bytes * 4 < n.bytes,
+        "zstd {} bytes vs uncompressed {}",
+        z.bytes,
+        n.bytes
+    );
+    let (a, b) = (read_messages(&zstd), read_messages(&plain));
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(
+            (&x.topic, x.log_time, x.sequence),
+            (&y.topic, y.log_time, y.sequence)
+        );
+        assert_eq!(x.json, y.json);
+    }
+    // The crate's own readers decompress too.
+    let records = |path: &std::path::Path| {
+        runlog::RecordReader::open(path)
+            .unwrap()
+            .map(|r| r.unwrap().record)
+            .collect::<Vec<_>>()
+    };
+    let (ra, rb) = (records(&zstd), records(&plain));
+    assert_eq!(ra.len() as u64, z.records);
+    assert_eq!(ra.len(), rb.len());
+    assert_eq!(runlog::info(&zstd).unwrap().chunk_count, z.chunks);
+}
