@@ -11,7 +11,10 @@ the DBC, and the decoded physical values are compared with what the MCAP says:
 
   1. every frame of the log is a message of the DBC, with the DBC's length, and decodes
      (unknown IDs fail, but for those in ALLOWED_UNKNOWN, each with its reason); SYNC, NMT
-     and heartbeats are there, NMT commands and heartbeat states are values the DBC names;
+     and heartbeats are there, NMT commands and heartbeat states are values the DBC names,
+     and so are the drives' statusword states, controlword commands and EMCY error codes
+     (the DBC's value tables: cantools decodes a heartbeat 0x05 as "operational", a
+     statusword 0x0237 as "operation enabled", checked on fixed frames first);
   2. /can/frames equals the log: the frames the DBC says the Gateway sends, in order, are
      exactly the MCAP's `tx` frames; the MCAP's `rx` frames are one unbroken stretch of the
      other frames of the log (the gateway hears everything from opening its socket to
@@ -20,10 +23,10 @@ the DBC, and the decoded physical values are compared with what the MCAP says:
      n; /chain/N and /pose/measured join /cycle on t_us), for every motion cycle and chain:
      - the RPDO's target (velocity rad/s, torque N m by the DBC's scaling) equals /chain/N
        `target` in drive units converted with the run's configuration (increments per
-       revolution, rated torque); its controlword is 0x000F (enable operation);
+       revolution, rated torque); its controlword is 0x000F, named "enable operation";
      - the TPDO's position actual (rad by the DBC) plus the motor angle at the home pose
        (`hilgate kinematics ik` of the configured home pose) equals /chain/N `theta_rad`;
-       its statusword says "operation enabled";
+       its statusword's state is named "operation enabled";
      - the vision node's y, z (mm) and beta (deg) in effect when the cycle was computed
        equal /pose/measured, which has a record exactly in the cycle a measurement first
        took effect in (one per usable vision frame: status 0x2001 valid and not occluded).
@@ -50,6 +53,40 @@ ALLOWED_UNKNOWN = {}
 
 SYNC_ID = 0x080
 MAX_REPORTED = 10
+
+
+# Signals with a value table, by message kind (the name after the node's prefix).
+NAMED = {
+    "NMT": ("command",),
+    "Heartbeat": ("state",),
+    "TPDO1": ("state",),
+    "RPDO1": ("command",),
+    "EMCY": ("error_code",),
+}
+
+# Fixed frames and the names cantools must decode them to: (id, data, signal, name).
+FIXED_NAMES = [
+    (0x701, b"\x05", "state", "operational"),
+    (0x77F, b"\x7f", "state", "pre-operational"),
+    (0x000, b"\x01\x00", "command", "start"),
+    (0x181, bytes([0x37, 0x02, 0, 0, 0, 0]), "state", "operation enabled"),
+    (0x181, bytes([0x50, 0x02, 0, 0, 0, 0]), "state", "switch on disabled"),
+    (0x181, bytes([0x18, 0x02, 0, 0, 0, 0]), "state", "fault"),
+    (0x201, bytes([0x0F, 0, 0, 0, 0, 0]), "command", "enable operation"),
+    (0x201, bytes([0x06, 0, 0, 0, 0, 0]), "command", "shutdown"),
+    (0x081, bytes([0x10, 0x32, 0x04, 0, 0, 0, 0, 0]), "error_code", "DC link over-voltage"),
+    (0x081, bytes([0x11, 0x86, 0x80, 0, 0, 0, 0, 0]), "error_code", "following error"),
+]
+
+
+def check_names(db):
+    """Every fixed frame decodes, with choices, to its name."""
+    bad = []
+    for fid, data, sig, want in FIXED_NAMES:
+        got = db.decode_message(fid, data, decode_choices=True).get(sig)
+        if str(got) != want:
+            bad.append(f"0x{fid:03X} {data.hex()}: {sig} = {got!r}, not {want!r}")
+    return bad
 
 
 class Check:
@@ -148,6 +185,9 @@ def main():
     c = Check()
     print(f"bus log {a.bus_log}: {len(log)} frames; MCAP {a.mcap}; DBC {a.dbc}")
 
+    # 0. The value tables decode to names (fixed frames of drive 1 and the gateway).
+    c.expect("the DBC's value tables name fixed frames", check_names(db))
+
     # 1. Every frame is described and decodes.
     unknown, bad_len, bad_decode, allowed = [], [], [], 0
     counts = {}
@@ -171,6 +211,8 @@ def main():
             continue
         try:
             fr["sig"] = db.decode_message(fr["id"], fr["data"], decode_choices=False)
+            fr["sig"]["named"] = db.decode_message(fr["id"], fr["data"], decode_choices=True)
+            fr["sig"]["word"] = int.from_bytes(fr["data"][0:2], "little") if fr["data"] else 0
         except Exception as e:  # cantools raises several types for undecodable data
             bad_decode.append(f"line {fr['line']}: {msg.name}: {e}")
             continue
@@ -188,12 +230,18 @@ def main():
         m = fr["msg"]
         if m is None:
             continue
-        if m.name == "NMT" or m.name.endswith("_Heartbeat"):
-            sig = "command" if m.name == "NMT" else "state"
+        kind = "NMT" if m.name == "NMT" else m.name.split("_", 1)[-1]
+        for sig in NAMED.get(kind, ()):
+            if sig not in fr["sig"]:  # the vision node's TPDO1 has no statusword
+                continue
             choices = m.get_signal_by_name(sig).choices or {}
             if int(fr["sig"][sig]) not in choices:
                 named.append(f"line {fr['line']}: {m.name}.{sig} = {fr['sig'][sig]}")
-    c.expect("NMT commands and heartbeat states are values the DBC names", named)
+    c.expect(
+        "NMT commands, heartbeat and CiA 402 states, controlword commands and EMCY codes "
+        "are values the DBC names",
+        named,
+    )
 
     # 2. /can/frames against the log.
     stats = meta.get("run_stats", {})
@@ -297,18 +345,20 @@ def main():
                 want, got = r["target"] * 1e-3 * rated[k], rp["target_torque"]
             if not close(want, got, abs_=1e-12):
                 tgt.append(f"chain {k} cycle {n}: MCAP target {r['target']} = {want}, DBC {got}")
-            if rp["controlword"] != 0x000F:
-                cw.append(f"chain {k} cycle {n}: controlword 0x{int(rp['controlword']):04X}")
+            if rp["word"] != 0x000F or str(rp["named"]["command"]) != "enable operation":
+                cw.append(f"chain {k} cycle {n}: controlword 0x{rp['word']:04X} "
+                          f"({rp['named']['command']})")
             theta = tp["position_actual"] + home[k - 1]
             if r["theta_rad"] is None or not close(theta, r["theta_rad"]):
                 pos.append(f"chain {k} cycle {n}: MCAP theta {r['theta_rad']}, DBC+home {theta}")
-            if int(tp["statusword"]) & 0x6F != 0x27:
-                sw.append(f"chain {k} cycle {n}: statusword 0x{int(tp['statusword']):04X}")
+            if tp["word"] & 0x6F != 0x27 or str(tp["named"]["state"]) != "operation enabled":
+                sw.append(f"chain {k} cycle {n}: statusword 0x{tp['word']:04X} "
+                          f"({tp['named']['state']})")
     c.expect("every motion cycle has its RPDO and TPDO1 of every chain in the log", missing)
     c.expect("RPDO targets (DBC, physical) equal /chain/N target (config scaling)", tgt)
-    c.expect("RPDO controlwords of the motion are 0x000F (enable operation)", cw)
+    c.expect("RPDO controlwords of the motion are 0x000F, named enable operation", cw)
     c.expect("TPDO1 position actual (DBC, rad) + home angle equals /chain/N theta_rad", pos)
-    c.expect("TPDO1 statuswords of the motion say operation enabled", sw)
+    c.expect("TPDO1 statuswords of the motion are named operation enabled", sw)
 
     measured = {}
     for r in topics.get("/pose/measured", []):
