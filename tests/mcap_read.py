@@ -18,11 +18,15 @@ Checks the documented contract (docs/mcap.md):
     record: log_time = publish_time = t_us * 1000, the chain number and pose source match
     the topic, a foxglove.Log timestamp equals the log time;
   - the statistics' per-channel counts equal the messages read;
+  - every chunk is zstd-compressed (`[log] compression`'s default; the hilgate writers and
+    `hilgate mcap recover` write no other) or uncompressed (`compression = "none"`, and
+    every log written before 2026-12-20);
   - the metadata records `config` (key `toml`) and `run` (controller, hilgate_version,
     time_base) are present, and `run_stats` (records, queue_dropped) if the file has it
     (a finished run log has; a file rebuilt by `hilgate mcap recover` has not).
 
-Needs only `mcap` (no compression extra: hilgate writes uncompressed chunks).
+Needs `mcap` and `zstandard` (the python `mcap` reader decompresses zstd chunks with it;
+.ci/setup installs both in target/venv).
 Exit status: 0 if every check of every file passes, 1 otherwise (each failure is printed).
 """
 
@@ -202,6 +206,10 @@ def check(path):
             for cid, want in stats.channel_message_counts.items():
                 got = counts.get(cid, 0)
                 c.expect(got == want, "channel %d: statistics %d, read %d" % (cid, want, got))
+
+        kinds = sorted({ci.compression for ci in summary.chunk_indexes})
+        c.expect(summary.chunk_indexes, "no chunk index")
+        c.expect(set(kinds) <= {"zstd", ""}, "chunk compression %r, not zstd or none" % kinds)
 
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
         for name, keys in METADATA.items():

@@ -9,7 +9,6 @@ mod common;
 use std::path::PathBuf;
 
 use common::*;
-use runlog::{Level, LogConfig, PoseRecord, PoseSource, Record, RunLogger};
 
 #[test]
 fn write_the_sample_run_log() {
@@ -17,46 +16,7 @@ fn write_the_sample_run_log() {
     let path = std::env::var_os("HILGATE_MCAP_SAMPLE")
         .map(PathBuf::from)
         .unwrap_or_else(|| dir.path().join("sample.mcap"));
-    // Small chunks, so the sample has several.
-    let config = LogConfig {
-        chunk_size: 32 << 10,
-        ..LogConfig::default()
-    };
-    let (mut p, logger) = RunLogger::create_with(&path, &metadata(), &config).unwrap();
-    for k in 0..250 {
-        for r in cycle_records(k) {
-            assert!(push_wait(&mut p, r));
-        }
-    }
-    // The edge cases a reader must take: null for a non-finite number, a cut UTF-8 text,
-    // an error event, an extended RTR frame.
-    let nan = PoseRecord {
-        t_us: 500_000,
-        which: PoseSource::Measured,
-        y_mm: f64::NAN,
-        z_mm: 1.0,
-        beta_deg: 0.0,
-    };
-    assert!(push_wait(&mut p, Record::Pose(nan)));
-    let long = "vision node lost the marker — ".repeat(6);
-    assert!(push_wait(
-        &mut p,
-        Record::event(500_000, Level::Error, 301, &long)
-    ));
-    let rtr = runlog::FrameRecord {
-        t_us: 500_000,
-        dir: runlog::Direction::Tx,
-        id: 0x1ABC_DEF0,
-        extended: true,
-        rtr: true,
-        len: 2,
-        data: [0; 8],
-        bus: None,
-        not_sent: None,
-    };
-    assert!(push_wait(&mut p, Record::Frame(rtr)));
-    let stats = logger.finish().unwrap();
-    assert!(stats.chunks > 3);
+    let stats = write_sample(&path);
     let info = runlog::info(&path).unwrap();
     assert!(info.truncated.is_none());
     assert_eq!(info.message_count, stats.messages);

@@ -233,3 +233,94 @@ pub fn cut(src: &Path, dst: &Path, len: u64) {
     let bytes = std::fs::read(src).unwrap();
     std::fs::write(dst, &bytes[..len as usize]).unwrap();
 }
+
+/// The sample run log (docs/mcap.md, "Reading"): 250 cycles of every record kind in several
+/// chunks, then the edge cases a reader must take: null for a non-finite number, a cut
+/// UTF-8 text, an error event, an extended RTR frame. Also validated against its schemas by
+/// tests/mcap_schemas.rs.
+pub fn write_sample(path: &Path) -> RunStats {
+    // Small chunks, so the sample has several.
+    let config = LogConfig {
+        chunk_size: 32 << 10,
+        ..LogConfig::default()
+    };
+    let (mut p, logger) = RunLogger::create_with(path, &metadata(), &config).unwrap();
+    for k in 0..250 {
+        for r in cycle_records(k) {
+            assert!(push_wait(&mut p, r));
+        }
+    }
+    // The edge cases a reader must take: null for a non-finite number, a cut UTF-8 text,
+    // an error event, an extended RTR frame.
+    let nan = PoseRecord {
+        t_us: 500_000,
+        which: PoseSource::Measured,
+        y_mm: f64::NAN,
+        z_mm: 1.0,
+        beta_deg: 0.0,
+    };
+    assert!(push_wait(&mut p, Record::Pose(nan)));
+    let long = "vision node lost the marker — ".repeat(6);
+    assert!(push_wait(
+        &mut p,
+        Record::event(500_000, Level::Error, 301, &long)
+    ));
+    let rtr = runlog::FrameRecord {
+        t_us: 500_000,
+        dir: runlog::Direction::Tx,
+        id: 0x1ABC_DEF0,
+        extended: true,
+        rtr: true,
+        len: 2,
+        data: [0; 8],
+        bus: None,
+        not_sent: None,
+    };
+    assert!(push_wait(&mut p, Record::Frame(rtr)));
+    // The optional fields and call kinds of multi-bus and real-time runs: a frame on bus 1
+    // the bus refused (ENOBUFS), one refused with no errno, a bus error frame, a link going
+    // down and up, a stop.
+    for not_sent in [
+        runlog::NotSent { errno: Some(105) },
+        runlog::NotSent { errno: None },
+    ] {
+        let refused = runlog::FrameRecord {
+            bus: Some(1),
+            not_sent: Some(not_sent),
+            ..rtr
+        };
+        assert!(push_wait(&mut p, Record::Frame(refused)));
+    }
+    let iface = runlog::IfaceLabel::new("can1");
+    for (i, call) in [
+        Call::Bus(runlog::BusCall {
+            iface,
+            event: runlog::BusCallEvent::ErrorFrame {
+                class: 0x0004,
+                data: [0, 0x08, 0, 0, 0, 0, 0x60, 0],
+            },
+        }),
+        Call::Bus(runlog::BusCall {
+            iface,
+            event: runlog::BusCallEvent::LinkDown,
+        }),
+        Call::Bus(runlog::BusCall {
+            iface,
+            event: runlog::BusCallEvent::LinkUp,
+        }),
+        Call::Stop,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let record = CallRecord {
+            t_us: 500_000 + i as u64,
+            call,
+            frames_before: 2510,
+        };
+        assert!(push_wait(&mut p, Record::Call(record)));
+    }
+    let stats = logger.finish().unwrap();
+    assert!(stats.chunks > 3);
+    stats
+}

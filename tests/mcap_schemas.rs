@@ -1,0 +1,186 @@
+//! Every message of a run.mcap validates against its channel's JSON Schema (draft 2020-12),
+//! with a real validator (`jsonschema`), not the crate's own reading code: a short lockstep
+//! run of the `hilgate` binary (and its comparison run), and the edge-case sample log of
+//! crates/runlog/tests/sample.rs (null for NaN, a cut UTF-8 text, an error event, an extended
+//! RTR frame). Every schema is itself valid against the draft 2020-12 meta-schema, and a
+//! message that breaks its schema is caught.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use jsonschema::Validator;
+use serde_json::{Value, json};
+
+mod support;
+use support::hilgate;
+
+#[path = "../crates/runlog/tests/common/mod.rs"]
+mod runlog_common;
+
+const DRAFT_2020_12: &str = "https://json-schema.org/draft/2020-12/schema";
+
+/// A channel's schema, compiled, with its name.
+struct Schema {
+    name: String,
+    validator: Validator,
+}
+
+/// Compiles a schema of the file: it must say draft 2020-12 and be valid against its
+/// meta-schema.
+fn compile(name: &str, encoding: &str, data: &[u8]) -> Schema {
+    assert_eq!(encoding, "jsonschema", "{name}: schema encoding");
+    let doc: Value = serde_json::from_slice(data)
+        .unwrap_or_else(|e| panic!("{name}: the schema is not JSON: {e}"));
+    assert_eq!(doc["$schema"], DRAFT_2020_12, "{name}: $schema");
+    assert!(
+        jsonschema::draft202012::meta::is_valid(&doc),
+        "{name}: not a valid draft 2020-12 schema: {doc:#}"
+    );
+    let validator = jsonschema::draft202012::new(&doc)
+        .unwrap_or_else(|e| panic!("{name}: the schema does not compile: {e}"));
+    Schema {
+        name: name.to_string(),
+        validator,
+    }
+}
+
+/// Validates every message of `path` against its channel's schema; returns the messages per
+/// topic. Panics with the first few failures (topic, sequence, where in the message, why).
+fn validate_file(path: &Path) -> BTreeMap<String, u64> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut schemas: BTreeMap<u16, Schema> = BTreeMap::new();
+    let mut counts = BTreeMap::new();
+    let mut failures = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert_eq!(m.channel.message_encoding, "json", "{}", m.channel.topic);
+        let s = m
+            .channel
+            .schema
+            .as_ref()
+            .unwrap_or_else(|| panic!("{}: no schema", m.channel.topic));
+        let schema = schemas
+            .entry(s.id)
+            .or_insert_with(|| compile(&s.name, &s.encoding, &s.data));
+        let msg: Value = serde_json::from_slice(&m.data)
+            .unwrap_or_else(|e| panic!("{} #{}: not JSON: {e}", m.channel.topic, m.sequence));
+        for e in schema.validator.iter_errors(&msg) {
+            failures.push(format!(
+                "{} #{} ({}) at `{}`: {e}; message {msg}",
+                m.channel.topic,
+                m.sequence,
+                schema.name,
+                e.instance_path()
+            ));
+        }
+        *counts.entry(m.channel.topic.clone()).or_insert(0u64) += 1;
+    }
+    assert!(
+        failures.is_empty(),
+        "{}: {} messages do not validate against their schemas; the first:\n{}",
+        path.display(),
+        failures.len(),
+        failures[..failures.len().min(8)].join("\n")
+    );
+    counts
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = support::scratch("mcap-schemas", name);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn every_message_of_a_lockstep_run_validates_against_its_schema() {
+    let out = scratch("run");
+    let o = hilgate(&[
+        "run",
+        "--duration-s",
+        "0.4",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+        "--name",
+        "bio",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let run = out.join("bio");
+    let mut logs = vec![run.join("run.mcap")];
+    logs.extend(
+        std::fs::read_dir(&run)
+            .unwrap()
+            .filter_map(|e| e.ok().map(|e| e.path().join("run.mcap")))
+            .filter(|p| p.exists()),
+    );
+    assert!(logs.len() >= 2, "the run and its comparison run: {logs:?}");
+    for log in &logs {
+        let counts = validate_file(log);
+        for topic in [
+            "/can/frames",
+            "/pose/desired",
+            "/pose/actual",
+            "/pose/measured",
+        ]
+        .into_iter()
+        .chain(["/chain/1", "/chain/4", "/cycle", "/events", "/log"])
+        .chain(["/gateway/calls"])
+        {
+            assert!(
+                counts.get(topic).copied().unwrap_or(0) > 0,
+                "{}: no message on {topic}: {counts:?}",
+                log.display()
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn every_message_of_the_edge_case_sample_validates_against_its_schema() {
+    let dir = scratch("sample");
+    let path = dir.join("sample.mcap");
+    let stats = runlog_common::write_sample(&path);
+    let counts = validate_file(&path);
+    assert_eq!(counts.values().sum::<u64>(), stats.messages);
+    let topics: BTreeSet<&str> = counts.keys().map(String::as_str).collect();
+    let all: BTreeSet<&str> = runlog::TOPICS.iter().map(|t| t.topic).collect();
+    assert_eq!(topics, all, "every topic of the contract has messages");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_message_that_breaks_its_schema_is_caught() {
+    for (schema, good, bad) in [
+        (
+            "hilgate.CanFrame",
+            json!({"t_us": 1, "dir": "tx", "id": 0x181, "extended": false, "rtr": false,
+                   "len": 2, "data": [1, 2]}),
+            json!({"t_us": 1, "dir": "sideways", "id": 0x181, "extended": false,
+                   "rtr": false, "len": 2, "data": [1, 2]}),
+        ),
+        (
+            "hilgate.Pose",
+            json!({"t_us": 1, "which": "measured", "y_mm": null, "z_mm": 1.0, "beta_deg": 0.0}),
+            json!({"t_us": 1, "which": "measured", "y_mm": "1", "z_mm": 1.0, "beta_deg": 0.0}),
+        ),
+        (
+            "hilgate.Event",
+            json!({"t_us": 1, "level": "warn", "code": 10, "text": "x", "truncated": false}),
+            json!({"t_us": 1, "level": "warn", "code": 70000, "text": "x", "truncated": false}),
+        ),
+        (
+            "foxglove.Log",
+            json!({"timestamp": {"sec": 1, "nsec": 0}, "level": 2, "message": "[0] x",
+                   "name": "hilgate", "file": "", "line": 0}),
+            json!({"timestamp": {"sec": 1}, "level": 2, "message": "[0] x",
+                   "name": "hilgate", "file": "", "line": 0}),
+        ),
+    ] {
+        let doc = runlog::schema(schema).unwrap();
+        let data = serde_json::to_vec(&doc).unwrap();
+        let s = compile(schema, "jsonschema", &data);
+        assert!(s.validator.is_valid(&good), "{schema}: {good}");
+        assert!(!s.validator.is_valid(&bad), "{schema}: {bad} passed");
+    }
+}
