@@ -1,5 +1,5 @@
 //! Every message of a run.mcap validates against its channel's JSON Schema (draft 2020-12),
-//! with a real validator (`jsonschema`), not the crate's own reading code: a short lockstep
+//! with a real validator (`boon`), not the crate's own reading code: a short lockstep
 //! run of the `hilgate` binary (and its comparison run), and the edge-case sample log of
 //! crates/runlog/tests/sample.rs (null for NaN, a cut UTF-8 text, an error event, an extended
 //! RTR frame). Every schema is itself valid against the draft 2020-12 meta-schema, and a
@@ -8,7 +8,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-use jsonschema::Validator;
+use boon::{Compiler, Draft, SchemaIndex, Schemas};
 use serde_json::{Value, json};
 
 mod support;
@@ -19,28 +19,53 @@ mod runlog_common;
 
 const DRAFT_2020_12: &str = "https://json-schema.org/draft/2020-12/schema";
 
+/// The compiled schemas of one file.
+struct Validator {
+    schemas: Schemas,
+    compiler: Compiler,
+}
+
 /// A channel's schema, compiled, with its name.
 struct Schema {
     name: String,
-    validator: Validator,
+    index: SchemaIndex,
 }
 
-/// Compiles a schema of the file: it must say draft 2020-12 and be valid against its
-/// meta-schema.
-fn compile(name: &str, encoding: &str, data: &[u8]) -> Schema {
-    assert_eq!(encoding, "jsonschema", "{name}: schema encoding");
-    let doc: Value = serde_json::from_slice(data)
-        .unwrap_or_else(|e| panic!("{name}: the schema is not JSON: {e}"));
-    assert_eq!(doc["$schema"], DRAFT_2020_12, "{name}: $schema");
-    assert!(
-        jsonschema::draft202012::meta::is_valid(&doc),
-        "{name}: not a valid draft 2020-12 schema: {doc:#}"
-    );
-    let validator = jsonschema::draft202012::new(&doc)
-        .unwrap_or_else(|e| panic!("{name}: the schema does not compile: {e}"));
-    Schema {
-        name: name.to_string(),
-        validator,
+impl Validator {
+    fn new() -> Validator {
+        let mut compiler = Compiler::new();
+        compiler.set_default_draft(Draft::V2020_12);
+        Validator {
+            schemas: Schemas::new(),
+            compiler,
+        }
+    }
+
+    /// Compiles a schema of the file: it must say draft 2020-12 and be valid against its
+    /// meta-schema (boon checks that when it compiles).
+    fn compile(&mut self, name: &str, encoding: &str, data: &[u8]) -> Schema {
+        assert_eq!(encoding, "jsonschema", "{name}: schema encoding");
+        let doc: Value = serde_json::from_slice(data)
+            .unwrap_or_else(|e| panic!("{name}: the schema is not JSON: {e}"));
+        assert_eq!(doc["$schema"], DRAFT_2020_12, "{name}: $schema");
+        let url = format!("urn:hilgate:{name}");
+        self.compiler.add_resource(&url, doc).unwrap();
+        let index = self
+            .compiler
+            .compile(&url, &mut self.schemas)
+            .unwrap_or_else(|e| panic!("{name}: not a valid draft 2020-12 schema: {e:#}"));
+        Schema {
+            name: name.to_string(),
+            index,
+        }
+    }
+
+    /// Why `msg` breaks `schema`, if it does.
+    fn check(&self, schema: &Schema, msg: &Value) -> Option<String> {
+        self.schemas
+            .validate(msg, schema.index)
+            .err()
+            .map(|e| format!("{e}"))
     }
 }
 
@@ -48,6 +73,7 @@ fn compile(name: &str, encoding: &str, data: &[u8]) -> Schema {
 /// topic. Panics with the first few failures (topic, sequence, where in the message, why).
 fn validate_file(path: &Path) -> BTreeMap<String, u64> {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut v = Validator::new();
     let mut schemas: BTreeMap<u16, Schema> = BTreeMap::new();
     let mut counts = BTreeMap::new();
     let mut failures = Vec::new();
@@ -61,16 +87,13 @@ fn validate_file(path: &Path) -> BTreeMap<String, u64> {
             .unwrap_or_else(|| panic!("{}: no schema", m.channel.topic));
         let schema = schemas
             .entry(s.id)
-            .or_insert_with(|| compile(&s.name, &s.encoding, &s.data));
+            .or_insert_with(|| v.compile(&s.name, &s.encoding, &s.data));
         let msg: Value = serde_json::from_slice(&m.data)
             .unwrap_or_else(|e| panic!("{} #{}: not JSON: {e}", m.channel.topic, m.sequence));
-        for e in schema.validator.iter_errors(&msg) {
+        if let Some(e) = v.check(schema, &msg) {
             failures.push(format!(
-                "{} #{} ({}) at `{}`: {e}; message {msg}",
-                m.channel.topic,
-                m.sequence,
-                schema.name,
-                e.instance_path()
+                "{} #{} ({}): {e}; message {msg}",
+                m.channel.topic, m.sequence, schema.name
             ));
         }
         *counts.entry(m.channel.topic.clone()).or_insert(0u64) += 1;
@@ -179,8 +202,14 @@ fn a_message_that_breaks_its_schema_is_caught() {
     ] {
         let doc = runlog::schema(schema).unwrap();
         let data = serde_json::to_vec(&doc).unwrap();
-        let s = compile(schema, "jsonschema", &data);
-        assert!(s.validator.is_valid(&good), "{schema}: {good}");
-        assert!(!s.validator.is_valid(&bad), "{schema}: {bad} passed");
+        let mut v = Validator::new();
+        let s = v.compile(schema, "jsonschema", &data);
+        assert_eq!(v.check(&s, &good), None, "{schema}: {good}");
+        assert!(v.check(&s, &bad).is_some(), "{schema}: {bad} passed");
     }
+    // A schema that is not valid draft 2020-12 does not compile.
+    let bad = json!({"$schema": DRAFT_2020_12, "type": "object", "properties": {"x": {"type": 5}}});
+    let mut compiler = Compiler::new();
+    compiler.add_resource("urn:bad", bad).unwrap();
+    assert!(compiler.compile("urn:bad", &mut Schemas::new()).is_err());
 }
