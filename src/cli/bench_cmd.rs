@@ -14,18 +14,20 @@ use crate::bench::{latency, logging};
 #[derive(Debug, Subcommand)]
 pub(crate) enum BenchCmd {
     /// Cycle timing (wake latency, SYNC to last RPDO, wake-up to last RPDO) of paced
-    /// in-process runs with and without run.mcap, measured in the same invocation.
+    /// in-process runs without run.mcap, with it zstd-compressed and with it uncompressed,
+    /// measured in the same invocation.
     Logging {
         /// Configuration file (default: the embedded config/default.toml).
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
-        /// Rounds; each runs once without and once with logging (alternating order).
+        /// Rounds; each runs once without logging, once with zstd and once with uncompressed
+        /// logging (rotating order).
         #[arg(long, default_value_t = 3)]
         rounds: u32,
         /// Motion per run (s), at most 3600.
         #[arg(long, default_value_t = 4.0, value_name = "S")]
         duration_s: f64,
-        /// Folder for the runs (round-N-off, round-N-on).
+        /// Folder for the runs (round-N-off, round-N-zstd, round-N-none).
         #[arg(long, value_name = "DIR", default_value = "runs/bench-logging")]
         out: PathBuf,
         /// Print the report as one JSON object.

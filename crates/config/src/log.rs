@@ -23,7 +23,7 @@ impl LogSection {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum LogCompression {
-    /// zstd (the mcap crate's vendored codec): a run's JSON shrinks about tenfold.
+    /// zstd level 1 (the mcap crate's vendored codec; docs/mcap.md, "Compression").
     #[default]
     Zstd,
     /// Uncompressed chunks, as logs before `[log]` existed.

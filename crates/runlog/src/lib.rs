@@ -1,7 +1,8 @@
 //! Run logging to MCAP for the hilgate gateway.
 //!
-//! Every run is one MCAP file of JSON messages with a JSON Schema per topic, which Foxglove
-//! opens with no set-up (docs/mcap.md has the topic contract). Three parts:
+//! Every run is one MCAP file of JSON messages with a JSON Schema per topic, in zstd-compressed
+//! chunks by default ([`Compression`]), which Foxglove opens with no set-up (docs/mcap.md has
+//! the topic contract). Three parts:
 //!
 //! - **Records** ([`Record`]): what the real-time thread logs. Fixed size, `Copy`, no heap.
 //! - **The logger** ([`RunLogger`]): [`RunLogger::create`] writes the header, the schemas,

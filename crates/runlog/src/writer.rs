@@ -53,9 +53,10 @@ pub struct LogConfig {
 /// crate, `hilgate replay`/`plot`, Foxglove and python `mcap` with `zstandard` read both.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
 pub enum Compression {
-    /// zstd at its default level (3), compressed in the writer thread (no zstd worker
-    /// threads, so nothing else competes with the real-time thread). The default: a run's
-    /// JSON shrinks about tenfold.
+    /// zstd level 1, compressed in the writer thread (no zstd worker threads, so nothing
+    /// else competes with the real-time thread). The default. On a campaign log level 1 is
+    /// both faster than zstd's default level 3 (about 380 against 225 MB/s) and smaller
+    /// (chunks 7.0 against 6.3 times smaller than the JSON): docs/mcap.md, "Compression".
     #[default]
     Zstd,
     /// Uncompressed chunks, as every log before 2026-12-20.
@@ -420,6 +421,9 @@ fn validate(c: &LogConfig) -> Result<(), LogError> {
     Err(LogError::Config { what })
 }
 
+/// The zstd level of [`Compression::Zstd`] (measured in docs/mcap.md, "Compression").
+const ZSTD_LEVEL: u32 = 1;
+
 /// The MCAP writer options of every file this crate writes: chunks (compressed as asked)
 /// buffered whole in memory and written in one piece (never rewound), with message indexes
 /// and a full summary. zstd runs in the calling thread (`compression_threads(0)`): no worker
@@ -427,6 +431,7 @@ fn validate(c: &LogConfig) -> Result<(), LogError> {
 pub(crate) fn mcap_options(chunk_size: u64, compression: Compression) -> mcap::WriteOptions {
     mcap::WriteOptions::new()
         .compression(compression.to_mcap())
+        .compression_level(ZSTD_LEVEL)
         .compression_threads(0)
         .use_chunks(true)
         .chunk_size(Some(chunk_size))
