@@ -8,6 +8,7 @@
 //! | layer | module | what it is | may use |
 //! |---|---|---|---|
 //! | 0 | [`trajectory`] | reference paths (circle, Table 1, waypoints), jerk-limited moves, the pre-motion check | no other module |
+//! | 0 | [`diag`] | the CLI's `tracing` subscriber (`-v`/`-q`, `RUST_LOG`, `--log-format`) and the layer that puts a run's diagnostics on its log | no other module |
 //! | 0 | [`commission`] | `hilgate can ...`: scan, SDO, NMT, dump over any bus | no other module |
 //! | 1 | [`gateway`] | the sans-IO gateway state machine: start-up, the SYNC cycle, the safety stops; the law behind `CycleLaw` | layer 0 |
 //! | 2 | [`control`] | the per-chain laws, observers, chain-4 torque, `CycleController`; `ControlLaw` (the gateway's `CycleLaw`) and the vision calibration | layers 0-1 |
@@ -24,6 +25,7 @@ pub mod campaign;
 pub mod cli;
 pub mod commission;
 pub mod control;
+pub mod diag;
 pub mod gateway;
 pub mod harness;
 pub mod replay;

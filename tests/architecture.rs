@@ -43,6 +43,7 @@ const DEV_ONLY: &str = "hilgate-testkit";
 const MODULE_LAYERS: &[(&str, u8)] = &[
     ("trajectory", 0),
     ("commission", 0),
+    ("diag", 0),
     ("gateway", 1),
     ("control", 2),
     ("harness", 2),

@@ -107,9 +107,10 @@ fn a_refused_cpu_warns_how_to_grant_it_and_require_rt_refuses_to_run() {
     let o = hilgate(&lenient);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
-        err.contains("hilgate run: warning: pinning to CPU 1000 refused (EINVAL"),
+        err.contains("hilgate: warning: pinning to CPU 1000 refused"),
         "{err}"
     );
+    assert!(err.contains("errno=EINVAL"), "{err}");
     let v: Value = serde_json::from_slice(&o.stdout).expect("the summary");
     let rt = &v["realtime"];
     assert_eq!(rt["cpu"]["asked"], 1000, "{v}");

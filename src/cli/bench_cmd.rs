@@ -96,13 +96,7 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<(), CliError> {
         folder: out,
     };
     let report = logging::measure(&opts, |round, on| {
-        if !json {
-            eprintln!(
-                "hilgate: round {} {} logging done",
-                round + 1,
-                if on { "with" } else { "without" }
-            );
-        }
+        tracing::info!(round = round + 1, logging = on, "bench round done");
     })
     .map_err(|e| match e {
         crate::run::RunError::Setup(m) => CliError::bad_input(m),
@@ -173,9 +167,7 @@ fn bench_latency(
         request: crate::harness::rt::RtRequest::from(&rt),
     };
     let report = latency::measure(&opts).map_err(|e| CliError::failure(e.to_string()))?;
-    for w in report.realtime.warnings() {
-        eprintln!("hilgate bench latency: warning: {w}");
-    }
+    report.realtime.warn_refused("hilgate-bench");
     if json {
         say!("{}", serde_json::to_string(&report).unwrap_or_default());
     } else {

@@ -81,16 +81,13 @@ pub(crate) fn run(args: CampaignArgs) -> Result<(), CliError> {
         let compare = controllers.get(1).map(log);
         let (files, took) = super::plot_cmd::write(&main, compare.as_deref(), folder)
             .map_err(|e| CliError::failure(format!("figures: {e}")))?;
-        eprintln!(
-            "figures: {} SVG files of the {} run{} in {} ({:.1} s)",
-            files.len(),
-            controllers[0].name(),
-            controllers
-                .get(1)
-                .map(|k| format!(" against {}", k.name()))
-                .unwrap_or_default(),
-            folder.display(),
-            took.as_secs_f64()
+        tracing::info!(
+            figures = files.len(),
+            run = controllers[0].name(),
+            against = controllers.get(1).map(|k| k.name()),
+            folder = %folder.display(),
+            ms = took.as_millis() as u64,
+            "figures written"
         );
     }
     if args.json {

@@ -54,6 +54,22 @@ pub(crate) fn write_stdout(text: &str) {
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// More diagnostics on stderr: -v the start-up steps (info), -vv debug, -vvv trace.
+    /// Without -v/-q, RUST_LOG chooses (e.g. RUST_LOG=debug); default: warnings and errors.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    /// Errors only on stderr.
+    #[arg(short, long, global = true, conflicts_with = "verbose")]
+    quiet: bool,
+    /// Diagnostics on stderr as text lines or as one JSON object per line.
+    #[arg(
+        long,
+        value_enum,
+        default_value_t,
+        global = true,
+        value_name = "text|json"
+    )]
+    log_format: crate::diag::LogFormat,
 }
 
 #[derive(Debug, Subcommand)]
@@ -96,6 +112,14 @@ pub fn main() -> ExitCode {
             return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
         }
     };
+    let verbosity = crate::diag::Verbosity {
+        verbose: cli.verbose,
+        quiet: cli.quiet,
+    };
+    if let Err(e) = crate::diag::install(cli.log_format, verbosity) {
+        eprintln!("hilgate: {e}");
+        return ExitCode::from(2);
+    }
     let result = match cli.command {
         Command::Can(cmd) => can_cmd::run(cmd),
         Command::Config(cmd) => config_cmd::run(cmd),
@@ -110,8 +134,9 @@ pub fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("hilgate: {e}");
-            ExitCode::from(e.exit_status())
+            let status = e.exit_status();
+            tracing::error!("{e}");
+            ExitCode::from(status)
         }
     }
 }

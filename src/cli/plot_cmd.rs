@@ -68,11 +68,11 @@ pub(crate) fn run(args: PlotArgs) -> Result<(), CliError> {
         for f in &files {
             say!("{}", f.display());
         }
-        eprintln!(
-            "hilgate plot: {} figures in {} ({:.0} ms)",
-            files.len(),
-            out.display(),
-            took.as_secs_f64() * 1e3
+        tracing::info!(
+            figures = files.len(),
+            folder = %out.display(),
+            ms = took.as_millis() as u64,
+            "figures written"
         );
     }
     Ok(())

@@ -188,7 +188,7 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
         say_raw!("{}", run::render(&summary));
     }
     if plan.mcap && !args.no_plots {
-        figures(&plan, &stop, args.json)?;
+        figures(&plan, &stop)?;
     }
     match summary.fault {
         Some(f) => Err(CliError::failure(format!("run faulted: {f}"))),
@@ -199,7 +199,7 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
 /// The figures of the run (docs/plots.md) into its folder; for bio or smc in-process, first
 /// the comparison run with the other of the two (`run::comparison_plan`), whose log Figs. 4-6
 /// draw too. A comparison run that fails only costs the comparison (a warning).
-fn figures(plan: &RunPlan, stop: &Arc<AtomicBool>, quiet: bool) -> Result<(), CliError> {
+fn figures(plan: &RunPlan, stop: &Arc<AtomicBool>) -> Result<(), CliError> {
     let started = std::time::Instant::now();
     let mut compare = None;
     if let Some(cp) = run::comparison_plan(plan)
@@ -207,9 +207,10 @@ fn figures(plan: &RunPlan, stop: &Arc<AtomicBool>, quiet: bool) -> Result<(), Cl
     {
         match run::execute(&cp, Arc::clone(stop)) {
             Ok(_) => compare = Some(cp.folder.join("run.mcap")),
-            Err(e) => eprintln!(
-                "hilgate run: warning: comparison run ({}) failed, figures without it: {e}",
-                cp.config.controller.kind.name()
+            Err(e) => tracing::warn!(
+                controller = cp.config.controller.kind.name(),
+                error = %e,
+                "comparison run failed, figures without it"
             ),
         }
     }
@@ -217,25 +218,18 @@ fn figures(plan: &RunPlan, stop: &Arc<AtomicBool>, quiet: bool) -> Result<(), Cl
     let log = plan.folder.join("run.mcap");
     let (files, took) = super::plot_cmd::write(&log, compare.as_deref(), &plan.folder)
         .map_err(|e| CliError::failure(format!("figures: {e}")))?;
-    if !quiet {
-        let with = match &compare {
-            Some(c) => format!(
-                "; Figs. 4-6 against {} ({:.0} ms)",
-                c.parent()
-                    .and_then(|p| p.file_name())
-                    .map(|f| f.to_string_lossy().into_owned())
-                    .unwrap_or_default(),
-                compare_s.as_secs_f64() * 1e3
-            ),
-            None => String::new(),
-        };
-        eprintln!(
-            "figures: {} SVG files in {} ({:.0} ms){with}",
-            files.len(),
-            plan.folder.display(),
-            took.as_secs_f64() * 1e3
-        );
-    }
+    tracing::info!(
+        figures = files.len(),
+        folder = %plan.folder.display(),
+        ms = took.as_millis() as u64,
+        compare = compare
+            .as_deref()
+            .and_then(|c| c.parent())
+            .and_then(|p| p.file_name())
+            .map(|f| f.to_string_lossy().into_owned()),
+        compare_ms = compare.is_some().then_some(compare_s.as_millis() as u64),
+        "figures written"
+    );
     Ok(())
 }
 

@@ -146,9 +146,8 @@ impl RtReport {
             .any(|g| matches!(g, Grant::Refused { .. }))
     }
 
-    /// One warning per refused item, each saying how to grant it.
-    #[must_use]
-    pub fn warnings(&self) -> Vec<String> {
+    /// Each refused item: what was asked, the errno, how to grant it.
+    fn refusals(&self) -> Vec<(String, Errno, &'static str)> {
         let mut out = Vec::new();
         let mut item = |what: String, grant: &Grant| {
             if let Grant::Refused {
@@ -156,10 +155,7 @@ impl RtReport {
                 how_to_grant,
             } = grant
             {
-                out.push(format!(
-                    "{what} refused ({}): {how_to_grant}",
-                    Errno::from_raw(*errno)
-                ));
+                out.push((what, Errno::from_raw(*errno), *how_to_grant));
             }
         };
         if let Some(p) = self.priority.asked {
@@ -170,6 +166,24 @@ impl RtReport {
         }
         item("mlockall".to_string(), &self.mlockall.grant);
         out
+    }
+
+    /// One warning per refused item, each saying how to grant it.
+    #[must_use]
+    pub fn warnings(&self) -> Vec<String> {
+        self.refusals()
+            .into_iter()
+            .map(|(what, errno, how)| format!("{what} refused ({errno}): {how}"))
+            .collect()
+    }
+
+    /// One `tracing` warning per refused item (`thread`, the errno, how to grant it). Called
+    /// off the real-time path: by the thread itself before its loop starts, or by the thread
+    /// that streams its output.
+    pub fn warn_refused(&self, thread: &str) {
+        for (what, errno, how) in self.refusals() {
+            tracing::warn!(thread, errno = %errno, grant = how, "{what} refused");
+        }
     }
 
     /// The summary.txt line.

@@ -230,6 +230,7 @@ pub(crate) fn logger(
         .collect(),
     };
     let path = plan.folder.join("run.mcap");
+    tracing::debug!(path = %path.display(), "run log opened");
     runlog::RunLogger::create(&path, &meta)
         .map(Some)
         .map_err(|e| RunError::Log(format!("cannot create {}: {e}", path.display())))
@@ -329,11 +330,26 @@ fn execute_inner(
     let config_text = toml::to_string(&plan.config).unwrap_or_default();
     write(&plan.folder.join("config.toml"), &config_text)?;
     let mut gw = gateway(plan)?;
+    tracing::debug!(
+        folder = %plan.folder.display(),
+        controller = plan.config.controller.kind.name(),
+        trajectory = %plan.trajectory_name,
+        pacing = ?plan.pacing,
+        target = ?plan.target,
+        seed = plan.config.simulation.seed,
+        cycle_us = plan.config.canopen.cycle().as_micros(),
+        "run set up"
+    );
     let (producer, writer) = match logger(plan)? {
         Some((p, w)) => (Some(p), Some(w)),
         None => (None, None),
     };
     let mut sink = RunSink::new(producer, summary_builder(plan, gw.law()), plan.quiet);
+    // This thread's diagnostics (and the simulator thread's) go to the run's /log too.
+    let log_tap = writer.as_ref().map(|w| (w.sender(), sink.clock()));
+    let scope = log_tap
+        .clone()
+        .map(|(log, clock)| crate::diag::RunLogScope::enter(log, clock));
     if plan.target == Target::InProcess && plan.pacing == Pacing::Lockstep {
         // No real-time thread here: a full log queue waits rather than loses records.
         sink = sink.wait_when_full();
@@ -373,7 +389,7 @@ fn execute_inner(
                     .map_err(|e| RunError::Setup(format!("canopen.bus: {e}")))
             };
             let mut gw_bus = side()?;
-            let sim = SimThread::start(&plan.config, side()?)?;
+            let sim = SimThread::start(&plan.config, side()?, log_tap.clone())?;
             let result = run_rt(
                 &mut gw,
                 &mut gw_bus,
@@ -394,7 +410,7 @@ fn execute_inner(
             let hub = MemoryBus::realtime(clock);
             let mut gw_bus = hub.endpoint();
             let sim_bus = hub.endpoint();
-            let sim = SimThread::start(&plan.config, sim_bus)?;
+            let sim = SimThread::start(&plan.config, sim_bus, log_tap.clone())?;
             let result = match faults {
                 None => run_rt(
                     &mut gw,
@@ -465,8 +481,9 @@ fn execute_inner(
                 ))
             })?;
             let clock = bus.clock();
-            for w in bus.tx_capacity().check(tx_burst(&plan.config)) {
-                eprintln!("hilgate run: warning: {w}");
+            let burst = tx_burst(&plan.config);
+            for w in bus.tx_capacity().check(burst) {
+                tracing::warn!(iface = %iface, burst, "{w}");
             }
             realtime_report = Some(run_rt(
                 &mut gw,
@@ -483,6 +500,7 @@ fn execute_inner(
         .as_ref()
         .map(|(_, counters)| sink.timing.summary(counters, gw.stats().skipped_syncs));
     let mut log_stats = None;
+    drop(scope);
     if let (Some(p), Some(w)) = (sink.take_log(), writer) {
         drop(p);
         // What is known only now: what the real-time set-up was granted, the cycle timing.
@@ -574,24 +592,29 @@ fn sync_skew_summary(config: &Config, skew: canbus::SyncSkew) -> SyncSkewSummary
     }
 }
 
-/// A warning on stderr when SYNC broadcasts of a multi-bus run went out further apart than
+/// A warning when SYNC broadcasts of a multi-bus run went out further apart than
 /// `canopen.max_sync_skew_us`.
 fn warn_sync_skew(config: &Config, skew: canbus::SyncSkew) {
     if skew.late > 0 {
-        eprintln!(
-            "hilgate run: warning: {} of {} SYNC broadcasts went out more than \
-             canopen.max_sync_skew_us = {} us apart over the buses (worst {} us)",
-            skew.late,
-            skew.syncs,
-            config.canopen.max_sync_skew().as_micros(),
-            skew.worst.as_micros()
+        tracing::warn!(
+            late = skew.late,
+            syncs = skew.syncs,
+            limit_us = config.canopen.max_sync_skew().as_micros(),
+            worst_us = skew.worst.as_micros(),
+            "SYNC broadcasts went out further apart over the buses than \
+             canopen.max_sync_skew_us"
         );
     }
 }
 
 impl SimThread {
     /// Builds the simulator of `config` and starts it on `bus`.
-    pub(crate) fn start(config: &Config, bus: impl Bus + Send + 'static) -> Result<Self, RunError> {
+    /// `log`: the run's log and clock, for the thread's diagnostics ([`crate::diag`]).
+    pub(crate) fn start(
+        config: &Config,
+        bus: impl Bus + Send + 'static,
+        log: Option<(runlog::LogSender, crate::diag::RunClock)>,
+    ) -> Result<Self, RunError> {
         let mut sim = hil_sim::sim::Simulator::new(config, bus.now())
             .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
         let request = crate::harness::rt::RtRequest::simulator(&config.realtime);
@@ -600,10 +623,9 @@ impl SimThread {
         let thread = std::thread::Builder::new()
             .name("hil-sim".into())
             .spawn(move || {
+                let _scope = log.map(|(log, clock)| crate::diag::RunLogScope::enter(log, clock));
                 let report = crate::harness::rt::apply(&request);
-                for w in report.warnings() {
-                    eprintln!("hilgate run: warning: simulator thread: {w}");
-                }
+                report.warn_refused("hil-sim");
                 let _ = sim.run_realtime(bus, &flag);
                 report
             })
@@ -694,10 +716,9 @@ pub(crate) fn run_rt<B: Bus + Send>(
             let finished = done.load(Ordering::Acquire);
             if !warned && let Some(report) = granted.get() {
                 warned = true;
+                tracing::debug!(thread = "hilgate-rt", granted = %report.render_line(), "real-time set-up");
                 if !policy.require {
-                    for w in report.warnings() {
-                        eprintln!("hilgate run: warning: {w}");
-                    }
+                    report.warn_refused("hilgate-rt");
                 }
             }
             while let Ok(item) = trace_rx.pop() {

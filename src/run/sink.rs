@@ -1,5 +1,6 @@
 //! Where a run's frames and events go: the MCAP log (records through the wait-free producer),
-//! the summary figures, and one line per notable event on stderr.
+//! the summary figures, and each event as a `tracing` event (target [`RUN_EVENTS`]: shown on
+//! stderr as `-v`/`RUST_LOG` choose; quiet runs, the campaign's and replay's, at debug).
 
 use canopen::{Frame, Instant};
 use mechanism::Pose;
@@ -10,8 +11,21 @@ use runlog::{
 
 use super::summary::SummaryBuilder;
 use super::timing::TimingBuilder;
+use crate::diag::{RUN_EVENTS, RunClock};
 use crate::gateway::{CycleRecord, GatewayEvent, Outcome};
 use crate::harness::realtime::{LoopTiming, RtEvent};
+
+/// A run event as a `tracing` event of target [`RUN_EVENTS`], with its run time `t_us` and
+/// its `code`; at `$level`, or at debug in a quiet run.
+macro_rules! diag {
+    ($quiet:expr, $level:ident, $t_us:expr, $code:expr, $($rest:tt)+) => {
+        if $quiet {
+            tracing::debug!(target: RUN_EVENTS, t_us = $t_us, code = $code, $($rest)+)
+        } else {
+            tracing::event!(target: RUN_EVENTS, tracing::Level::$level, t_us = $t_us, code = $code, $($rest)+)
+        }
+    };
+}
 
 /// Event code of "the real-time trace queue dropped items": the log misses frames or calls,
 /// so the run cannot be replayed exactly (docs/mcap.md).
@@ -38,6 +52,8 @@ pub struct RunSink {
     not_sent_warned_at: Option<Instant>,
     /// The loop's timing of the cycle record being handled ([`RunSink::rt_event`]).
     timing_of_cycle: Option<LoopTiming>,
+    /// The run time reached (the last cycle's SYNC), which stamps the run's diagnostics.
+    clock: RunClock,
 }
 
 /// Event code of "a frame was not sent" (docs/mcap.md).
@@ -61,7 +77,13 @@ impl RunSink {
             tx_not_sent: 0,
             not_sent_warned_at: None,
             timing_of_cycle: None,
+            clock: RunClock::default(),
         }
+    }
+
+    /// The run time this sink has reached, for [`crate::diag::RunLogScope`]s of the run.
+    pub fn clock(&self) -> RunClock {
+        self.clock.clone()
     }
 
     /// Waits for room when the log queue is full instead of dropping the record: for a sink
@@ -147,22 +169,36 @@ impl RunSink {
 
     /// A gateway event; `truth` is the simulated pose at this instant, if known.
     pub fn event(&mut self, ev: &GatewayEvent, truth: Option<[f64; 3]>) {
+        let quiet = self.quiet;
         match ev {
             GatewayEvent::Cycle(c) => self.cycle(c, truth),
             GatewayEvent::PhaseChanged { at, phase } => {
-                self.text(*at, Level::Info, 1, &format!("phase {phase:?}"));
+                diag!(quiet, INFO, us(*at), 1, phase = ?phase, "phase changed");
+                self.record(*at, Level::Info, 1, &format!("phase {phase:?}"));
             }
             GatewayEvent::NodeSeen { at, node } => {
-                self.text(*at, Level::Info, 2, &format!("node {node} seen"))
+                diag!(quiet, INFO, us(*at), 2, node = node.get(), "node seen");
+                self.record(*at, Level::Info, 2, &format!("node {node} seen"))
             }
             GatewayEvent::NodeConfigured { at, node } => {
-                self.text(*at, Level::Info, 3, &format!("node {node} configured"))
+                diag!(
+                    quiet,
+                    INFO,
+                    us(*at),
+                    3,
+                    node = node.get(),
+                    "node configured"
+                );
+                self.record(*at, Level::Info, 3, &format!("node {node} configured"))
             }
             GatewayEvent::DriveEnabled { at, chain } => {
-                self.text(*at, Level::Info, 4, &format!("chain {chain} enabled"))
+                diag!(quiet, INFO, us(*at), 4, chain = *chain, "drive enabled");
+                self.record(*at, Level::Info, 4, &format!("chain {chain} enabled"))
             }
             GatewayEvent::Warning { at, warning } => {
-                self.text(*at, Level::Warn, warning.code(), &warning.to_string());
+                let text = warning.to_string();
+                diag!(quiet, WARN, us(*at), warning.code(), "{text}");
+                self.record(*at, Level::Warn, warning.code(), &text);
             }
             GatewayEvent::Finished { at, outcome } => {
                 let (level, text) = match outcome {
@@ -170,22 +206,37 @@ impl RunSink {
                     Outcome::Stopped => (Level::Info, "run stopped on request".to_string()),
                     Outcome::Faulted(f) => (Level::Error, format!("fault: {f}")),
                 };
-                self.text(*at, level, 20, &text);
+                match level {
+                    Level::Error => diag!(quiet, ERROR, us(*at), 20, "{text}"),
+                    _ => diag!(quiet, INFO, us(*at), 20, "{text}"),
+                }
+                self.record(*at, level, 20, &text);
                 self.outcome = Some(outcome.clone());
             }
         }
     }
 
+    /// A warning or error the sink itself raises: on stderr (as the filter chooses) and in
+    /// the log.
     fn text(&mut self, at: Instant, level: Level, code: u16, text: &str) {
-        if !self.quiet && !matches!(level, Level::Info) {
-            eprintln!("hilgate: {text}");
+        let quiet = self.quiet;
+        match level {
+            Level::Error => diag!(quiet, ERROR, us(at), code, "{text}"),
+            Level::Warn => diag!(quiet, WARN, us(at), code, "{text}"),
+            Level::Info => diag!(quiet, INFO, us(at), code, "{text}"),
         }
+        self.record(at, level, code, text);
+    }
+
+    /// An event record for `/events` and `/log`.
+    fn record(&mut self, at: Instant, level: Level, code: u16, text: &str) {
         self.push(Record::event(us(at), level, code, text));
     }
 
     fn cycle(&mut self, c: &CycleRecord, truth: Option<[f64; 3]>) {
         self.summary.add(c, truth);
         let t = us(c.sync_at);
+        self.clock.set(t);
         // Measured only by the real-time loop: null in lockstep (docs/realtime.md).
         let timing = self.timing_of_cycle;
         if let Some(lt) = &timing {

@@ -45,12 +45,12 @@ until [ "$(grep -c ' 201#0F00' "$tmp/bus.log" 2>/dev/null)" -ge 200 ]; do
     fi
 done
 # hil-sim's status line (every second of bus time) shows the drives enabled before the loss.
-until grep 'drives ' "$tmp/sim.log" | tail -1 | grep -q '4:op/operation enabled'; do
+until grep 'drives=' "$tmp/sim.log" | tail -1 | grep -q '4:op/operation enabled'; do
     sleep 1
     waited=$((waited + 1))
     [ "$waited" -ge 400 ] && { echo "FAIL: hil-sim never reported its drives enabled"; exit 1; }
 done
-before=$(grep 'drives ' "$tmp/sim.log" | tail -1)
+before=$(grep 'drives=' "$tmp/sim.log" | tail -1)
 echo "hil-sim before: $before"
 if ! kill -0 "$gw_pid" 2>/dev/null; then
     echo "FAIL: the run ended before the link loss:"; cat "$tmp/run.err"; exit 1
@@ -80,7 +80,7 @@ cat "$tmp/run.err"
 sleep 5
 kill "$sim_pid" 2>/dev/null; wait "$sim_pid" 2>/dev/null
 kill "$dump_pid" 2>/dev/null; wait "$dump_pid" 2>/dev/null
-last=$(grep 'drives ' "$tmp/sim.log" | tail -1)
+last=$(grep 'drives=' "$tmp/sim.log" | tail -1)
 echo "hil-sim's last status: $last"
 check "hil-sim's drives were all enabled before the link loss" \
     "[ \"\$(printf '%s' \"\$before\" | grep -o 'op/operation enabled' | wc -l)\" -eq 4 ]"

@@ -2,7 +2,7 @@
 //! bus (`docs/hil-sim.md`).
 //!
 //! ```text
-//! hil-sim --bus vcan0 [--config FILE] [--fault SPEC]... [--verbose]
+//! hil-sim --bus vcan0 [--config FILE] [--fault SPEC]... [-v]
 //! hil-sim --config two-buses.toml [--bus vcan0 --bus vcan1] ...
 //! ```
 //!
@@ -39,9 +39,41 @@ struct Args {
     /// drive_fault,at_s=2,node=2,code=0x2310 (repeatable).
     #[arg(long = "fault", value_name = "SPEC")]
     faults: Vec<String>,
-    /// Print a status line every second to stderr.
-    #[arg(long, short)]
-    verbose: bool,
+    /// Diagnostics on stderr: -v the start, a status line every second and the stop (info),
+    /// -vv debug. Without -v, RUST_LOG chooses (e.g. RUST_LOG=info); default: warnings.
+    #[arg(long, short, action = clap::ArgAction::Count)]
+    verbose: u8,
+}
+
+/// The stderr subscriber: `hil-sim: <LEVEL> <message> key=value ...`, one line per event.
+fn install_diagnostics(verbose: u8) -> Result<(), Failure> {
+    use tracing_subscriber::filter::{EnvFilter, LevelFilter};
+    let filter = match (
+        verbose,
+        std::env::var("RUST_LOG")
+            .ok()
+            .filter(|s| !s.trim().is_empty()),
+    ) {
+        (0, Some(text)) => EnvFilter::builder().parse(&text).map_err(|e| {
+            bad_input(format!(
+                "RUST_LOG `{text}` is not a tracing filter ({e}); give a level (`info`) or unset it"
+            ))
+        })?,
+        (0, None) => EnvFilter::default().add_directive(LevelFilter::WARN.into()),
+        (1, _) => EnvFilter::default().add_directive(LevelFilter::INFO.into()),
+        _ => EnvFilter::default().add_directive(LevelFilter::DEBUG.into()),
+    };
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .without_time()
+        .with_target(false)
+        .with_env_filter(filter)
+        .try_init()
+        .map_err(|e| Failure {
+            status: 1,
+            message: format!("cannot install the diagnostics subscriber: {e}"),
+        })
 }
 
 /// A failure and its exit status.
@@ -125,17 +157,17 @@ fn status_line(sim: &Simulator, report: &RunReport) {
         })
         .collect();
     let pose = sim.true_pose();
-    eprintln!(
-        "hil-sim: sim {:.3} s, {} SYNC, rx {} tx {}, late {:?}, pose y {:.3} mm z {:.3} mm beta {:.3} deg, drives {}",
-        sim.sim_time_us() as f64 * 1e-6,
-        sim.syncs(),
-        report.bus.rx,
-        report.bus.tx,
-        sim.late_targets(),
-        pose.y * 1e3,
-        pose.z * 1e3,
-        pose.beta.to_degrees(),
-        states.join(" ")
+    tracing::info!(
+        sim_s = sim.sim_time_us() as f64 * 1e-6,
+        syncs = sim.syncs(),
+        rx = report.bus.rx,
+        tx = report.bus.tx,
+        late = ?sim.late_targets(),
+        y_mm = pose.y * 1e3,
+        z_mm = pose.z * 1e3,
+        beta_deg = pose.beta.to_degrees(),
+        drives = %states.join(" "),
+        "status"
     );
 }
 
@@ -210,19 +242,18 @@ fn run(args: &Args) -> Result<(), Failure> {
         )
     };
     let iface = &ifaces.join(",");
-    if args.verbose {
-        let nodes: Vec<String> = sim.node_ids().map(|n| n.to_string()).collect();
-        eprintln!(
-            "hil-sim: on {iface}, nodes {}, boot-up after {} ms, {} fault(s) scheduled",
-            nodes.join(", "),
-            config.simulation.boot_delay_ms,
-            config.simulation.fault.len()
-        );
-    }
-    let verbose = args.verbose;
+    let nodes: Vec<String> = sim.node_ids().map(|n| n.to_string()).collect();
+    tracing::info!(
+        iface = %iface,
+        nodes = %nodes.join(","),
+        boot_delay_ms = config.simulation.boot_delay_ms,
+        faults = config.simulation.fault.len(),
+        "on the bus"
+    );
+    let status = tracing::enabled!(tracing::Level::INFO);
     let report = sim
         .run_realtime_with(bus, &stop, canopen::Duration::from_secs(1), |s, r| {
-            if verbose {
+            if status {
                 status_line(s, r);
             }
         })
@@ -230,21 +261,26 @@ fn run(args: &Args) -> Result<(), Failure> {
             status: 1,
             message: format!("--bus {iface}: {e}"),
         })?;
-    if verbose {
-        eprintln!(
-            "hil-sim: stopped after {} SYNC, {} frames received, {} sent, {} send failures",
-            report.sim.syncs, report.sim.rx, report.sim.tx, report.send_failures
-        );
-    }
+    tracing::info!(
+        syncs = report.sim.syncs,
+        rx = report.sim.rx,
+        tx = report.sim.tx,
+        send_failures = report.send_failures,
+        "stopped"
+    );
     Ok(())
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    if let Err(f) = install_diagnostics(args.verbose) {
+        eprintln!("hil-sim: {}", f.message);
+        return ExitCode::from(f.status);
+    }
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(f) => {
-            eprintln!("hil-sim: {}", f.message);
+            tracing::error!("{}", f.message);
             ExitCode::from(f.status)
         }
     }

@@ -36,6 +36,10 @@
 //!   [`BusEventKind::LinkUp`]. Past [`ReopenPolicy::max_attempts`] the error becomes
 //!   [`BusError::ReopenGaveUp`] and only an explicit `reopen()` tries again.
 //!
+//! These shells log nothing: what happens on the bus is queued as a [`BusEvent`] (and counted
+//! in [`BusStats`]) for the caller, so the real-time thread's `recv` and `send` never format,
+//! lock or write a diagnostic; the run logs the events off that thread.
+//!
 //! The file descriptor changes on every reopen ([`BusStats::reopens`] counts them); an RT loop
 //! that polls the fd itself must fetch it again.
 
@@ -521,7 +525,6 @@ impl Core {
             Rx::Error(ef) => {
                 self.stats.error_frames += 1;
                 let ev = BusEvent::from_error_frame(at, ef);
-                tracing::debug!(iface = %self.iface, kind = ?ev.kind, "CAN error frame");
                 self.push_event(ev);
                 None
             }
@@ -531,7 +534,6 @@ impl Core {
     /// The link failed with `reason`: schedule reopening and queue a `LinkDown` event.
     fn go_down(&mut self, reason: DownReason) -> BusError {
         let now = self.now();
-        tracing::warn!(iface = %self.iface, ?reason, "CAN interface lost; reopening with backoff");
         self.down = Some(Down {
             reason,
             attempts: 0,
@@ -578,7 +580,6 @@ impl Core {
 
     fn reopened(&mut self) {
         let now = self.now();
-        tracing::info!(iface = %self.iface, "CAN interface reopened");
         self.down = None;
         self.stats.reopens += 1;
         self.state = BusState::ErrorActive;
@@ -616,7 +617,6 @@ impl Core {
         if policy.max_attempts.is_some_and(|max| d.attempts >= max) {
             d.gave_up = true;
         }
-        tracing::debug!(iface = %self.iface, attempts = d.attempts, error = %err, "reopen failed");
         match err {
             BusError::NetDown { .. } | BusError::NoDevice { .. } => self.down_error(),
             other => other,
