@@ -9,6 +9,7 @@
 //! |---|---|---|---|
 //! | 0 | [`trajectory`] | reference paths (circle, Table 1, waypoints), jerk-limited moves, the pre-motion check | no other module |
 //! | 0 | [`diag`] | the CLI's `tracing` subscriber (`-v`/`-q`, `RUST_LOG`, `--log-format`) and the layer that puts a run's diagnostics on its log | no other module |
+//! | 0 | [`supervisor`] | the non-real-time side: a tokio runtime watching SIGINT/SIGTERM, for the live view and the tools' bus I/O | no other module |
 //! | 0 | [`commission`] | `hilgate can ...`: scan, SDO, NMT, dump over any bus | no other module |
 //! | 1 | [`gateway`] | the sans-IO gateway state machine: start-up, the SYNC cycle, the safety stops; the law behind `CycleLaw` | layer 0 |
 //! | 2 | [`control`] | the per-chain laws, observers, chain-4 torque, `CycleController`; `ControlLaw` (the gateway's `CycleLaw`) and the vision calibration | layers 0-1 |
@@ -31,4 +32,5 @@ pub mod harness;
 pub mod replay;
 pub mod report;
 pub mod run;
+pub mod supervisor;
 pub mod trajectory;

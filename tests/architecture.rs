@@ -44,6 +44,7 @@ const MODULE_LAYERS: &[(&str, u8)] = &[
     ("trajectory", 0),
     ("commission", 0),
     ("diag", 0),
+    ("supervisor", 0),
     ("gateway", 1),
     ("control", 2),
     ("harness", 2),

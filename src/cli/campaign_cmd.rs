@@ -64,9 +64,9 @@ pub(crate) fn run(args: CampaignArgs) -> Result<(), CliError> {
         !args.no_mcap,
     )
     .map_err(bad)?;
-    let stop = crate::harness::realtime::stop_flag().map_err(|e| {
-        CliError::failure(format!("cannot install the SIGINT/SIGTERM handler: {e}"))
-    })?;
+    let supervisor =
+        crate::supervisor::Supervisor::start().map_err(|e| CliError::failure(e.to_string()))?;
+    let stop = supervisor.stop_flag();
     let result = campaign::execute(&plan, stop, true).map_err(|e| {
         if e.is_bad_input() {
             CliError::bad_input(e.to_string())

@@ -3,7 +3,7 @@
 use std::io::Write as _;
 use std::path::PathBuf;
 
-use canbus::{Bus, Filter, SocketCanBus, SocketCanConfig};
+use canbus::{Filter, SocketCanBus, SocketCanConfig, TokioCanBus};
 use canopen::eds::Eds;
 use canopen::nmt::{Command as NmtCommand, Target};
 use canopen::{Duration, NodeId};
@@ -118,9 +118,13 @@ pub(crate) fn run(cmd: CanCmd) -> Result<(), CliError> {
             no_probe,
         } => {
             let filters = [Filter::new(0x700, 0x780), Filter::new(0x580, 0x780)];
-            let mut b = open(&bus, &filters)?;
-            let seen = commission::scan(&mut b, Duration::from_millis(listen_ms), !no_probe)
-                .map_err(|e| CliError::failure(e.to_string()))?;
+            let window = Duration::from_millis(listen_ms);
+            let seen = tools_runtime()?.block_on(async {
+                let mut b = open_async(&bus, &filters)?;
+                scan_async(&mut b, window, !no_probe)
+                    .await
+                    .map_err(|e| CliError::failure(e.to_string()))
+            })?;
             say!("{} node(s) on {}", seen.len(), bus.bus);
             say!("node  nmt state        boot-up  heartbeat  sdo  device type");
             for s in &seen {
@@ -211,43 +215,127 @@ pub(crate) fn run(cmd: CanCmd) -> Result<(), CliError> {
         } => {
             let config = config_cmd::load(config.as_deref())?;
             let decoder = Decoder::new(&config, &drive_eds()?, &vision_eds()?);
-            let mut b = open(&bus, &[Filter::ALL])?;
-            let start = b.now();
-            let end = duration_ms.map(|ms| start + Duration::from_millis(ms));
-            let mut n = 0u64;
-            let mut out = std::io::stdout().lock();
-            while count.is_none_or(|c| n < c) {
-                let wait = end.map(|e| e.saturating_duration_since(b.now()));
-                if wait.is_some_and(|w| w.is_zero()) {
-                    break;
-                }
-                let Some(r) = b.recv(wait).map_err(|e| CliError::failure(e.to_string()))? else {
-                    while let Some(ev) = b.poll_event() {
-                        let _ = writeln!(out, "bus event: {ev:?}");
-                    }
-                    continue;
-                };
-                n += 1;
-                let t = r.at.saturating_duration_since(start).as_secs_f64();
-                let line = decoder.describe(&r.frame);
-                if writeln!(out, "{t:>12.6}  {:<13}  {line}", r.frame.to_string()).is_err() {
-                    break; // stdout closed (e.g. piped into head)
-                }
-            }
-            Ok(())
+            tools_runtime()?.block_on(async {
+                let mut b = open_async(&bus, &[Filter::ALL])?;
+                dump(&mut b, &decoder, count, duration_ms).await
+            })
         }
     }
 }
 
+/// The runtime of the tools' async bus I/O (`can scan`, `can dump`).
+fn tools_runtime() -> Result<tokio::runtime::Runtime, CliError> {
+    crate::supervisor::runtime().map_err(|e| CliError::failure(e.to_string()))
+}
+
+/// `can dump`: each frame as a line on stdout until `count` frames, `duration_ms`, Ctrl-C or
+/// a closed stdout; bus events as lines too. The totals are an info event at the end.
+async fn dump(
+    b: &mut TokioCanBus,
+    decoder: &Decoder,
+    count: Option<u64>,
+    duration_ms: Option<u64>,
+) -> Result<(), CliError> {
+    let start = b.now();
+    let end =
+        duration_ms.map(|ms| tokio::time::Instant::now() + std::time::Duration::from_millis(ms));
+    let until_end = async {
+        match end {
+            Some(e) => tokio::time::sleep_until(e).await,
+            None => std::future::pending().await,
+        }
+    };
+    tokio::pin!(until_end);
+    let interrupted = tokio::signal::ctrl_c();
+    tokio::pin!(interrupted);
+    let mut n = 0u64;
+    let mut out = std::io::stdout().lock();
+    let why = loop {
+        if count.is_some_and(|c| n >= c) {
+            break "count";
+        }
+        let r = tokio::select! {
+            r = b.recv() => r.map_err(|e| CliError::failure(e.to_string()))?,
+            () = &mut until_end => break "duration",
+            _ = &mut interrupted => break "interrupted",
+        };
+        let Some(r) = r else {
+            while let Some(ev) = b.poll_event() {
+                let _ = writeln!(out, "bus event: {ev:?}");
+            }
+            continue;
+        };
+        n += 1;
+        let t = r.at.saturating_duration_since(start).as_secs_f64();
+        let line = decoder.describe(&r.frame);
+        if writeln!(out, "{t:>12.6}  {:<13}  {line}", r.frame.to_string()).is_err() {
+            break "stdout closed"; // e.g. piped into head
+        }
+    };
+    let _ = out.flush();
+    let stats = b.stats();
+    tracing::info!(
+        iface = b.iface(),
+        frames = n,
+        error_frames = stats.error_frames,
+        filtered = stats.drops,
+        state = ?b.bus_state(),
+        ended_by = why,
+        "dump done"
+    );
+    Ok(())
+}
+
+/// [`commission::Scanner`] over the tokio socket: the probes out, each frame or deadline in.
+async fn scan_async(
+    b: &mut TokioCanBus,
+    window: Duration,
+    probe: bool,
+) -> Result<Vec<commission::NodeSeen>, canbus::BusError> {
+    let mut scanner = commission::Scanner::new(b.now(), window, probe);
+    loop {
+        while let Some(f) = scanner.poll_transmit() {
+            b.send(&f).await?;
+        }
+        let now = b.now();
+        if scanner.is_done(now) {
+            return Ok(scanner.finish());
+        }
+        let wait = scanner
+            .poll_timeout()
+            .saturating_duration_since(now)
+            .max(Duration::from_millis(1));
+        match tokio::time::timeout(std::time::Duration::from_micros(wait.as_micros()), b.recv())
+            .await
+        {
+            Ok(Ok(Some(r))) => scanner.handle_frame(r.at, &r.frame),
+            Ok(Ok(None)) => {
+                while let Some(ev) = b.poll_event() {
+                    tracing::warn!(iface = b.iface(), event = ?ev, "bus event during the scan");
+                }
+            }
+            Ok(Err(e)) => return Err(e),
+            Err(_elapsed) => scanner.handle_timeout(b.now()),
+        }
+    }
+}
+
+fn open_async(bus: &BusArgs, filters: &[Filter]) -> Result<TokioCanBus, CliError> {
+    let cfg = SocketCanConfig::new(&bus.bus).with_filters(filters.to_vec());
+    TokioCanBus::open(cfg).map_err(|e| open_error(bus, &e))
+}
+
+fn open_error(bus: &BusArgs, e: &canbus::BusError) -> CliError {
+    CliError::bad_input(format!(
+        "cannot open CAN interface `{}`: {e} (check `ip link show {}`; for a virtual bus: \
+         ip link add dev {} type vcan && ip link set {} up)",
+        bus.bus, bus.bus, bus.bus, bus.bus
+    ))
+}
+
 fn open(bus: &BusArgs, filters: &[Filter]) -> Result<SocketCanBus, CliError> {
     let cfg = SocketCanConfig::new(&bus.bus).with_filters(filters.to_vec());
-    SocketCanBus::open(cfg).map_err(|e| {
-        CliError::bad_input(format!(
-            "cannot open CAN interface `{}`: {e} (check `ip link show {}`; for a virtual bus: \
-             ip link add dev {} type vcan && ip link set {} up)",
-            bus.bus, bus.bus, bus.bus, bus.bus
-        ))
-    })
+    SocketCanBus::open(cfg).map_err(|e| open_error(bus, &e))
 }
 
 fn node_id(n: u8) -> Result<NodeId, CliError> {

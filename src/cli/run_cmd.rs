@@ -175,9 +175,9 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
         config,
         require_rt: args.require_rt,
     };
-    let stop = crate::harness::realtime::stop_flag().map_err(|e| {
-        CliError::failure(format!("cannot install the SIGINT/SIGTERM handler: {e}"))
-    })?;
+    let supervisor =
+        crate::supervisor::Supervisor::start().map_err(|e| CliError::failure(e.to_string()))?;
+    let stop = supervisor.stop_flag();
     let summary = run::execute(&plan, Arc::clone(&stop)).map_err(|e| match e {
         run::RunError::Setup(m) => CliError::bad_input(m),
         other => CliError::failure(other.to_string()),

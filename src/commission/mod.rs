@@ -2,8 +2,9 @@
 //! and write objects, switch NMT states, and watch the bus.
 //!
 //! Each operation drives the sans-IO state machines of `canopen` over any [`canbus::Bus`] with a
-//! clock that really passes (SocketCAN, or the in-memory bus on a monotonic clock). The CLI in
-//! `src/cli/can_cmd.rs` is a thin layer over these functions.
+//! clock that really passes (SocketCAN, or the in-memory bus on a monotonic clock); the scan is
+//! a sans-IO [`Scanner`] of its own, which the CLI drives over the tokio socket. The CLI in
+//! `src/cli/can_cmd.rs` is a thin layer over these.
 
 mod decode;
 mod scan;
@@ -11,7 +12,7 @@ mod sdo;
 mod value;
 
 pub use decode::Decoder;
-pub use scan::{NodeSeen, SeenBy, scan};
+pub use scan::{NodeSeen, Scanner, SeenBy};
 pub use sdo::{SdoFailure, sdo_download, sdo_upload};
 pub use value::{ValueError, ValueType, format_value, parse_value};
 

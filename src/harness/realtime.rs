@@ -57,7 +57,6 @@
 //! (docs/realtime.md, "The TX path"). The frames of the gateway's reaction go out in the same
 //! pass.
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use canbus::{Bus, BusError, BusEvent, BusEventKind, IfaceName, MonotonicClock, Received};
@@ -567,15 +566,4 @@ fn transmit<L: CycleLaw, B: Bus>(
             }
         }
     }
-}
-
-/// The SIGINT/SIGTERM flag: set once a signal arrives; a second signal ends the process
-/// at once (the drives' heartbeat consumers then quick-stop them).
-pub fn stop_flag() -> std::io::Result<Arc<AtomicBool>> {
-    let flag = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&flag))?;
-        signal_hook::flag::register(sig, Arc::clone(&flag))?;
-    }
-    Ok(flag)
 }

@@ -1,5 +1,5 @@
-//! The tokio SocketCAN shell, for everything that is not the real-time thread (tools, the
-//! supervisor, bus monitors).
+//! The tokio SocketCAN shell, for what is not the real-time thread: the commissioning tools
+//! (`hilgate can scan`, `can dump`) drive it on the supervisor's runtime.
 
 use canopen::{Frame, Instant};
 use socketcan::{CanSocket, Socket};
@@ -65,18 +65,6 @@ impl TokioCanBus {
     pub fn open(cfg: SocketCanConfig) -> Result<Self, BusError> {
         let (sock, core) = super::open_now(cfg, open_socket)?;
         Ok(Self { sock, core })
-    }
-
-    /// Like [`open`](Self::open) but starts disconnected if the interface is missing or down
-    /// (see [`SocketCanBus::open_lazy`](super::SocketCanBus::open_lazy)).
-    pub fn open_lazy(cfg: SocketCanConfig) -> Result<Self, BusError> {
-        let (sock, core) = super::open_lazily(cfg, open_socket)?;
-        Ok(Self { sock, core })
-    }
-
-    /// Closes and reopens the socket now, whatever the backoff says.
-    pub fn reopen(&mut self) -> Result<(), BusError> {
-        super::reopen_now(&mut self.sock, &mut self.core, open_socket)
     }
 
     fn maybe_reopen(&mut self) {
