@@ -1,11 +1,13 @@
 //! The real-time thread's set-up and its sleep primitive (docs/realtime.md).
 //!
 //! [`apply`] puts the calling thread in the state `[realtime]` asks for, in this order:
+//! SIGINT and SIGTERM blocked on it (the kernel delivers them to another thread, where the
+//! supervisor's handler runs: never a signal handler inside the cycle),
 //! `mlockall(MCL_CURRENT | MCL_FUTURE)`, CPU affinity (`sched_setaffinity` on this thread),
 //! SCHED_FIFO at the priority (`pthread_setschedparam` through `thread-priority`), then the
 //! stack and heap prefaults. It never fails: what the OS refused is a [`Grant::Refused`] with
 //! its errno and how to grant it, in the [`RtReport`], which the run summary carries and
-//! [`RtReport::warnings`] turns into the stderr warnings. The MCAP metadata, written before
+//! [`RtReport::warn_refused`] turns into warnings (off the cycle). The MCAP metadata, written before
 //! this thread exists, has only what was asked (`realtime_asked`).
 //!
 //! This lives in `harness` beside the real-time shell because it is that shell's process
@@ -215,8 +217,19 @@ impl RtReport {
     }
 }
 
+/// Blocks SIGINT and SIGTERM on the calling thread. Cannot fail with these two valid signals
+/// (`pthread_sigmask` fails only for an invalid `how`).
+fn block_stop_signals() {
+    use nix::sys::signal::{SigSet, Signal};
+    let mut set = SigSet::empty();
+    set.add(Signal::SIGINT);
+    set.add(Signal::SIGTERM);
+    let _ = set.thread_block();
+}
+
 /// Applies `req` to the calling thread (see the module docs for the order).
 pub fn apply(req: &RtRequest) -> RtReport {
+    block_stop_signals();
     let mlockall = if req.mlockall {
         use nix::sys::mman::{MlockAllFlags, mlockall};
         RtItem {
@@ -417,6 +430,25 @@ mod tests {
             prefault_stack_kib: 512,
             prefault_heap_kib: 4096,
         }
+    }
+
+    #[test]
+    fn an_rt_thread_takes_no_stop_signal() {
+        use nix::sys::signal::{SigSet, Signal};
+        let blocked = std::thread::spawn(|| {
+            let _ = apply(&RtRequest {
+                priority: 0,
+                cpu: None,
+                mlockall: false,
+                prefault_stack_kib: 0,
+                prefault_heap_kib: 0,
+            });
+            let mask = SigSet::thread_get_mask().unwrap();
+            (mask.contains(Signal::SIGINT), mask.contains(Signal::SIGTERM))
+        })
+        .join()
+        .unwrap();
+        assert_eq!(blocked, (true, true));
     }
 
     #[test]
