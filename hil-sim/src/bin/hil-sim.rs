@@ -158,14 +158,14 @@ fn status_line(sim: &Simulator, report: &RunReport) {
         .collect();
     let pose = sim.true_pose();
     tracing::info!(
-        sim_s = sim.sim_time_us() as f64 * 1e-6,
+        sim_ms = sim.sim_time_us() / 1000,
         syncs = sim.syncs(),
         rx = report.bus.rx,
         tx = report.bus.tx,
         late = ?sim.late_targets(),
-        y_mm = pose.y * 1e3,
-        z_mm = pose.z * 1e3,
-        beta_deg = pose.beta.to_degrees(),
+        y_mm = %format_args!("{:.3}", pose.y * 1e3),
+        z_mm = %format_args!("{:.3}", pose.z * 1e3),
+        beta_deg = %format_args!("{:.3}", pose.beta.to_degrees()),
         drives = %states.join(" "),
         "status"
     );
