@@ -196,9 +196,7 @@ impl RunSink {
                 self.record(*at, Level::Info, 4, &format!("chain {chain} enabled"))
             }
             GatewayEvent::Warning { at, warning } => {
-                let text = warning.to_string();
-                diag!(quiet, WARN, us(*at), warning.code(), "{text}");
-                self.record(*at, Level::Warn, warning.code(), &text);
+                self.text(*at, Level::Warn, warning.code(), &warning.to_string());
             }
             GatewayEvent::Finished { at, outcome } => {
                 let (level, text) = match outcome {
@@ -206,18 +204,13 @@ impl RunSink {
                     Outcome::Stopped => (Level::Info, "run stopped on request".to_string()),
                     Outcome::Faulted(f) => (Level::Error, format!("fault: {f}")),
                 };
-                match level {
-                    Level::Error => diag!(quiet, ERROR, us(*at), 20, "{text}"),
-                    _ => diag!(quiet, INFO, us(*at), 20, "{text}"),
-                }
-                self.record(*at, level, 20, &text);
+                self.text(*at, level, 20, &text);
                 self.outcome = Some(outcome.clone());
             }
         }
     }
 
-    /// A warning or error the sink itself raises: on stderr (as the filter chooses) and in
-    /// the log.
+    /// An event as a `tracing` event (stderr, as the filter chooses) and in the log.
     fn text(&mut self, at: Instant, level: Level, code: u16, text: &str) {
         let quiet = self.quiet;
         match level {
