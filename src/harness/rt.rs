@@ -444,7 +444,10 @@ mod tests {
                 prefault_heap_kib: 0,
             });
             let mask = SigSet::thread_get_mask().unwrap();
-            (mask.contains(Signal::SIGINT), mask.contains(Signal::SIGTERM))
+            (
+                mask.contains(Signal::SIGINT),
+                mask.contains(Signal::SIGTERM),
+            )
         })
         .join()
         .unwrap();
