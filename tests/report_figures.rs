@@ -12,22 +12,50 @@ fn out_dir(name: &str) -> PathBuf {
     support::scratch("report", name)
 }
 
-const FILES: [(&str, &[&str]); 9] = [
-    ("fig04_s_chain1.svg", &["smc", "bio"]),
-    ("fig05_u_chain1.svg", &["smc", "bio"]),
-    ("fig06_dhat_chain1.svg", &["smc", "bio"]),
+/// The figure reader (also used by the unit tests in src/report/chart.rs).
+#[path = "support/figure_svg.rs"]
+mod figure_svg;
+use figure_svg::{Figure, Plot};
+
+/// Per figure file, per main panel top to bottom: the legend it shows.
+const FILES: [(&str, &[&[&str]]); 9] = [
+    ("fig04_s_chain1.svg", &[CONTROLLERS]),
+    ("fig05_u_chain1.svg", &[CONTROLLERS]),
+    ("fig06_dhat_chain1.svg", &[CONTROLLERS]),
     (
         "fig07_tracking_chains.svg",
         &[
-            "desired1", "actual1", "desired2", "actual2", "desired3", "actual3",
+            &["desired", "actual"],
+            &["desired", "actual"],
+            &["desired", "actual"],
         ],
     ),
-    ("fig08_errors_chains.svg", &["chain1", "chain2", "chain3"]),
-    ("fig09_f4.svg", &["f4"]),
-    ("fig10_circle_yz.svg", &["desired", "actual"]),
-    ("fig11_beta.svg", &["desired", "actual"]),
-    ("fig12_errors_yz_beta.svg", &["ey", "ez", "ebeta"]),
+    (
+        "fig08_errors_chains.svg",
+        &[&["chain 1", "chain 2", "chain 3"]],
+    ),
+    ("fig09_f4.svg", &[&["f4, chain 4"]]),
+    ("fig10_circle_yz.svg", &[&["desired", "actual"]]),
+    ("fig11_beta.svg", &[&["desired", "actual"]]),
+    (
+        "fig12_errors_yz_beta.svg",
+        &[
+            &["Y: actual − desired"],
+            &["Z: actual − desired"],
+            &["β: actual − desired"],
+        ],
+    ),
 ];
+
+/// The comparison run first (drawn underneath), then the run.
+const CONTROLLERS: &[&str] = &["conventional SMC (smc)", "bio-inspired SMC (bio)"];
+const BIO: &str = "bio-inspired SMC (bio)";
+const SMC: &str = "conventional SMC (smc)";
+
+/// How far (px) a drawn point may sit from where its value belongs: plotters floors every
+/// coordinate to a whole pixel (< 1 px), and the axis is fitted through tick labels that are
+/// floored the same way.
+const TOL_PX: f64 = 1.5;
 
 /// Every value of `field` on `topic`, in file order (`null` as NaN), read with the mcap
 /// crate directly (not with the code under test).
@@ -44,6 +72,19 @@ fn mcap_field(path: &Path, topic: &str, field: &str) -> Vec<f64> {
         .collect()
 }
 
+/// Seconds from motion start (the first chain or pose record) of each `topic` record.
+fn mcap_time(path: &Path, topic: &str) -> Vec<f64> {
+    let first = |t: &str| mcap_field(path, t, "t_us").first().copied();
+    let t0 = ["/chain/1", "/pose/desired", "/pose/actual"]
+        .iter()
+        .filter_map(|t| first(t))
+        .fold(f64::INFINITY, f64::min);
+    mcap_field(path, topic, "t_us")
+        .iter()
+        .map(|t| (t - t0) / 1e6)
+        .collect()
+}
+
 fn min_max(v: &[f64]) -> (f64, f64) {
     v.iter()
         .filter(|x| x.is_finite())
@@ -52,111 +93,78 @@ fn min_max(v: &[f64]) -> (f64, f64) {
         })
 }
 
-fn num(n: roxmltree::Node<'_, '_>, k: &str) -> f64 {
-    n.attribute(k)
-        .unwrap_or_else(|| panic!("{k} missing"))
-        .parse()
-        .unwrap()
-}
-
-/// Per series id: its data-y-min/max, and the pixel rows its path reaches against the rows
-/// its plot's scale gives those values.
-#[derive(Debug)]
-struct Drawn {
-    y_min: f64,
-    y_max: f64,
-    n: f64,
-}
-
-fn check_svg(path: &Path, keys: &[&str]) -> BTreeMap<String, Drawn> {
+/// Parses one figure and checks what every figure has: its title, one main plot per panel
+/// with the expected legend, each legend colour drawn in its plot, and every curve inside
+/// the range its axis labels span.
+fn check_figure(path: &Path, legends: &[&[&str]]) -> Figure {
     let text = std::fs::read_to_string(path).unwrap();
-    let doc = roxmltree::Document::parse(&text)
-        .unwrap_or_else(|e| panic!("{} is not well-formed: {e}", path.display()));
-    assert_eq!(doc.root_element().tag_name().name(), "svg");
-    let fig = path.file_name().unwrap().to_string_lossy()[3..5].to_string();
-    let fig_no: u32 = fig.parse().unwrap();
-    let texts: Vec<&str> = doc
-        .descendants()
-        .filter(|n| n.has_tag_name("text"))
-        .filter_map(|n| n.text())
-        .collect();
+    let fig = Figure::parse(&text);
+    let name = path.file_name().unwrap().to_string_lossy().into_owned();
+    let fig_no: u32 = name[3..5].parse().unwrap();
     assert!(
-        texts
+        fig.texts()
             .iter()
             .any(|t| t.starts_with(&format!("Fig. {fig_no} "))),
-        "{}: no title in {texts:?}",
-        path.display()
+        "{name}: no title in {:?}",
+        fig.texts()
     );
-    // Pixels are written with one decimal; the XY plot (Fig. 10) is simplified within
-    // 0.25 px, time series keep every extreme.
-    let tol = if fig_no == 10 { 0.25 + 0.06 } else { 0.06 };
-    let mut out = BTreeMap::new();
-    let mut main_keys: Vec<&str> = Vec::new();
-    for plot in doc
-        .descendants()
-        .filter(|n| n.attribute("class").is_some_and(|c| c.starts_with("plot")))
-    {
-        let (y_lo, y_hi) = (num(plot, "data-y-lo"), num(plot, "data-y-hi"));
-        let (top, h) = (num(plot, "data-top"), num(plot, "data-height"));
-        let row = |v: f64| top + h - (v - y_lo) / (y_hi - y_lo) * h;
-        let series: Vec<_> = plot
-            .descendants()
-            .filter(|n| n.attribute("class") == Some("series"))
-            .collect();
-        for s in &series {
-            let (lo, hi) = (num(*s, "data-y-min"), num(*s, "data-y-max"));
-            assert!(
-                lo >= y_lo && hi <= y_hi,
-                "{}: data outside its axis",
-                path.display()
-            );
-            let nums: Vec<f64> = s
-                .attribute("d")
-                .unwrap()
-                .split(['M', 'L', ' '])
-                .filter(|t| !t.is_empty())
-                .map(|t| t.parse().unwrap())
-                .collect();
-            let rows: Vec<f64> = nums.chunks(2).map(|c| c[1]).collect();
-            let top_row = rows.iter().copied().fold(f64::INFINITY, f64::min);
-            let low_row = rows.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            assert!(
-                (top_row - row(hi)).abs() <= tol,
-                "{}: max drawn at {top_row}, not {}",
-                path.display(),
-                row(hi)
-            );
-            assert!(
-                (low_row - row(lo)).abs() <= tol,
-                "{}: min drawn at {low_row}",
-                path.display()
-            );
-            out.insert(
-                s.attribute("id").unwrap().to_string(),
-                Drawn {
-                    y_min: lo,
-                    y_max: hi,
-                    n: num(*s, "data-n"),
-                },
-            );
+    let mains = fig.main_plots();
+    assert_eq!(mains.len(), legends.len(), "{name}: panels");
+    for (p, want) in mains.iter().zip(legends) {
+        let got: Vec<&str> = p.legend.iter().map(|(l, _)| l.as_str()).collect();
+        assert_eq!(&got, want, "{name}: legend");
+        for (label, color) in &p.legend {
+            assert!(!p.points(color).is_empty(), "{name}: {label} not drawn");
         }
-        if plot.attribute("class") == Some("plot") {
-            main_keys.extend(series.iter().filter_map(|s| s.attribute("data-series")));
+        for q in std::iter::once(*p).chain(fig.inset_of(p)) {
+            for l in &q.lines {
+                for &(_, y) in &l.points {
+                    assert!(
+                        y >= q.top - 1.0 && y <= q.bottom + 1.0,
+                        "{name}: a point outside its plot"
+                    );
+                }
+            }
+            assert!(q.y.n >= 2 && q.x.n >= 2, "{name}: axes without ticks");
         }
     }
-    for k in keys {
+    fig
+}
+
+/// The curve `label` of `plot` reaches exactly the rows of `want` (min, max), to the pixel.
+fn assert_range(what: &str, plot: &Plot, label: &str, want: (f64, f64)) {
+    let (lo, hi) = plot
+        .drawn_y_range(plot.color_of(label))
+        .unwrap_or_else(|| panic!("{what}: {label} not drawn"));
+    for (got, want) in [(lo, want.0), (hi, want.1)] {
         assert!(
-            main_keys.contains(k),
-            "{}: series {k} not in {main_keys:?}",
-            path.display()
+            (plot.y.px(got) - plot.y.px(want)).abs() <= TOL_PX,
+            "{what}: {label} drawn to {got}, logged {want} ({} px apart)",
+            (plot.y.px(got) - plot.y.px(want)).abs()
         );
     }
-    // Legends name every series of the main plots.
+}
+
+/// The curve `label` of `plot` starts at time `t0` and ends at `t1`, to the pixel.
+fn assert_span(what: &str, plot: &Plot, label: &str, t0: f64, t1: f64) {
+    let v = plot.values(plot.color_of(label));
+    let (first, last) = (v[0].0, v[v.len() - 1].0);
     assert!(
-        doc.descendants()
-            .any(|n| n.attribute("class") == Some("legend-entry"))
+        (plot.x.px(first) - plot.x.px(t0)).abs() <= TOL_PX
+            && (plot.x.px(last) - plot.x.px(t1)).abs() <= TOL_PX,
+        "{what}: {label} drawn over {first}..{last} s, logged {t0}..{t1} s"
     );
-    out
+}
+
+/// The figure files docs/plots.md lists in its table.
+fn documented_figures() -> Vec<String> {
+    let doc =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/plots.md")).unwrap();
+    doc.lines()
+        .filter_map(|l| l.strip_prefix("| `fig"))
+        .filter_map(|l| l.split_once('`'))
+        .map(|(f, _)| format!("fig{f}"))
+        .collect()
 }
 
 #[test]
@@ -178,60 +186,146 @@ fn a_run_writes_figs_4_to_12_from_its_log_and_a_comparison_run() {
     let log = folder.join("run.mcap");
     let other = folder.join("compare-smc").join("run.mcap");
     assert!(other.is_file(), "no comparison run");
-    let mut drawn = BTreeMap::new();
-    for (file, keys) in FILES {
+    // Every figure the docs list, and only those.
+    let documented = documented_figures();
+    assert_eq!(
+        documented,
+        FILES.iter().map(|(f, _)| f.to_string()).collect::<Vec<_>>(),
+        "docs/plots.md lists other figures"
+    );
+    let mut figs = BTreeMap::new();
+    for (file, legends) in FILES {
         let p = folder.join(file);
         assert!(p.is_file(), "{file} missing");
-        drawn.extend(check_svg(&p, keys));
+        figs.insert(&file[..5], check_figure(&p, legends));
     }
-    // Fig. 4: s of chain 1, both runs, exactly the logged range; the inset draws a window.
+    let svgs = std::fs::read_dir(&folder)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "svg")
+        })
+        .count();
+    assert_eq!(svgs, FILES.len(), "other SVG files in the run folder");
+
+    // Fig. 4: s of chain 1, both runs, exactly the logged range over the logged time.
+    let t = mcap_time(&log, "/chain/1");
+    let t_other = mcap_time(&other, "/chain/1");
     let s_bio = mcap_field(&log, "/chain/1", "s");
     let s_smc = mcap_field(&other, "/chain/1", "s");
-    for (id, v) in [("fig04-p1-bio", &s_bio), ("fig04-p1-smc", &s_smc)] {
-        let d = &drawn[id];
-        assert_eq!((d.y_min, d.y_max), min_max(v), "{id}");
-        assert_eq!(d.n, v.len() as f64, "{id}");
-    }
     assert_ne!(s_bio, s_smc, "the comparison run is another controller");
-    let zoom = &drawn["fig04-p1-zoom-bio"];
+    let p4 = figs["fig04"].main_plots()[0];
+    assert_range("fig04", p4, BIO, min_max(&s_bio));
+    assert_range("fig04", p4, SMC, min_max(&s_smc));
+    assert_span("fig04", p4, BIO, t[0], t[t.len() - 1]);
+    assert_span("fig04", p4, SMC, t_other[0], t_other[t_other.len() - 1]);
+    // Its inset: a window of the run, the y range of the data in that window.
+    let zoom = figs["fig04"].inset_of(p4).expect("Fig. 4 has an inset");
+    let zoom_bio = zoom.values(p4.color_of(BIO));
+    let (w0, w1) = (zoom_bio[0].0, zoom_bio[zoom_bio.len() - 1].0);
     assert!(
-        zoom.n > 10.0 && zoom.n < s_bio.len() as f64 / 3.0,
-        "{zoom:?}"
+        zoom_bio.len() > 10 && w1 - w0 < t[t.len() - 1] / 3.0,
+        "{w0}..{w1}"
+    );
+    let in_window: Vec<f64> = t
+        .iter()
+        .zip(&s_bio)
+        .filter(|(t, _)| **t >= w0 && **t <= w1)
+        .map(|(_, s)| *s)
+        .collect();
+    let (lo, hi) = zoom.drawn_y_range(p4.color_of(BIO)).unwrap();
+    let (wlo, whi) = min_max(&in_window);
+    // The window's ends are known to a pixel of the inset's x axis (a few samples).
+    let slack = (zoom.x.value(zoom.left + TOL_PX) - zoom.x.value(zoom.left)).abs();
+    let near: Vec<f64> = t
+        .iter()
+        .zip(&s_bio)
+        .filter(|(t, _)| **t >= w0 - slack && **t <= w1 + slack)
+        .map(|(_, s)| *s)
+        .collect();
+    let (nlo, nhi) = min_max(&near);
+    assert!(
+        zoom.y.px(lo) <= zoom.y.px(wlo) + TOL_PX
+            && zoom.y.px(lo) >= zoom.y.px(nlo) - TOL_PX
+            && zoom.y.px(hi) >= zoom.y.px(whi) - TOL_PX
+            && zoom.y.px(hi) <= zoom.y.px(nhi) + TOL_PX,
+        "inset drawn {lo}..{hi}, logged {wlo}..{whi} in the window"
     );
     // Fig. 5 and 6: u and dhat.
-    assert_eq!(
-        (drawn["fig05-p1-bio"].y_min, drawn["fig05-p1-bio"].y_max),
-        min_max(&mcap_field(&log, "/chain/1", "u"))
+    let p5 = figs["fig05"].main_plots()[0];
+    assert_range(
+        "fig05",
+        p5,
+        BIO,
+        min_max(&mcap_field(&log, "/chain/1", "u")),
     );
-    assert_eq!(
-        (drawn["fig06-p1-smc"].y_min, drawn["fig06-p1-smc"].y_max),
-        min_max(&mcap_field(&other, "/chain/1", "dhat"))
+    let p6 = figs["fig06"].main_plots()[0];
+    assert_range(
+        "fig06",
+        p6,
+        SMC,
+        min_max(&mcap_field(&other, "/chain/1", "dhat")),
     );
+    // Fig. 8: chain 2's following error, in mm through the screw pitch (eq. 9).
+    let config: toml::Table =
+        toml::from_str(&std::fs::read_to_string(folder.join("config.toml")).unwrap()).unwrap();
+    let pitch = config["geometry"]["pitch_mm"].as_float().unwrap();
+    let (lo, hi) = min_max(&mcap_field(&log, "/chain/2", "following_error_rad"));
+    let k = pitch / std::f64::consts::TAU;
+    let p8 = figs["fig08"].main_plots()[0];
+    assert_range("fig08", p8, "chain 2", (lo * k, hi * k));
     // Fig. 9: f4 is chain 4's force.
-    assert_eq!(
-        (drawn["fig09-p1-f4"].y_min, drawn["fig09-p1-f4"].y_max),
-        min_max(&mcap_field(&log, "/chain/4", "force_n"))
+    let p9 = figs["fig09"].main_plots()[0];
+    assert_range(
+        "fig09",
+        p9,
+        "f4, chain 4",
+        min_max(&mcap_field(&log, "/chain/4", "force_n")),
     );
-    // Fig. 10: the actual path's Z range.
-    assert_eq!(
-        (
-            drawn["fig10-p1-actual"].y_min,
-            drawn["fig10-p1-actual"].y_max
-        ),
-        min_max(&mcap_field(&log, "/pose/actual", "z_mm"))
+    let t4 = mcap_time(&log, "/chain/4");
+    assert_span("fig09", p9, "f4, chain 4", t4[0], t4[t4.len() - 1]);
+    // Fig. 10: the actual path in Y and Z, one scale on both axes.
+    let p10 = figs["fig10"].main_plots()[0];
+    assert_range(
+        "fig10",
+        p10,
+        "actual",
+        min_max(&mcap_field(&log, "/pose/actual", "z_mm")),
+    );
+    let ys: Vec<f64> = p10
+        .values(p10.color_of("actual"))
+        .iter()
+        .map(|v| v.0)
+        .collect();
+    let (ylo, yhi) = min_max(&mcap_field(&log, "/pose/actual", "y_mm"));
+    let (dlo, dhi) = min_max(&ys);
+    assert!(
+        (p10.x.px(dlo) - p10.x.px(ylo)).abs() <= TOL_PX
+            && (p10.x.px(dhi) - p10.x.px(yhi)).abs() <= TOL_PX,
+        "fig10: Y drawn {dlo}..{dhi}, logged {ylo}..{yhi}"
+    );
+    assert!(
+        (p10.x.b + p10.y.b).abs() <= 0.01 * p10.x.b,
+        "fig10: px per mm {} in Y, {} in Z",
+        p10.x.b,
+        -p10.y.b
     );
     // Fig. 12: the largest |error| is the summary's.
-    for (id, axis) in [
-        ("fig12-p1-ey", "y"),
-        ("fig12-p2-ez", "z"),
-        ("fig12-p3-ebeta", "beta"),
-    ] {
-        let d = &drawn[id];
-        let max = d.y_min.abs().max(d.y_max.abs());
+    let p12 = figs["fig12"].main_plots();
+    for ((plot, axis), label) in p12.iter().zip(["y", "z", "beta"]).zip(FILES[8].1) {
+        let (lo, hi) = plot.drawn_y_range(plot.color_of(label[0])).unwrap();
         let want = summary[axis]["max_abs"].as_f64().unwrap();
+        let (got, row) = if lo.abs() > hi.abs() {
+            (lo, -want)
+        } else {
+            (hi, want)
+        };
         assert!(
-            (max - want).abs() <= 1e-9 * want.max(1.0),
-            "{axis}: {max} vs {want}"
+            (plot.y.px(got) - plot.y.px(row)).abs() <= TOL_PX,
+            "{axis}: drawn {got}, summary max_abs {want}"
         );
     }
     // Small files: a 1.5 s run at 500 Hz.
@@ -310,14 +404,22 @@ fn no_plots_and_controllers_without_a_comparison() {
         String::from_utf8_lossy(&o.stderr)
     );
     {
-        let text = std::fs::read_to_string(folder.join("fig04_s_chain1.svg")).unwrap();
-        let doc = roxmltree::Document::parse(&text).unwrap();
-        let keys: Vec<&str> = doc
-            .descendants()
-            .filter(|n| n.attribute("class") == Some("series"))
-            .filter_map(|n| n.attribute("data-series"))
-            .collect();
-        assert_eq!(keys, vec!["pd", "pd"], "main plot and inset, one run");
+        let fig = check_figure(&folder.join("fig04_s_chain1.svg"), &[&["PD (pd)"]]);
+        let main = fig.main_plots()[0];
+        let inset = fig.inset_of(main).expect("an inset");
+        let pd = main.color_of("PD (pd)");
+        fn curves(p: &Plot) -> Vec<&str> {
+            let mut c: Vec<&str> = p
+                .lines
+                .iter()
+                .map(|l| l.color.as_str())
+                .filter(|c| *c != "#333333")
+                .collect();
+            c.dedup();
+            c
+        }
+        assert_eq!(curves(main), vec![pd], "one run in the main plot");
+        assert_eq!(curves(inset), vec![pd], "one run in the inset");
     }
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -1,30 +1,65 @@
-//! Line charts as SVG: one or more panels stacked over a shared x axis, each with nice ticks,
-//! a y label with its unit, a legend and optionally a zoomed inset beside it; or one
-//! equal-aspect XY panel (the YZ circle, Fig. 10).
+//! Line charts as SVG through the `plotters` crate (its SVG backend, no font backend): one or
+//! more panels stacked over a shared x axis, each with nice ticks, a y label with its unit, a
+//! legend and optionally a zoomed inset beside it; or one equal-aspect XY panel (the YZ
+//! circle, Fig. 10).
 //!
-//! The SVG carries what a test needs to check it: every panel's plot area is a
-//! `<g class="plot">` with its data range (`data-x-lo` .. `data-y-hi`) and its pixel box
-//! (`data-left`, `data-top`, `data-width`, `data-height`); every series is a
-//! `<path class="series">` with `data-series` (its key), `data-n` (samples drawn),
-//! `data-y-min` and `data-y-max` (the finite data it draws).
+//! What is ours and what is plotters': the layout (where each plot area goes, computed here
+//! so that stacked panels line up and an equal-aspect panel keeps one scale), the axis
+//! ranges and tick values ([`super::ticks`], given to plotters as its key points), the tick
+//! labels' text and the decimation ([`super::decimate`]) are ours; plotters draws the grid,
+//! the axes, the tick marks and labels, the axis descriptions, the curves, the legends and
+//! the text. With no font backend, plotters writes `<text>` elements and leaves the glyphs
+//! to the viewer; its own text size estimate (0.7 em per byte, so 2-3 em for one `θ` or `−`)
+//! is used nowhere: the layout estimates label widths itself (0.6 em per character), and
+//! every label is anchored (`text-anchor` start, middle or end), so the viewer's font sets
+//! where it ends, not the estimate.
+//!
+//! Pixel coordinates are integers (plotters' backend coordinates): a value lands on the
+//! pixel row or column plotters' linear map floors it to, within one pixel of its exact
+//! place.
 
 use std::path::Path;
 
-use super::decimate::{self, Px};
+use plotters::coord::Shift;
+use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint};
+use plotters::coord::types::RangedCoordf64;
+use plotters::element::DashedPathElement;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use super::ReportError;
+use super::decimate;
 use super::series::union;
 pub use super::series::{Inset, LineStyle, Panel, Series};
-use super::svg::{Svg, Val};
 use super::ticks::{AxisRange, format_tick};
 
 /// Line colours, in the order figures use them (colour-blind safe "tableau" set).
-pub const PALETTE: [&str; 6] = [
-    "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b",
+pub const PALETTE: [RGBColor; 6] = [
+    RGBColor(0x1f, 0x77, 0xb4),
+    RGBColor(0xd6, 0x27, 0x28),
+    RGBColor(0x2c, 0xa0, 0x2c),
+    RGBColor(0xff, 0x7f, 0x0e),
+    RGBColor(0x94, 0x67, 0xbd),
+    RGBColor(0x8c, 0x56, 0x4b),
 ];
 
+/// Axes, tick marks, plot frames and the inset's window box.
+pub const AXIS: RGBColor = RGBColor(0x33, 0x33, 0x33);
+/// Grid lines at the ticks.
+const GRID: RGBColor = RGBColor(0xe3, 0xe3, 0xe3);
+/// The grid line at zero, darker than the others.
+pub const ZERO: RGBColor = RGBColor(0xaa, 0xaa, 0xaa);
+const NOTE: RGBColor = RGBColor(0x55, 0x55, 0x55);
+/// The viewer picks the first of these it has.
+const FONT_FAMILY: &str = "DejaVu Sans, Arial, Helvetica, sans-serif";
+
 const FONT: f64 = 12.0;
+const TITLE_FONT: f64 = 16.0;
 /// Estimated advance of one character at [`FONT`] px (sans-serif averages about 0.55 em;
 /// 0.6 leaves room).
 const CHAR_W: f64 = FONT * 0.6;
+/// Left edge of the y labels; the title and the note start there too.
+const MARGIN: f64 = 12.0;
 const TITLE_H: f64 = 34.0;
 const NOTE_H: f64 = 16.0;
 const LEGEND_H: f64 = 24.0;
@@ -33,6 +68,8 @@ const BOTTOM: f64 = 50.0;
 const RIGHT: f64 = 18.0;
 const TICK: f64 = 5.0;
 const INSET_W: f64 = 200.0;
+/// Height below a plot area for the tick labels (and, under the last panel, the x label).
+const X_LABELS_H: f64 = 44.0;
 
 /// Whether x and y share one scale (px per data unit).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -64,7 +101,7 @@ impl Scale {
 /// A figure: a title, panels stacked over one x axis.
 #[derive(Debug, Clone)]
 pub struct Chart {
-    /// Document id, also the prefix of every element id.
+    /// Short name of the figure (e.g. `fig04`), named in errors.
     pub id: String,
     pub title: String,
     /// A smaller line under the title (data source, run), if any.
@@ -79,7 +116,7 @@ pub struct Chart {
     pub x_range: Option<(f64, f64)>,
 }
 
-/// The layout of one panel, computed before drawing.
+/// The layout of one panel, computed before drawing; whole pixels.
 #[derive(Debug, Clone, Copy)]
 struct Frame {
     left: f64,
@@ -99,15 +136,6 @@ impl Frame {
             p1: self.left + self.width,
         }
     }
-
-    fn sy(&self) -> Scale {
-        Scale {
-            d0: self.y.lo,
-            d1: self.y.hi,
-            p0: self.top + self.height,
-            p1: self.top,
-        }
-    }
 }
 
 fn text_w(s: &str) -> f64 {
@@ -119,6 +147,66 @@ fn tick_label_w(r: &AxisRange) -> f64 {
         .iter()
         .map(|&v| text_w(&format_tick(v, r.step)))
         .fold(0.0, f64::max)
+}
+
+/// A text style of `px` pixels in the SVG (plotters writes `font-size` as its size / 1.24).
+fn font(px: f64) -> TextStyle<'static> {
+    font_in(px, FontStyle::Normal)
+}
+
+fn font_in(px: f64, style: FontStyle) -> TextStyle<'static> {
+    FontDesc::new(FontFamily::Name(FONT_FAMILY), backend_size(px), style).color(&BLACK)
+}
+
+/// The plotters font size that the SVG backend writes as `px` (it writes size / 1.24). The
+/// sizes used (11, 12, 16) come back exact, so the file says `16`, not `15.000000000000002`
+/// (which 15 would give): the unit tests check it.
+fn backend_size(px: f64) -> f64 {
+    px * 1.24
+}
+
+/// An axis for plotters: the map is plotters' linear f64 map, the key points (grid lines,
+/// tick marks and labels) are exactly our ticks ([`AxisRange::ticks`]).
+struct Axis {
+    linear: RangedCoordf64,
+    ticks: Vec<f64>,
+}
+
+impl Axis {
+    fn new(r: &AxisRange) -> Axis {
+        Axis {
+            linear: (r.lo..r.hi).into(),
+            ticks: r.ticks(),
+        }
+    }
+}
+
+impl Ranged for Axis {
+    type FormatOption = DefaultFormatting;
+    type ValueType = f64;
+
+    fn map(&self, value: &f64, limit: (i32, i32)) -> i32 {
+        self.linear.map(value, limit)
+    }
+
+    fn key_points<Hint: KeyPointHint>(&self, _hint: Hint) -> Vec<f64> {
+        self.ticks.clone()
+    }
+
+    fn range(&self) -> std::ops::Range<f64> {
+        self.linear.range()
+    }
+}
+
+type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
+type DrawResult = Result<(), DrawingAreaErrorKind<std::io::Error>>;
+
+fn stroke(s: &Series) -> ShapeStyle {
+    ShapeStyle {
+        color: s.color.to_rgba(),
+        filled: false,
+        stroke_width: s.width.round().max(1.0) as u32,
+    }
 }
 
 impl Chart {
@@ -208,8 +296,8 @@ impl Chart {
             .map(|(_, y)| 22.0 + tick_label_w(y) + TICK + INSET_W)
             .fold(0.0, f64::max);
         let label_w = |ys: &[AxisRange]| ys.iter().map(tick_label_w).fold(0.0, f64::max);
-        let mut left = 12.0 + FONT + 12.0 + label_w(&ys) + TICK + 4.0;
-        let main_w = |left: f64| (self.width - left - RIGHT - inset_space).max(100.0);
+        let mut left = (12.0 + FONT + 12.0 + label_w(&ys) + TICK + 4.0).ceil();
+        let main_w = |left: f64| (self.width - left - RIGHT - inset_space).max(100.0).floor();
         let mut x = {
             let (lo, hi) = self.x_range.or_else(|| self.data_x()).unwrap_or((0.0, 1.0));
             AxisRange::nice(lo, hi, ((main_w(left) / 90.0).round() as usize).max(3))
@@ -235,7 +323,7 @@ impl Chart {
                 let yr = AxisRange::exact(cy - hy, cy + hy, y_target(h));
                 ys = vec![yr; self.panels.len()];
                 x = AxisRange::exact(cx - hx, cx + hx, ((w / 90.0).round() as usize).max(3));
-                let new_left = 12.0 + FONT + 12.0 + label_w(&ys) + TICK + 4.0;
+                let new_left = (12.0 + FONT + 12.0 + label_w(&ys) + TICK + 4.0).ceil();
                 if new_left <= left || pass == 2 {
                     break;
                 }
@@ -256,7 +344,7 @@ impl Chart {
                 y,
             };
             inset_frames.push(inset.map(|(ix, iy)| Frame {
-                left: left + width + 22.0 + tick_label_w(&iy) + TICK,
+                left: (left + width + 22.0 + tick_label_w(&iy) + TICK).round(),
                 top: f.top,
                 width: INSET_W,
                 height: p.height,
@@ -269,349 +357,177 @@ impl Chart {
         (frames, inset_frames)
     }
 
-    /// The chart as an SVG document.
-    pub fn to_svg(&self) -> String {
-        let (frames, insets) = self.layout();
-        let mut svg = Svg::new(self.width, self.height(), &self.id);
-        svg.text(
-            &[
-                ("x", Val::Px(12.0)),
-                ("y", Val::Px(22.0)),
-                ("font-size", Val::Str("15")),
-                ("font-weight", Val::Str("bold")),
-                ("class", Val::Str("title")),
-            ],
-            &self.title,
-        );
-        if let Some(n) = &self.note {
-            svg.text(
-                &[
-                    ("x", Val::Px(12.0)),
-                    ("y", Val::Px(TITLE_H + 6.0)),
-                    ("font-size", Val::Str("11")),
-                    ("fill", Val::Str("#555")),
-                    ("class", Val::Str("note")),
-                ],
-                n,
-            );
-        }
-        for (i, ((p, f), inset)) in self.panels.iter().zip(&frames).zip(&insets).enumerate() {
-            let pid = format!("{}-p{}", self.id, i + 1);
-            self.draw_frame(&mut svg, &pid, "plot", f, &p.y_label, &p.series, None);
-            legend(&mut svg, &p.series, f);
-            if let Some(inf) = inset {
-                // The window on the main plot, as a dashed box.
-                let (sx, sy) = (f.sx(), f.sy());
-                let (x0, x1) = (sx.px(inf.x.lo), sx.px(inf.x.hi));
-                let (y0, y1) = (sy.px(inf.y.hi), sy.px(inf.y.lo));
-                svg.empty(
-                    "rect",
-                    &[
-                        ("class", Val::Str("zoom-window")),
-                        ("x", Val::Px(x0)),
-                        ("y", Val::Px(y0.max(f.top))),
-                        ("width", Val::Px((x1 - x0).max(1.0))),
-                        (
-                            "height",
-                            Val::Px((y1.min(f.top + f.height) - y0.max(f.top)).max(1.0)),
-                        ),
-                        ("fill", Val::Str("none")),
-                        ("stroke", Val::Str("#333")),
-                        ("stroke-dasharray", Val::Str("3 2")),
-                    ],
-                );
-                svg.text(
-                    &[
-                        ("x", Val::Px(inf.left)),
-                        ("y", Val::Px(inf.top - 8.0)),
-                        ("class", Val::Str("inset-label")),
-                    ],
-                    "zoom of the dashed box",
-                );
-                let iid = format!("{pid}-zoom");
-                self.draw_frame(
-                    &mut svg,
-                    &iid,
-                    "plot inset",
-                    inf,
-                    "",
-                    &p.series,
-                    Some((inf.x.lo, inf.x.hi)),
-                );
-            }
-        }
-        if let Some(f) = frames.last() {
-            svg.text(
-                &[
-                    ("x", Val::Px(f.left + f.width / 2.0)),
-                    ("y", Val::Px(f.top + f.height + 40.0)),
-                    ("text-anchor", Val::Str("middle")),
-                    ("class", Val::Str("x-label")),
-                ],
-                &self.x_label,
-            );
-        }
-        svg.finish()
+    /// The chart as an SVG document, drawn by plotters.
+    pub fn to_svg(&self) -> Result<String, ReportError> {
+        let mut out = String::new();
+        let drawn = {
+            let size = (self.width.round() as u32, self.height().round() as u32);
+            let root = SVGBackend::with_string(&mut out, size).into_drawing_area();
+            self.draw(&root).and_then(|()| root.present())
+        };
+        drawn.map_err(|e| ReportError::Draw {
+            figure: self.id.clone(),
+            why: e.to_string(),
+        })?;
+        Ok(out)
     }
 
     /// Writes the SVG to `path`.
-    pub fn write(&self, path: &Path) -> std::io::Result<()> {
-        std::fs::write(path, self.to_svg())
+    pub fn write(&self, path: &Path) -> Result<(), ReportError> {
+        let svg = self.to_svg()?;
+        std::fs::write(path, svg).map_err(|source| ReportError::Write {
+            path: path.to_path_buf(),
+            source,
+        })
     }
 
+    fn draw(&self, root: &Area<'_>) -> DrawResult {
+        let (frames, insets) = self.layout();
+        root.fill(&WHITE)?;
+        root.draw(&Text::new(
+            self.title.clone(),
+            (MARGIN as i32, 8),
+            font_in(TITLE_FONT, FontStyle::Bold),
+        ))?;
+        if let Some(n) = &self.note {
+            root.draw(&Text::new(
+                n.clone(),
+                (MARGIN as i32, TITLE_H as i32 - 4),
+                font(11.0).color(&NOTE),
+            ))?;
+        }
+        let last = frames.len().saturating_sub(1);
+        for (i, ((p, f), inset)) in self.panels.iter().zip(&frames).zip(&insets).enumerate() {
+            let x_desc = (i == last).then_some(self.x_label.as_str());
+            self.draw_frame(root, MARGIN, f, &p.y_label, x_desc, &p.series, None)?;
+            legend(root, &p.series, f)?;
+            if let Some(inf) = inset {
+                // The window on the main plot, as a dashed box.
+                let sx = f.sx();
+                let sy = Scale {
+                    d0: f.y.lo,
+                    d1: f.y.hi,
+                    p0: f.top + f.height,
+                    p1: f.top,
+                };
+                let (x0, x1) = (sx.px(inf.x.lo).floor(), sx.px(inf.x.hi).ceil());
+                let y0 = sy.px(inf.y.hi).floor().max(f.top);
+                let y1 = sy.px(inf.y.lo).ceil().min(f.top + f.height);
+                let (x0, x1, y0, y1) = (x0 as i32, x1.max(x0 + 1.0) as i32, y0 as i32, y1 as i32);
+                root.draw(&DashedPathElement::new(
+                    [(x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0)],
+                    3,
+                    2,
+                    ShapeStyle::from(&AXIS).stroke_width(1),
+                ))?;
+                root.draw(&Text::new(
+                    "zoom of the dashed box",
+                    (inf.left as i32, inf.top as i32 - 8),
+                    font(FONT).pos(text_pos(HPos::Left, VPos::Bottom)),
+                ))?;
+                let label_left = f.left + f.width;
+                self.draw_frame(
+                    root,
+                    label_left,
+                    inf,
+                    "",
+                    None,
+                    &p.series,
+                    Some((inf.x.lo, inf.x.hi)),
+                )?;
+            }
+        }
+        Ok(())
+    }
+
+    /// One plot area at `f`, with its tick labels (and `y_label`) in the space from
+    /// `label_left` to its left edge and its x tick labels (and `x_desc`) below it.
     #[allow(clippy::too_many_arguments)]
     fn draw_frame(
         &self,
-        svg: &mut Svg,
-        id: &str,
-        class: &str,
+        root: &Area<'_>,
+        label_left: f64,
         f: &Frame,
         y_label: &str,
+        x_desc: Option<&str>,
         series: &[Series],
         window: Option<(f64, f64)>,
-    ) {
-        let (sx, sy) = (f.sx(), f.sy());
-        let bottom = f.top + f.height;
-        svg.open(
-            "g",
-            &[
-                ("class", Val::Str(class)),
-                ("id", Val::Str(id)),
-                ("data-x-lo", Val::Num(f.x.lo)),
-                ("data-x-hi", Val::Num(f.x.hi)),
-                ("data-y-lo", Val::Num(f.y.lo)),
-                ("data-y-hi", Val::Num(f.y.hi)),
-                ("data-left", Val::Num(f.left)),
-                ("data-top", Val::Num(f.top)),
-                ("data-width", Val::Num(f.width)),
-                ("data-height", Val::Num(f.height)),
-            ],
+    ) -> DrawResult {
+        let y_area = (f.left - label_left) as u32;
+        let area = root.clone().shrink(
+            (label_left as i32, f.top as i32),
+            (f.width as u32 + y_area, f.height as u32 + X_LABELS_H as u32),
         );
-        let clip = format!("{id}-clip");
-        svg.open("clipPath", &[("id", Val::Str(&clip))]);
-        svg.empty(
-            "rect",
-            &[
-                ("x", Val::Px(f.left)),
-                ("y", Val::Px(f.top)),
-                ("width", Val::Px(f.width)),
-                ("height", Val::Px(f.height)),
-            ],
-        );
-        svg.close("clipPath");
-        // Grid, ticks and tick labels.
-        svg.open(
-            "g",
-            &[
-                ("class", Val::Str("grid")),
-                ("stroke", Val::Str("#e3e3e3")),
-                ("stroke-width", Val::Str("1")),
-            ],
-        );
-        for v in f.x.ticks() {
-            let x = sx.px(v);
-            svg.empty(
-                "line",
-                &[
-                    ("x1", Val::Px(x)),
-                    ("y1", Val::Px(f.top)),
-                    ("x2", Val::Px(x)),
-                    ("y2", Val::Px(bottom)),
-                ],
-            );
-        }
-        for v in f.y.ticks() {
-            let y = sy.px(v);
-            let stroke = if v == 0.0 { "#aaa" } else { "#e3e3e3" };
-            svg.empty(
-                "line",
-                &[
-                    ("x1", Val::Px(f.left)),
-                    ("y1", Val::Px(y)),
-                    ("x2", Val::Px(f.left + f.width)),
-                    ("y2", Val::Px(y)),
-                    ("stroke", Val::Str(stroke)),
-                ],
-            );
-        }
-        svg.close("g");
-        svg.open(
-            "g",
-            &[
-                ("class", Val::Str("x-ticks")),
-                ("text-anchor", Val::Str("middle")),
-            ],
-        );
-        for v in f.x.ticks() {
-            let x = sx.px(v);
-            svg.empty(
-                "line",
-                &[
-                    ("x1", Val::Px(x)),
-                    ("y1", Val::Px(bottom)),
-                    ("x2", Val::Px(x)),
-                    ("y2", Val::Px(bottom + TICK)),
-                    ("stroke", Val::Str("#333")),
-                ],
-            );
-            svg.text(
-                &[
-                    ("x", Val::Px(x)),
-                    ("y", Val::Px(bottom + TICK + FONT + 1.0)),
-                ],
-                &format_tick(v, f.x.step),
-            );
-        }
-        svg.close("g");
-        svg.open(
-            "g",
-            &[
-                ("class", Val::Str("y-ticks")),
-                ("text-anchor", Val::Str("end")),
-            ],
-        );
-        for v in f.y.ticks() {
-            let y = sy.px(v);
-            svg.empty(
-                "line",
-                &[
-                    ("x1", Val::Px(f.left - TICK)),
-                    ("y1", Val::Px(y)),
-                    ("x2", Val::Px(f.left)),
-                    ("y2", Val::Px(y)),
-                    ("stroke", Val::Str("#333")),
-                ],
-            );
-            svg.text(
-                &[
-                    ("x", Val::Px(f.left - TICK - 3.0)),
-                    ("y", Val::Px(y + FONT * 0.35)),
-                ],
-                &format_tick(v, f.y.step),
-            );
-        }
-        svg.close("g");
+        let mut chart = ChartBuilder::on(&area)
+            .y_label_area_size(y_area)
+            .x_label_area_size(X_LABELS_H as u32)
+            .build_cartesian_2d(Axis::new(&f.x), Axis::new(&f.y))?;
+        let fx = |v: &f64| format_tick(*v, f.x.step);
+        let fy = |v: &f64| format_tick(*v, f.y.step);
+        let mut mesh = chart.configure_mesh();
+        mesh.bold_line_style(GRID)
+            .light_line_style(TRANSPARENT)
+            .axis_style(AXIS)
+            .set_all_tick_mark_size(TICK as u32)
+            .label_style(font(FONT))
+            .axis_desc_style(font(FONT))
+            .x_label_formatter(&fx)
+            .y_label_formatter(&fy);
         if !y_label.is_empty() {
-            let (x, y) = (12.0 + FONT, f.top + f.height / 2.0);
-            let rot = format!("rotate(-90 {} {})", super::svg::px(x), super::svg::px(y));
-            svg.text(
-                &[
-                    ("x", Val::Px(x)),
-                    ("y", Val::Px(y)),
-                    ("transform", Val::Str(&rot)),
-                    ("text-anchor", Val::Str("middle")),
-                    ("class", Val::Str("y-label")),
-                ],
-                y_label,
-            );
+            mesh.y_desc(y_label);
         }
-        let clip_url = format!("url(#{clip})");
-        svg.open(
-            "g",
-            &[
-                ("clip-path", Val::Str(&clip_url)),
-                ("fill", Val::Str("none")),
-            ],
-        );
-        for s in series {
-            self.draw_series(svg, id, s, &sx, &sy, window);
+        if let Some(d) = x_desc {
+            mesh.x_desc(d);
         }
-        svg.close("g");
-        svg.empty(
-            "rect",
-            &[
-                ("class", Val::Str("frame")),
-                ("x", Val::Px(f.left)),
-                ("y", Val::Px(f.top)),
-                ("width", Val::Px(f.width)),
-                ("height", Val::Px(f.height)),
-                ("fill", Val::Str("none")),
-                ("stroke", Val::Str("#333")),
-            ],
-        );
-        svg.close("g");
-    }
-
-    fn draw_series(
-        &self,
-        svg: &mut Svg,
-        frame_id: &str,
-        s: &Series,
-        sx: &Scale,
-        sy: &Scale,
-        window: Option<(f64, f64)>,
-    ) {
+        mesh.draw()?;
+        if f.y.lo < 0.0 && f.y.hi > 0.0 {
+            chart.draw_series(std::iter::once(PathElement::new(
+                [(f.x.lo, 0.0), (f.x.hi, 0.0)],
+                ZERO,
+            )))?;
+        }
         let (lo, hi) = window.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
-        let inside = |x: f64| x >= lo && x <= hi;
-        let n = s
-            .points()
-            .filter(|&(x, y)| inside(x) && x.is_finite() && y.is_finite())
-            .count();
-        let pts = s
-            .points()
-            .filter(|&(x, _)| inside(x) || !x.is_finite())
-            .map(|(x, y)| (sx.px(x), sy.px(y)));
-        let runs = match self.aspect {
-            Aspect::Free => decimate::min_max_columns(pts),
-            Aspect::Equal => decimate::simplify_xy(pts, 0.25),
-        };
-        let d = path_data(&runs);
-        let (ymin, ymax) = if window.is_some() {
-            s.y_range_in(lo, hi)
-        } else {
-            s.y_range()
+        let sx = f.sx();
+        // px per data unit; one scale on both axes when the aspect is equal.
+        let k = f.width / f.x.span();
+        for s in series {
+            let pts = s
+                .points()
+                .filter(|&(x, _)| (x >= lo && x <= hi) || !x.is_finite());
+            let runs = match self.aspect {
+                Aspect::Free => decimate::min_max_columns(pts, |x| sx.px(x).floor() as i64),
+                Aspect::Equal => decimate::simplify_xy(pts, 0.25 / k),
+            };
+            let style = stroke(s);
+            for run in runs {
+                match s.style {
+                    LineStyle::Solid => {
+                        chart.draw_series(std::iter::once(PathElement::new(run, style)))?;
+                    }
+                    LineStyle::Dashed => {
+                        chart.draw_series(DashedLineSeries::new(run, 6, 3, style))?;
+                    }
+                    LineStyle::Dotted => {
+                        chart.draw_series(DashedLineSeries::new(run, 2, 3, style))?;
+                    }
+                }
+            }
         }
-        .unwrap_or((f64::NAN, f64::NAN));
-        let id = format!("{frame_id}-{}", s.key);
-        let width = format!("{}", s.width);
-        let mut attrs = vec![
-            ("class", Val::Str("series")),
-            ("id", Val::Str(&id)),
-            ("data-series", Val::Str(&s.key)),
-            ("data-label", Val::Str(&s.label)),
-            ("data-n", Val::Num(n as f64)),
-            ("data-y-min", Val::Num(ymin)),
-            ("data-y-max", Val::Num(ymax)),
-            ("stroke", Val::Str(&s.color)),
-            ("stroke-width", Val::Str(&width)),
-            ("stroke-linejoin", Val::Str("round")),
-            ("d", Val::Str(&d)),
-        ];
-        match s.style {
-            LineStyle::Solid => {}
-            LineStyle::Dashed => attrs.push(("stroke-dasharray", Val::Str("6 3"))),
-            LineStyle::Dotted => attrs.push(("stroke-dasharray", Val::Str("1.5 2.5"))),
-        }
-        svg.empty("path", &attrs);
+        // The frame over the curves' ends.
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(f.x.lo, f.y.hi), (f.x.hi, f.y.lo)],
+            ShapeStyle::from(&AXIS).stroke_width(1),
+        )))?;
+        Ok(())
     }
 }
 
-/// SVG path data of the runs: `M x y L x y ...` per run.
-fn path_data(runs: &[Vec<Px>]) -> String {
-    use std::fmt::Write;
-    let mut d = String::new();
-    for run in runs {
-        for (i, &(x, y)) in run.iter().enumerate() {
-            let cmd = if i == 0 {
-                "M"
-            } else if i == 1 {
-                "L"
-            } else {
-                " "
-            };
-            let _ = write!(d, "{cmd}{} {}", super::svg::px(x), super::svg::px(y));
-        }
-        if run.len() == 1 {
-            // A lone point: a zero-length segment, which round caps would show.
-            let (x, y) = run[0];
-            let _ = write!(d, "L{} {}", super::svg::px(x), super::svg::px(y));
-        }
-    }
-    d
+fn text_pos(h: HPos, v: VPos) -> Pos {
+    Pos::new(h, v)
 }
 
 /// The legend above a panel, right-aligned: a line sample and the label per series.
-fn legend(svg: &mut Svg, series: &[Series], f: &Frame) {
+fn legend(root: &Area<'_>, series: &[Series], f: &Frame) -> DrawResult {
     const SAMPLE: f64 = 22.0;
     const GAP: f64 = 16.0;
     let total: f64 = series
@@ -620,53 +536,52 @@ fn legend(svg: &mut Svg, series: &[Series], f: &Frame) {
         .sum::<f64>()
         - GAP;
     let mut x = (f.left + f.width - total).max(f.left);
-    let y = f.top - 8.0;
-    svg.open("g", &[("class", Val::Str("legend"))]);
+    let y = (f.top - 8.0) as i32;
     for s in series {
-        let dash = match s.style {
-            LineStyle::Solid => "none",
-            LineStyle::Dashed => "6 3",
-            LineStyle::Dotted => "1.5 2.5",
+        let style = ShapeStyle {
+            stroke_width: s.width.max(1.5).round() as u32,
+            ..stroke(s)
         };
-        let w = format!("{}", s.width.max(1.5));
-        svg.empty(
-            "line",
-            &[
-                ("x1", Val::Px(x)),
-                ("y1", Val::Px(y - 4.0)),
-                ("x2", Val::Px(x + SAMPLE)),
-                ("y2", Val::Px(y - 4.0)),
-                ("stroke", Val::Str(&s.color)),
-                ("stroke-width", Val::Str(&w)),
-                ("stroke-dasharray", Val::Str(dash)),
-            ],
-        );
-        svg.text(
-            &[
-                ("x", Val::Px(x + SAMPLE + 5.0)),
-                ("y", Val::Px(y)),
-                ("class", Val::Str("legend-entry")),
-            ],
-            &s.label,
-        );
+        let (x0, x1) = (x as i32, (x + SAMPLE) as i32);
+        match s.style {
+            LineStyle::Solid => root.draw(&PathElement::new([(x0, y - 4), (x1, y - 4)], style))?,
+            LineStyle::Dashed => root.draw(&DashedPathElement::new(
+                [(x0, y - 4), (x1, y - 4)],
+                6,
+                3,
+                style,
+            ))?,
+            LineStyle::Dotted => root.draw(&DashedPathElement::new(
+                [(x0, y - 4), (x1, y - 4)],
+                2,
+                3,
+                style,
+            ))?,
+        }
+        root.draw(&Text::new(
+            s.label.clone(),
+            ((x + SAMPLE + 5.0) as i32, y),
+            font(FONT).pos(text_pos(HPos::Left, VPos::Bottom)),
+        ))?;
         x += SAMPLE + 5.0 + text_w(&s.label) + GAP;
     }
-    svg.close("g");
+    Ok(())
 }
+
+/// The figure reader the integration tests use too.
+#[cfg(test)]
+#[path = "../../tests/support/figure_svg.rs"]
+mod figure_svg;
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn doc(svg: &str) -> roxmltree::Document<'_> {
-        roxmltree::Document::parse(svg).expect("well-formed SVG")
-    }
+    use super::figure_svg::{self, Figure};
 
-    fn attr(n: &roxmltree::Node<'_, '_>, k: &str) -> f64 {
-        n.attribute(k)
-            .unwrap_or_else(|| panic!("no {k}"))
-            .parse()
-            .unwrap()
+    /// A curve colour as plotters writes it.
+    fn hex(c: RGBColor) -> String {
+        format!("#{:02X}{:02X}{:02X}", c.0, c.1, c.2)
     }
 
     fn sine_chart() -> Chart {
@@ -700,108 +615,85 @@ mod tests {
 
     #[test]
     fn the_svg_is_well_formed_with_a_title_legend_and_labels() {
-        let svg = sine_chart().to_svg();
-        let d = doc(&svg);
-        let root = d.root_element();
-        assert_eq!(root.tag_name().name(), "svg");
-        let texts: Vec<&str> = d
-            .descendants()
-            .filter(|n| n.has_tag_name("text"))
-            .filter_map(|n| n.text())
-            .collect();
+        let svg = sine_chart().to_svg().unwrap();
+        let fig = Figure::parse(&svg);
+        let texts = fig.texts();
         for want in [
             "A test & <chart>",
             "time (s)",
             "value (mm)",
             "sine",
             "cosine",
+            "zoom of the dashed box",
         ] {
             assert!(texts.contains(&want), "{want} not in {texts:?}");
         }
-        let plots = d
-            .descendants()
-            .filter(|n| n.attribute("class") == Some("plot"))
-            .count();
-        let insets = d
-            .descendants()
-            .filter(|n| n.attribute("class") == Some("plot inset"))
-            .count();
-        assert_eq!((plots, insets), (1, 1));
-        assert_eq!(
-            d.descendants()
-                .filter(|n| n.attribute("class") == Some("series"))
-                .count(),
-            4
-        );
-        // Ids are unique.
-        let mut ids: Vec<&str> = d.descendants().filter_map(|n| n.attribute("id")).collect();
-        let n = ids.len();
-        ids.sort_unstable();
-        ids.dedup();
-        assert_eq!(ids.len(), n);
+        assert_eq!(fig.plots.len(), 2);
+        assert_eq!(fig.main_plots().len(), 1);
+        assert!(fig.inset_of(fig.main_plots()[0]).is_some());
+        assert_eq!(fig.color_of("sine"), hex(PALETTE[0]));
+        assert_eq!(fig.color_of("cosine"), hex(PALETTE[1]));
+        // Font sizes as given, not plotters' size / 1.24 rounding noise.
+        assert!(svg.contains("font-size=\"16\"") && svg.contains("font-size=\"12\""));
+        assert!(!svg.contains("0000000"), "float noise in the SVG");
         // 5000 samples, about 4 points per column at most.
         assert!(svg.len() < 120_000, "{} bytes", svg.len());
     }
 
-    /// Every path coordinate lies where the panel's scale puts the data: the path's lowest
-    /// and highest pixel rows are the series' max and min, and the first point is sample 0.
+    /// The axes are ours: plotters draws exactly the ticks of [`AxisRange`] with our labels.
+    #[test]
+    fn the_ticks_are_the_nice_ticks_with_their_labels() {
+        let fig = Figure::parse(&sine_chart().to_svg().unwrap());
+        let main = fig.main_plots()[0];
+        let y = AxisRange::nice(-40.0, 40.0, 6);
+        let want: Vec<String> = y
+            .ticks()
+            .iter()
+            .rev()
+            .map(|&v| format_tick(v, y.step))
+            .collect();
+        assert_eq!(main.y_labels, want);
+        // The frame spans the nice range: its top and bottom rows are the end ticks'.
+        assert!((main.y.px(y.hi) - main.top).abs() <= 1.0, "{main:?}");
+        assert!((main.y.px(y.lo) - main.bottom).abs() <= 1.0, "{main:?}");
+    }
+
+    /// Every polyline point lies where the plot's axes (fitted through its tick labels) put
+    /// the data, within the pixel plotters rounds to: the curve's lowest and highest rows are
+    /// the series' min and max, its first and last columns the first and last sample.
     #[test]
     fn series_values_map_to_their_pixels() {
-        let svg = sine_chart().to_svg();
-        let d = doc(&svg);
-        for plot in d
-            .descendants()
-            .filter(|n| n.attribute("class").is_some_and(|c| c.starts_with("plot")))
-        {
-            let sx = Scale {
-                d0: attr(&plot, "data-x-lo"),
-                d1: attr(&plot, "data-x-hi"),
-                p0: attr(&plot, "data-left"),
-                p1: attr(&plot, "data-left") + attr(&plot, "data-width"),
-            };
-            let sy = Scale {
-                d0: attr(&plot, "data-y-lo"),
-                d1: attr(&plot, "data-y-hi"),
-                p0: attr(&plot, "data-top") + attr(&plot, "data-height"),
-                p1: attr(&plot, "data-top"),
-            };
-            for path in plot
-                .descendants()
-                .filter(|n| n.attribute("class") == Some("series"))
-            {
-                let pts = parse_path(path.attribute("d").unwrap());
-                let top = pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
-                let low = pts.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
-                assert!(
-                    (top - sy.px(attr(&path, "data-y-max"))).abs() <= 0.06,
-                    "{top}"
-                );
-                assert!(
-                    (low - sy.px(attr(&path, "data-y-min"))).abs() <= 0.06,
-                    "{low}"
-                );
-                // The first drawn point is the first sample in the window.
-                let x0 = if plot.attribute("class") == Some("plot inset") {
-                    4.0
-                } else {
-                    0.0
-                };
-                assert!(
-                    (pts[0].0 - sx.px(x0)).abs() <= 0.06,
-                    "{:?} vs {}",
-                    pts[0],
-                    sx.px(x0)
-                );
-            }
+        let fig = Figure::parse(&sine_chart().to_svg().unwrap());
+        let sine = hex(PALETTE[0]);
+        let main = fig.main_plots()[0];
+        let inset = fig.inset_of(main).unwrap();
+        let (lo, hi) = main.drawn_y_range(&sine).unwrap();
+        let px = |p: &figure_svg::Plot, v: f64| p.y.px(v);
+        assert!((px(main, hi) - px(main, 40.0)).abs() <= 1.5, "{hi}");
+        assert!((px(main, lo) - px(main, -40.0)).abs() <= 1.5, "{lo}");
+        let pts = main.values(&sine);
+        assert!((main.x.px(pts[0].0) - main.x.px(0.0)).abs() <= 1.5);
+        assert!((main.x.px(pts.last().unwrap().0) - main.x.px(9.998)).abs() <= 1.5);
+        // Every point of the inset is in its window, and it starts and ends there.
+        let win = inset.values(&sine);
+        assert!(win.len() > 10);
+        assert!((inset.x.px(win[0].0) - inset.x.px(4.0)).abs() <= 1.5);
+        assert!((inset.x.px(win.last().unwrap().0) - inset.x.px(4.5)).abs() <= 1.5);
+        // The inset's y fits the window's data: 40 sin(3t) over t in [4, 4.5].
+        let (wlo, whi) = (40.0 * (12.0f64).sin(), 40.0 * (13.5f64).sin());
+        let (dlo, dhi) = inset.drawn_y_range(&sine).unwrap();
+        assert!(
+            (inset.y.px(dlo) - inset.y.px(wlo)).abs() <= 1.5,
+            "{dlo} {wlo}"
+        );
+        assert!(
+            (inset.y.px(dhi) - inset.y.px(whi)).abs() <= 1.5,
+            "{dhi} {whi}"
+        );
+        // The dashed cosine: every dash point on the curve's range.
+        for (_, v) in main.values(&hex(PALETTE[1])) {
+            assert!((-20.5..=30.5).contains(&v), "{v}");
         }
-        // And the data range of the sine is its amplitude.
-        let sine = d
-            .descendants()
-            .find(|n| n.attribute("id") == Some("t-p1-a"))
-            .unwrap();
-        assert!((attr(&sine, "data-y-max") - 40.0).abs() < 1e-3);
-        assert!((attr(&sine, "data-y-min") + 40.0).abs() < 1e-3);
-        assert_eq!(attr(&sine, "data-n"), 5000.0);
     }
 
     #[test]
@@ -818,26 +710,19 @@ mod tests {
                     .with(Series::new("c", "circle", y, z)),
             )
             .equal_aspect()
-            .to_svg();
-        let d = doc(&svg);
-        let plot = d
-            .descendants()
-            .find(|n| n.attribute("class") == Some("plot"))
+            .to_svg()
             .unwrap();
-        let kx = attr(&plot, "data-width") / (attr(&plot, "data-x-hi") - attr(&plot, "data-x-lo"));
-        let ky = attr(&plot, "data-height") / (attr(&plot, "data-y-hi") - attr(&plot, "data-y-lo"));
-        assert!((kx - ky).abs() < 1e-9 * kx, "{kx} {ky}");
-        let path = d
-            .descendants()
-            .find(|n| n.attribute("class") == Some("series"))
-            .unwrap();
-        let pts = parse_path(path.attribute("d").unwrap());
+        let fig = Figure::parse(&svg);
+        let plot = fig.main_plots()[0];
+        let (kx, ky) = (plot.x.b, -plot.y.b);
+        assert!((kx - ky).abs() < 0.01 * kx, "{kx} {ky}");
+        let pts = plot.points(&hex(PALETTE[0]));
         let w = pts.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max)
             - pts.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
         let h = pts.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max)
             - pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
-        assert!((w - h).abs() < 0.5, "a circle drawn {w} x {h} px");
-        assert!((w - 100.0 * kx).abs() < 0.5);
+        assert!((w - h).abs() <= 1.0, "a circle drawn {w} x {h} px");
+        assert!((w - 100.0 * kx).abs() <= 1.5, "{w} vs {}", 100.0 * kx);
     }
 
     #[test]
@@ -849,23 +734,18 @@ mod tests {
                 vec![0.0, 1.0, 2.0, 3.0],
                 vec![1.0, f64::NAN, 2.0, 3.0],
             )))
-            .to_svg();
-        let d = doc(&svg);
-        let path = d
-            .descendants()
-            .find(|n| n.attribute("class") == Some("series"))
+            .to_svg()
             .unwrap();
-        assert_eq!(path.attribute("d").unwrap().matches('M').count(), 2);
-        assert_eq!(path.attribute("data-label"), Some("s & t"));
-    }
-
-    /// The points of `M x y L x y x y ...` path data.
-    pub(crate) fn parse_path(d: &str) -> Vec<(f64, f64)> {
-        let nums: Vec<f64> = d
-            .split(['M', 'L', ' '])
-            .filter(|s| !s.is_empty())
-            .map(|s| s.parse().unwrap())
+        let fig = Figure::parse(&svg);
+        assert!(fig.texts().contains(&"a \"quoted\" <title>"));
+        let plot = fig.main_plots()[0];
+        let runs: Vec<_> = plot
+            .lines
+            .iter()
+            .filter(|l| l.color == hex(PALETTE[0]))
             .collect();
-        nums.chunks(2).map(|c| (c[0], c[1])).collect()
+        assert_eq!(runs.len(), 2, "the NaN splits the curve: {runs:?}");
+        assert_eq!(runs[0].points.len(), 1);
+        assert_eq!(fig.color_of("s & t"), hex(PALETTE[0]));
     }
 }

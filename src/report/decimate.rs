@@ -10,13 +10,17 @@
 //! Non-finite samples (NaN: `null` in the log) split a curve into runs; each run is decimated
 //! on its own and drawn as its own sub-path.
 
-/// A point in pixels.
+/// A point (x, y): in data units, or in pixels.
 pub type Px = (f64, f64);
 
-/// Decimates the time series (`xs[i]`, `ys[i]`), already mapped to pixels, to at most four
-/// points per pixel column: first, min, max, last (in index order, duplicates dropped).
-/// Returns the runs between non-finite samples.
-pub fn min_max_columns(points: impl IntoIterator<Item = Px>) -> Vec<Vec<Px>> {
+/// Decimates the time series of `points` (x, y) to at most four points per pixel column:
+/// first, min, max, last (in index order, duplicates dropped). `column` is the pixel column
+/// of an x value (the points stay in data units). Returns the runs between non-finite
+/// samples.
+pub fn min_max_columns(
+    points: impl IntoIterator<Item = Px>,
+    column: impl Fn(f64) -> i64,
+) -> Vec<Vec<Px>> {
     let mut runs = Vec::new();
     let mut run: Vec<Px> = Vec::new();
     let mut col: Option<Column> = None;
@@ -30,7 +34,7 @@ pub fn min_max_columns(points: impl IntoIterator<Item = Px>) -> Vec<Vec<Px>> {
             }
             continue;
         }
-        let key = x.floor() as i64;
+        let key = column(x);
         match &mut col {
             Some(c) if c.key == key => c.add((x, y)),
             _ => {
@@ -158,6 +162,10 @@ fn segment_distance(q: Px, a: Px, b: Px) -> f64 {
 mod tests {
     use super::*;
 
+    fn px_column(x: f64) -> i64 {
+        x.floor() as i64
+    }
+
     #[test]
     fn every_column_keeps_its_extremes_in_time_order() {
         // 10 samples per pixel column over 50 columns; a spike in column 7.
@@ -174,7 +182,7 @@ mod tests {
                 (x, y)
             })
             .collect();
-        let runs = min_max_columns(pts.iter().copied());
+        let runs = min_max_columns(pts.iter().copied(), px_column);
         assert_eq!(runs.len(), 1);
         let r = &runs[0];
         assert!(r.len() <= 4 * 50, "{}", r.len());
@@ -205,7 +213,7 @@ mod tests {
     #[test]
     fn sparse_data_is_kept_whole() {
         let pts: Vec<Px> = (0..20).map(|i| (i as f64 * 3.0, i as f64)).collect();
-        let runs = min_max_columns(pts.iter().copied());
+        let runs = min_max_columns(pts.iter().copied(), px_column);
         assert_eq!(runs, vec![pts]);
     }
 
@@ -218,7 +226,7 @@ mod tests {
             (3.0, 4.0),
             (4.0, 5.0),
         ];
-        let runs = min_max_columns(pts);
+        let runs = min_max_columns(pts, px_column);
         assert_eq!(
             runs,
             vec![vec![(0.0, 1.0), (1.0, 2.0)], vec![(3.0, 4.0), (4.0, 5.0)]]

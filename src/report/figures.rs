@@ -20,6 +20,8 @@
 
 use std::path::{Path, PathBuf};
 
+use plotters::style::RGBColor;
+
 use super::ReportError;
 use super::chart::{Chart, LineStyle, PALETTE, Panel, Series};
 use super::read::{PoseSeries, RunData, read_run};
@@ -85,7 +87,7 @@ pub const FIGURES: [FigureSpec; 9] = [
 ];
 
 const TIME: &str = "time from motion start (s)";
-const DESIRED: &str = "#222222";
+const DESIRED: RGBColor = RGBColor(0x22, 0x22, 0x22);
 
 /// The controller's name as the paper calls it.
 fn display(controller: &str) -> String {
@@ -363,7 +365,7 @@ pub fn pose_errors(desired: &PoseSeries, reached: &PoseSeries) -> [Vec<f64>; 4] 
 fn fig12(run: &RunData) -> Chart {
     let (p, which) = reached(run);
     let [t, ey, ez, eb] = pose_errors(&run.desired, p);
-    let axis = |label: &str, k: &str, name: &str, v: Vec<f64>, color: &str| {
+    let axis = |label: &str, k: &str, name: &str, v: Vec<f64>, color: RGBColor| {
         Panel::new(label)
             .height(190.0)
             .with(Series::new(k, format!("{name}: {which} − desired"), t.clone(), v).color(color))
@@ -432,10 +434,7 @@ pub fn write_run_figures(
     let mut written = Vec::new();
     for (file, chart) in run_figures(&data, other.as_ref()) {
         let path = out_dir.join(file);
-        chart.write(&path).map_err(|source| ReportError::Write {
-            path: path.clone(),
-            source,
-        })?;
+        chart.write(&path)?;
         written.push(path);
     }
     Ok(written)

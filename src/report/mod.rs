@@ -1,8 +1,9 @@
 //! Plots of a run as SVG: the paper's Figs. 4-12 from a `run.mcap` (docs/plots.md).
 //!
 //! - [`chart`]: the chart primitives ([`Chart`], [`Panel`], [`Series`]): stacked line
-//!   panels with nice ticks, legends and a zoomed inset, or an equal-aspect XY plot. Written
-//!   by hand as SVG text: no font files, no system libraries, deterministic output.
+//!   panels with nice ticks, legends and a zoomed inset, or an equal-aspect XY plot, drawn
+//!   by the `plotters` crate's SVG backend: no font files, no system libraries,
+//!   deterministic output.
 //! - [`series`]: what a chart draws ([`Series`] in [`Panel`]s, an [`Inset`]).
 //! - [`read`]: a run log as time series ([`read_run`]).
 //! - [`figures`]: Figs. 4-12 from one run, and for Figs. 4-6 optionally a second run with the
@@ -13,7 +14,6 @@ pub mod decimate;
 pub mod figures;
 pub mod read;
 pub mod series;
-mod svg;
 pub mod ticks;
 
 use std::path::PathBuf;
@@ -47,6 +47,9 @@ pub enum ReportError {
     /// The log has no chain state: the run never reached motion.
     #[error("{} has no /chain/1 messages: the run never reached motion, nothing to plot", path.display())]
     Empty { path: PathBuf },
+    /// plotters could not draw a figure.
+    #[error("cannot draw figure {figure}: {why}")]
+    Draw { figure: String, why: String },
     /// The output folder or a figure file could not be written.
     #[error("cannot write {}: {source} (choose a writable folder with --out)", path.display())]
     Write {

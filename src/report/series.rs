@@ -1,6 +1,8 @@
 //! What a chart draws: curves ([`Series`]) grouped in plot areas ([`Panel`]) that share a y
 //! axis, with an optional zoomed [`Inset`]; [`super::chart`] lays them out and writes the SVG.
 
+use plotters::style::RGBColor;
+
 use super::chart::PALETTE;
 
 /// How a series is stroked.
@@ -21,8 +23,7 @@ pub struct Series {
     pub label: String,
     pub x: Vec<f64>,
     pub y: Vec<f64>,
-    /// SVG colour.
-    pub color: String,
+    pub color: RGBColor,
     pub style: LineStyle,
     /// Stroke width (px).
     pub width: f64,
@@ -41,14 +42,14 @@ impl Series {
             label: label.into(),
             x,
             y,
-            color: PALETTE[0].to_string(),
+            color: PALETTE[0],
             style: LineStyle::Solid,
             width: 1.2,
         }
     }
 
-    pub fn color(mut self, color: &str) -> Series {
-        self.color = color.to_string();
+    pub fn color(mut self, color: RGBColor) -> Series {
+        self.color = color;
         self
     }
 
