@@ -52,10 +52,11 @@ const CONTROLLERS: &[&str] = &["conventional SMC (smc)", "bio-inspired SMC (bio)
 const BIO: &str = "bio-inspired SMC (bio)";
 const SMC: &str = "conventional SMC (smc)";
 
-/// How far (px) a drawn point may sit from where its value belongs: plotters floors every
-/// coordinate to a whole pixel (< 1 px), and the axis is fitted through tick labels that are
-/// floored the same way.
-const TOL_PX: f64 = 1.5;
+/// How far (px) a drawn point may sit from where its value belongs: within a pixel.
+/// plotters floors every coordinate to a whole pixel, and the axis is fitted (least squares)
+/// through tick labels floored the same way; a 1.5 s run measures at most 0.73 px, a 1 %
+/// error in the data drawn is 1.7 px in Fig. 4.
+const TOL_PX: f64 = 1.0;
 
 /// Every value of `field` on `topic`, in file order (`null` as NaN), read with the mcap
 /// crate directly (not with the code under test).

@@ -590,9 +590,9 @@ mod tests {
         let b: Vec<f64> = t.iter().map(|t| 25.0 * (3.0 * t).cos() + 5.0).collect();
         Chart::new("t", "A test & <chart>", "time (s)").panel(
             Panel::new("value (mm)")
-                .with(Series::new("a", "sine", t.clone(), a))
+                .with(Series::new("sine", t.clone(), a))
                 .with(
-                    Series::new("b", "cosine", t, b)
+                    Series::new("cosine", t, b)
                         .color(PALETTE[1])
                         .style(LineStyle::Dashed),
                 )
@@ -669,25 +669,25 @@ mod tests {
         let inset = fig.inset_of(main).unwrap();
         let (lo, hi) = main.drawn_y_range(&sine).unwrap();
         let px = |p: &figure_svg::Plot, v: f64| p.y.px(v);
-        assert!((px(main, hi) - px(main, 40.0)).abs() <= 1.5, "{hi}");
-        assert!((px(main, lo) - px(main, -40.0)).abs() <= 1.5, "{lo}");
+        assert!((px(main, hi) - px(main, 40.0)).abs() <= 1.0, "{hi}");
+        assert!((px(main, lo) - px(main, -40.0)).abs() <= 1.0, "{lo}");
         let pts = main.values(&sine);
-        assert!((main.x.px(pts[0].0) - main.x.px(0.0)).abs() <= 1.5);
-        assert!((main.x.px(pts.last().unwrap().0) - main.x.px(9.998)).abs() <= 1.5);
+        assert!((main.x.px(pts[0].0) - main.x.px(0.0)).abs() <= 1.0);
+        assert!((main.x.px(pts.last().unwrap().0) - main.x.px(9.998)).abs() <= 1.0);
         // Every point of the inset is in its window, and it starts and ends there.
         let win = inset.values(&sine);
         assert!(win.len() > 10);
-        assert!((inset.x.px(win[0].0) - inset.x.px(4.0)).abs() <= 1.5);
-        assert!((inset.x.px(win.last().unwrap().0) - inset.x.px(4.5)).abs() <= 1.5);
+        assert!((inset.x.px(win[0].0) - inset.x.px(4.0)).abs() <= 1.0);
+        assert!((inset.x.px(win.last().unwrap().0) - inset.x.px(4.5)).abs() <= 1.0);
         // The inset's y fits the window's data: 40 sin(3t) over t in [4, 4.5].
         let (wlo, whi) = (40.0 * (12.0f64).sin(), 40.0 * (13.5f64).sin());
         let (dlo, dhi) = inset.drawn_y_range(&sine).unwrap();
         assert!(
-            (inset.y.px(dlo) - inset.y.px(wlo)).abs() <= 1.5,
+            (inset.y.px(dlo) - inset.y.px(wlo)).abs() <= 1.0,
             "{dlo} {wlo}"
         );
         assert!(
-            (inset.y.px(dhi) - inset.y.px(whi)).abs() <= 1.5,
+            (inset.y.px(dhi) - inset.y.px(whi)).abs() <= 1.0,
             "{dhi} {whi}"
         );
         // The dashed cosine: every dash point on the curve's range.
@@ -707,7 +707,7 @@ mod tests {
             .panel(
                 Panel::new("Z (mm)")
                     .height(500.0)
-                    .with(Series::new("c", "circle", y, z)),
+                    .with(Series::new("circle", y, z)),
             )
             .equal_aspect()
             .to_svg()
@@ -722,14 +722,14 @@ mod tests {
         let h = pts.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max)
             - pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
         assert!((w - h).abs() <= 1.0, "a circle drawn {w} x {h} px");
-        assert!((w - 100.0 * kx).abs() <= 1.5, "{w} vs {}", 100.0 * kx);
+        // Both ends floored to a whole pixel: the width is the exact one within 2 px.
+        assert!((w - 100.0 * kx).abs() <= 2.0, "{w} vs {}", 100.0 * kx);
     }
 
     #[test]
     fn gaps_and_text_escapes_survive() {
         let svg = Chart::new("g", "a \"quoted\" <title>", "x")
             .panel(Panel::new("y").with(Series::new(
-                "s",
                 "s & t",
                 vec![0.0, 1.0, 2.0, 3.0],
                 vec![1.0, f64::NAN, 2.0, 3.0],

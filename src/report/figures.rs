@@ -100,18 +100,6 @@ fn display(controller: &str) -> String {
     }
 }
 
-fn key(s: &str) -> String {
-    s.chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() {
-                c.to_ascii_lowercase()
-            } else {
-                '-'
-            }
-        })
-        .collect()
-}
-
 fn note(run: &RunData, compare: Option<&RunData>) -> String {
     let mut n = format!("run: {}", run.controller);
     if let Some(t) = &run.trajectory {
@@ -160,29 +148,19 @@ fn chain1_compare(
 ) -> Chart {
     let (lo, hi) = inset_window(run);
     let mut panel = Panel::new(y_label).height(320.0).inset(lo, hi);
-    let own_key = key(&run.controller);
     if let Some(c) = compare {
-        let mut k = key(&c.controller);
-        if k == own_key {
-            k += "-compare";
-        }
         let ch = &c.chains[0];
         panel = panel.with(
-            Series::new(k, display(&c.controller), ch.t_s.clone(), pick(ch).clone())
+            Series::new(display(&c.controller), ch.t_s.clone(), pick(ch).clone())
                 .color(PALETTE[1])
                 .width(1.0),
         );
     }
     let ch = &run.chains[0];
     panel = panel.with(
-        Series::new(
-            own_key,
-            display(&run.controller),
-            ch.t_s.clone(),
-            pick(ch).clone(),
-        )
-        .color(PALETTE[0])
-        .width(1.2),
+        Series::new(display(&run.controller), ch.t_s.clone(), pick(ch).clone())
+            .color(PALETTE[0])
+            .width(1.2),
     );
     Chart::new(id, title, TIME)
         .note(note(run, compare))
@@ -216,25 +194,15 @@ fn fig07(run: &RunData) -> Chart {
             Panel::new(format!("{what} {} ({unit})", i + 1))
                 .height(190.0)
                 .with(
-                    Series::new(
-                        format!("desired{}", i + 1),
-                        "desired",
-                        c.t_s.clone(),
-                        scale(&c.theta_d_rad),
-                    )
-                    .color(DESIRED)
-                    .style(LineStyle::Dashed)
-                    .width(1.4),
+                    Series::new("desired", c.t_s.clone(), scale(&c.theta_d_rad))
+                        .color(DESIRED)
+                        .style(LineStyle::Dashed)
+                        .width(1.4),
                 )
                 .with(
-                    Series::new(
-                        format!("actual{}", i + 1),
-                        "actual",
-                        c.t_s.clone(),
-                        scale(&c.theta_rad),
-                    )
-                    .color(color)
-                    .width(1.2),
+                    Series::new("actual", c.t_s.clone(), scale(&c.theta_rad))
+                        .color(color)
+                        .width(1.2),
                 ),
         );
     }
@@ -247,7 +215,6 @@ fn fig08(run: &RunData) -> Chart {
     for (i, (c, color)) in run.chains[..3].iter().zip(PALETTE).enumerate() {
         panel = panel.with(
             Series::new(
-                format!("chain{}", i + 1),
                 format!("chain {}", i + 1),
                 c.t_s.clone(),
                 c.following_error_rad.iter().map(|x| x * k).collect(),
@@ -273,9 +240,9 @@ fn fig09(run: &RunData) -> Chart {
     )
     .note(note(run, None))
     .panel(
-        Panel::new("f4 (N)").height(320.0).with(
-            Series::new("f4", "f4, chain 4", c.t_s.clone(), c.force_n.clone()).color(PALETTE[2]),
-        ),
+        Panel::new("f4 (N)")
+            .height(320.0)
+            .with(Series::new("f4, chain 4", c.t_s.clone(), c.force_n.clone()).color(PALETTE[2])),
     )
 }
 
@@ -302,7 +269,6 @@ fn fig10(run: &RunData) -> Chart {
             .with(
                 Series::new(
                     "desired",
-                    "desired",
                     run.desired.y_mm.clone(),
                     run.desired.z_mm.clone(),
                 )
@@ -310,7 +276,7 @@ fn fig10(run: &RunData) -> Chart {
                 .style(LineStyle::Dashed)
                 .width(1.4),
             )
-            .with(Series::new(which, which, p.y_mm.clone(), p.z_mm.clone()).color(PALETTE[0])),
+            .with(Series::new(which, p.y_mm.clone(), p.z_mm.clone()).color(PALETTE[0])),
     )
     .equal_aspect();
     c.width = 660.0;
@@ -327,7 +293,6 @@ fn fig11(run: &RunData) -> Chart {
                 .with(
                     Series::new(
                         "desired",
-                        "desired",
                         run.desired.t_s.clone(),
                         run.desired.beta_deg.clone(),
                     )
@@ -335,9 +300,7 @@ fn fig11(run: &RunData) -> Chart {
                     .style(LineStyle::Dashed)
                     .width(1.4),
                 )
-                .with(
-                    Series::new(which, which, p.t_s.clone(), p.beta_deg.clone()).color(PALETTE[0]),
-                ),
+                .with(Series::new(which, p.t_s.clone(), p.beta_deg.clone()).color(PALETTE[0])),
         )
 }
 
@@ -365,10 +328,10 @@ pub fn pose_errors(desired: &PoseSeries, reached: &PoseSeries) -> [Vec<f64>; 4] 
 fn fig12(run: &RunData) -> Chart {
     let (p, which) = reached(run);
     let [t, ey, ez, eb] = pose_errors(&run.desired, p);
-    let axis = |label: &str, k: &str, name: &str, v: Vec<f64>, color: RGBColor| {
+    let axis = |label: &str, name: &str, v: Vec<f64>, color: RGBColor| {
         Panel::new(label)
             .height(190.0)
-            .with(Series::new(k, format!("{name}: {which} − desired"), t.clone(), v).color(color))
+            .with(Series::new(format!("{name}: {which} − desired"), t.clone(), v).color(color))
     };
     Chart::new(
         "fig12",
@@ -376,9 +339,9 @@ fn fig12(run: &RunData) -> Chart {
         TIME,
     )
     .note(note(run, None))
-    .panel(axis("error Y (mm)", "ey", "Y", ey, PALETTE[0]))
-    .panel(axis("error Z (mm)", "ez", "Z", ez, PALETTE[1]))
-    .panel(axis("error β (deg)", "ebeta", "β", eb, PALETTE[2]))
+    .panel(axis("error Y (mm)", "Y", ey, PALETTE[0]))
+    .panel(axis("error Z (mm)", "Z", ez, PALETTE[1]))
+    .panel(axis("error β (deg)", "β", eb, PALETTE[2]))
 }
 
 /// Figs. 4-12 of `run` (Figs. 4-6 against `compare`, if given), with their file names.

@@ -17,8 +17,6 @@ pub enum LineStyle {
 /// One curve: samples `(x[i], y[i])`; non-finite values leave a gap.
 #[derive(Debug, Clone)]
 pub struct Series {
-    /// Short key for ids and tests (`[a-z0-9-]`).
-    pub key: String,
     /// Legend text.
     pub label: String,
     pub x: Vec<f64>,
@@ -31,14 +29,8 @@ pub struct Series {
 
 impl Series {
     /// A solid series in the first palette colour.
-    pub fn new(
-        key: impl Into<String>,
-        label: impl Into<String>,
-        x: Vec<f64>,
-        y: Vec<f64>,
-    ) -> Series {
+    pub fn new(label: impl Into<String>, x: Vec<f64>, y: Vec<f64>) -> Series {
         Series {
-            key: key.into(),
             label: label.into(),
             x,
             y,
