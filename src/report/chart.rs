@@ -6,11 +6,13 @@
 //! What is ours and what is plotters': the layout (where each plot area goes, computed here
 //! so that stacked panels line up and an equal-aspect panel keeps one scale), the axis
 //! ranges and tick values ([`super::ticks`], given to plotters as its key points), the tick
-//! labels' text and the decimation ([`super::decimate`]) are ours; plotters draws the grid,
-//! the axes, the tick marks and labels, the axis descriptions, the curves, the legends and
-//! the text. With no font backend, plotters writes `<text>` elements and leaves the glyphs
-//! to the viewer; its own text size estimate (0.7 em per byte, so 2-3 em for one `θ` or `−`)
-//! is used nowhere: the layout estimates label widths itself (0.6 em per character), and
+//! labels' text, the legends' placement and the decimation ([`super::decimate`]) are ours;
+//! plotters draws the grid, the axes, the tick marks and labels, the axis descriptions, the
+//! curves, the legends' line samples and all text. With no font backend, plotters writes
+//! `<text>` elements and leaves the glyphs to the viewer; its own text size estimate (0.7 em
+//! per byte, so 2-3 em for one `θ` or `−`) only sizes plotters' legend box and right-hand
+//! axis labels, which are not used: the layout estimates label widths itself (0.6 em per
+//! character), and
 //! every label is anchored (`text-anchor` start, middle or end), so the viewer's font sets
 //! where it ends, not the estimate.
 //!
