@@ -515,11 +515,14 @@ impl Chart {
                 }
             }
         }
-        // The frame over the curves' ends.
-        chart.draw_series(std::iter::once(Rectangle::new(
-            [(f.x.lo, f.y.hi), (f.x.hi, f.y.lo)],
+        // The frame over the curves' ends; its left and bottom edges on plotters' axis lines,
+        // which run one pixel outside the plot area.
+        let (x0, y0) = chart.backend_coord(&(f.x.lo, f.y.hi));
+        let (x1, y1) = chart.backend_coord(&(f.x.hi, f.y.lo));
+        root.draw(&Rectangle::new(
+            [(x0 - 1, y0), (x1, y1 + 1)],
             ShapeStyle::from(&AXIS).stroke_width(1),
-        )))?;
+        ))?;
         Ok(())
     }
 }
