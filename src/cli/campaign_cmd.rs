@@ -64,9 +64,9 @@ pub(crate) fn run(args: CampaignArgs) -> Result<(), CliError> {
         !args.no_mcap,
     )
     .map_err(bad)?;
-    let stop = crate::harness::realtime::stop_flag().map_err(|e| {
-        CliError::failure(format!("cannot install the SIGINT/SIGTERM handler: {e}"))
-    })?;
+    let supervisor =
+        crate::supervisor::Supervisor::start().map_err(|e| CliError::failure(e.to_string()))?;
+    let stop = supervisor.stop_flag();
     let result = campaign::execute(&plan, stop, true).map_err(|e| {
         if e.is_bad_input() {
             CliError::bad_input(e.to_string())
@@ -81,16 +81,13 @@ pub(crate) fn run(args: CampaignArgs) -> Result<(), CliError> {
         let compare = controllers.get(1).map(log);
         let (files, took) = super::plot_cmd::write(&main, compare.as_deref(), folder)
             .map_err(|e| CliError::failure(format!("figures: {e}")))?;
-        eprintln!(
-            "figures: {} SVG files of the {} run{} in {} ({:.1} s)",
-            files.len(),
-            controllers[0].name(),
-            controllers
-                .get(1)
-                .map(|k| format!(" against {}", k.name()))
-                .unwrap_or_default(),
-            folder.display(),
-            took.as_secs_f64()
+        tracing::info!(
+            figures = files.len(),
+            run = controllers[0].name(),
+            against = controllers.get(1).map(|k| k.name()),
+            folder = %folder.display(),
+            ms = took.as_millis() as u64,
+            "figures written"
         );
     }
     if args.json {
