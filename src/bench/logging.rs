@@ -4,8 +4,9 @@
 //!
 //! Each round runs `hilgate run --realtime` in process (the gateway on its real-time thread
 //! against the in-process simulator over the in-memory bus) once in each of the three modes;
-//! the order rotates between rounds so slow drift of the machine's load hits all alike. The loop's own timing of every cycle ([`crate::harness::realtime::LoopTiming`]:
-//! wake-up latency, compute, SYNC to the last RPDO; docs/realtime.md) is pooled per mode.
+//! the order rotates between rounds so slow drift of the machine's load hits all alike. The
+//! loop's own timing of every cycle ([`crate::harness::realtime::LoopTiming`]: wake-up
+//! latency, compute, SYNC to the last RPDO; docs/realtime.md) is pooled per mode.
 //!
 //! With logging, the real-time thread pushes the same events and frame copies as without
 //! (both go through wait-free queues either way); what differs is the non-real-time side
