@@ -49,7 +49,9 @@ mod read;
 mod record;
 mod recover;
 mod scan;
+mod scene_schema;
 mod sink;
+mod tap;
 mod topics;
 mod trace;
 mod writer;
@@ -65,7 +67,10 @@ pub use record::{
 };
 pub use recover::{RecoverError, RecoverStats, recover};
 pub use scan::{ReadError, Truncation};
-pub use topics::{MESSAGE_ENCODING, SCHEMA_ENCODING, TOPICS, TopicSpec, schema};
+pub use tap::Tap;
+pub use topics::{
+    MESSAGE_ENCODING, SCENE, SCHEMA_ENCODING, TF, TOPICS, TopicSpec, schema, topic_index,
+};
 pub use trace::{NotSent, TraceItem, TracedFrame};
 pub use writer::{
     LogConfig, LogError, LogProducer, LogSender, RunLogger, RunStats, WRITER_THREAD_NAME,

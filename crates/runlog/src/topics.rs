@@ -6,6 +6,7 @@ use crate::record::{
     CallRecord, ChainRecord, CycleTiming, EventRecord, FoxgloveLog, FrameRecord, Payload,
     PoseRecord, PoseSource, Record, schema_of,
 };
+use crate::scene_schema;
 
 /// Schema encoding of every channel.
 pub const SCHEMA_ENCODING: &str = "jsonschema";
@@ -33,8 +34,9 @@ const fn spec<P: Payload>(topic: &'static str, description: &'static str) -> Top
 
 /// Every topic a run log has, in channel-id order (channel id = index + 1). All channels are
 /// declared at the start of the file, even those that get no message (e.g. `/pose/actual` on
-/// real hardware).
-pub const TOPICS: [TopicSpec; 12] = [
+/// real hardware). The last two, the 3D scene, are messages a [`crate::Tap`] derives from
+/// the records (the gateway's run writes them; logs written before them have neither).
+pub const TOPICS: [TopicSpec; 14] = [
     spec::<FrameRecord>("/can/frames", "every CAN frame, both directions"),
     spec::<PoseRecord>("/pose/desired", "the reference pose"),
     spec::<PoseRecord>(
@@ -59,6 +61,16 @@ pub const TOPICS: [TopicSpec; 12] = [
         "/gateway/calls",
         "the gateway's inputs other than frames (timeout, stop), for exact replay",
     ),
+    TopicSpec {
+        topic: "/tf",
+        schema_name: scene_schema::FRAME_TRANSFORMS,
+        description: "the 3D scene's moving frames (sliders, links, platform), decimated",
+    },
+    TopicSpec {
+        topic: "/scene",
+        schema_name: scene_schema::SCENE_UPDATE,
+        description: "the 3D scene's entities (mechanism geometry, internal force arrow)",
+    },
 ];
 
 /// Index into [`TOPICS`].
@@ -69,6 +81,15 @@ pub(crate) const CYCLE: usize = 8;
 pub(crate) const EVENTS: usize = 9;
 pub(crate) const LOG: usize = 10;
 pub(crate) const GATEWAY_CALLS: usize = 11;
+/// Index of `/tf` in [`TOPICS`] (the scene's transforms).
+pub const TF: usize = 12;
+/// Index of `/scene` in [`TOPICS`] (the scene's entities).
+pub const SCENE: usize = 13;
+
+/// The index of `topic` in [`TOPICS`].
+pub fn topic_index(topic: &str) -> Option<usize> {
+    TOPICS.iter().position(|t| t.topic == topic)
+}
 
 /// The topic index a record goes to; `None` for a chain number outside 1..=4.
 pub(crate) fn topic_of(record: &Record) -> Option<usize> {
@@ -102,6 +123,8 @@ pub fn schema(schema_name: &str) -> Option<Value> {
         EventRecord::SCHEMA_NAME => schema_of::<EventRecord>(),
         FoxgloveLog::SCHEMA_NAME => schema_of::<FoxgloveLog<'static>>(),
         CallRecord::SCHEMA_NAME => schema_of::<CallRecord>(),
+        scene_schema::FRAME_TRANSFORMS => scene_schema::frame_transforms(),
+        scene_schema::SCENE_UPDATE => scene_schema::scene_update(),
         _ => return None,
     })
 }
@@ -122,5 +145,8 @@ mod tests {
         assert_eq!(TOPICS[EVENTS].topic, "/events");
         assert_eq!(TOPICS[LOG].topic, "/log");
         assert_eq!(TOPICS[GATEWAY_CALLS].topic, "/gateway/calls");
+        assert_eq!(TOPICS[TF].topic, "/tf");
+        assert_eq!(TOPICS[SCENE].topic, "/scene");
+        assert_eq!(topic_index("/scene"), Some(SCENE));
     }
 }

@@ -21,6 +21,7 @@ use mcap::records::{MessageHeader, Metadata};
 use crate::metadata::{META_CONFIG, META_RUN, META_RUN_STATS, RunMetadata};
 use crate::record::{FoxgloveLog, Level, Record};
 use crate::sink::FileSink;
+use crate::tap::Tap;
 use crate::topics::{self, MESSAGE_ENCODING, SCHEMA_ENCODING, TOPICS};
 
 /// The writer thread's name.
@@ -242,6 +243,17 @@ impl RunLogger {
         metadata: &RunMetadata,
         config: &LogConfig,
     ) -> Result<(LogProducer, RunLogger), LogError> {
+        RunLogger::create_tapped(path, metadata, config, None)
+    }
+
+    /// [`create_with`](Self::create_with), with `tap` called by the writer thread for every
+    /// record and message (see [`Tap`]): the live view and the 3D scene.
+    pub fn create_tapped(
+        path: impl AsRef<Path>,
+        metadata: &RunMetadata,
+        config: &LogConfig,
+        tap: Option<Box<dyn Tap>>,
+    ) -> Result<(LogProducer, RunLogger), LogError> {
         let path = path.as_ref().to_path_buf();
         validate(config)?;
         let started = Instant::now();
@@ -297,6 +309,8 @@ impl RunLogger {
             t_us_range: None,
             chunk_opened: None,
             started,
+            tap,
+            derived: Vec::new(),
         };
         let thread = thread::Builder::new()
             .name(WRITER_THREAD_NAME.to_owned())
@@ -439,6 +453,9 @@ struct Worker {
     /// Wall time of the first message of the open chunk.
     chunk_opened: Option<Instant>,
     started: Instant,
+    tap: Option<Box<dyn Tap>>,
+    /// The tap's derived messages of the record being written.
+    derived: Vec<(usize, Vec<u8>)>,
 }
 
 impl Worker {
@@ -520,6 +537,18 @@ impl Worker {
                 self.put(topics::LOG, t)?;
             }
         }
+        if let Some(tap) = self.tap.as_mut() {
+            tap.derive(record, &mut self.derived);
+            let mut derived = std::mem::take(&mut self.derived);
+            for (topic, json) in derived.drain(..) {
+                if topic < TOPICS.len() {
+                    self.buf.clear();
+                    self.buf.extend_from_slice(&json);
+                    self.put(topic, t)?;
+                }
+            }
+            self.derived = derived;
+        }
         Ok(())
     }
 
@@ -537,6 +566,9 @@ impl Worker {
             .write_to_known_channel(&header, &self.buf)
             .map_err(|e| self.err(e))?;
         self.messages += 1;
+        if let Some(tap) = self.tap.as_mut() {
+            tap.message(topic, ns, &self.buf);
+        }
         if self.chunk_opened.is_none() {
             self.chunk_opened = Some(Instant::now());
         }

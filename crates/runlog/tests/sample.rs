@@ -61,8 +61,13 @@ fn write_the_sample_run_log() {
     assert!(info.truncated.is_none());
     assert_eq!(info.message_count, stats.messages);
     assert!(
-        info.topics.iter().all(|t| t.message_count > 0),
-        "every topic has messages"
+        info.topics
+            .iter()
+            .filter(|t| ![runlog::TF, runlog::SCENE]
+                .map(|i| runlog::TOPICS[i].topic)
+                .contains(&t.topic.as_str()))
+            .all(|t| t.message_count > 0),
+        "every record topic has messages (the scene's are a tap's, none here)"
     );
     eprintln!(
         "sample: {} ({} messages, {} bytes)",
