@@ -43,6 +43,7 @@ const DEV_ONLY: &str = "hilgate-testkit";
 const MODULE_LAYERS: &[(&str, u8)] = &[
     ("trajectory", 0),
     ("commission", 0),
+    ("scene", 0),
     ("gateway", 1),
     ("control", 2),
     ("harness", 2),
@@ -50,6 +51,7 @@ const MODULE_LAYERS: &[(&str, u8)] = &[
     ("campaign", 4),
     ("report", 4),
     ("bench", 4),
+    ("live", 4),
     ("replay", 5),
     ("cli", 6),
 ];

@@ -44,6 +44,8 @@ CONTRACT = {
     "/events": "hilgate.Event",
     "/log": "foxglove.Log",
     "/gateway/calls": "hilgate.GatewayCall",
+    "/tf": "foxglove.FrameTransforms",
+    "/scene": "foxglove.SceneUpdate",
 }
 METADATA = {
     "config": ["toml"],

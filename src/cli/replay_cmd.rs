@@ -21,6 +21,7 @@ use crate::replay::{
 };
 
 #[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("paced").args(["to", "foxglove"]).multiple(false)))]
 pub(crate) struct ReplayArgs {
     /// The run log (`runs/<name>/run.mcap`).
     file: PathBuf,
@@ -37,8 +38,18 @@ pub(crate) struct ReplayArgs {
     /// of several buses onto one interface per bus, `IFACE,IFACE` in `[[canopen.bus]]` order.
     #[arg(long, value_name = "IFACE")]
     to: Option<String>,
-    /// Playback time scale: 2 plays twice as fast (with --to).
-    #[arg(long, value_name = "X", requires = "to", allow_hyphen_values = true)]
+    /// Serve the file over the Foxglove WebSocket protocol at its recorded pace (default
+    /// address 127.0.0.1:8765; docs/live.md): playback starts when a client subscribes.
+    #[arg(
+        long,
+        value_name = "ADDR",
+        num_args = 0..=1,
+        default_missing_value = "",
+        conflicts_with_all = ["config", "controller", "out", "report"]
+    )]
+    foxglove: Option<String>,
+    /// Playback time scale: 2 plays twice as fast (with --to or --foxglove).
+    #[arg(long, value_name = "X", requires = "paced", allow_hyphen_values = true)]
     speed: Option<String>,
     /// Which recorded frames to play: tx (what the gateway sent, default), rx, all.
     #[arg(long, value_name = "tx|rx|all", requires = "to")]
@@ -77,6 +88,11 @@ pub(crate) fn run(args: ReplayArgs) -> Result<(), CliError> {
         Some(_) => Some(playback_options(&args)?),
         None => None,
     };
+    if let Some(addr) = &args.foxglove {
+        let speed = playback_options(&args)?.speed;
+        let addr = crate::live::parse_addr(addr).map_err(|e| CliError::bad_input(e.to_string()))?;
+        return serve(&args, addr, speed);
+    }
     let config = match &args.config {
         Some(path) => Some(config_cmd::load(Some(path))?),
         None => None,
@@ -168,6 +184,43 @@ fn report(rec: &Recording, args: &ReplayArgs) -> Result<(), CliError> {
         );
     }
     Ok(())
+}
+
+/// `--foxglove`: the file served at its recorded pace (`crate::live::play_file`).
+fn serve(args: &ReplayArgs, addr: std::net::SocketAddr, speed: f64) -> Result<(), CliError> {
+    let stop = crate::harness::realtime::stop_flag().map_err(|e| {
+        CliError::failure(format!("cannot install the SIGINT/SIGTERM handler: {e}"))
+    })?;
+    let server =
+        crate::live::LiveServer::start(addr).map_err(|e| CliError::bad_input(e.to_string()))?;
+    let stats = crate::live::play_file(&server, &args.file, speed, &stop)
+        .map_err(|e| CliError::bad_input(e.to_string()))?;
+    server.stop();
+    if args.json {
+        let v = serde_json::json!({
+            "file": args.file.display().to_string(),
+            "foxglove": server_url(addr),
+            "speed": speed,
+            "played": stats,
+        });
+        say!("{v}");
+    } else {
+        say!(
+            "served {} messages of {} on {} at speed {speed}: recorded span {:.6} s, played in {:.6} s, {} client(s){}",
+            stats.published,
+            args.file.display(),
+            server_url(addr),
+            stats.recorded_span_us as f64 * 1e-6,
+            stats.played_span_us as f64 * 1e-6,
+            stats.clients,
+            if stats.stopped { "; stopped early" } else { "" }
+        );
+    }
+    Ok(())
+}
+
+fn server_url(addr: std::net::SocketAddr) -> String {
+    format!("ws://{addr}")
 }
 
 fn playback_options(args: &ReplayArgs) -> Result<PlaybackOptions, CliError> {

@@ -71,6 +71,10 @@ pub(crate) struct RunArgs {
     /// Paced runs: refuse to run (exit 2) when anything the real-time set-up asks is refused.
     #[arg(long)]
     require_rt: bool,
+    /// Serve the run live over the Foxglove WebSocket protocol (default address
+    /// 127.0.0.1:8765; docs/live.md). The cycle never waits on a client.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "")]
+    foxglove: Option<String>,
 }
 
 pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
@@ -136,6 +140,17 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
             "--steady-after-s: give a non-negative number of seconds",
         ));
     }
+    let live_addr = match &args.foxglove {
+        Some(a) => {
+            if args.no_mcap {
+                return Err(CliError::bad_input(
+                    "--foxglove serves what the run logs: drop --no-mcap",
+                ));
+            }
+            Some(crate::live::parse_addr(a).map_err(|e| CliError::bad_input(e.to_string()))?)
+        }
+        None => None,
+    };
     let target = match bus_interfaces(&args.bus, &config)? {
         Some(ifaces) => Target::Bus(ifaces),
         None => Target::InProcess,
@@ -178,7 +193,22 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
     let stop = crate::harness::realtime::stop_flag().map_err(|e| {
         CliError::failure(format!("cannot install the SIGINT/SIGTERM handler: {e}"))
     })?;
-    let summary = run::execute(&plan, Arc::clone(&stop)).map_err(|e| match e {
+    // The live server binds before the run starts: a port in use is exit 2 with the drives
+    // untouched.
+    let live = match live_addr {
+        Some(addr) => Some(
+            crate::live::LiveServer::start(addr).map_err(|e| CliError::bad_input(e.to_string()))?,
+        ),
+        None => None,
+    };
+    let result = match &live {
+        Some(server) => run::execute_live(&plan, Arc::clone(&stop), server.attach()).map(|r| r.0),
+        None => run::execute(&plan, Arc::clone(&stop)),
+    };
+    if let Some(server) = live {
+        server.stop();
+    }
+    let summary = result.map_err(|e| match e {
         run::RunError::Setup(m) => CliError::bad_input(m),
         other => CliError::failure(other.to_string()),
     })?;

@@ -118,7 +118,35 @@ pub struct Summary {
     /// Bus events and frames not sent; absent when there were none (docs/realtime.md).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bus: Option<BusSummary>,
+    /// The live view (`--foxglove`, docs/live.md): clients and what its tap dropped; null
+    /// when no live server ran.
+    pub live: Option<LiveSummary>,
     pub run_folder: String,
+}
+
+/// `summary.json` `live`: what the live view served (docs/live.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub struct LiveSummary {
+    /// WebSocket clients that connected during the run.
+    pub clients: u64,
+    /// Messages the log writer's tap could not hand on to the server (its bounded queue was
+    /// full): dropped, never waited for.
+    pub dropped: u64,
+}
+
+/// A live view attached to a run (`crate::live`): the tap the log writer hands every
+/// message to, and what it served, read once the log is finished.
+pub struct LiveAttach {
+    /// Called by the writer thread (see [`runlog::Tap`]).
+    pub tap: Box<dyn runlog::Tap>,
+    /// The clients and drops so far.
+    pub summary: Box<dyn Fn() -> LiveSummary + Send>,
+}
+
+impl std::fmt::Debug for LiveAttach {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LiveAttach").finish_non_exhaustive()
+    }
 }
 
 /// What the bus did to the run: present in the summary only when something happened.
@@ -189,6 +217,7 @@ pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
 
 pub(crate) fn logger(
     plan: &RunPlan,
+    live: Option<Box<dyn runlog::Tap>>,
 ) -> Result<Option<(runlog::LogProducer, runlog::RunLogger)>, RunError> {
     if !plan.mcap {
         return Ok(None);
@@ -230,9 +259,17 @@ pub(crate) fn logger(
         .collect(),
     };
     let path = plan.folder.join("run.mcap");
-    runlog::RunLogger::create(&path, &meta)
-        .map(Some)
-        .map_err(|e| RunError::Log(format!("cannot create {}: {e}", path.display())))
+    // The 3D scene (/tf, /scene) is derived on the writer thread, and every message goes on
+    // to the live view when there is one (docs/live.md).
+    let tap = crate::scene::SceneTap::new(plan.config.geometry_si(), live);
+    runlog::RunLogger::create_tapped(
+        &path,
+        &meta,
+        &runlog::LogConfig::default(),
+        Some(Box::new(tap)),
+    )
+    .map(Some)
+    .map_err(|e| RunError::Log(format!("cannot create {}: {e}", path.display())))
 }
 
 /// Paced runs: what the real-time thread will ask for, for the MCAP metadata (what was
@@ -290,7 +327,17 @@ pub fn execute_observed(
     stop: Arc<AtomicBool>,
     extra: &mut dyn lockstep::Observer,
 ) -> Result<Summary, RunError> {
-    execute_inner(plan, stop, extra, None).map(|(summary, _)| summary)
+    execute_inner(plan, stop, extra, None, None).map(|(summary, _)| summary)
+}
+
+/// [`execute`] with a live view: `live.tap` sees every logged message, and the summary's
+/// `live` is what `live.summary` reports at the end (`hilgate run --foxglove`).
+pub fn execute_live(
+    plan: &RunPlan,
+    stop: Arc<AtomicBool>,
+    live: LiveAttach,
+) -> Result<(Summary, timing::TimingBuilder), RunError> {
+    execute_inner(plan, stop, &mut lockstep::Ignore, None, Some(live))
 }
 
 /// [`execute`], with the real-time loop's timing of every cycle (for `hilgate bench logging`,
@@ -299,7 +346,7 @@ pub fn execute_timed(
     plan: &RunPlan,
     stop: Arc<AtomicBool>,
 ) -> Result<(Summary, timing::TimingBuilder), RunError> {
-    execute_inner(plan, stop, &mut lockstep::Ignore, None)
+    execute_inner(plan, stop, &mut lockstep::Ignore, None, None)
 }
 
 /// [`execute`] of an in-process plan through the real-time loop (`harness::realtime`, the
@@ -313,7 +360,7 @@ pub fn execute_faulted(
     stop: Arc<AtomicBool>,
     faults: canbus::FaultConfig,
 ) -> Result<Summary, RunError> {
-    execute_inner(plan, stop, &mut lockstep::Ignore, Some(faults)).map(|(summary, _)| summary)
+    execute_inner(plan, stop, &mut lockstep::Ignore, Some(faults), None).map(|(summary, _)| summary)
 }
 
 fn execute_inner(
@@ -321,7 +368,12 @@ fn execute_inner(
     stop: Arc<AtomicBool>,
     extra: &mut dyn lockstep::Observer,
     faults: Option<canbus::FaultConfig>,
+    live: Option<LiveAttach>,
 ) -> Result<(Summary, timing::TimingBuilder), RunError> {
+    let (live_tap, live_summary) = match live {
+        Some(l) => (Some(l.tap), Some(l.summary)),
+        None => (None, None),
+    };
     std::fs::create_dir_all(&plan.folder).map_err(|source| RunError::Folder {
         path: plan.folder.clone(),
         source,
@@ -329,7 +381,7 @@ fn execute_inner(
     let config_text = toml::to_string(&plan.config).unwrap_or_default();
     write(&plan.folder.join("config.toml"), &config_text)?;
     let mut gw = gateway(plan)?;
-    let (producer, writer) = match logger(plan)? {
+    let (producer, writer) = match logger(plan, live_tap)? {
         Some((p, w)) => (Some(p), Some(w)),
         None => (None, None),
     };
@@ -528,6 +580,7 @@ fn execute_inner(
     summary.realtime = realtime_report.map(|(report, _)| report);
     summary.timing = timing_summary;
     summary.bus = BusSummary::of(sink.tx_not_sent, &gw.stats());
+    summary.live = live_summary.map(|f| f());
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     write(&plan.folder.join("summary.json"), &json)?;
     write(&plan.folder.join("summary.txt"), &render(&summary))?;
@@ -831,6 +884,7 @@ pub(crate) fn summarize(
         sync_skew: None,
         timing: None,
         bus: None,
+        live: None,
         run_folder: plan.folder.display().to_string(),
     }
 }
@@ -904,6 +958,12 @@ pub fn render(s: &Summary) -> String {
         out += &format!(
             "bus: {} frame(s) not sent, {} bus event(s) ({} bus errors)\n",
             b.tx_not_sent, b.bus_events, b.bus_errors
+        );
+    }
+    if let Some(l) = &s.live {
+        out += &format!(
+            "live view: {} client(s), {} message(s) dropped\n",
+            l.clients, l.dropped
         );
     }
     out += &format!("run folder: {}\n", s.run_folder);
