@@ -424,3 +424,107 @@ fn a_port_in_use_is_exit_2_before_the_run_starts() {
     assert!(!dir.join("x/run.mcap").exists(), "the run did not start");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Every topic of the layout and every plotted field path, as (topic, fields).
+fn layout_references(layout: &Value, topics: &[String]) -> Vec<(String, Vec<String>)> {
+    let split = |path: &str| -> (String, Vec<String>) {
+        let topic = topics
+            .iter()
+            .filter(|t| path == t.as_str() || path.starts_with(&format!("{t}.")))
+            .max_by_key(|t| t.len())
+            .unwrap_or_else(|| panic!("layout path {path}: no such topic in run.mcap"))
+            .clone();
+        let rest = path[topic.len()..].trim_start_matches('.');
+        let fields = rest
+            .split('.')
+            .filter(|f| !f.is_empty())
+            .map(str::to_string);
+        (topic, fields.collect())
+    };
+    let mut refs = Vec::new();
+    for (id, panel) in layout["configById"].as_object().unwrap() {
+        if id.starts_with("Plot!") {
+            for p in panel["paths"].as_array().unwrap() {
+                refs.push(split(p["value"].as_str().unwrap()));
+            }
+        } else if id.starts_with("RosOut!") {
+            refs.push(split(panel["topicToRender"].as_str().unwrap()));
+        } else if id.starts_with("3D!") {
+            for t in panel["topics"].as_object().unwrap().keys() {
+                refs.push(split(t));
+            }
+        }
+    }
+    refs
+}
+
+#[test]
+fn every_topic_and_field_the_layout_plots_is_in_a_run_mcap() {
+    let dir = scratch("live", "layout");
+    let o = support::hilgate(&[
+        "run",
+        "--duration-s",
+        "0.3",
+        "--no-plots",
+        "--json",
+        "--out",
+        dir.to_str().unwrap(),
+        "--name",
+        "layout",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = std::fs::read(dir.join("layout/run.mcap")).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+    let mut schemas = BTreeMap::new();
+    for c in summary.channels.values() {
+        let s = c.schema.as_ref().expect("every channel has a schema");
+        let doc: Value = serde_json::from_slice(&s.data).unwrap();
+        schemas.insert(c.topic.clone(), doc);
+    }
+    let topics: Vec<String> = schemas.keys().cloned().collect();
+    let text = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("foxglove/hilgate-layout.json"),
+    )
+    .unwrap();
+    let layout: Value = serde_json::from_str(&text).unwrap();
+    let refs = layout_references(&layout, &topics);
+    assert!(refs.len() >= 20, "{refs:?}");
+    for (topic, fields) in &refs {
+        let mut at = &schemas[topic];
+        for f in fields {
+            at = at["properties"]
+                .get(f)
+                .unwrap_or_else(|| panic!("layout: {topic}.{} has no field {f}", fields.join(".")));
+        }
+    }
+    // The panels the note promises: the scene, each axis, each chain, the cycle, the log.
+    let plotted: Vec<String> = refs
+        .iter()
+        .map(|(t, f)| format!("{t}.{}", f.join(".")))
+        .collect();
+    for want in [
+        "/pose/measured.y_mm",
+        "/pose/desired.z_mm",
+        "/pose/measured.beta_deg",
+        "/chain/1.u",
+        "/chain/4.force_n",
+        "/cycle.compute_ns",
+        "/log.",
+        "/scene.",
+        "/tf.",
+    ] {
+        assert!(
+            plotted.iter().any(|p| p == want),
+            "{want} not in the layout: {plotted:?}"
+        );
+    }
+    for n in 1..=4 {
+        assert!(
+            plotted
+                .iter()
+                .any(|p| p.starts_with(&format!("/chain/{n}."))),
+            "chain {n}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
