@@ -32,6 +32,22 @@ pub(crate) enum BenchCmd {
         #[arg(long)]
         json: bool,
     },
+    /// Cycle timing of one paced in-process run served live (`--foxglove`) with a client
+    /// connecting halfway: the cycles before and after it (docs/live.md).
+    Live {
+        /// Configuration file (default: the embedded config/default.toml).
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// Motion of the run (s), at most 3600.
+        #[arg(long, default_value_t = 20.0, value_name = "S")]
+        duration_s: f64,
+        /// Folder of the run.
+        #[arg(long, value_name = "DIR", default_value = "runs/bench-live")]
+        out: PathBuf,
+        /// Print the report as one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// Wake-up latency of the real-time thread's sleep to absolute deadlines, no bus (what
     /// cyclictest measures): p50, p99, p99.9, max and a histogram.
     Latency {
@@ -69,6 +85,12 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<(), CliError> {
             out,
             json,
         } => (config, rounds, duration_s, out, json),
+        BenchCmd::Live {
+            config,
+            duration_s,
+            out,
+            json,
+        } => return live(config, duration_s, out, json),
         BenchCmd::Latency {
             config,
             cycles,
@@ -180,6 +202,33 @@ fn bench_latency(
         say!("{}", serde_json::to_string(&report).unwrap_or_default());
     } else {
         say_raw!("{}", latency::render(&report));
+    }
+    Ok(())
+}
+
+/// `hilgate bench live` (`crate::live::bench`).
+fn live(
+    config: Option<PathBuf>,
+    duration_s: f64,
+    out: PathBuf,
+    json: bool,
+) -> Result<(), CliError> {
+    if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= 3600.0) {
+        return Err(CliError::bad_input(format!(
+            "--duration-s {duration_s}: give 0 < S <= 3600 seconds"
+        )));
+    }
+    let opts = crate::live::bench::Options {
+        config: config_cmd::load(config.as_deref())?,
+        duration_s,
+        folder: out,
+    };
+    let report =
+        crate::live::bench::measure(&opts).map_err(|e| CliError::failure(e.to_string()))?;
+    if json {
+        say!("{}", serde_json::to_string(&report).unwrap_or_default());
+    } else {
+        say_raw!("{}", crate::live::bench::render(&report));
     }
     Ok(())
 }

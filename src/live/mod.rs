@@ -18,6 +18,7 @@
 //! The server runs on a tokio runtime built by [`runtime`] (one worker thread), the one place
 //! to swap for the supervisor's runtime.
 
+pub mod bench;
 mod playback;
 
 use std::net::SocketAddr;
