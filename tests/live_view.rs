@@ -203,7 +203,7 @@ fn tolerant_config(dir: &Path) -> PathBuf {
 }
 
 /// One paced run at a time in this binary (two cores shared with other builds).
-static PACED: std::sync::Mutex<()> = std::sync::Mutex::new(());
+static PACED: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 fn run_args<'a>(config: &'a str, out: &'a str, port: &'a str, duration: &'a str) -> Vec<&'a str> {
     vec![
@@ -229,7 +229,7 @@ async fn a_client_of_a_paced_run_gets_the_topics_and_poses_at_the_run_pace() {
     let dir = scratch("live", "paced");
     let port = free_port();
     let addr = format!("127.0.0.1:{port}");
-    let _one = PACED.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = PACED.lock().await;
     let config = tolerant_config(&scratch("live", "paced-config"));
     let config = config.to_str().unwrap();
     let out = dir.to_str().unwrap().to_string();
@@ -360,7 +360,7 @@ async fn a_client_that_never_reads_does_not_hold_the_run_up() {
     let dir = scratch("live", "stalled");
     let port = free_port();
     let addr = format!("127.0.0.1:{port}");
-    let _one = PACED.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = PACED.lock().await;
     let config = tolerant_config(&scratch("live", "stalled-config"));
     let config = config.to_str().unwrap();
     let out = dir.to_str().unwrap().to_string();
