@@ -188,11 +188,11 @@ fn report(rec: &Recording, args: &ReplayArgs) -> Result<(), CliError> {
 
 /// `--foxglove`: the file served at its recorded pace (`crate::live::play_file`).
 fn serve(args: &ReplayArgs, addr: std::net::SocketAddr, speed: f64) -> Result<(), CliError> {
-    let stop = crate::harness::realtime::stop_flag().map_err(|e| {
-        CliError::failure(format!("cannot install the SIGINT/SIGTERM handler: {e}"))
-    })?;
-    let server =
-        crate::live::LiveServer::start(addr).map_err(|e| CliError::bad_input(e.to_string()))?;
+    let supervisor =
+        crate::supervisor::Supervisor::start().map_err(|e| CliError::failure(e.to_string()))?;
+    let stop = supervisor.stop_flag();
+    let server = crate::live::LiveServer::start_on(supervisor.handle(), addr)
+        .map_err(|e| CliError::bad_input(e.to_string()))?;
     let stats = crate::live::play_file(&server, &args.file, speed, &stop)
         .map_err(|e| CliError::bad_input(e.to_string()))?;
     server.stop();

@@ -15,8 +15,8 @@
 //! publisher thread logs it on the server's channel, whose per-client backlog drops the
 //! oldest messages of a client that does not read (the `foxglove` crate's policy).
 //!
-//! The server runs on a tokio runtime built by [`runtime`] (one worker thread), the one place
-//! to swap for the supervisor's runtime.
+//! The server runs on a tokio runtime: the supervisor's (`crate::supervisor`, one worker
+//! thread) for `hilgate run` and `hilgate replay`, or one of its own ([`runtime`]).
 
 pub mod bench;
 mod playback;
@@ -88,8 +88,8 @@ pub fn parse_addr(given: &str) -> Result<SocketAddr, LiveError> {
     })
 }
 
-/// The tokio runtime of the live server: one worker thread, `hilgate-live-rt`. The one
-/// place to swap for the supervisor's runtime (pass its `Handle` to [`LiveServer::start`]).
+/// A tokio runtime for a live server started without one ([`LiveServer::start`]: the bench,
+/// tests); the CLI commands serve on the supervisor's (`crate::supervisor`) instead.
 pub fn runtime() -> Result<tokio::runtime::Runtime, LiveError> {
     tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
@@ -201,6 +201,8 @@ pub struct LiveServer {
     counters: Arc<Counters>,
     tx: Option<SyncSender<Item>>,
     publisher: Option<JoinHandle<()>>,
+    /// The runtime the server runs on, and the one it owns if it built it ([`Self::start`]).
+    handle_rt: tokio::runtime::Handle,
     runtime: Option<tokio::runtime::Runtime>,
 }
 
@@ -280,6 +282,7 @@ impl LiveServer {
             counters,
             tx: Some(tx),
             publisher: Some(publisher),
+            handle_rt: rt.clone(),
             runtime: None,
         })
     }
@@ -363,11 +366,12 @@ impl LiveServer {
             let done = h.stop();
             // A client that does not read never completes the close handshake: wait a little
             // for the others, then drop the connections.
-            if let Some(rt) = self.runtime.take() {
-                let _ =
-                    rt.block_on(async { tokio::time::timeout(SHUTDOWN_GRACE, done.wait()).await });
-                rt.shutdown_timeout(SHUTDOWN_GRACE);
-            }
+            let _ = self
+                .handle_rt
+                .block_on(async { tokio::time::timeout(SHUTDOWN_GRACE, done.wait()).await });
+        }
+        if let Some(rt) = self.runtime.take() {
+            rt.shutdown_timeout(SHUTDOWN_GRACE);
         }
         for ch in self.channels.iter() {
             ch.close();
