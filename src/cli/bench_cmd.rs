@@ -38,8 +38,9 @@ pub(crate) enum BenchCmd {
         /// Configuration file (default: the embedded config/default.toml).
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
-        /// Motion of the run (s), at most 3600.
-        #[arg(long, default_value_t = 20.0, value_name = "S")]
+        /// Motion of the run (s), at most the trajectory's (the default circle: about 10 s;
+        /// the client connects about halfway through it).
+        #[arg(long, default_value_t = 8.0, value_name = "S")]
         duration_s: f64,
         /// Folder of the run.
         #[arg(long, value_name = "DIR", default_value = "runs/bench-live")]
