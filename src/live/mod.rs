@@ -112,7 +112,7 @@ struct Counters {
     dropped: AtomicU64,
     /// Messages logged on the server's channels.
     published: AtomicU64,
-    /// Log time (ns) of the last message the tap handed on while no client was connected:
+    /// Log time (ns) of the last message the tap had seen when the first client connected:
     /// for the bench, where "before the client" ends (`u64::MAX` until then).
     first_client_log_ns: AtomicU64,
     /// Log time (ns) of the last message the tap saw.
