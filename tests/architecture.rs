@@ -43,6 +43,7 @@ const DEV_ONLY: &str = "hilgate-testkit";
 const MODULE_LAYERS: &[(&str, u8)] = &[
     ("trajectory", 0),
     ("commission", 0),
+    ("scene", 0),
     ("diag", 0),
     ("supervisor", 0),
     ("gateway", 1),
@@ -52,6 +53,7 @@ const MODULE_LAYERS: &[(&str, u8)] = &[
     ("campaign", 4),
     ("report", 4),
     ("bench", 4),
+    ("live", 4),
     ("replay", 5),
     ("cli", 6),
 ];

@@ -50,7 +50,9 @@ mod read;
 mod record;
 mod recover;
 mod scan;
+mod scene_schema;
 mod sink;
+mod tap;
 mod topics;
 mod trace;
 mod writer;
@@ -66,7 +68,10 @@ pub use record::{
 };
 pub use recover::{RecoverError, RecoverStats, recover};
 pub use scan::{ReadError, Truncation};
-pub use topics::{MESSAGE_ENCODING, SCHEMA_ENCODING, TOPICS, TopicSpec, schema};
+pub use tap::Tap;
+pub use topics::{
+    MESSAGE_ENCODING, SCENE, SCHEMA_ENCODING, TF, TOPICS, TopicSpec, schema, topic_index,
+};
 pub use trace::{NotSent, TraceItem, TracedFrame};
 pub use writer::{
     Compression, LogConfig, LogError, LogProducer, LogSender, RunLogger, RunStats,
