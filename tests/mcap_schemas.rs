@@ -147,7 +147,7 @@ fn every_message_of_a_lockstep_run_validates_against_its_schema() {
         ]
         .into_iter()
         .chain(["/chain/1", "/chain/4", "/cycle", "/events", "/log"])
-        .chain(["/gateway/calls"])
+        .chain(["/gateway/calls", "/tf", "/scene"])
         {
             assert!(
                 counts.get(topic).copied().unwrap_or(0) > 0,
@@ -167,8 +167,17 @@ fn every_message_of_the_edge_case_sample_validates_against_its_schema() {
     let counts = validate_file(&path);
     assert_eq!(counts.values().sum::<u64>(), stats.messages);
     let topics: BTreeSet<&str> = counts.keys().map(String::as_str).collect();
-    let all: BTreeSet<&str> = runlog::TOPICS.iter().map(|t| t.topic).collect();
-    assert_eq!(topics, all, "every topic of the contract has messages");
+    // The scene (/tf, /scene) is derived by the run's scene tap, which the sample writer
+    // does not install: the lockstep run above validates it.
+    let all: BTreeSet<&str> = runlog::TOPICS
+        .iter()
+        .map(|t| t.topic)
+        .filter(|t| !["/tf", "/scene"].contains(t))
+        .collect();
+    assert_eq!(
+        topics, all,
+        "every topic of the contract but the scene has messages"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
