@@ -58,14 +58,16 @@
 //! device through fault reaction active into fault, sets 0x603F and the error register and
 //! sends an EMCY; the fault reset edge (controlword bit 7) clears them and sends EMCY 0x0000.
 //! 0x6007 (abort connection option) on a lost master heartbeat: 0 nothing, 1 fault,
-//! 2 disable voltage, 3 quick stop.
+//! 2 disable voltage, 3 quick stop. Then the CiA 301 error behaviour of a communication
+//! error (0x1029:01, which `config/drive.eds` does not have: its default 0 applies): a drive
+//! in operational enters pre-operational (its heartbeat says so; PDOs stop, SDO goes on).
 
 use canopen::cia402::{
     Controlword, Device, DeviceConfig, DeviceEvent, Mode, QuickStopOption, State, Statusword,
     SupportedModes,
 };
-use canopen::nmt::NmtState;
-use canopen::od::{ObjectDictionary, PdoLock, WriteGuard, WriteRequest};
+use canopen::nmt::{Command, NmtRepr, NmtState, Target};
+use canopen::od::{NoGuard, ObjectDictionary, PdoLock, WriteGuard, WriteRequest};
 use canopen::{AbortCode, Duration, Frame, Instant, NodeId};
 use hilgate_config::{Config, DriveConfig};
 
@@ -611,6 +613,17 @@ impl VirtualDrive {
                             .write_controlword(now, Controlword::DISABLE_VOLTAGE),
                         3 => self.device.write_controlword(now, Controlword::QUICK_STOP),
                         _ => {}
+                    }
+                    // CiA 301 error behaviour, communication error (0x1029:01 = 0, the
+                    // default without the object): operational -> pre-operational. The
+                    // node's own NMT slave makes the transition, as for a command to it.
+                    if self.node.nmt_state() == NmtState::Operational {
+                        let to_preop = NmtRepr {
+                            command: Command::EnterPreOperational,
+                            target: Target::Node(self.node.id()),
+                        }
+                        .emit();
+                        let _ = self.node.handle_frame(now, &to_preop, &mut NoGuard);
                     }
                 }
                 NodeEvent::NmtChanged { .. }
