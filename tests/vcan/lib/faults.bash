@@ -119,10 +119,12 @@ PY
     [ "$rc" -eq 0 ] || fails=$((fails + 1))
 }
 
-# fault_keep: copies the bus logs, hil-sim's and the gateway's output and the summaries to
-# $HILGATE_VM_OUT/$VCAN_TEST (the guest's writable share; nothing outside the guest).
+# fault_keep: when a check failed (or with FAULTS_KEEP=1), copies the bus logs, hil-sim's and
+# the gateway's output and the summaries to $HILGATE_VM_OUT/$VCAN_TEST (the guest's writable
+# share, the results folder of hil-sim/vm/run); nothing without it.
 fault_keep() {
     [ -n "${HILGATE_VM_OUT:-}" ] || return 0
+    [ "$fails" -gt 0 ] || [ "${FAULTS_KEEP:-0}" = 1 ] || return 0
     local d=$HILGATE_VM_OUT/$VCAN_TEST f
     mkdir -p "$d"
     for f in "$tmp"/*.log "$tmp"/*.sim "$tmp"/*.err "$tmp"/*.json; do
