@@ -4,6 +4,8 @@
 # up again. The run must end with the fault naming vcan0 and the link (not a transport error),
 # with a finished run.mcap that `hilgate replay` finds identical, and hil-sim's drives must be
 # out of operation enabled: the gateway reached none, their heartbeat consumers stopped them.
+# Timed on the wire (tests/vcan/lib/wire_time.py, MEASURED lines for docs/faults.md): from the
+# gateway's last heartbeat before the loss to each drive's pre-operational heartbeat.
 #
 # The gateway runs the real-time loop in lockstep pacing (`--lockstep`: the next SYNC waits for
 # the commands). Paced (`--realtime`, a SYNC every 2 ms) does not hold in the TCG guest: tried,
@@ -60,6 +62,9 @@ ip link set "$IFACE" down
 sleep 1
 ip link set "$IFACE" up
 echo "$IFACE up again"
+# candump ends on the link loss (its read fails): a second one records what follows.
+candump -L "$IFACE" >"$tmp/bus2.log" 2>"$tmp/candump2.err" &
+dump2_pid=$!
 
 waited=0
 while kill -0 "$gw_pid" 2>/dev/null; do
@@ -79,7 +84,7 @@ cat "$tmp/run.err"
 # line (every second of bus time) later.
 sleep 5
 kill "$sim_pid" 2>/dev/null; wait "$sim_pid" 2>/dev/null
-kill "$dump_pid" 2>/dev/null; wait "$dump_pid" 2>/dev/null
+kill "$dump_pid" "$dump2_pid" 2>/dev/null; wait "$dump_pid" "$dump2_pid" 2>/dev/null
 last=$(grep 'drives=' "$tmp/sim.log" | tail -1)
 echo "hil-sim's last status: $last"
 check "hil-sim's drives were all enabled before the link loss" \
@@ -103,6 +108,21 @@ print(("PASS: " if ok2 else "FAIL: ") + f"the summary counts the bus events: {bu
 sys.exit(0 if ok and ok2 else 1)
 PY
 check "the summary (above)" "[ $? -eq 0 ]"
+
+# On the wire: the gateway can send nothing on a link that is down, and ends; the drives'
+# reaction is theirs. From the gateway's last heartbeat before the loss to each drive's
+# pre-operational heartbeat (0x7F: its consumer timed out, 0x6007 = 3 quick-stopped it, the
+# CiA 301 error behaviour took it out of operational), once the link is back (both logs, in
+# time order). Their EMCY 0x8130 may have gone while the link was still down (lost).
+sort -u "$tmp/bus.log" "$tmp/bus2.log" >"$tmp/all.log"
+for n in 1 2 3 4; do
+    if python3 tests/vcan/lib/wire_time.py "$tmp/all.log" --fault "link_down_drive$n" \
+        --after '^201#0F00' --from '^77F#' --from-last --to "^70$n#7F"; then
+        pass "link_down: drive $n left operational on its own (MEASURED above)"
+    else
+        fail "link_down: drive $n's pre-operational heartbeat after the link loss (above)"
+    fi
+done
 
 if "$GW" replay "$tmp/linkdown/run.mcap" --json >"$tmp/replay.json" 2>"$tmp/replay.err"; then
     pass "the run's MCAP is finished and replays identical"
