@@ -130,13 +130,22 @@ fn lost_master_heartbeat_faults_the_drive() {
     // CiA 301 error behaviour (0x1029:01 = 0): the communication error sends the drive to
     // pre-operational, and its heartbeat says so (SDO still served there); drive 2 stays
     // operational.
-    assert_eq!(m.sim.drive_by_node(node(1)).unwrap().nmt_state(), NmtState::PreOperational);
-    assert_eq!(m.sim.drive_by_node(node(2)).unwrap().nmt_state(), NmtState::Operational);
+    assert_eq!(
+        m.sim.drive_by_node(node(1)).unwrap().nmt_state(),
+        NmtState::PreOperational
+    );
+    assert_eq!(
+        m.sim.drive_by_node(node(2)).unwrap().nmt_state(),
+        NmtState::Operational
+    );
     m.sdo_write(1, 0x1017, 0, &50u16.to_le_bytes()).unwrap();
     let mark = m.mark();
     m.advance(Duration::from_millis(200));
     let beats = m.frames_with_id(mark, 0x701);
-    assert!(!beats.is_empty() && beats.iter().all(|(_, f)| f.data() == [0x7F]), "{beats:?}");
+    assert!(
+        !beats.is_empty() && beats.iter().all(|(_, f)| f.data() == [0x7F]),
+        "{beats:?}"
+    );
     // The master comes back, starts the node again, resets the fault.
     m.send(master_heartbeat());
     m.nmt(Command::Start, 1);
@@ -159,7 +168,10 @@ fn lost_master_heartbeat_with_quick_stop_option() {
     assert!(states.contains(&State::QuickStopActive), "{states:?}");
     assert_eq!(*states.last().unwrap(), State::SwitchOnDisabled);
     // The quick stop ran its ramp in pre-operational (SYNC goes on there, PDOs do not).
-    assert_eq!(m.sim.drive_by_node(node(1)).unwrap().nmt_state(), NmtState::PreOperational);
+    assert_eq!(
+        m.sim.drive_by_node(node(1)).unwrap().nmt_state(),
+        NmtState::PreOperational
+    );
 }
 
 #[test]
@@ -174,7 +186,10 @@ fn lost_master_heartbeat_ignored_with_option_0() {
     assert_eq!(emcys(&m, mark, 1).first().map(|e| e.1), Some(0x8130));
     // 0x6007 = 0 leaves the CiA 402 state alone; the CiA 301 error behaviour still applies.
     assert_eq!(m.state(1), State::OperationEnabled);
-    assert_eq!(m.sim.drive_by_node(node(1)).unwrap().nmt_state(), NmtState::PreOperational);
+    assert_eq!(
+        m.sim.drive_by_node(node(1)).unwrap().nmt_state(),
+        NmtState::PreOperational
+    );
 }
 
 #[test]
