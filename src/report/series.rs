@@ -1,6 +1,8 @@
 //! What a chart draws: curves ([`Series`]) grouped in plot areas ([`Panel`]) that share a y
 //! axis, with an optional zoomed [`Inset`]; [`super::chart`] lays them out and writes the SVG.
 
+use plotters::style::RGBColor;
+
 use super::chart::PALETTE;
 
 /// How a series is stroked.
@@ -15,14 +17,11 @@ pub enum LineStyle {
 /// One curve: samples `(x[i], y[i])`; non-finite values leave a gap.
 #[derive(Debug, Clone)]
 pub struct Series {
-    /// Short key for ids and tests (`[a-z0-9-]`).
-    pub key: String,
     /// Legend text.
     pub label: String,
     pub x: Vec<f64>,
     pub y: Vec<f64>,
-    /// SVG colour.
-    pub color: String,
+    pub color: RGBColor,
     pub style: LineStyle,
     /// Stroke width (px).
     pub width: f64,
@@ -30,25 +29,19 @@ pub struct Series {
 
 impl Series {
     /// A solid series in the first palette colour.
-    pub fn new(
-        key: impl Into<String>,
-        label: impl Into<String>,
-        x: Vec<f64>,
-        y: Vec<f64>,
-    ) -> Series {
+    pub fn new(label: impl Into<String>, x: Vec<f64>, y: Vec<f64>) -> Series {
         Series {
-            key: key.into(),
             label: label.into(),
             x,
             y,
-            color: PALETTE[0].to_string(),
+            color: PALETTE[0],
             style: LineStyle::Solid,
             width: 1.2,
         }
     }
 
-    pub fn color(mut self, color: &str) -> Series {
-        self.color = color.to_string();
+    pub fn color(mut self, color: RGBColor) -> Series {
+        self.color = color;
         self
     }
 
