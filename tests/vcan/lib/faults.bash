@@ -18,12 +18,14 @@
 # wire NAME ARG..         tests/vcan/lib/wire_time.py on $tmp/NAME.log with --fault NAME (or
 #                         $WIRE_FAULT): prints the MEASURED line, a check passes on its status.
 
+# shellcheck disable=SC2034,SC2154 # set for the scripts that source this file; tmp: common.bash
 FAULT_HB_MS=2000
 WIRE_TIME=$(dirname "${BASH_SOURCE[0]}")/wire_time.py
 # The gateway's reaction on the wire: an RPDO of a drive (0x201..0x204) whose controlword is
 # quick stop (0x0002, little endian first).
 QUICK_STOP_RPDO='^20[1-4]#0200'
 
+# shellcheck disable=SC2120 # the extra sed scripts are optional
 fault_config() {
     local s=(-e "s/^heartbeat_consumer_timeout_ms = .*/heartbeat_consumer_timeout_ms = $FAULT_HB_MS/"
         -e 's/^vision_calibration_s = .*/vision_calibration_s = 0.0/')
@@ -69,6 +71,7 @@ fault_wait_gateway() {
         fi
     done
     wait "$gw_pid"
+    # shellcheck disable=SC2034 # read by the scripts
     gw_status=$?
     gw_pid=''
 }
