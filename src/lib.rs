@@ -19,6 +19,7 @@
 //! | 4 | [`report`] | the SVG figures (Figs. 4-12) of a run from its log | layers 0-3 |
 //! | 4 | [`bench`] | `hilgate bench logging`: the RT cycle's timing with and without logging | layers 0-3 |
 //! | 5 | [`replay`] | `hilgate replay`: a log's inputs through a fresh gateway, bit for bit; `--report`; playback | layers 0-4 |
+//! | 5 | [`soak`] | `hilgate soak`: random faults in short lockstep runs, each checked (drives safe, the MCAP accounts for it); resident memory sampled | layers 0-4 |
 //! | 6 | [`cli`] | argument parsing, dispatch, the exit-status policy | every module |
 
 pub mod bench;
@@ -32,5 +33,6 @@ pub mod harness;
 pub mod replay;
 pub mod report;
 pub mod run;
+pub mod soak;
 pub mod supervisor;
 pub mod trajectory;

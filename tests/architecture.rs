@@ -53,6 +53,7 @@ const MODULE_LAYERS: &[(&str, u8)] = &[
     ("report", 4),
     ("bench", 4),
     ("replay", 5),
+    ("soak", 5),
     ("cli", 6),
 ];
 

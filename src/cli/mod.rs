@@ -34,6 +34,7 @@ mod mcap_cmd;
 mod plot_cmd;
 mod replay_cmd;
 mod run_cmd;
+mod soak_cmd;
 
 use std::process::ExitCode;
 
@@ -100,6 +101,9 @@ enum Command {
     /// latency` (the real-time thread's wake-up latency, no bus).
     #[command(subcommand)]
     Bench(bench_cmd::BenchCmd),
+    /// Random faults (hil-sim's and the fault-injection bus's) in short lockstep runs for a
+    /// wall-time budget, each checked: drives safe, the MCAP accounts for it (docs/soak.md).
+    Soak(soak_cmd::SoakArgs),
 }
 
 /// Parse the arguments, run the command, map the outcome to an exit status.
@@ -130,6 +134,7 @@ pub fn main() -> ExitCode {
         Command::Replay(args) => replay_cmd::run(args),
         Command::Plot(args) => plot_cmd::run(args),
         Command::Bench(cmd) => bench_cmd::run(cmd),
+        Command::Soak(args) => soak_cmd::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
