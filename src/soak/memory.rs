@@ -45,6 +45,7 @@ pub struct MemoryReport {
     pub first_rss_kib: u64,
     pub last_rss_kib: u64,
     pub max_rss_kib: u64,
+    pub min_rss_kib: u64,
     /// `VmHWM` at the last sample: the peak resident set of the whole soak.
     pub hwm_kib: u64,
     /// Least-squares slope of the resident set over the run count (KiB per 100 runs);
@@ -52,6 +53,25 @@ pub struct MemoryReport {
     pub slope_kib_per_100_runs: Option<f64>,
     /// The same over wall time (KiB per hour).
     pub slope_kib_per_hour: Option<f64>,
+    /// The drift of the floor: the smallest `VmRSS` of the last third of the samples less
+    /// that of the first third, per 100 runs between their mean run counts (`None`: fewer
+    /// than 6 samples). The allocator hands freed buffers back to the system at some runs
+    /// and not at others, so the resident set jumps by megabytes from one sample to the
+    /// next; a leak raises the floor, the jumps do not.
+    pub floor_drift_kib_per_100_runs: Option<f64>,
+}
+
+/// See [`MemoryReport::floor_drift_kib_per_100_runs`].
+fn floor_drift(samples: &[Sample]) -> Option<f64> {
+    let third = samples.len() / 3;
+    if third < 2 {
+        return None;
+    }
+    let (first, last) = (&samples[..third], &samples[samples.len() - third..]);
+    let floor = |s: &[Sample]| s.iter().map(|x| x.rss_kib).min().unwrap_or(0) as f64;
+    let mean_runs = |s: &[Sample]| s.iter().map(|x| x.runs as f64).sum::<f64>() / s.len() as f64;
+    let span = mean_runs(last) - mean_runs(first);
+    (span > 0.0).then(|| (floor(last) - floor(first)) / span * 100.0)
 }
 
 /// The least-squares slope of `y` over `x` (`None`: fewer than 2 points, or every `x` equal).
@@ -82,9 +102,11 @@ pub fn report(samples: &[Sample]) -> Option<MemoryReport> {
         first_rss_kib: first.rss_kib,
         last_rss_kib: last.rss_kib,
         max_rss_kib: samples.iter().map(|s| s.rss_kib).max().unwrap_or(0),
+        min_rss_kib: samples.iter().map(|s| s.rss_kib).min().unwrap_or(0),
         hwm_kib: last.hwm_kib,
         slope_kib_per_100_runs: slope(&by_runs).map(|s| s * 100.0),
         slope_kib_per_hour: slope(&by_hours),
+        floor_drift_kib_per_100_runs: floor_drift(samples),
     })
 }
 
@@ -125,5 +147,29 @@ mod tests {
         assert!((r.slope_kib_per_100_runs.unwrap() - 150.0).abs() < 1e-9);
         // 1.5 KiB per run, a run every 36 s: 100 runs an hour.
         assert!((r.slope_kib_per_hour.unwrap() - 150.0).abs() < 1e-9);
+        assert_eq!(r.floor_drift_kib_per_100_runs, None);
+    }
+
+    #[test]
+    fn the_floor_drift_ignores_the_allocators_jumps_and_sees_a_leak() {
+        let sample = |runs: u64, rss| Sample {
+            runs,
+            wall_s: runs as f64,
+            rss_kib: rss,
+            hwm_kib: 40000,
+        };
+        // Flat with jumps of 12 MB at some runs: a large slope, no drift.
+        let jumpy: Vec<_> = (1..=30)
+            .map(|n| sample(n, if n % 7 < 3 { 32000 } else { 20000 }))
+            .collect();
+        let r = report(&jumpy).unwrap();
+        assert_eq!(r.floor_drift_kib_per_100_runs, Some(0.0));
+        assert_eq!((r.min_rss_kib, r.max_rss_kib), (20000, 32000));
+        // 10 KiB a run under the same jumps: 1000 KiB per 100 runs.
+        let leak: Vec<_> = (1..=30)
+            .map(|n| sample(n, if n % 7 < 3 { 32000 } else { 20000 } + 10 * n))
+            .collect();
+        let d = report(&leak).unwrap().floor_drift_kib_per_100_runs.unwrap();
+        assert!((900.0..=1100.0).contains(&d), "{d}");
     }
 }

@@ -351,13 +351,16 @@ pub fn render(r: &SoakReport) -> String {
             let slope =
                 |v: Option<f64>| v.map(|x| format!("{x:+.1}")).unwrap_or_else(|| "-".into());
             out += &format!(
-                "memory (VmRSS, KiB): first {}, last {}, max {}; VmHWM {}; slope {} KiB per 100 runs, {} KiB per hour\n",
+                "memory (VmRSS, KiB): first {}, last {}, min {}, max {}; VmHWM {}; slope {} KiB \
+                 per 100 runs, {} KiB per hour; floor drift {} KiB per 100 runs\n",
                 m.first_rss_kib,
                 m.last_rss_kib,
+                m.min_rss_kib,
                 m.max_rss_kib,
                 m.hwm_kib,
                 slope(m.slope_kib_per_100_runs),
-                slope(m.slope_kib_per_hour)
+                slope(m.slope_kib_per_hour),
+                slope(m.floor_drift_kib_per_100_runs)
             );
         }
         None => out += "memory: not sampled (no /proc/self/status)\n",
