@@ -116,11 +116,11 @@ pub enum Injection {
     LinkDown { duration: Duration },
     /// An error-passive error frame, error-active again `recover_after` later.
     ErrorPassive { recover_after: Duration },
-    /// Each TPDO of the drives (0x180..0x4FF) lost on the way in with this probability, to
-    /// the end of the run.
+    /// Each TPDO (TPDO1..4: 0x180, 0x280, 0x380, 0x480 + node) lost on the way in with this
+    /// probability, to the end of the run.
     TpdoLoss { probability: f64 },
-    /// Each RPDO send (0x200..0x57F) refused with `ENOBUFS` with this probability, to the
-    /// end of the run.
+    /// Each RPDO send (RPDO1..4: 0x200, 0x300, 0x400, 0x500 + node) refused with `ENOBUFS`
+    /// with this probability, to the end of the run.
     TxQueueFull { probability: f64 },
 }
 
