@@ -174,6 +174,7 @@ fn counted(
             .bus
             .is_none_or(|b| b.tx_not_sent == 0)
             .then(|| "no frame not sent".to_string()),
+        K::FrameLoss => (s.missed_tpdos == 0).then(|| "missed_tpdos is 0".to_string()),
         K::TpdoLoss => {
             let logged = records
                 .iter()

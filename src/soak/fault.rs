@@ -265,11 +265,15 @@ pub fn draw(
             f.node = Some(n);
             f.fraction = Some(1.0);
             f.duration_s = Some(ms(100, 400, rng).as_secs_f64());
+            // In lockstep the next SYNC waits for the cycle's TPDOs: a silence shorter than
+            // the heartbeat consumer time can cost a single cycle, within
+            // `safety.max_missed_tpdo_cycles`. Then the run completes with the loss counted.
             (
                 Some(n),
                 Injection::Sim(f),
-                Expected::Faulted {
-                    fault_prefixes: silent_node(n),
+                Expected::Survived {
+                    event_code: 0,
+                    or_fault_prefixes: silent_node(n),
                 },
             )
         }

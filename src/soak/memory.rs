@@ -54,10 +54,11 @@ pub struct MemoryReport {
     /// The same over wall time (KiB per hour).
     pub slope_kib_per_hour: Option<f64>,
     /// The drift of the floor: the smallest `VmRSS` of the last third of the samples less
-    /// that of the first third, per 100 runs between their mean run counts (`None`: fewer
-    /// than 6 samples). The allocator hands freed buffers back to the system at some runs
-    /// and not at others, so the resident set jumps by megabytes from one sample to the
-    /// next; a leak raises the floor, the jumps do not.
+    /// that of the middle third, per 100 runs between their mean run counts (`None`: fewer
+    /// than 6 samples). The first third is the warm-up (the allocator's pools grow to their
+    /// working size over the first hundreds of runs). The allocator also hands freed buffers
+    /// back to the system after some runs and not after others, so the resident set can jump
+    /// by megabytes from one sample to the next; a leak raises the floor, the jumps do not.
     pub floor_drift_kib_per_100_runs: Option<f64>,
 }
 
@@ -67,7 +68,10 @@ fn floor_drift(samples: &[Sample]) -> Option<f64> {
     if third < 2 {
         return None;
     }
-    let (first, last) = (&samples[..third], &samples[samples.len() - third..]);
+    let (first, last) = (
+        &samples[third..2 * third],
+        &samples[samples.len() - third..],
+    );
     let floor = |s: &[Sample]| s.iter().map(|x| x.rss_kib).min().unwrap_or(0) as f64;
     let mean_runs = |s: &[Sample]| s.iter().map(|x| x.runs as f64).sum::<f64>() / s.len() as f64;
     let span = mean_runs(last) - mean_runs(first);
@@ -165,11 +169,20 @@ mod tests {
         let r = report(&jumpy).unwrap();
         assert_eq!(r.floor_drift_kib_per_100_runs, Some(0.0));
         assert_eq!((r.min_rss_kib, r.max_rss_kib), (20000, 32000));
-        // 10 KiB a run under the same jumps: 1000 KiB per 100 runs.
+        // 10 KiB a run under the same jumps: about 1000 KiB per 100 runs (the floors fall on
+        // runs 11 and 24: 130 KiB over the 10 runs between the thirds' means).
         let leak: Vec<_> = (1..=30)
             .map(|n| sample(n, if n % 7 < 3 { 32000 } else { 20000 } + 10 * n))
             .collect();
         let d = report(&leak).unwrap().floor_drift_kib_per_100_runs.unwrap();
-        assert!((900.0..=1100.0).contains(&d), "{d}");
+        assert!((d - 1300.0).abs() < 1e-9, "{d}");
+        // A warm-up in the first third does not count.
+        let warm: Vec<_> = (1..=30)
+            .map(|n| sample(n, if n < 8 { 17000 + 2000 * n } else { 36000 }))
+            .collect();
+        assert_eq!(
+            report(&warm).unwrap().floor_drift_kib_per_100_runs,
+            Some(0.0)
+        );
     }
 }
