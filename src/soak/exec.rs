@@ -170,7 +170,7 @@ pub fn execute(plan: &RunPlan, fault: &DrawnFault, bus_seed: u64) -> Result<Exec
         &toml::to_string(&plan.config).unwrap_or_default(),
     )?;
     let mut gw = run::gateway(&plan)?;
-    let (producer, writer) = match run::logger(&plan)? {
+    let (producer, writer) = match run::logger(&plan, None)? {
         Some((p, w)) => (Some(p), Some(w)),
         None => (None, None),
     };
