@@ -55,6 +55,7 @@ const MODULE_LAYERS: &[(&str, u8)] = &[
     ("bench", 4),
     ("live", 4),
     ("replay", 5),
+    ("soak", 5),
     ("cli", 6),
 ];
 
