@@ -109,14 +109,16 @@ fn a_paced_runs_diagnostics_land_in_its_log_once() {
     // run.mcap /events (and so /log); the gateway's own events are in the log once.
     let (o, folder) = run("paced", &[], &["--realtime", "--rt-cpu", "1000"]);
     let err = stderr(&o);
-    assert!(o.status.success(), "{err}");
+    // A paced run on a loaded test machine may fault (missed TPDOs): what is checked here is
+    // where its diagnostics go, so completed (0) and faulted (1) both do.
+    assert!(matches!(o.status.code(), Some(0 | 1)), "{err}");
     assert!(
         err.contains("hilgate: warning: pinning to CPU 1000 refused"),
         "{err}"
     );
     assert!(err.contains("errno=EINVAL"), "{err}");
     let mut refused = 0;
-    let mut completed = 0;
+    let mut ended = 0;
     for m in RecordReader::open(folder.join("run.mcap"))
         .expect("run.mcap")
         .only(&[RecordKind::Event])
@@ -131,10 +133,13 @@ fn a_paced_runs_diagnostics_land_in_its_log_once() {
             assert!(text.contains("errno=EINVAL"), "{text}");
             assert!(text.contains("thread=hilgate-rt"), "{text}");
         }
-        if text == "run completed" {
-            completed += 1;
+        if e.code == 20 {
+            ended += 1;
         }
     }
     assert_eq!(refused, 1, "the refusal is in the log once");
-    assert_eq!(completed, 1, "the gateway's events are not logged twice");
+    assert_eq!(
+        ended, 1,
+        "the gateway's events (its end) are not logged twice"
+    );
 }
