@@ -325,16 +325,34 @@ fn a_stop_request_ramps_down_and_disables_every_drive() {
     drives_safe(&sim);
 }
 
+/// A rebooting drive is silent for its boot delay (200 ms), then sends its boot-up message.
+/// The gateway stops on whichever it sees first: with the default tolerance of 3 missed
+/// cycles the silence, as a paced run does (a lost TPDO costs one cycle in-process); with a
+/// tolerance longer than the boot delay the boot-up.
 #[test]
 fn a_drive_that_reboots_during_the_run_stops_it() {
-    let config = with_fault(hilgate_config::FaultKind::DriveReboot, 0.2, 4);
-    let (gw, sim, _log) = run(
-        &config,
-        Hold {
-            cycles: 2000,
-            ..Hold::default()
-        },
+    let run_with = |max_missed: u32| {
+        let mut config = with_fault(hilgate_config::FaultKind::DriveReboot, 0.2, 4);
+        config.safety.max_missed_tpdo_cycles = max_missed;
+        run(
+            &config,
+            Hold {
+                cycles: 2000,
+                ..Hold::default()
+            },
+        )
+    };
+    let (gw, sim, _log) = run_with(3);
+    assert!(
+        matches!(
+            gw.outcome(),
+            Some(Outcome::Faulted(GatewayFault::MissedTpdo { node: 4, .. }))
+        ),
+        "{:?}",
+        gw.outcome()
     );
+    drives_safe(&sim);
+    let (gw, sim, _log) = run_with(150);
     assert_eq!(
         gw.outcome(),
         Some(&Outcome::Faulted(GatewayFault::NodeRebooted { node: 4 })),

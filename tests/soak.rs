@@ -31,12 +31,6 @@ fn report(out: &Output) -> Value {
     })
 }
 
-/// Every kind but `tpdo_loss`, which fails a fifth of its runs in lockstep (docs/soak.md,
-/// "Findings"): how many runs fit into the budget depends on the machine, and this test must
-/// not depend on whether one of those comes.
-const CI_FAULTS: &str = "drive_fault,heartbeat_stop,drive_reboot,frame_loss,late_tpdo,\
-                         vision_occluded,sim_bus_off,bus_off,link_down,error_passive,tx_queue_full";
-
 /// CI's soak: 22 s of wall time (the last run ends a few seconds later), in a debug build.
 #[test]
 fn a_short_soak_passes_and_accounts_for_every_fault() {
@@ -46,8 +40,6 @@ fn a_short_soak_passes_and_accounts_for_every_fault() {
         "22",
         "--seed",
         "13",
-        "--faults",
-        CI_FAULTS,
         "--json",
         "--out",
         dir.to_str().unwrap(),

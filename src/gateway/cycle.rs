@@ -220,7 +220,13 @@ impl<L: CycleLaw> Gateway<L> {
 
     /// The cycle's work: sequencers, law, limits, RPDOs, the record.
     pub(super) fn compute(&mut self, now: Instant) {
-        let Some(open) = self.open.take() else { return };
+        let Some(open) = self.open else { return };
+        // The plant stood still for the wait past the period (see `plant_time`), counted
+        // before the sequencers look at the time.
+        if self.settings.pacing == Pacing::Lockstep {
+            self.stalled = self.stalled + (now - (open.at + self.settings.cycle));
+        }
+        self.open = None;
         let missed = self.count_missed();
         let input = self.law_input();
         self.check_missed(now);
@@ -290,8 +296,11 @@ impl<L: CycleLaw> Gateway<L> {
     fn update_sequencers(&mut self, now: Instant) {
         let mut fault = None;
         let mut enabled = Vec::new();
+        let plant_now = self.plant_time(now);
         for d in &mut self.drives {
-            let action = d.seq.update(now, Statusword(d.statusword), mode_of(d.mode));
+            let action = d
+                .seq
+                .update(plant_now, Statusword(d.statusword), mode_of(d.mode));
             d.controlword = action.controlword.0;
             while let Some(ev) = d.seq.poll_event() {
                 use canopen::cia402::SequencerEvent as E;

@@ -355,7 +355,12 @@ pub struct Settings {
     pub max_motion_cycles: Option<u64>,
     /// The master's own node ID (its heartbeat).
     pub master_node: NodeId,
-    /// Lockstep: how long to wait for a TPDO before giving up.
+    /// Lockstep: how long a cycle waits for its TPDOs before it computes with what came.
+    /// Over a bus (another process answers, maybe in a slow guest) 2 s; in-process, where the
+    /// simulator answers a SYNC at its instant of virtual time, one cycle
+    /// ([`Settings::in_process`]): a TPDO not there by then is lost, and waiting longer would
+    /// only move the clock on while the plant stands still. Fault-free runs never reach it, so
+    /// it changes none of their frames.
     pub lockstep_tpdo_timeout: Duration,
     /// An EMCY of a node the configuration does not name: warn or stop.
     pub foreign_emcy: ForeignEmcy,
@@ -388,6 +393,17 @@ impl Settings {
             lockstep_tpdo_timeout: Duration::from_secs(2),
             foreign_emcy: c.safety.foreign_emcy,
         }
+    }
+
+    /// The settings for a lockstep run against the in-process simulator on a virtual clock:
+    /// a cycle waits at most one period for its TPDOs (see
+    /// [`lockstep_tpdo_timeout`](Self::lockstep_tpdo_timeout)).
+    #[must_use]
+    pub fn in_process(mut self) -> Settings {
+        if self.pacing == Pacing::Lockstep {
+            self.lockstep_tpdo_timeout = self.cycle;
+        }
+        self
     }
 }
 

@@ -70,7 +70,7 @@ use canopen::cia402::ShutdownKind;
 use canopen::emcy::EmcyConsumer;
 use canopen::heartbeat::{HeartbeatConsumer, HeartbeatProducer};
 use canopen::nmt::NmtMaster;
-use canopen::{Frame, Instant};
+use canopen::{Duration, Frame, Instant};
 
 use cycle::{DriveIo, OpenCycle, VisionIo};
 use startup::NodeSlot;
@@ -87,6 +87,11 @@ pub struct Gateway<L: CycleLaw> {
     mm_to_rad: f64,
     phase: Phase,
     phase_since: Instant,
+    /// Lockstep: how long the plant has stood still in the run, the cycles' waits for their
+    /// TPDOs past their period (see [`plant_time`](Self::plant_time)).
+    stalled: Duration,
+    /// [`plant_time`](Self::plant_time) when the phase began.
+    phase_since_plant: Instant,
     nodes: Vec<NodeSlot>,
     /// Every standard COB-ID the gateway takes in (sorted): its nodes' EMCY, SDO responses
     /// and heartbeats, and their TPDOs. Any other frame is foreign (see `safety.rs`).
@@ -310,18 +315,53 @@ impl<L: CycleLaw> Gateway<L> {
         if self.phase != phase {
             self.phase = phase;
             self.phase_since = now;
+            self.phase_since_plant = self.plant_time(now);
             self.emit(GatewayEvent::PhaseChanged { at: now, phase });
         }
     }
 
-    fn phase_deadline(&self) -> Option<Instant> {
+    /// The clock of the drives' sequencers and of the enable and safe-stop deadlines. In
+    /// lockstep the plant moves only with SYNC, so a cycle that waits for its TPDOs past its
+    /// period (a TPDO lost on a bus, [`Settings::lockstep_tpdo_timeout`]) stops this clock for
+    /// as long, the open cycle's wait so far included: a wait of 2 s for a lost TPDO does not
+    /// eat a 1 s safe-state timeout before the disable commands go out. Paced, and in every
+    /// lockstep cycle whose TPDOs come in time, it is `now`.
+    pub(super) fn plant_time(&self, now: Instant) -> Instant {
+        let mut stalled = self.stalled;
+        if self.settings.pacing == Pacing::Lockstep
+            && let Some(open) = self.open
+        {
+            stalled = stalled + (now - (open.at + self.settings.cycle));
+        }
+        Instant::from_micros(now.as_micros().saturating_sub(stalled.as_micros()))
+    }
+
+    /// How long the phase may last, on [`plant_time`](Self::plant_time).
+    fn phase_timeout(&self) -> Option<Duration> {
         let s = &self.settings;
         match self.phase {
-            Phase::Boot | Phase::Start => Some(self.phase_since + s.boot_timeout),
-            Phase::Enable => Some(self.phase_since + s.enable_timeout + s.enable_timeout),
-            Phase::SafeStop => Some(self.phase_since + s.safe_state_timeout),
+            Phase::Boot | Phase::Start => Some(s.boot_timeout),
+            Phase::Enable => Some(s.enable_timeout + s.enable_timeout),
+            Phase::SafeStop => Some(s.safe_state_timeout),
             _ => None,
         }
+    }
+
+    /// Whether the phase has timed out at `now`.
+    pub(super) fn phase_timed_out(&self, now: Instant) -> bool {
+        self.phase_timeout()
+            .is_some_and(|t| self.plant_time(now) >= self.phase_since_plant + t)
+    }
+
+    /// When the phase times out, for the timer: `None` while a lockstep cycle is open (its
+    /// wait stops the plant's clock; the deadline is looked at again when it computes).
+    fn phase_deadline(&self) -> Option<Instant> {
+        if self.settings.pacing == Pacing::Lockstep && self.open.is_some() {
+            return None;
+        }
+        let t = self.phase_timeout()?;
+        // No cycle open: plant time is `now - stalled`.
+        Some(self.phase_since_plant + t + self.stalled)
     }
 
     /// Drains the services' events and moves the phases on.

@@ -101,8 +101,9 @@ impl<L: CycleLaw> Gateway<L> {
 
     /// Every drive shut down by `kind`; the run ends once all are safe (or at the timeout).
     pub(super) fn safe_stop(&mut self, now: Instant, kind: ShutdownKind, outcome: Outcome) {
+        let plant_now = self.plant_time(now);
         for d in &mut self.drives {
-            d.seq.shutdown(now, kind);
+            d.seq.shutdown(plant_now, kind);
         }
         self.outcome = Some(outcome);
         self.set_phase(now, Phase::SafeStop);
@@ -201,10 +202,10 @@ impl<L: CycleLaw> Gateway<L> {
     /// The deadlines of the enable (every drive enabled) and of the safe stop (every drive
     /// safe).
     pub(super) fn check_deadlines(&mut self, now: Instant) {
-        let enable_by =
-            self.phase_since + self.settings.enable_timeout + self.settings.enable_timeout;
+        if !self.phase_timed_out(now) {
+            return;
+        }
         if self.phase == Phase::Enable
-            && now >= enable_by
             && let Some(d) = self
                 .drives
                 .iter()
@@ -219,7 +220,6 @@ impl<L: CycleLaw> Gateway<L> {
             self.fault(now, f);
         }
         if self.phase == Phase::SafeStop
-            && now >= self.phase_since + self.settings.safe_state_timeout
             && let Some(d) = self
                 .drives
                 .iter()

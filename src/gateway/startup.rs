@@ -97,6 +97,8 @@ impl<L: CycleLaw> Gateway<L> {
             law,
             phase: Phase::Boot,
             phase_since: Instant::ZERO,
+            stalled: Duration::ZERO,
+            phase_since_plant: Instant::ZERO,
             nodes,
             cob_ids,
             drives,
@@ -128,6 +130,7 @@ impl<L: CycleLaw> Gateway<L> {
         }
         self.started = true;
         self.phase_since = now;
+        self.phase_since_plant = now;
         self.hb_tx.boot(now);
         self.hb_tx.set_state(NmtState::Operational);
         if self.settings.reset_at_start {
@@ -185,8 +188,9 @@ impl<L: CycleLaw> Gateway<L> {
             .all(|n| self.nmt.state(n.id) == Some(NmtState::Operational));
         if all_op {
             self.set_phase(now, Phase::Enable);
+            let plant_now = self.plant_time(now);
             for d in &mut self.drives {
-                d.seq.enable(now, mode_of(d.mode));
+                d.seq.enable(plant_now, mode_of(d.mode));
             }
             self.next_sync = Some(now);
         } else if now >= self.phase_since + self.settings.boot_timeout {

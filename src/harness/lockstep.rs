@@ -12,9 +12,13 @@
 //! told which bus a frame came on ([`SimNetwork::handle_frame_on`]), the observer which bus a
 //! frame was on ([`Observer::frame_on`]).
 
-use canbus::{Bus, BusError, BusSet, Filter, MemoryBus, RouteError, Routes, VirtualClock};
+use canbus::{
+    Bus, BusError, BusSet, FaultBus, Filter, Members, MemoryBus, MemoryEndpoint, RouteError,
+    Routes, VirtualClock,
+};
 use canopen::{Duration, Frame, Instant};
 
+use super::bus_watch::BusWatch;
 use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Phase};
 
 /// A simulated network the harness can step: the device side of the bus.
@@ -134,7 +138,6 @@ pub fn run_on_buses<L: CycleLaw, S: SimNetwork>(
     stop: Option<&std::sync::atomic::AtomicBool>,
     routes: &Routes,
 ) -> Result<Instant, LockstepError> {
-    let mut stop_sent = false;
     let clock = VirtualClock::new(Instant::ZERO);
     let hub = MemoryBus::lockstep(clock.clone());
     let segments = u32::MAX >> (32 - routes.bus_count());
@@ -143,6 +146,66 @@ pub fn run_on_buses<L: CycleLaw, S: SimNetwork>(
     let side = || hub.endpoint_on_segments(segments, vec![Filter::ALL], false);
     let mut gw_bus = BusSet::new(side(), routes.clone(), no_limit)?;
     let mut sim_bus = BusSet::new(side(), routes.clone(), no_limit)?;
+    let wiring = Wiring {
+        gateway_bus: &mut gw_bus,
+        sim_bus: &mut sim_bus,
+        clock: &clock,
+    };
+    step(gateway, sim, wiring, limit, observer, stop, |_, _, _| {})
+}
+
+/// The gateway's end of the bus in a lockstep run. A bus with timers of its own (a
+/// [`FaultBus`]'s fault windows) says when they next fire, and the clock steps there too.
+pub trait LockstepBus: Bus {
+    fn next_wakeup(&self) -> Option<Instant> {
+        None
+    }
+}
+
+impl<M: Members> LockstepBus for BusSet<M> {}
+impl LockstepBus for MemoryEndpoint {}
+impl<B: Bus> LockstepBus for FaultBus<B> {
+    fn next_wakeup(&self) -> Option<Instant> {
+        FaultBus::next_wakeup(self)
+    }
+}
+
+/// The two ends of the in-memory bus of a lockstep run and the virtual clock they are on.
+#[derive(Debug)]
+pub struct Wiring<'a, G, S> {
+    pub gateway_bus: &'a mut G,
+    pub sim_bus: &'a mut S,
+    pub clock: &'a VirtualClock,
+}
+
+/// The loop of every lockstep run: frames are moved until both sides are quiet at an
+/// instant, then the clock jumps to the earliest deadline of the gateway, the simulator or
+/// the gateway's bus. A frame the bus refuses is traced as not sent and its bus events (a lost
+/// link) go to the gateway at once, as the real-time shell does; so do the events a receive
+/// brings. `on_sent` sees every frame the bus took from the gateway, with the bus (a soak
+/// arms its faults on the SYNC they start after). Returns the instant the gateway was done.
+pub fn step<L, N, G, S>(
+    gateway: &mut Gateway<L>,
+    sim: &mut N,
+    wiring: Wiring<'_, G, S>,
+    limit: Instant,
+    observer: &mut impl Observer,
+    stop: Option<&std::sync::atomic::AtomicBool>,
+    mut on_sent: impl FnMut(Instant, &Frame, &mut G),
+) -> Result<Instant, LockstepError>
+where
+    L: CycleLaw,
+    N: SimNetwork,
+    G: LockstepBus,
+    S: Bus,
+{
+    let Wiring {
+        gateway_bus: gw_bus,
+        sim_bus,
+        clock,
+    } = wiring;
+    let mut watch = BusWatch::default();
+    let mut stop_sent = false;
     let mut now = clock.now();
     observer.call(now, Call::Timeout);
     gateway.handle_timeout(now);
@@ -150,10 +213,27 @@ pub fn run_on_buses<L: CycleLaw, S: SimNetwork>(
         // Move frames until both sides are quiet at this instant.
         loop {
             let mut moved = false;
+            let mut refused = None;
             while let Some(f) = gateway.poll_transmit() {
-                observer.frame_on(now, Direction::Tx, gw_bus.tx_bus(&f), &f);
-                gw_bus.send(&f)?;
                 moved = true;
+                let bus = gw_bus.tx_bus(&f);
+                match gw_bus.send(&f) {
+                    Ok(()) => {
+                        observer.frame_on(now, Direction::Tx, bus, &f);
+                        on_sent(now, &f, gw_bus);
+                    }
+                    Err(e) => {
+                        observer.not_sent(now, &f, e.errno());
+                        refused = Some(refused.unwrap_or(false) | e.is_link_error());
+                    }
+                }
+            }
+            match refused {
+                Some(true) => watch.link_lost(gateway, gw_bus, observer),
+                Some(false) => {
+                    watch.drain(gateway, gw_bus, observer);
+                }
+                None => {}
             }
             while let Some(r) = sim_bus.try_recv()? {
                 match sim_bus.rx_bus() {
@@ -166,11 +246,21 @@ pub fn run_on_buses<L: CycleLaw, S: SimNetwork>(
                 sim_bus.send(&f)?;
                 moved = true;
             }
-            while let Some(r) = gw_bus.try_recv()? {
-                observer.frame_on(r.at, Direction::Rx, gw_bus.rx_bus(), &r.frame);
-                gateway.handle_frame(r.at, &r.frame);
-                moved = true;
+            loop {
+                match gw_bus.try_recv() {
+                    Ok(Some(r)) => {
+                        observer.frame_on(r.at, Direction::Rx, gw_bus.rx_bus(), &r.frame);
+                        gateway.handle_frame(r.at, &r.frame);
+                        moved = true;
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        watch.on_recv_error(e, gateway, gw_bus, observer)?;
+                        break;
+                    }
+                }
             }
+            moved |= watch.drain(gateway, gw_bus, observer);
             while let Some(ev) = gateway.poll_event() {
                 observer.event(&ev, sim.true_pose());
             }
@@ -188,6 +278,7 @@ pub fn run_on_buses<L: CycleLaw, S: SimNetwork>(
             continue;
         }
         let next = canopen::time::earliest(gateway.poll_timeout(), sim.poll_timeout());
+        let next = canopen::time::earliest(next, gw_bus.next_wakeup().filter(|t| *t > now));
         let Some(next) = next else {
             return Err(LockstepError::Stalled {
                 at: now,

@@ -8,6 +8,7 @@
 //! - [`rt`]: that thread's set-up (priority, CPU, mlockall, prefaults) and what was granted,
 //!   and the absolute-deadline sleep.
 
+mod bus_watch;
 pub mod lockstep;
 pub mod realtime;
 pub mod rt;

@@ -63,6 +63,7 @@ use canbus::{Bus, BusError, BusEvent, BusEventKind, IfaceName, MonotonicClock, R
 use canopen::{CanId, Frame, Instant};
 use runlog::{BusCall, BusCallEvent, IfaceLabel};
 
+use super::bus_watch::BusWatch;
 use super::lockstep::{Call, Direction, Ignore, Observer};
 use super::rt::AbsoluteSleep;
 use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Pacing, Phase};
@@ -80,10 +81,6 @@ pub struct RtCounters {
     pub send_errors: AtomicU64,
     /// Frames the gateway sent that the bus refused (traced as not sent).
     pub tx_not_sent: AtomicU64,
-    /// Link errors from a receive (the loop went on).
-    pub recv_link_errors: AtomicU64,
-    /// Bus-state events handed to the gateway.
-    pub bus_events: AtomicU64,
 }
 
 /// What the loop measured of one cycle (the shell's figures; the gateway's own record of the
@@ -215,84 +212,6 @@ pub fn bus_event_of(at: Instant, call: &BusCall) -> (IfaceName, BusEvent) {
         }
     };
     (iface, ev)
-}
-
-/// What the loop knows of the bus between passes.
-#[derive(Debug, Default)]
-struct BusWatch {
-    /// The gateway was told the link is down (and not up again).
-    link_down: bool,
-}
-
-/// Hands every queued bus event to the gateway, each traced first; whether there was one.
-fn drain_bus_events<L: CycleLaw, B: Bus>(
-    gateway: &mut Gateway<L>,
-    bus: &mut B,
-    counters: &RtCounters,
-    trace: &mut impl Observer,
-    watch: &mut BusWatch,
-) -> bool {
-    let iface = bus.iface();
-    let mut any = false;
-    while let Some(ev) = bus.poll_event() {
-        any = true;
-        match ev.kind {
-            BusEventKind::LinkDown => watch.link_down = true,
-            BusEventKind::LinkUp => watch.link_down = false,
-            _ => {}
-        }
-        hand_over(gateway, bus.now(), iface, &ev, counters, trace);
-    }
-    any
-}
-
-fn hand_over<L: CycleLaw>(
-    gateway: &mut Gateway<L>,
-    now: Instant,
-    iface: IfaceName,
-    ev: &BusEvent,
-    counters: &RtCounters,
-    trace: &mut impl Observer,
-) {
-    counters.bus_events.fetch_add(1, Ordering::Relaxed);
-    trace.call(now, Call::Bus(bus_call(iface, ev)));
-    gateway.handle_bus_event(now, iface, ev);
-}
-
-/// A link error: the queued events, and a `LinkDown` if the gateway was not told yet.
-fn link_lost<L: CycleLaw, B: Bus>(
-    gateway: &mut Gateway<L>,
-    bus: &mut B,
-    counters: &RtCounters,
-    trace: &mut impl Observer,
-    watch: &mut BusWatch,
-) {
-    drain_bus_events(gateway, bus, counters, trace, watch);
-    if !watch.link_down {
-        watch.link_down = true;
-        let now = bus.now();
-        let ev = BusEvent::new(now, BusEventKind::LinkDown);
-        hand_over(gateway, now, bus.iface(), &ev, counters, trace);
-    }
-}
-
-/// A bus error from a receive: a link error is the gateway's to react to (`Ok`), any other
-/// ends the loop.
-fn on_recv_error<L: CycleLaw, B: Bus>(
-    e: BusError,
-    gateway: &mut Gateway<L>,
-    bus: &mut B,
-    counters: &RtCounters,
-    trace: &mut impl Observer,
-    watch: &mut BusWatch,
-) -> Result<(), BusError> {
-    if e.is_link_error() {
-        counters.recv_link_errors.fetch_add(1, Ordering::Relaxed);
-        link_lost(gateway, bus, counters, trace, watch);
-        Ok(())
-    } else {
-        Err(e)
-    }
 }
 
 /// Runs `gateway` on `bus` on the calling thread until the gateway is done. `clock` is the
@@ -430,7 +349,7 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
                     let at = std::time::Instant::now();
                     wake = Some(measured(counters, d, at, at - clock.to_std(d)));
                 }
-                while let Some(r) = take_frame(gateway, bus, counters, trace, &mut watch)? {
+                while let Some(r) = take_frame(gateway, bus, trace, &mut watch)? {
                     let on = bus.rx_bus();
                     if r.at > d {
                         pending = Some((r, on));
@@ -461,9 +380,9 @@ pub fn run_traced<L: CycleLaw, B: Bus>(
                         gateway.handle_frame(r.at, &r.frame);
                     }
                     Ok(None) => {
-                        drain_bus_events(gateway, bus, counters, trace, &mut watch);
+                        watch.drain(gateway, bus, trace);
                     }
-                    Err(e) => on_recv_error(e, gateway, bus, counters, trace, &mut watch)?,
+                    Err(e) => watch.on_recv_error(e, gateway, bus, trace)?,
                 }
             }
         }
@@ -501,7 +420,6 @@ fn measured(
 fn take_frame<L: CycleLaw, B: Bus>(
     gateway: &mut Gateway<L>,
     bus: &mut B,
-    counters: &RtCounters,
     trace: &mut impl Observer,
     watch: &mut BusWatch,
 ) -> Result<Option<Received>, BusError> {
@@ -510,12 +428,12 @@ fn take_frame<L: CycleLaw, B: Bus>(
             Ok(Some(r)) => return Ok(Some(r)),
             Ok(None) => {}
             Err(e) => {
-                on_recv_error(e, gateway, bus, counters, trace, watch)?;
+                watch.on_recv_error(e, gateway, bus, trace)?;
                 return Ok(None);
             }
         }
         // `Ok(None)` may only mean an event was queued: hand it over and look once more.
-        if !drain_bus_events(gateway, bus, counters, trace, watch) {
+        if !watch.drain(gateway, bus, trace) {
             return Ok(None);
         }
     }
@@ -558,9 +476,9 @@ fn transmit<L: CycleLaw, B: Bus>(
         }
         match refused {
             None => return sent,
-            Some(true) => link_lost(gateway, bus, counters, trace, watch),
+            Some(true) => watch.link_lost(gateway, bus, trace),
             Some(false) => {
-                if !drain_bus_events(gateway, bus, counters, trace, watch) {
+                if !watch.drain(gateway, bus, trace) {
                     return sent;
                 }
             }

@@ -207,6 +207,9 @@ pub fn gateway(plan: &RunPlan) -> Result<Gateway<ControlLaw>, RunError> {
         calibration,
     );
     let mut settings = Settings::from_config(config, plan.pacing);
+    if plan.target == Target::InProcess {
+        settings = settings.in_process();
+    }
     // The duration counts trajectory time, after the calibration hold.
     let lead_s = law.lead_s();
     settings.max_motion_cycles = plan
@@ -553,30 +556,51 @@ fn execute_inner(
     let timing_summary = realtime_report
         .as_ref()
         .map(|(_, counters)| sink.timing.summary(counters, gw.stats().skipped_syncs));
-    let mut log_stats = None;
     drop(scope);
+    // What is known only now: what the real-time set-up was granted, the cycle timing.
+    let mut end = std::collections::BTreeMap::new();
+    if let Some((report, _)) = &realtime_report {
+        end.insert(
+            "realtime_granted".to_string(),
+            serde_json::to_string(report).unwrap_or_default(),
+        );
+    }
+    if let Some(r) = &simulator_report {
+        end.insert(
+            "simulator_realtime_granted".to_string(),
+            serde_json::to_string(r).unwrap_or_default(),
+        );
+    }
+    if let Some(t) = &timing_summary {
+        end.insert(
+            "timing".to_string(),
+            serde_json::to_string(t).unwrap_or_default(),
+        );
+    }
+    let summary = conclude(plan, &gw, &mut sink, writer, end, |summary| {
+        summary.simulator_realtime = simulator_report;
+        summary.sync_skew = sync_skew;
+        summary.realtime = realtime_report.map(|(report, _)| report);
+        summary.timing = timing_summary;
+        summary.live = live_summary.map(|f| f());
+    })?;
+    Ok((summary, sink.timing))
+}
+
+/// The end of every run, once the gateway is done: the log finished with the metadata known
+/// only now (`end`, the `run_end` record), the summary made (`fill` adds what the caller
+/// measured) and written into the run folder as `summary.json` and `summary.txt`.
+pub(crate) fn conclude(
+    plan: &RunPlan,
+    gw: &Gateway<ControlLaw>,
+    sink: &mut RunSink,
+    writer: Option<runlog::RunLogger>,
+    end: std::collections::BTreeMap<String, String>,
+    fill: impl FnOnce(&mut Summary),
+) -> Result<Summary, RunError> {
+    let mut log_stats = None;
     if let (Some(p), Some(w)) = (sink.take_log(), writer) {
         drop(p);
-        // What is known only now: what the real-time set-up was granted, the cycle timing.
-        let mut end = std::collections::BTreeMap::new();
-        if let Some((report, _)) = &realtime_report {
-            end.insert(
-                "realtime_granted".to_string(),
-                serde_json::to_string(report).unwrap_or_default(),
-            );
-        }
-        if let Some(r) = &simulator_report {
-            end.insert(
-                "simulator_realtime_granted".to_string(),
-                serde_json::to_string(r).unwrap_or_default(),
-            );
-        }
-        if let Some(t) = &timing_summary {
-            end.insert(
-                "timing".to_string(),
-                serde_json::to_string(t).unwrap_or_default(),
-            );
-        }
         log_stats = Some(
             w.finish_with(end)
                 .map_err(|e| RunError::Log(format!("run.mcap: {e}")))?,
@@ -595,16 +619,12 @@ fn execute_inner(
         log_stats,
         calibration,
     );
-    summary.simulator_realtime = simulator_report;
-    summary.sync_skew = sync_skew;
-    summary.realtime = realtime_report.map(|(report, _)| report);
-    summary.timing = timing_summary;
     summary.bus = BusSummary::of(sink.tx_not_sent, &gw.stats());
-    summary.live = live_summary.map(|f| f());
+    fill(&mut summary);
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     write(&plan.folder.join("summary.json"), &json)?;
     write(&plan.folder.join("summary.txt"), &render(&summary))?;
-    Ok((summary, sink.timing))
+    Ok(summary)
 }
 
 /// The most frames the gateway hands the socket at once: a cycle's SYNC, one RPDO per drive

@@ -3,34 +3,34 @@
 //! log and summary as `hilgate run` writes them (`run::RunSink`, `run.mcap`,
 //! `summary.json`).
 //!
-//! The loop is `harness::lockstep`'s on one bus, plus what the fault bus needs: the time
-//! steps also to [`FaultBus::next_wakeup`], a refused send is logged as not sent
-//! (`/can/frames` `"sent": false`) and its bus events go to the gateway at once, a lost link
-//! on a receive is the gateway's event (as `harness::realtime` does), and every bus event is
-//! traced on `/gateway/calls` before the gateway handles it. The fault-bus faults are armed
-//! when the gateway sends the SYNC they start after. Nothing reads the wall clock: a seed
-//! gives the same run.
+//! The loop is [`lockstep::step`], every lockstep run's, over a [`FaultBus`] on the gateway's
+//! side: the time steps also to the fault bus's next window, a refused send is logged as not
+//! sent (`/can/frames` `"sent": false`) and its bus events go to the gateway at once, a lost
+//! link on a receive is the gateway's event, and every bus event is traced on
+//! `/gateway/calls` before the gateway handles it. The fault-bus faults are armed when the
+//! gateway sends the SYNC they start after. Nothing reads the wall clock: a seed gives the
+//! same run.
 //!
 //! When the gateway is done, the simulator goes on alone for the drives' heartbeat consumer
 //! time and a margin (the gateway's heartbeat has stopped, as when its process ends), so the
 //! drives it could not reach show where CiA 301 leaves them.
 
+use std::cell::Cell;
 use std::collections::BTreeMap;
 use std::path::Path;
 
 use canbus::{
-    Bus, BusError, BusEvent, BusEventKind, BusState, ErrorFrame, FaultBus, FaultConfig, FaultSpec,
-    Filter, MemoryBus, VirtualClock,
+    Bus, BusState, ErrorFrame, FaultBus, FaultConfig, FaultSpec, Filter, MemoryBus, MemoryEndpoint,
+    VirtualClock,
 };
 use canopen::cia402::State;
 use canopen::{CanId, Duration, Frame, Instant};
 use hil_sim::sim::Simulator;
 
 use super::fault::{DrawnFault, Injection};
-use crate::gateway::{Gateway, GatewayEvent, Phase};
-use crate::harness::lockstep::{Call, Direction, Observer};
-use crate::harness::realtime::bus_call;
-use crate::run::{self, BusSummary, ControlLaw, RunError, RunPlan, RunSink, Summary};
+use crate::gateway::{GatewayEvent, Phase};
+use crate::harness::lockstep::{self, Call, Direction, LockstepError, Observer, Wiring};
+use crate::run::{self, RunError, RunPlan, RunSink, Summary};
 
 /// How long the simulator runs on alone after the gateway is done, past the drives' heartbeat
 /// consumer time: their quick stop (0x6007 = 3) has begun by then.
@@ -63,23 +63,30 @@ pub struct Executed {
 pub enum ExecError {
     #[error(transparent)]
     Run(#[from] RunError),
-    #[error("in-memory bus: {0}")]
-    Bus(#[from] BusError),
-    #[error("the run stalled at {at} in phase {phase:?}: neither side has anything to do")]
-    Stalled { at: Instant, phase: Phase },
-    #[error("the run reached its simulated-time limit at {at} in phase {phase:?}")]
-    TimeLimit { at: Instant, phase: Phase },
+    #[error(transparent)]
+    Lockstep(#[from] LockstepError),
 }
 
 /// The run's sink, with the SYNC count and the gateway's first reaction.
 struct Watch<'a> {
     sink: &'a mut RunSink,
-    syncs: u64,
-    injected_at: Option<Instant>,
+    /// SYNCs sent, and when the one the fault starts after went out (counted where the frames
+    /// go onto the bus, read here).
+    syncs: &'a Cell<u64>,
+    injected_at: &'a Cell<Option<Instant>>,
     reacted_at: Option<(Instant, u64)>,
 }
 
-impl Watch<'_> {
+impl Observer for Watch<'_> {
+    fn frame_on(&mut self, at: Instant, dir: Direction, bus: Option<u8>, frame: &Frame) {
+        self.sink.frame_on(at, dir, bus, frame);
+    }
+    fn call(&mut self, at: Instant, call: Call) {
+        self.sink.call(at, call);
+    }
+    fn not_sent(&mut self, at: Instant, frame: &Frame, errno: Option<i32>) {
+        self.sink.not_sent(at, frame, errno);
+    }
     fn event(&mut self, ev: &GatewayEvent, truth: Option<[f64; 3]>) {
         let reaction = match ev {
             GatewayEvent::PhaseChanged {
@@ -93,8 +100,8 @@ impl Watch<'_> {
             } => Some(*at),
             _ => None,
         };
-        if let (Some(at), Some(_), None) = (reaction, self.injected_at, self.reacted_at) {
-            self.reacted_at = Some((at, self.syncs));
+        if let (Some(at), Some(_), None) = (reaction, self.injected_at.get(), self.reacted_at) {
+            self.reacted_at = Some((at, self.syncs.get()));
         }
         self.sink.event(ev, truth);
     }
@@ -105,7 +112,7 @@ fn is_sync(f: &Frame) -> bool {
 }
 
 /// Arms a fault-bus fault now (right after the SYNC it starts after).
-fn arm(bus: &mut FaultBus<canbus::MemoryEndpoint>, injection: &Injection) {
+fn arm(bus: &mut FaultBus<MemoryEndpoint>, injection: &Injection) {
     let now = bus.inner().now();
     match injection {
         Injection::Sim(_) => {}
@@ -181,26 +188,43 @@ pub fn execute(plan: &RunPlan, fault: &DrawnFault, bus_seed: u64) -> Result<Exec
         .map(|w| crate::diag::RunLogScope::enter(w.sender(), sink.clock()));
     let mut sim = Simulator::new(&plan.config, Instant::ZERO)
         .map_err(|e| RunError::Setup(format!("simulator: {e}")))?;
+    let syncs = Cell::new(0u64);
+    let injected_at = Cell::new(None);
     let mut watch = Watch {
         sink: &mut sink,
-        syncs: 0,
-        injected_at: None,
+        syncs: &syncs,
+        injected_at: &injected_at,
         reacted_at: None,
     };
     let clock = VirtualClock::new(Instant::ZERO);
     let hub = MemoryBus::lockstep(clock.clone());
     let mut gw_bus = FaultBus::new(hub.endpoint(), FaultConfig::new(bus_seed));
     let mut sim_bus = hub.endpoint();
-    let end = lockstep(
+    let wiring = Wiring {
+        gateway_bus: &mut gw_bus,
+        sim_bus: &mut sim_bus,
+        clock: &clock,
+    };
+    let arm_at_its_sync = |now: Instant, f: &Frame, bus: &mut FaultBus<MemoryEndpoint>| {
+        if is_sync(f) {
+            syncs.set(syncs.get() + 1);
+            if syncs.get() == fault.at_sync {
+                injected_at.set(Some(now));
+                arm(bus, &fault.injection);
+            }
+        }
+    };
+    let limit = Instant::ZERO + LIMIT;
+    let end = lockstep::step(
         &mut gw,
         &mut sim,
-        &mut gw_bus,
-        &mut sim_bus,
-        &clock,
+        wiring,
+        limit,
         &mut watch,
-        fault,
+        None,
+        arm_at_its_sync,
     );
-    let (syncs, injected_at, reacted_at) = (watch.syncs, watch.injected_at, watch.reacted_at);
+    let (syncs, injected_at, reacted_at) = (syncs.get(), injected_at.get(), watch.reacted_at);
     let end = end?;
     let drives_at_end = drive_states(&sim);
     // The gateway is done: its heartbeat has stopped. The simulator runs on alone.
@@ -214,31 +238,7 @@ pub fn execute(plan: &RunPlan, fault: &DrawnFault, bus_seed: u64) -> Result<Exec
     }
     let drives_settled = drive_states(&sim);
     drop(scope);
-    let mut log_stats = None;
-    if let (Some(p), Some(w)) = (sink.take_log(), writer) {
-        drop(p);
-        log_stats = Some(
-            w.finish_with(BTreeMap::new())
-                .map_err(|e| RunError::Log(format!("run.mcap: {e}")))?,
-        );
-    }
-    let calibration = gw
-        .law()
-        .calibration()
-        .offsets_m()
-        .map(|o| o.map(|x| x * 1e3));
-    let mut summary = run::summarize(
-        &plan,
-        &sink.summary,
-        gw.stats(),
-        gw.outcome().cloned(),
-        log_stats,
-        calibration,
-    );
-    summary.bus = BusSummary::of(sink.tx_not_sent, &gw.stats());
-    let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
-    write(&plan.folder.join("summary.json"), &json)?;
-    write(&plan.folder.join("summary.txt"), &run::render(&summary))?;
+    let summary = run::conclude(&plan, &gw, &mut sink, writer, BTreeMap::new(), |_| {})?;
     Ok(Executed {
         summary,
         drives_at_end,
@@ -259,153 +259,4 @@ fn write(path: &Path, text: &str) -> Result<(), RunError> {
         path: path.to_path_buf(),
         source,
     })
-}
-
-/// Whether the gateway was told the link is down (not to tell it twice).
-#[derive(Default)]
-struct LinkWatch {
-    down: bool,
-}
-
-fn hand_over(
-    gw: &mut Gateway<ControlLaw>,
-    bus: &mut FaultBus<canbus::MemoryEndpoint>,
-    watch: &mut Watch<'_>,
-    link: &mut LinkWatch,
-) -> bool {
-    let iface = bus.iface();
-    let mut any = false;
-    while let Some(ev) = bus.poll_event() {
-        any = true;
-        match ev.kind {
-            BusEventKind::LinkDown => link.down = true,
-            BusEventKind::LinkUp => link.down = false,
-            _ => {}
-        }
-        let now = bus.now();
-        watch.sink.call(now, Call::Bus(bus_call(iface, &ev)));
-        gw.handle_bus_event(now, iface, &ev);
-    }
-    any
-}
-
-fn link_lost(
-    gw: &mut Gateway<ControlLaw>,
-    bus: &mut FaultBus<canbus::MemoryEndpoint>,
-    watch: &mut Watch<'_>,
-    link: &mut LinkWatch,
-) {
-    hand_over(gw, bus, watch, link);
-    if !link.down {
-        link.down = true;
-        let now = bus.now();
-        let ev = BusEvent::new(now, BusEventKind::LinkDown);
-        watch.sink.call(now, Call::Bus(bus_call(bus.iface(), &ev)));
-        gw.handle_bus_event(now, bus.iface(), &ev);
-    }
-}
-
-/// The lockstep loop (see the module doc); the instant the gateway was done.
-fn lockstep(
-    gw: &mut Gateway<ControlLaw>,
-    sim: &mut Simulator,
-    gw_bus: &mut FaultBus<canbus::MemoryEndpoint>,
-    sim_bus: &mut canbus::MemoryEndpoint,
-    clock: &VirtualClock,
-    watch: &mut Watch<'_>,
-    fault: &DrawnFault,
-) -> Result<Instant, ExecError> {
-    let limit = Instant::ZERO + LIMIT;
-    let mut link = LinkWatch::default();
-    let mut now = clock.now();
-    watch.sink.call(now, Call::Timeout);
-    gw.handle_timeout(now);
-    loop {
-        loop {
-            let mut moved = false;
-            let mut refused = None;
-            while let Some(f) = gw.poll_transmit() {
-                moved = true;
-                match gw_bus.send(&f) {
-                    Ok(()) => watch.sink.frame(now, Direction::Tx, &f),
-                    Err(e) => {
-                        Observer::not_sent(watch.sink, now, &f, e.errno());
-                        refused = Some(refused.unwrap_or(false) | e.is_link_error());
-                    }
-                }
-                if is_sync(&f) {
-                    watch.syncs += 1;
-                    if watch.syncs == fault.at_sync {
-                        watch.injected_at = Some(now);
-                        arm(gw_bus, &fault.injection);
-                    }
-                }
-            }
-            match refused {
-                Some(true) => link_lost(gw, gw_bus, watch, &mut link),
-                Some(false) => {
-                    hand_over(gw, gw_bus, watch, &mut link);
-                }
-                None => {}
-            }
-            while let Some(r) = sim_bus.try_recv()? {
-                sim.handle_frame(r.at, &r.frame);
-                moved = true;
-            }
-            while let Some(f) = sim.poll_transmit() {
-                sim_bus.send(&f)?;
-                moved = true;
-            }
-            loop {
-                match gw_bus.try_recv() {
-                    Ok(Some(r)) => {
-                        watch.sink.frame(r.at, Direction::Rx, &r.frame);
-                        gw.handle_frame(r.at, &r.frame);
-                        moved = true;
-                    }
-                    Ok(None) => break,
-                    Err(e) if e.is_link_error() => {
-                        link_lost(gw, gw_bus, watch, &mut link);
-                        break;
-                    }
-                    Err(e) => return Err(e.into()),
-                }
-            }
-            moved |= hand_over(gw, gw_bus, watch, &mut link);
-            while let Some(ev) = gw.poll_event() {
-                let p = sim.true_pose();
-                watch.event(&ev, Some([p.y, p.z, p.beta]));
-            }
-            if !moved {
-                break;
-            }
-        }
-        if gw.phase() == Phase::Done {
-            return Ok(now);
-        }
-        let next = canopen::time::earliest(gw.poll_timeout(), sim.poll_timeout());
-        let next = canopen::time::earliest(next, gw_bus.next_wakeup().filter(|t| *t > now));
-        let Some(next) = next else {
-            return Err(ExecError::Stalled {
-                at: now,
-                phase: gw.phase(),
-            });
-        };
-        if next > limit {
-            return Err(ExecError::TimeLimit {
-                at: now,
-                phase: gw.phase(),
-            });
-        }
-        if next > now {
-            now = clock.set(next);
-        }
-        if gw.poll_timeout().is_some_and(|t| t <= now) {
-            watch.sink.call(now, Call::Timeout);
-            gw.handle_timeout(now);
-        }
-        if sim.poll_timeout().is_some_and(|t| t <= now) {
-            sim.handle_timeout(now);
-        }
-    }
 }

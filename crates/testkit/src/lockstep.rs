@@ -20,7 +20,7 @@ pub fn config() -> Config {
 
 /// A gateway for `config` with the lockstep settings (the next SYNC waits for the cycle).
 pub fn gateway<L: CycleLaw>(config: &Config, law: L) -> Gateway<L> {
-    let settings = Settings::from_config(config, Pacing::Lockstep);
+    let settings = Settings::from_config(config, Pacing::Lockstep).in_process();
     Gateway::new(config, settings, law).expect("gateway")
 }
 
