@@ -235,17 +235,23 @@ impl<L: CycleLaw> Gateway<L> {
         }
     }
 
-    /// A drive silent for more than `safety.max_missed_tpdo_cycles` cycles is a fault.
+    /// A drive silent for more than `safety.max_missed_tpdo_cycles` cycles is a fault, and
+    /// the drive is silent from then on (`DriveIo::lost`): no cycle waits for its TPDOs
+    /// again (in lockstep over a bus each wait would be `lockstep_tpdo_timeout`), and the
+    /// safe stop does not wait for a state it cannot see. It was sent the quick stop with
+    /// the others; the gateway's end stops its heartbeat, and its consumer stops it if the
+    /// commands did not reach it (CiA 301, 0x1029 / 0x6007).
     pub(super) fn check_missed(&mut self, now: Instant) {
-        if let Some(d) = self
-            .drives
-            .iter()
-            .find(|d| d.missed > self.settings.max_missed_cycles)
-        {
-            let f = GatewayFault::MissedTpdo {
+        let limit = self.settings.max_missed_cycles;
+        let mut first = None;
+        for d in self.drives.iter_mut().filter(|d| !d.lost && d.missed > limit) {
+            d.lost = true;
+            first.get_or_insert(GatewayFault::MissedTpdo {
                 node: d.node.get(),
                 cycles: d.missed,
-            };
+            });
+        }
+        if let Some(f) = first {
             self.fault(now, f);
         }
     }
