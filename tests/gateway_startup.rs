@@ -423,6 +423,76 @@ fn speed_and_following_error_limits_quick_stop_every_drive() {
     }
 }
 
+/// The software position limits and the workspace, every motion cycle on the measured
+/// sliders (issue 14 item 5): a slider driven past its limit, and a pose driven out of the
+/// workspace margin, each stop every drive with a message that names the key.
+#[test]
+fn a_slider_past_its_software_limit_or_a_pose_out_of_the_workspace_stops_the_run() {
+    let base = kit::config();
+    let mm_to_rad = std::f64::consts::TAU / base.geometry.pitch_mm;
+    // Slider 1 up at 50 mm/s from motion cycle 50: 1 mm in 10 cycles.
+    let mut up = LawOutput::default();
+    up.velocity_rad_s[0] = 50.0 * mm_to_rad;
+    let home_mm = 259.8076;
+    let mut sliders = base.clone();
+    sliders.safety.slider_max_mm[0] = 261.0;
+    let mut workspace = base.clone();
+    // The home pose's margin is 300 - 150 = 150 mm; a limit just under it.
+    workspace.safety.min_workspace_margin_mm = 149.9;
+    for (config, key) in [
+        (sliders, "safety.slider_min_mm / slider_max_mm"),
+        (workspace, "safety.min_workspace_margin_mm"),
+    ] {
+        let (gw, sim, log) = run(
+            &config,
+            Hold {
+                cycles: 2000,
+                kick_at: Some(50),
+                kick: up,
+                ..Hold::default()
+            },
+        );
+        let fault = match gw.outcome() {
+            Some(Outcome::Faulted(f)) => f.clone(),
+            other => panic!("expected a limit fault, got {other:?}"),
+        };
+        assert!(fault.to_string().contains(key), "{fault}");
+        match &fault {
+            GatewayFault::SliderLimit {
+                chain: 1,
+                position_mm,
+                max_mm,
+                ..
+            } => {
+                assert!(
+                    *position_mm > *max_mm && *position_mm < max_mm + 0.2,
+                    "{fault}"
+                );
+                assert!(*position_mm > home_mm, "{fault}");
+            }
+            GatewayFault::Workspace {
+                margin_mm,
+                limit_mm,
+                ..
+            } => assert!(
+                margin_mm < limit_mm && *margin_mm > limit_mm - 0.2,
+                "{fault}"
+            ),
+            other => panic!("unexpected fault {other}"),
+        }
+        // Every drive was quick-stopped on the wire (controlword 0x0002 in its RPDO1).
+        for node in 1..=4u32 {
+            assert!(
+                log.tx
+                    .iter()
+                    .any(|f| f.id().raw() == 0x200 + node && f.data()[..2] == [0x02, 0x00]),
+                "no quick stop to node {node}"
+            );
+        }
+        drives_safe(&sim);
+    }
+}
+
 /// A boot-up stamped before the gateway's NMT reset communication (queued since the node's
 /// power-on, as on a paced run whose simulator started first) is not the answer to the reset:
 /// the node counts as present only by the boot-up after it, and a heartbeat alone does not

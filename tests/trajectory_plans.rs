@@ -351,3 +351,31 @@ fn path_rejects_bad_input() {
         Err(TrajectoryError::InvalidParameter { .. })
     ));
 }
+
+/// The sliders' software limits of `[safety]` are checked on the whole trajectory before any
+/// motion (and by the gateway every cycle): the default circle passes them; with slider 1's
+/// upper limit inside the circle's travel it is refused, naming the slider, the key and the
+/// limit.
+#[test]
+fn the_trajectory_is_checked_against_the_sliders_software_limits() {
+    let mut config = hilgate_config::load_default().unwrap();
+    hilgate::trajectory::checked_from_config(&config).expect("the default circle passes");
+    config.safety.slider_max_mm[0] = 280.0;
+    let e = hilgate::trajectory::checked_from_config(&config).unwrap_err();
+    let text = e.to_string();
+    assert!(
+        text.contains("slider position (safety.slider_max_mm) of chain 1")
+            && text.contains("above the limit 280.0000 mm"),
+        "{text}"
+    );
+    config.safety.slider_max_mm[0] = 370.0;
+    config.safety.slider_min_mm[3] = 0.0;
+    let text = hilgate::trajectory::checked_from_config(&config)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        text.contains("slider position (safety.slider_min_mm) of chain 4")
+            && text.contains("below the limit 0.0000 mm"),
+        "{text}"
+    );
+}

@@ -88,6 +88,28 @@ pub enum GatewayFault {
         speed_mm_s: f64,
         limit_mm_s: f64,
     },
+    #[error(
+        "slider {chain} at {position_mm:.3} mm is outside its software limits \
+         {min_mm} ..= {max_mm} mm (safety.slider_min_mm / slider_max_mm)"
+    )]
+    SliderLimit {
+        chain: u8,
+        position_mm: f64,
+        min_mm: f64,
+        max_mm: f64,
+    },
+    #[error(
+        "the measured pose (y {y_mm:.3} mm, z {z_mm:.3} mm, beta {beta_deg:.4} deg) leaves the \
+         workspace: margin {margin_mm:.3} mm, safety.min_workspace_margin_mm = {limit_mm} mm"
+    )]
+    Workspace {
+        y_mm: f64,
+        z_mm: f64,
+        beta_deg: f64,
+        /// The smallest `L_i - |d_i|`; NaN when the pose has no configuration at all.
+        margin_mm: f64,
+        limit_mm: f64,
+    },
     #[error("node {node}: no TPDO for {cycles} consecutive cycles (safety.max_missed_tpdo_cycles)")]
     MissedTpdo { node: u8, cycles: u32 },
     /// The control law refused to start or to go on (its own error, behind the seam).

@@ -85,6 +85,10 @@ pub struct Gateway<L: CycleLaw> {
     /// Motor angle of each chain at the home pose (rad): added to the position actual.
     home_rad: [f64; 4],
     mm_to_rad: f64,
+    /// The mechanism, for the workspace check of the measured pose every motion cycle.
+    geometry: mechanism::Geometry,
+    /// The software limits of the sliders and the workspace margin (`safety.rs`).
+    limits: safety::PositionLimits,
     phase: Phase,
     phase_since: Instant,
     /// Lockstep: how long the plant has stood still in the run, the cycles' waits for their

@@ -16,6 +16,24 @@ use super::{
     CycleLaw, Gateway, GatewayEvent, GatewayFault, LawInput, LawOutput, Outcome, Phase, Warning,
 };
 
+/// The position limits checked every motion cycle (`[safety]`, mm).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct PositionLimits {
+    pub(super) slider_min_mm: [f64; 4],
+    pub(super) slider_max_mm: [f64; 4],
+    pub(super) min_workspace_margin_mm: f64,
+}
+
+impl PositionLimits {
+    pub(super) fn of(s: &hilgate_config::SafetyConfig) -> PositionLimits {
+        PositionLimits {
+            slider_min_mm: s.slider_min_mm,
+            slider_max_mm: s.slider_max_mm,
+            min_workspace_margin_mm: s.min_workspace_margin_mm,
+        }
+    }
+}
+
 impl<L: CycleLaw> Gateway<L> {
     /// Whether `frame` is one the gateway takes in: a standard data frame on one of its
     /// COB-IDs. Any other (a node the configuration does not name, an extended or a remote
@@ -244,7 +262,11 @@ impl<L: CycleLaw> Gateway<L> {
     pub(super) fn check_missed(&mut self, now: Instant) {
         let limit = self.settings.max_missed_cycles;
         let mut first = None;
-        for d in self.drives.iter_mut().filter(|d| !d.lost && d.missed > limit) {
+        for d in self
+            .drives
+            .iter_mut()
+            .filter(|d| !d.lost && d.missed > limit)
+        {
             d.lost = true;
             first.get_or_insert(GatewayFault::MissedTpdo {
                 node: d.node.get(),
@@ -257,7 +279,8 @@ impl<L: CycleLaw> Gateway<L> {
     }
 
     /// The limits of every motion cycle: each drive in operation enabled, the following error,
-    /// the measured and the commanded slider speed.
+    /// the measured and the commanded slider speed, each slider within its software limits,
+    /// and the measured pose inside the workspace with its margin.
     pub(super) fn check_limits(&mut self, now: Instant, input: &LawInput, output: &LawOutput) {
         for (i, d) in self.drives.iter().enumerate() {
             let state = Statusword(d.statusword).state();
@@ -297,6 +320,39 @@ impl<L: CycleLaw> Gateway<L> {
                 self.fault(now, f);
                 return;
             }
+            let position_mm = input.drives[i].position_rad / self.mm_to_rad;
+            let (min_mm, max_mm) = (self.limits.slider_min_mm[i], self.limits.slider_max_mm[i]);
+            if !(min_mm..=max_mm).contains(&position_mm) {
+                let f = GatewayFault::SliderLimit {
+                    chain: d.chain,
+                    position_mm,
+                    min_mm,
+                    max_mm,
+                };
+                self.fault(now, f);
+                return;
+            }
+        }
+        // The gateway's own forward kinematics of the measured sliders 1-3 (closed form, no
+        // allocation), not the law's: the check does not trust what it checks.
+        let z = mechanism::nalgebra::Vector3::from_fn(|i, _| {
+            input.drives[i].position_rad / self.mm_to_rad * 1e-3
+        });
+        let pose = self.geometry.forward_kinematics(&z).ok();
+        let margin_m = pose
+            .and_then(|p| self.geometry.configure(&p).ok())
+            .map_or(f64::NAN, |c| c.workspace_margin());
+        let pose = pose.unwrap_or(mechanism::Pose::new(f64::NAN, f64::NAN, f64::NAN));
+        let limit_mm = self.limits.min_workspace_margin_mm;
+        if margin_m.is_nan() || margin_m * 1e3 < limit_mm {
+            let f = GatewayFault::Workspace {
+                y_mm: pose.y * 1e3,
+                z_mm: pose.z * 1e3,
+                beta_deg: pose.beta.to_degrees(),
+                margin_mm: margin_m * 1e3,
+                limit_mm,
+            };
+            self.fault(now, f);
         }
     }
 }

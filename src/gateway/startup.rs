@@ -93,6 +93,8 @@ impl<L: CycleLaw> Gateway<L> {
             units: [1, 2, 3, 4].map(|chain| DriveUnits::of_chain(config, chain)),
             home_rad,
             mm_to_rad: std::f64::consts::TAU / config.geometry.pitch_mm,
+            geometry: config.geometry_si(),
+            limits: super::safety::PositionLimits::of(&config.safety),
             settings,
             law,
             phase: Phase::Boot,

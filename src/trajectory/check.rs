@@ -40,8 +40,8 @@ pub struct CheckReport {
 /// at each sample:
 ///
 /// * the inverse kinematics succeeds (eq. 7), each leg's margin `L_i - |d_i|` is at least
-///   `min_workspace_margin`, and the scaled condition number of `J` is at most
-///   `max_condition`;
+///   `min_workspace_margin`, every slider is within its software limits, and the scaled
+///   condition number of `J` is at most `max_condition`;
 /// * on speed-limited segments (moves and holds, not the circle): `|(y', z')|` and `|beta'|`
 ///   within `max_speed` and `max_rate`;
 /// * everywhere: every slider's acceleration within `max_drive_accel`, every motor's speed
@@ -130,6 +130,26 @@ fn check_sample(
                 Some(chain_no(i)),
                 margin,
                 limits.min_workspace_margin_m,
+            ));
+        }
+    }
+    let sliders = cfg.sliders();
+    for i in 0..4 {
+        let (z, lo, hi) = (sliders[i], limits.slider_min_m[i], limits.slider_max_m[i]);
+        if z < lo {
+            return Err(limit(
+                LimitQuantity::SliderBelowMin,
+                Some(chain_no(i)),
+                z,
+                lo,
+            ));
+        }
+        if z > hi {
+            return Err(limit(
+                LimitQuantity::SliderAboveMax,
+                Some(chain_no(i)),
+                z,
+                hi,
             ));
         }
     }

@@ -24,6 +24,10 @@ pub enum LimitQuantity {
     WorkspaceMargin,
     /// Scaled condition number of `J`.
     Condition,
+    /// Slider position below its software limit (`safety.slider_min_mm`).
+    SliderBelowMin,
+    /// Slider position above its software limit (`safety.slider_max_mm`).
+    SliderAboveMax,
 }
 
 impl LimitQuantity {
@@ -38,13 +42,14 @@ impl LimitQuantity {
             Self::Jerk => ("m/s^3", 1.0),
             Self::WorkspaceMargin => ("mm", 1e3),
             Self::Condition => ("", 1.0),
+            Self::SliderBelowMin | Self::SliderAboveMax => ("mm", 1e3),
         }
     }
 
     /// Whether the limit is a lower bound.
     #[must_use]
     pub fn is_lower_bound(self) -> bool {
-        matches!(self, Self::WorkspaceMargin)
+        matches!(self, Self::WorkspaceMargin | Self::SliderBelowMin)
     }
 }
 
@@ -58,6 +63,8 @@ impl fmt::Display for LimitQuantity {
             Self::Jerk => "translational jerk",
             Self::WorkspaceMargin => "workspace margin",
             Self::Condition => "condition number of J",
+            Self::SliderBelowMin => "slider position (safety.slider_min_mm)",
+            Self::SliderAboveMax => "slider position (safety.slider_max_mm)",
         })
     }
 }

@@ -23,6 +23,10 @@ pub struct MotionLimits {
     pub min_workspace_margin_m: f64,
     /// Largest scaled condition number of `J`.
     pub max_condition: f64,
+    /// Software position limits of sliders 1-4 (m; `[safety]`, see
+    /// [`with_slider_limits`](Self::with_slider_limits)); unbounded by default.
+    pub slider_min_m: [f64; 4],
+    pub slider_max_m: [f64; 4],
 }
 
 impl Default for MotionLimits {
@@ -38,6 +42,8 @@ impl Default for MotionLimits {
             max_motor_speed_rad_s: 6000.0 * 2.0 * PI / 60.0,
             min_workspace_margin_m: 0.030,
             max_condition: 6.0,
+            slider_min_m: [f64::NEG_INFINITY; 4],
+            slider_max_m: [f64::INFINITY; 4],
         }
     }
 }
@@ -54,7 +60,18 @@ impl MotionLimits {
             max_motor_speed_rad_s: c.max_motor_speed_rpm * 2.0 * PI / 60.0,
             min_workspace_margin_m: c.min_workspace_margin_mm * 1e-3,
             max_condition: c.max_condition,
+            slider_min_m: [f64::NEG_INFINITY; 4],
+            slider_max_m: [f64::INFINITY; 4],
         }
+    }
+
+    /// With the sliders' software limits of `[safety]` (mm there), which the gateway also
+    /// checks every motion cycle.
+    #[must_use]
+    pub fn with_slider_limits(mut self, s: &hilgate_config::SafetyConfig) -> Self {
+        self.slider_min_m = s.slider_min_mm.map(|x| x * 1e-3);
+        self.slider_max_m = s.slider_max_mm.map(|x| x * 1e-3);
+        self
     }
 
     /// Checks that every limit is positive and finite (the margin may be 0).

@@ -88,7 +88,7 @@ pub fn checked_from_config(config: &Config) -> Result<(Plan, CheckReport), Traje
     let report = check(
         &plan,
         &config.geometry_si(),
-        &MotionLimits::from_config(&config.trajectory.limits),
+        &MotionLimits::from_config(&config.trajectory.limits).with_slider_limits(&config.safety),
         config.trajectory.check_step_ms * 1e-3,
     )?;
     Ok((plan, report))

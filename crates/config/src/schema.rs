@@ -51,6 +51,31 @@ pub struct SafetyConfig {
     /// warning (default), or a stop of the run (docs/canopen.md, safety reactions).
     #[serde(default)]
     pub foreign_emcy: ForeignEmcy,
+    /// Software position limits of sliders 1-4 (mm, the slider positions `hilgate kinematics
+    /// ik` prints, home offset included): the whole trajectory is checked against them before
+    /// the motion, and the measured sliders every motion cycle; outside is a quick stop.
+    #[serde(default = "default_slider_min_mm")]
+    pub slider_min_mm: [f64; 4],
+    #[serde(default = "default_slider_max_mm")]
+    pub slider_max_mm: [f64; 4],
+    /// The smallest workspace margin `L_i - |d_i|` of the measured pose (mm), every motion
+    /// cycle: less is a quick stop. Below the planning margin
+    /// (`trajectory.limits.min_workspace_margin_mm`), which leaves room for the tracking
+    /// error and the stop.
+    #[serde(default = "default_runtime_margin_mm")]
+    pub min_workspace_margin_mm: f64,
+}
+
+fn default_slider_min_mm() -> [f64; 4] {
+    [150.0, 150.0, 150.0, -150.0]
+}
+
+fn default_slider_max_mm() -> [f64; 4] {
+    [370.0, 370.0, 370.0, 150.0]
+}
+
+fn default_runtime_margin_mm() -> f64 {
+    15.0
 }
 
 /// The reaction to an EMCY of a node the configuration does not name (`safety.foreign_emcy`).

@@ -617,4 +617,23 @@ fn safety(c: &mut Checker, config: &Config) {
         60_000,
     );
     c.positive("safety.max_start_offset_mm", s.max_start_offset_mm, 1000.0);
+    for (i, (lo, hi)) in s.slider_min_mm.iter().zip(s.slider_max_mm).enumerate() {
+        c.range(&format!("safety.slider_min_mm[{i}]"), *lo, -5000.0, 5000.0);
+        c.range(&format!("safety.slider_max_mm[{i}]"), hi, -5000.0, 5000.0);
+        if lo.is_finite() && hi.is_finite() && *lo >= hi {
+            c.push(
+                format!("safety.slider_min_mm[{i}]"),
+                format!(
+                    "{lo} mm must be below safety.slider_max_mm[{i}] = {hi} mm (slider {})",
+                    i + 1
+                ),
+            );
+        }
+    }
+    c.range(
+        "safety.min_workspace_margin_mm",
+        s.min_workspace_margin_mm,
+        0.0,
+        1000.0,
+    );
 }

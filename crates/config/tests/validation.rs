@@ -333,3 +333,42 @@ fn log_compression_defaults_to_zstd_and_a_bad_value_names_the_key() {
     .unwrap_err();
     assert!(err.to_string().contains("compresion"), "{err}");
 }
+
+#[test]
+fn slider_limits_name_the_slider_and_the_fix() {
+    let found = issues(&with(
+        "slider_min_mm = [150.0, 150.0, 150.0, -150.0]",
+        "slider_min_mm = [150.0, 380.0, 150.0, -150.0]",
+    ));
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(
+        found[0].starts_with(
+            "safety.slider_min_mm[1]: 380 mm must be below safety.slider_max_mm[1] = 370 mm (slider 2)"
+        ),
+        "{found:?}"
+    );
+    let found = issues(&with(
+        "min_workspace_margin_mm = 15.0",
+        "min_workspace_margin_mm = -1.0",
+    ));
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(found[0].starts_with("safety.min_workspace_margin_mm: -1 is outside"));
+}
+
+/// A configuration written before the runtime limits existed (a recorded run's) still loads,
+/// with the default limits.
+#[test]
+fn a_configuration_without_the_runtime_limits_loads_with_the_defaults() {
+    let text = DEFAULT_TOML
+        .lines()
+        .filter(|l| {
+            !l.starts_with("slider_min_mm")
+                && !l.starts_with("slider_max_mm")
+                && !l.starts_with("min_workspace_margin_mm = 15")
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let c = from_toml_str(&text, "old.toml").expect("loads");
+    let d = load_default().unwrap();
+    assert_eq!(c.safety, d.safety);
+}
