@@ -22,11 +22,7 @@ set -uo pipefail
 
 . tests/vcan/lib/common.bash
 . tests/vcan/lib/faults.bash
-need_bins "$SIM" "$GW"
-need_iface "$IFACE"
-need_tool candump
-
-fault_config
+fault_setup
 
 # One faulted run: NAME, the summary's expected fault (a Python expression), the fault specs.
 bus_run() {

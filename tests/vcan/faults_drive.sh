@@ -18,11 +18,7 @@ set -uo pipefail
 
 . tests/vcan/lib/common.bash
 . tests/vcan/lib/faults.bash
-need_bins "$SIM" "$GW"
-need_iface "$IFACE"
-need_tool candump
-
-fault_config
+fault_setup
 
 # One run: NAME, the fault spec, the summary's expected fault (a Python expression on it),
 # then the arguments of `wire` (tests/vcan/lib/faults.bash) that time the reaction.

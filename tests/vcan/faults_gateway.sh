@@ -21,11 +21,7 @@ set -uo pipefail
 
 . tests/vcan/lib/common.bash
 . tests/vcan/lib/faults.bash
-need_bins "$SIM" "$GW"
-need_iface "$IFACE"
-need_tool candump
-
-fault_config
+fault_setup
 
 # --- SIGKILL ---------------------------------------------------------------------------------
 name=gateway_sigkill

@@ -25,6 +25,15 @@ WIRE_TIME=$(dirname "${BASH_SOURCE[0]}")/wire_time.py
 # quick stop (0x0002, little endian first).
 QUICK_STOP_RPDO='^20[1-4]#0200'
 
+# The start of every fault script: the binaries, vcan0 and candump (each missing one skips the
+# script, exit 77), then fault_config with the script's extra sed scripts, if any.
+fault_setup() {
+    need_bins "$SIM" "$GW"
+    need_iface "$IFACE"
+    need_tool candump
+    fault_config "$@"
+}
+
 # shellcheck disable=SC2120 # the extra sed scripts are optional
 fault_config() {
     local s=(-e "s/^heartbeat_consumer_timeout_ms = .*/heartbeat_consumer_timeout_ms = $FAULT_HB_MS/"

@@ -26,15 +26,12 @@ set -uo pipefail
 
 . tests/vcan/lib/common.bash
 . tests/vcan/lib/faults.bash
-need_bins "$SIM" "$GW"
-need_iface "$IFACE"
-need_tool candump
 
 cycle=${PACED_CYCLE_US:-20000}
 k=$((cycle / 2000))
 [ "$k" -ge 1 ] || k=1
 FAULT_HB_MS=$((300 * k))
-fault_config "s/^cycle_us = .*/cycle_us = $cycle/" \
+fault_setup "s/^cycle_us = .*/cycle_us = $cycle/" \
     "s/^heartbeat_producer_ms = .*/heartbeat_producer_ms = $((100 * k))/" \
     "s/^enable_timeout_ms = .*/enable_timeout_ms = $((2000 * k))/" \
     "s/^safe_state_timeout_ms = .*/safe_state_timeout_ms = $((1000 * k))/"
