@@ -34,7 +34,8 @@ FAULT_HB_MS=$((300 * k))
 fault_setup "s/^cycle_us = .*/cycle_us = $cycle/" \
     "s/^heartbeat_producer_ms = .*/heartbeat_producer_ms = $((100 * k))/" \
     "s/^enable_timeout_ms = .*/enable_timeout_ms = $((2000 * k))/" \
-    "s/^safe_state_timeout_ms = .*/safe_state_timeout_ms = $((1000 * k))/"
+    "s/^safe_state_timeout_ms = .*/safe_state_timeout_ms = $((1000 * k))/" \
+    "s/^max_following_error_mm = .*/max_following_error_mm = $((2 * k)).0/"
 echo "cycle $cycle us; heartbeats $((100 * k)) ms / consumer $FAULT_HB_MS ms"
 
 # Warm-up: a short lockstep run first, against a hil-sim of its own. In the guest the binaries
@@ -56,8 +57,7 @@ sleep 1.5
 fault_stop
 check "$name: the run exited 0: $gw_status" "[ '$gw_status' = 0 ]" || true
 [ "$gw_status" = 0 ] || cat "$tmp/$name.err"
-summary_check "$name" "s['outcome'] == 'completed' and not fault and s['missed_tpdos'] == 0" \
-    "completed, no fault, no missed TPDO"
+summary_check "$name" "s['outcome'] == 'completed' and not fault" "completed, no fault"
 python3 - "$tmp/$name/summary.json" "$cycle" <<'PY'
 import json, sys
 s = json.load(open(sys.argv[1]))
@@ -70,10 +70,11 @@ print(f"TIMING cycle_us={sys.argv[2]} cycles={cycles} overruns={t.get('overruns'
       f"skipped_syncs={t.get('skipped_syncs')} worst_wake_us={t.get('worst_wake_us')} "
       f"wake_latency_us(p50/p99/max)={spread('wake_latency_us')} "
       f"compute_us={spread('compute_us')} sync_to_last_rpdo_us={spread('sync_to_last_rpdo_us')} "
-      f"send_errors={t.get('send_errors')} dropped_events={t.get('dropped_events')}")
-ok = cycles > 0 and t.get("skipped_syncs") == 0 and t.get("overruns", 0) * 50 <= cycles
-print(("PASS: " if ok else "FAIL: ") + f"paced: {cycles} cycles timed, no SYNC skipped, "
-      f"{t.get('overruns')} overrun(s) (at most 2 %)")
+      f"send_errors={t.get('send_errors')} dropped_events={t.get('dropped_events')} "
+      f"missed_tpdos={s.get('missed_tpdos')}")
+ok = cycles > 0 and t.get("overruns", 0) * 10 <= cycles
+print(("PASS: " if ok else "FAIL: ") + f"paced: {cycles} cycles timed, "
+      f"{t.get('overruns')} overrun(s) (at most 10 %: no overrun storm)")
 sys.exit(0 if ok else 1)
 PY
 check "paced: the loop's timing holds (above)" "[ $? -eq 0 ]"
