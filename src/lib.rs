@@ -13,6 +13,7 @@
 //! | 0 | [`commission`] | `hilgate can ...`: scan, SDO, NMT, dump over any bus | no other module |
 //! | 0 | [`scene`] | the 3D scene of the mechanism (`/tf`, `/scene`) derived from a run's records | no other module |
 //! | 1 | [`gateway`] | the sans-IO gateway state machine: start-up, the SYNC cycle, the safety stops; the law behind `CycleLaw` | layer 0 |
+//! | 1 | [`doctor`] | `hilgate doctor`: the CAN interfaces and the host checked for the gateway, each check with its fix; `--probe` the nodes' identity | layer 0 |
 //! | 2 | [`control`] | the per-chain laws, observers, chain-4 torque, `CycleController`; `ControlLaw` (the gateway's `CycleLaw`) and the vision calibration | layers 0-1 |
 //! | 2 | [`harness`] | the two shells: `lockstep` (one thread, virtual clock) and `realtime` (a dedicated RT thread) | layers 0-1 |
 //! | 3 | [`run`] | `hilgate run`: plan, transports, the MCAP log, the summary | layers 0-2 |
@@ -30,6 +31,7 @@ pub mod cli;
 pub mod commission;
 pub mod control;
 pub mod diag;
+pub mod doctor;
 pub mod gateway;
 pub mod harness;
 pub mod live;

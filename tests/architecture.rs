@@ -47,6 +47,7 @@ const MODULE_LAYERS: &[(&str, u8)] = &[
     ("diag", 0),
     ("supervisor", 0),
     ("gateway", 1),
+    ("doctor", 1),
     ("control", 2),
     ("harness", 2),
     ("run", 3),

@@ -224,7 +224,7 @@ pub(crate) fn run(cmd: CanCmd) -> Result<(), CliError> {
 }
 
 /// The runtime of the tools' async bus I/O (`can scan`, `can dump`).
-fn tools_runtime() -> Result<tokio::runtime::Runtime, CliError> {
+pub(crate) fn tools_runtime() -> Result<tokio::runtime::Runtime, CliError> {
     crate::supervisor::runtime().map_err(|e| CliError::failure(e.to_string()))
 }
 
@@ -287,7 +287,7 @@ async fn dump(
 }
 
 /// [`commission::Scanner`] over the tokio socket: the probes out, each frame or deadline in.
-async fn scan_async(
+pub(crate) async fn scan_async(
     b: &mut TokioCanBus,
     window: Duration,
     probe: bool,

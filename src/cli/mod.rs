@@ -28,6 +28,7 @@ mod bench_cmd;
 mod campaign_cmd;
 mod can_cmd;
 mod config_cmd;
+mod doctor_cmd;
 mod error;
 mod kinematics;
 mod mcap_cmd;
@@ -104,6 +105,11 @@ enum Command {
     /// Random faults (hil-sim's and the fault-injection bus's) in short lockstep runs for a
     /// wall-time budget, each checked: drives safe, the MCAP accounts for it (docs/soak.md).
     Soak(soak_cmd::SoakArgs),
+    /// Is this machine ready for the gateway: each configured CAN interface (exists, is
+    /// CAN, up, bit rate, restart-ms, controller state, txqueuelen, TX timestamps) and the
+    /// host (real-time privileges, memlock, PREEMPT_RT, isolation, governor, clock source);
+    /// each check with its fix (docs/deploy.md). Exit 0 when nothing fails, 1 otherwise.
+    Doctor(doctor_cmd::DoctorArgs),
 }
 
 /// Parse the arguments, run the command, map the outcome to an exit status.
@@ -135,6 +141,7 @@ pub fn main() -> ExitCode {
         Command::Plot(args) => plot_cmd::run(args),
         Command::Bench(cmd) => bench_cmd::run(cmd),
         Command::Soak(args) => soak_cmd::run(args),
+        Command::Doctor(args) => doctor_cmd::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
