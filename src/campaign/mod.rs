@@ -11,7 +11,10 @@
 //! Each controller's run is a [`crate::run::execute_observed`] run (in-process, lockstep,
 //! seeded by `simulation.seed`, the same seed for every controller: the same disturbance and
 //! vision-noise streams), with its own folder (`summary.json`, `config.toml`, `run.mcap`);
-//! the runs go concurrently, one thread each.
+//! the runs go concurrently, one thread each. On the rig (`hilgate campaign --bus`,
+//! [`CampaignPlan::on_bus`]) the runs go one after the other over SocketCAN, the dwell means
+//! come from the vision node's TPDOs as the gateway receives them, and there is no true pose
+//! (`actual`, `actual_max` are absent).
 
 pub mod dwell;
 pub mod paper;
@@ -98,8 +101,9 @@ pub struct ControllerResult {
     pub points: Vec<PointResult>,
     /// Maxima of the measured errors.
     pub max: Maxima,
-    /// Maxima of the true-pose errors (no vision noise or bias).
-    pub actual_max: Maxima,
+    /// Maxima of the true-pose errors (no vision noise or bias); `None` over a bus (no true
+    /// pose there).
+    pub actual_max: Option<Maxima>,
     /// The paper's maxima for this controller, from its table (corrected); none for
     /// controllers the paper does not have.
     pub paper_max: Option<Maxima>,
@@ -195,8 +199,16 @@ pub fn controller_result(
     let points = stats::points(&windows, &sums)
         .map_err(|source| CampaignError::Empty { controller, source })?;
     let max = Maxima::of(points.iter().map(|p| (p.point.as_str(), p.error)));
-    let actual_max = Maxima::of(points.iter().map(|p| (p.point.as_str(), p.actual_error)));
-    let (Some(max), Some(actual_max)) = (max, actual_max) else {
+    let actual_max = if points.iter().all(|p| p.actual_error.is_some()) {
+        Maxima::of(
+            points
+                .iter()
+                .filter_map(|p| Some((p.point.as_str(), p.actual_error?))),
+        )
+    } else {
+        None
+    };
+    let Some(max) = max else {
         return Err(CampaignError::Dwell(DwellError::NoDwells));
     };
     Ok(ControllerResult {
@@ -220,6 +232,12 @@ pub fn averager(
     config: &hilgate_config::Config,
     settle_s: f64,
 ) -> Result<DwellAverager, CampaignError> {
+    if let Some(s) = config.trajectory.speed_scale {
+        return Err(CampaignError::Trajectory(format!(
+            "trajectory.speed_scale = {s}: the campaign runs the Table 1 path at its planned \
+             speed (the paper's dwell windows); drop speed_scale"
+        )));
+    }
     let trajectory = crate::trajectory::from_config(config)
         .map_err(|e| CampaignError::Trajectory(e.to_string()))?;
     let lead_s = crate::control::calibrate::CalibrationSettings::from_config(config).lead_s();
@@ -326,37 +344,51 @@ pub fn execute(
     let cycle_s = cycle.as_secs_f64();
     let total_s = (total_cycles as f64 * cycle_s).ceil() as u64;
     let bar = progress_bar(total_s, &names.join(", "), progress);
-    let outcomes: Vec<RunOutcome> = std::thread::scope(|s| {
-        let handles: Vec<_> = plan
-            .controllers
-            .iter()
-            .zip(averagers)
-            .map(|(&kind, averager)| {
-                let stop = Arc::clone(&stop);
-                let paper = &paper;
-                std::thread::Builder::new()
-                    .name(format!("campaign-{}", kind.name()))
-                    .spawn_scoped(s, move || run_one(plan, kind, averager, stop, paper))
-            })
-            .collect();
-        while handles
-            .iter()
-            .any(|h| h.as_ref().is_ok_and(|h| !h.is_finished()))
-        {
-            let done: u64 = counters.iter().map(|c| c.load(Ordering::Relaxed)).sum();
-            bar.set_position(((done as f64 * cycle_s) as u64).min(total_s));
-            std::thread::sleep(std::time::Duration::from_millis(100));
+    let outcomes: Vec<RunOutcome> = if plan.target != run::Target::InProcess {
+        // One rig: the runs one after the other, each stopping at the first failure.
+        let mut outcomes = Vec::new();
+        for (&kind, averager) in plan.controllers.iter().zip(averagers) {
+            let outcome = run_one(plan, kind, averager, Arc::clone(&stop), &paper);
+            let failed = outcome.is_err();
+            outcomes.push(outcome);
+            if failed || stop.load(Ordering::Relaxed) {
+                break;
+            }
         }
-        handles
-            .into_iter()
-            .zip(&plan.controllers)
-            .map(|(h, kind)| {
-                let controller = kind.name();
-                let panicked = || CampaignError::Thread { controller };
-                h.map_err(|_| panicked())?.join().map_err(|_| panicked())?
-            })
-            .collect()
-    });
+        outcomes
+    } else {
+        std::thread::scope(|s| {
+            let handles: Vec<_> = plan
+                .controllers
+                .iter()
+                .zip(averagers)
+                .map(|(&kind, averager)| {
+                    let stop = Arc::clone(&stop);
+                    let paper = &paper;
+                    std::thread::Builder::new()
+                        .name(format!("campaign-{}", kind.name()))
+                        .spawn_scoped(s, move || run_one(plan, kind, averager, stop, paper))
+                })
+                .collect();
+            while handles
+                .iter()
+                .any(|h| h.as_ref().is_ok_and(|h| !h.is_finished()))
+            {
+                let done: u64 = counters.iter().map(|c| c.load(Ordering::Relaxed)).sum();
+                bar.set_position(((done as f64 * cycle_s) as u64).min(total_s));
+                std::thread::sleep(std::time::Duration::from_millis(100));
+            }
+            handles
+                .into_iter()
+                .zip(&plan.controllers)
+                .map(|(h, kind)| {
+                    let controller = kind.name();
+                    let panicked = || CampaignError::Thread { controller };
+                    h.map_err(|_| panicked())?.join().map_err(|_| panicked())?
+                })
+                .collect()
+        })
+    };
     bar.finish_and_clear();
     let controllers = outcomes.into_iter().collect::<Result<Vec<_>, _>>()?;
     let result = CampaignResult {

@@ -28,6 +28,12 @@ pub struct CampaignPlan {
     pub folder: PathBuf,
     /// Write each run's `run.mcap`.
     pub mcap: bool,
+    /// Where the runs go: the in-process simulator (the default: lockstep, concurrently), or
+    /// the rig (`hilgate campaign --bus`: one run after the other, the table from the vision
+    /// node's TPDOs).
+    pub target: Target,
+    /// Pacing of the runs on a bus (in-process runs are always lockstep).
+    pub pacing: Pacing,
 }
 
 /// Parses `bio,smc`: known controllers, each once, at least one.
@@ -86,7 +92,18 @@ impl CampaignPlan {
             settle_s,
             folder,
             mcap,
+            target: Target::InProcess,
+            pacing: Pacing::Lockstep,
         })
+    }
+
+    /// The same campaign on the bus(es) `ifaces` (one per `[[canopen.bus]]`, joined by `,`)
+    /// with `pacing`: real time against drives, lockstep against `hil-sim --bus`.
+    #[must_use]
+    pub fn on_bus(mut self, ifaces: String, pacing: Pacing) -> Self {
+        self.target = Target::Bus(ifaces);
+        self.pacing = pacing;
+        self
     }
 
     /// The configuration of `kind`'s run: the base with that controller and the Table 1
@@ -100,13 +117,18 @@ impl CampaignPlan {
         c
     }
 
-    /// The run of `kind`: in-process, lockstep, in `<folder>/<controller>`.
+    /// The run of `kind`, in `<folder>/<controller>`: in-process in lockstep, or on the
+    /// plan's bus at its pacing.
     #[must_use]
     pub fn run_plan(&self, kind: ControllerKind) -> RunPlan {
+        let pacing = match self.target {
+            Target::InProcess => Pacing::Lockstep,
+            Target::Bus(_) => self.pacing,
+        };
         RunPlan {
             config: self.controller_config(kind),
-            target: Target::InProcess,
-            pacing: Pacing::Lockstep,
+            target: self.target.clone(),
+            pacing,
             duration_s: None,
             steady_after_s: 2.0,
             folder: self.folder.join(kind.name()),
@@ -154,6 +176,11 @@ mod tests {
         assert_eq!(r.folder, PathBuf::from("c/smc"));
         assert_eq!(r.pacing, Pacing::Lockstep);
         assert_eq!(r.target, Target::InProcess);
+        let b = p.on_bus("can0,can1".to_string(), Pacing::RealTime);
+        let r = b.run_plan(ControllerKind::Bio);
+        assert_eq!(r.target, Target::Bus("can0,can1".to_string()));
+        assert_eq!(r.pacing, Pacing::RealTime);
+        assert_eq!(r.folder, PathBuf::from("c/bio"));
     }
 
     #[test]

@@ -89,9 +89,10 @@ pub struct PointResult {
     /// Sample standard deviation of the per-dwell means over the repetitions (0 for one).
     pub spread: PoseMm,
     /// The same mean of the simulator's true pose (at every SYNC of the windows): what the
-    /// measurement would give without noise and bias.
-    pub actual: PoseMm,
-    pub actual_error: PoseError,
+    /// measurement would give without noise and bias. `None` over a bus (`hilgate campaign
+    /// --bus`): the gateway sees only the vision node there.
+    pub actual: Option<PoseMm>,
+    pub actual_error: Option<PoseError>,
     /// Vision samples averaged, over all repetitions.
     pub samples: u32,
     pub dwells: Vec<DwellMean>,
@@ -180,7 +181,7 @@ pub fn points(windows: &Windows, sums: &[Sums]) -> Result<Vec<PointResult>, Empt
         let desired = PoseMm::from_si(windows.desired(p));
         let mut dwells = Vec::new();
         let mut means = Vec::new();
-        let mut truths = Vec::new();
+        let mut truths = Some(Vec::new());
         let mut samples = 0;
         for (w, s) in windows
             .windows()
@@ -195,9 +196,12 @@ pub fn points(windows: &Windows, sums: &[Sums]) -> Result<Vec<PointResult>, Empt
                 to_us: w.to_us,
             };
             let m = PoseMm::from_si(s.measured_mean().ok_or(empty.clone())?);
-            let t = PoseMm::from_si(s.truth_mean().ok_or(empty)?);
+            let t = s.truth_mean().map(PoseMm::from_si);
             means.push(m.to_array());
-            truths.push(t.to_array());
+            truths = truths.zip(t).map(|(mut v, t)| {
+                v.push(t.to_array());
+                v
+            });
             samples += s.samples;
             dwells.push(DwellMean {
                 rep: w.rep,
@@ -208,9 +212,8 @@ pub fn points(windows: &Windows, sums: &[Sums]) -> Result<Vec<PointResult>, Empt
             });
         }
         let (mean, std) = mean_std(&means);
-        let (truth, _) = mean_std(&truths);
         let measured = PoseMm::from_array(mean);
-        let actual = PoseMm::from_array(truth);
+        let actual = truths.map(|t| PoseMm::from_array(mean_std(&t).0));
         out.push(PointResult {
             point: format!("P{p}"),
             desired,
@@ -218,7 +221,7 @@ pub fn points(windows: &Windows, sums: &[Sums]) -> Result<Vec<PointResult>, Empt
             error: PoseError::between(&measured, &desired),
             spread: PoseMm::from_array(std),
             actual,
-            actual_error: PoseError::between(&actual, &desired),
+            actual_error: actual.map(|a| PoseError::between(&a, &desired)),
             samples,
             dwells,
         });

@@ -170,11 +170,17 @@ pub fn markdown(r: &CampaignResult) -> String {
          (YZ) and {PAPER_STATED_MAX_BETA_DEG} deg (beta) for the bio-inspired SMC.\n"
     );
     for c in &cs {
+        let truth = match &c.actual_max {
+            Some(a) => format!(
+                "; from the simulator's true pose (no vision noise): {:.4} mm, {:.5} deg",
+                a.yz_mm, a.beta_deg
+            ),
+            None => "; no true pose (over a bus: the vision node's measurements only)".to_string(),
+        };
         let _ = writeln!(
             o,
             "- {}: max e_YZ {:.4} mm at {}, max |e_beta| {:.5} deg at {} (max |e_y| {:.4} mm, \
-             max |e_z| {:.4} mm); from the simulator's true pose (no vision noise): {:.4} mm, \
-             {:.5} deg; {:.1} s simulated in {:.1} s.",
+             max |e_z| {:.4} mm){truth}; {:.1} s simulated in {:.1} s.",
             label(&c.controller),
             c.max.yz_mm,
             c.max.yz_point,
@@ -182,8 +188,6 @@ pub fn markdown(r: &CampaignResult) -> String {
             c.max.beta_point,
             c.max.y_mm,
             c.max.z_mm,
-            c.actual_max.yz_mm,
-            c.actual_max.beta_deg,
             c.motion_s,
             c.wall_s
         );
@@ -345,8 +349,8 @@ mod tests {
                     measured: m,
                     error: PoseError::between(&m, &r.desired),
                     spread: pose(0.01, 0.02, 0.003),
-                    actual: m,
-                    actual_error: PoseError::between(&m, &r.desired),
+                    actual: Some(m),
+                    actual_error: Some(PoseError::between(&m, &r.desired)),
                     samples: 70,
                     dwells: Vec::new(),
                 }
@@ -356,7 +360,7 @@ mod tests {
         ControllerResult {
             controller: name.to_string(),
             points,
-            actual_max: max.clone(),
+            actual_max: Some(max.clone()),
             max,
             paper_max: paper.maxima(name),
             outcome: "completed".to_string(),

@@ -39,6 +39,19 @@ pub(crate) struct CampaignArgs {
     /// the second's) into the campaign folder.
     #[arg(long)]
     no_plots: bool,
+    /// Run on the rig: the SocketCAN interface (as `hilgate run --bus`: alone, the interfaces
+    /// the configuration names; or once per `[[canopen.bus]]`). The runs go one after the
+    /// other, paced in real time; the table comes from the vision node's TPDOs.
+    #[arg(long, value_name = "IFACE", num_args = 0..=1, default_missing_value = "")]
+    bus: Vec<String>,
+    /// With --bus: lockstep pacing (the next SYNC waits for the commands), against
+    /// `hil-sim --bus IFACE`.
+    #[arg(long, requires = "bus")]
+    lockstep: bool,
+    /// Check the whole path (every pose of the repeated Table 1 path through the inverse
+    /// kinematics against the workspace and the limits, the dwell windows) and move nothing.
+    #[arg(long)]
+    dry_run: bool,
 }
 
 pub(crate) fn run(args: CampaignArgs) -> Result<(), CliError> {
@@ -55,7 +68,8 @@ pub(crate) fn run(args: CampaignArgs) -> Result<(), CliError> {
             .unwrap_or(0);
         PathBuf::from("runs").join(format!("campaign-{t}"))
     });
-    let plan = CampaignPlan::new(
+    let ifaces = super::run_cmd::bus_interfaces(&args.bus, &config)?;
+    let mut plan = CampaignPlan::new(
         config,
         controllers.clone(),
         args.reps,
@@ -64,6 +78,17 @@ pub(crate) fn run(args: CampaignArgs) -> Result<(), CliError> {
         !args.no_mcap,
     )
     .map_err(bad)?;
+    if let Some(ifaces) = ifaces {
+        let pacing = if args.lockstep {
+            crate::gateway::Pacing::Lockstep
+        } else {
+            crate::gateway::Pacing::RealTime
+        };
+        plan = plan.on_bus(ifaces, pacing);
+    }
+    if args.dry_run {
+        return dry_run(&plan, args.json);
+    }
     let supervisor =
         crate::supervisor::Supervisor::start().map_err(|e| CliError::failure(e.to_string()))?;
     let stop = supervisor.stop_flag();
@@ -99,6 +124,35 @@ pub(crate) fn run(args: CampaignArgs) -> Result<(), CliError> {
             result.controllers.len(),
             result.wall_s,
             result.folder
+        );
+    }
+    Ok(())
+}
+
+/// `--dry-run`: each controller's run checked as `hilgate run --dry-run` does, and the dwell
+/// windows of the path; nothing opened or written.
+fn dry_run(plan: &CampaignPlan, json: bool) -> Result<(), CliError> {
+    let mut runs = Vec::new();
+    for &kind in &plan.controllers {
+        let run_plan = plan.run_plan(kind);
+        campaign::averager(&run_plan.config, plan.settle_s)
+            .map_err(|e| CliError::bad_input(e.to_string()))?;
+        runs.push(
+            crate::run::dry_run::dry_run(&run_plan)
+                .map_err(|e| CliError::bad_input(format!("{}: {e}", kind.name())))?,
+        );
+    }
+    if json {
+        say!("{}", serde_json::to_string(&runs).unwrap_or_default());
+    } else {
+        for d in &runs {
+            say_raw!("{}", crate::run::dry_run::render(d));
+        }
+        say!(
+            "campaign dry run: {} controller(s), {} repetition(s) of P1..P13, dwell windows \
+             checked; nothing moved",
+            plan.controllers.len(),
+            plan.reps
         );
     }
     Ok(())

@@ -23,6 +23,10 @@ pub(crate) struct RunArgs {
     /// circle, table1, or a waypoint file (TOML, [[waypoint]] y_mm z_mm beta_deg dwell_s).
     #[arg(long, value_name = "circle|table1|FILE")]
     trajectory: Option<String>,
+    /// Follow the trajectory at this fraction of its speed, 0 < S <= 1 (its time stretched
+    /// by 1/S): a first enable on the rig at e.g. 0.1; sets `trajectory.speed_scale`.
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
+    speed_scale: Option<f64>,
     /// Stop (ramped) after this much motion (s); default: the whole trajectory.
     #[arg(long, value_name = "S", allow_hyphen_values = true)]
     duration_s: Option<f64>,
@@ -49,6 +53,11 @@ pub(crate) struct RunArgs {
     /// Print the summary as one JSON object.
     #[arg(long)]
     json: bool,
+    /// Check the whole path (the gateway built, every pose of the trajectory through the
+    /// inverse kinematics against the workspace and the limits) and move nothing: no bus is
+    /// opened, no folder written.
+    #[arg(long)]
+    dry_run: bool,
     /// Start of the steady part of the run for the summary (s after motion starts).
     #[arg(long, default_value_t = 2.0, value_name = "S")]
     steady_after_s: f64,
@@ -105,6 +114,14 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
             file.to_string()
         }
     };
+    if let Some(s) = args.speed_scale {
+        if !(s.is_finite() && s > 0.0 && s <= 1.0) {
+            return Err(CliError::bad_input(format!(
+                "--speed-scale {s}: give a fraction 0 < S <= 1 of the planned speed (0.1: a tenth)"
+            )));
+        }
+        config.trajectory.speed_scale = Some(s);
+    }
     if let Some(p) = args.rt_priority {
         if p > 99 {
             return Err(CliError::bad_input(format!(
@@ -190,6 +207,15 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
         config,
         require_rt: args.require_rt,
     };
+    if args.dry_run {
+        let d = run::dry_run::dry_run(&plan).map_err(|e| CliError::bad_input(e.to_string()))?;
+        if args.json {
+            say!("{}", serde_json::to_string(&d).unwrap_or_default());
+        } else {
+            say_raw!("{}", run::dry_run::render(&d));
+        }
+        return Ok(());
+    }
     let supervisor =
         crate::supervisor::Supervisor::start().map_err(|e| CliError::failure(e.to_string()))?;
     let stop = supervisor.stop_flag();
@@ -266,7 +292,7 @@ fn figures(plan: &RunPlan, stop: &Arc<AtomicBool>) -> Result<(), CliError> {
 
 /// The interfaces `--bus` asks for, joined by `,` (one per bus, in `[[canopen.bus]]` order);
 /// `None` without `--bus` (the in-process simulator).
-fn bus_interfaces(
+pub(crate) fn bus_interfaces(
     given: &[String],
     config: &hilgate_config::Config,
 ) -> Result<Option<String>, CliError> {

@@ -10,6 +10,7 @@
 //! `run.mcap` (docs/mcap.md); `hilgate run` then adds the figures (docs/plots.md), for which
 //! [`comparison_plan`] gives the second run.
 
+pub mod dry_run;
 mod sink;
 pub mod summary;
 pub mod timing;

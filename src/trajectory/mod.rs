@@ -50,12 +50,22 @@ pub use stop::Stoppable;
 
 use hilgate_config::{Config, TrajectoryKind};
 
-/// The plan `config.trajectory` selects, with the mechanism geometry of `config`. A waypoint
-/// file path is taken as given (relative to the working directory).
+/// The plan `config.trajectory` selects, with the mechanism geometry of `config`, followed at
+/// `speed_scale` of its speed when that is set ([`Plan::time_scaled`]). A waypoint file path
+/// is taken as given (relative to the working directory).
 ///
 /// # Errors
 /// Planning errors, or [`TrajectoryError::Waypoints`] for an unreadable waypoint file.
 pub fn from_config(config: &Config) -> Result<Plan, TrajectoryError> {
+    let plan = planned_from_config(config)?;
+    Ok(match config.trajectory.speed_scale {
+        Some(s) => plan.time_scaled(s),
+        None => plan,
+    })
+}
+
+/// The plan of `config.trajectory` at its planned speed (`speed_scale` not applied).
+fn planned_from_config(config: &Config) -> Result<Plan, TrajectoryError> {
     let geometry = config.geometry_si();
     let t = &config.trajectory;
     let limits = MotionLimits::from_config(&t.limits);

@@ -44,6 +44,7 @@ impl<'a> Builder<'a> {
                 adjustments: Vec::new(),
                 start,
                 end: start,
+                time_scale: None,
             },
             t: 0.0,
             q: start,

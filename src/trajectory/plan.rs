@@ -236,6 +236,9 @@ pub struct Plan {
     pub(crate) adjustments: Vec<Adjustment>,
     pub(crate) start: Vector3<f64>,
     pub(crate) end: Vector3<f64>,
+    /// The time scale `s` of [`Plan::time_scaled`]: sampled at `t`, the plan is its unscaled
+    /// self at `s t`. `None`: as planned (and sampled by exactly the unscaled code).
+    pub(crate) time_scale: Option<f64>,
 }
 
 impl Plan {
@@ -263,21 +266,28 @@ impl Plan {
         self.end
     }
 
-    /// Index of the segment active at `t` (the first for `t < 0`, the last after the end).
+    /// This plan followed at `scale` (0 < scale <= 1) times its speed: the pose at `t` is the
+    /// planned pose at `scale * t`, its derivatives times `scale`, `scale^2`, `scale^3`, and
+    /// the duration is the planned one over `scale` (`hilgate run --speed-scale`). The
+    /// segments keep their planned times.
     #[must_use]
-    pub fn segment_at(&self, t: f64) -> usize {
-        self.segments
-            .partition_point(|s| s.t0 <= t)
-            .saturating_sub(1)
+    pub fn time_scaled(mut self, scale: f64) -> Plan {
+        self.time_scale = Some(scale);
+        self
     }
-}
 
-impl Trajectory for Plan {
-    fn sample(&self, t: f64) -> PoseJet {
+    /// The time scale of [`Plan::time_scaled`], if any.
+    #[must_use]
+    pub fn time_scale(&self) -> Option<f64> {
+        self.time_scale
+    }
+
+    /// The jet of the plan as planned (no time scale) at `t`.
+    fn sample_planned(&self, t: f64) -> PoseJet {
         if t.is_nan() || t < 0.0 || self.segments.is_empty() {
             return PoseJet::at_rest(self.start);
         }
-        if t >= self.duration() {
+        if t >= self.planned_duration() {
             let last = self.segments[self.segments.len() - 1];
             // The last segment ends at rest except for a circle without run-out.
             let mut jet = last.sample_local(last.duration);
@@ -292,8 +302,41 @@ impl Trajectory for Plan {
         seg.sample_local(t - seg.t0)
     }
 
-    fn duration(&self) -> f64 {
+    /// The duration as planned (no time scale).
+    fn planned_duration(&self) -> f64 {
         self.segments.last().map_or(0.0, |s| s.t0 + s.duration)
+    }
+
+    /// Index of the segment active at `t` (the first for `t < 0`, the last after the end).
+    #[must_use]
+    pub fn segment_at(&self, t: f64) -> usize {
+        self.segments
+            .partition_point(|s| s.t0 <= t)
+            .saturating_sub(1)
+    }
+}
+
+impl Trajectory for Plan {
+    fn sample(&self, t: f64) -> PoseJet {
+        match self.time_scale {
+            None => self.sample_planned(t),
+            Some(s) => {
+                let j = self.sample_planned(t * s);
+                PoseJet {
+                    q: j.q,
+                    qd: j.qd * s,
+                    qdd: j.qdd * (s * s),
+                    qddd: j.qddd * (s * s * s),
+                }
+            }
+        }
+    }
+
+    fn duration(&self) -> f64 {
+        match self.time_scale {
+            None => self.planned_duration(),
+            Some(s) => self.planned_duration() / s,
+        }
     }
 }
 
@@ -304,5 +347,30 @@ impl<T: Trajectory + ?Sized> Trajectory for &T {
 
     fn duration(&self) -> f64 {
         (**self).duration()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_time_scaled_plan_is_the_plan_slowed_down() {
+        let config = hilgate_config::load_default().unwrap();
+        let plan = crate::trajectory::from_config(&config).unwrap();
+        let slow = plan.clone().time_scaled(0.25);
+        assert_eq!(slow.time_scale(), Some(0.25));
+        assert_eq!(slow.duration(), plan.duration() / 0.25);
+        for t in [0.0, 0.3, 1.7, 4.0, plan.duration()] {
+            let a = plan.sample(t);
+            let b = slow.sample(t / 0.25);
+            assert_eq!(a.q, b.q, "t = {t}");
+            assert_eq!(a.qd * 0.25, b.qd, "t = {t}");
+            assert_eq!(a.qdd * (0.25 * 0.25), b.qdd, "t = {t}");
+            assert_eq!(a.qddd * (0.25 * 0.25 * 0.25), b.qddd, "t = {t}");
+        }
+        // Unscaled, nothing changes.
+        assert_eq!(plan.time_scale(), None);
+        assert_eq!(plan.sample(1.0), plan.clone().sample(1.0));
     }
 }

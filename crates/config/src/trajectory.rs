@@ -41,6 +41,11 @@ pub struct TrajectoryConfig {
     /// `beta_deg`, `dwell_s`, optional `speed_mm_s`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub waypoints_file: Option<String>,
+    /// Time scale of the trajectory, 0 < s <= 1 (`hilgate run --speed-scale`): the path is
+    /// followed at `s` times its speed (its time stretched by 1/s: speeds times s,
+    /// accelerations s^2, jerks s^3). Absent: as planned. For a first enable on the rig.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_scale: Option<f64>,
     /// Sampling step of the pre-motion check (ms).
     pub check_step_ms: f64,
     pub limits: MotionLimitsConfig,
@@ -125,6 +130,16 @@ pub(crate) fn check_trajectory(config: &Config, issues: &mut Vec<Issue>) {
         0.01,
         100.0,
     );
+    if let Some(scale) = t.speed_scale
+        && !(scale.is_finite() && scale > 0.0 && scale <= 1.0)
+    {
+        issues.push(Issue {
+            key: "trajectory.speed_scale".to_string(),
+            message: format!(
+                "{scale}: give a time scale 0 < s <= 1 (0.1: a tenth of the planned speed)"
+            ),
+        });
+    }
     if t.kind == TrajectoryKind::Waypoints
         && t.waypoints_file
             .as_deref()
