@@ -354,4 +354,25 @@ mod tests {
         assert!(sums[1..].iter().all(|s| s.samples == 0));
         assert_eq!(sums[1].measured_mean(), None);
     }
+
+    #[test]
+    fn over_a_bus_the_table_comes_from_the_vision_samples_alone() {
+        // `hilgate campaign --bus`: no simulator in the process, so no true pose.
+        let w = Windows::from_plan(&plan(1.0, 1), 0.3, 0.0).unwrap();
+        let mut a = DwellAverager::new(w.clone(), canopen::Duration::from_micros(2000), 0);
+        for (i, win) in w.windows().iter().enumerate() {
+            let d = w.desired(win.point);
+            a.add_measured(win.from_us, Pose::new(d.y + 1e-5 * i as f64, d.z, d.beta));
+        }
+        let (windows, sums) = a.finish();
+        let points = crate::campaign::stats::points(&windows, &sums).unwrap();
+        assert_eq!(points.len(), 13);
+        for (i, p) in points.iter().enumerate() {
+            assert_eq!(p.actual, None);
+            assert_eq!(p.actual_error, None);
+            assert!((p.error.y_mm - 0.01 * i as f64).abs() < 1e-9, "{p:?}");
+        }
+        let json = serde_json::to_value(&points[0]).unwrap();
+        assert!(json["actual"].is_null() && json["actual_error"].is_null());
+    }
 }
