@@ -198,8 +198,10 @@ fn machine_facts() -> MachineFacts {
 
 #[test]
 fn an_unprivileged_user_on_a_stock_kernel_gets_each_fix() {
-    let mut rt = hilgate_config::RealtimeConfig::default();
-    rt.cpu = Some(3);
+    let rt = hilgate_config::RealtimeConfig {
+        cpu: Some(3),
+        ..Default::default()
+    };
     let checks = machine::check(&rt, &machine_facts());
     let c = find(&checks, "rt priority");
     assert_eq!(c.status, Status::Fail);
@@ -228,8 +230,10 @@ fn an_unprivileged_user_on_a_stock_kernel_gets_each_fix() {
 
 #[test]
 fn the_service_s_privileges_on_an_rt_kernel_with_an_isolated_core_pass() {
-    let mut rt = hilgate_config::RealtimeConfig::default();
-    rt.cpu = Some(3);
+    let rt = hilgate_config::RealtimeConfig {
+        cpu: Some(3),
+        ..Default::default()
+    };
     let mut f = machine_facts();
     f.cap_eff = Some((1 << machine::CAP_SYS_NICE) | (1 << machine::CAP_IPC_LOCK));
     f.sys_kernel_realtime = Some("1".into());

@@ -357,7 +357,7 @@ pub fn check(spec: &BusSpec, facts: &InterfaceFacts, allow_vcan: bool) -> Vec<Ch
                 "{iface} is a virtual CAN bus (vcan): no drive can be on it; pass --allow-vcan \
                  to check it against hil-sim"
             ),
-            format!("hilgate doctor --allow-vcan (for hil-sim), or name the card's interface"),
+            "hilgate doctor --allow-vcan (for hil-sim), or name the card's interface",
         ));
     } else if is_vcan {
         out.push(Check::pass(
