@@ -3,7 +3,8 @@
 //! The recorded inputs go through a fresh gateway ([`rerun_observed`]), bit for bit the
 //! recorded run, and its events, with the true pose the log holds for each cycle
 //! (`/pose/actual`), feed the same accumulators the run itself fed: the summary (tracking
-//! errors, chattering, peaks: `summary.json`, `summary.txt`) and, for a simulated Table 1 run,
+//! errors, chattering, peaks: `summary.json`, `summary.txt`) and, for a Table 1 run (simulated,
+//! or on the rig without the true pose),
 //! the dwell averages of the vision measurements (`table.md`, `table.csv`, `campaign.json`, one
 //! controller against the paper, with the campaign's default settling margin). The figures (docs/plots.md) are drawn from the log itself,
 //! against the comparison run's log when the run folder has one (`compare-*/run.mcap`).
@@ -76,15 +77,15 @@ fn write(path: &Path, text: &str) -> Result<(), ReplayError> {
 pub fn report(rec: &Recording, folder: &Path) -> Result<ReportFiles, ReplayError> {
     let mut dwell_error = None;
     let (rerun, acc) = rerun_observed(rec, &RerunOptions::default(), |plan, gw| {
-        // The Table 1 figures include the true pose at the dwells: simulated runs only.
-        let dwell =
-            if plan.config.trajectory.kind == TrajectoryKind::Table1 && !rec.truth.is_empty() {
-                campaign::averager(&plan.config, campaign::DEFAULT_SETTLE_S)
-                    .map_err(|e| dwell_error = Some(e))
-                    .ok()
-            } else {
-                None
-            };
+        // A run on the rig has no true pose: its table has the measured figures only
+        // (`actual` absent), as `hilgate campaign --bus` writes it.
+        let dwell = if plan.config.trajectory.kind == TrajectoryKind::Table1 {
+            campaign::averager(&plan.config, campaign::DEFAULT_SETTLE_S)
+                .map_err(|e| dwell_error = Some(e))
+                .ok()
+        } else {
+            None
+        };
         Accumulators {
             summary: crate::run::summary_builder(plan, gw.law()),
             dwell,

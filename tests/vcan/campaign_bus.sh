@@ -3,10 +3,10 @@
 # --bus vcan0` (two processes, as lockstep_two_process.sh) gives the in-process campaign's
 # Table 1 to within the vision noise.
 #
-# One controller (bio), one repetition, and a faster path to keep the guest's time down
-# (two-process lockstep runs about 60 times slower than simulated time in the TCG guest):
+# One controller (bio), one repetition, and a faster path to keep the guest's time down:
 # moves at 150 mm/s and 300 m/s^3 instead of 100 mm/s and 100 m/s^3, 0.5 s dwells with a
-# 0.2 s settling margin, no vision calibration hold: about 9 s of motion (about 10 min here).
+# 0.2 s settling margin, no vision calibration hold: about 9 s of motion. In the TCG guest
+# (2026-12-20): 39 s for the in-process campaign, 109 s over vcan, 175 s with the boot.
 # The same configuration and seed for both campaigns.
 #
 # Tolerance: each point's measured mean (y, z in mm, beta in deg) within one standard
