@@ -7,6 +7,7 @@
 //! The default configuration `config/default.toml` is embedded ([`DEFAULT_TOML`]) so the
 //! gateway's main job runs on a fresh clone with no arguments.
 
+pub mod drive;
 mod error;
 pub mod faults;
 mod load;
@@ -18,6 +19,7 @@ mod simulation;
 mod trajectory;
 mod validate;
 
+pub use drive::{DriveEdsError, Reference, VelocityUnit};
 pub use error::{ConfigError, Issue};
 pub use faults::{FaultClock, FaultKind, SimFault, SimFaultParseError};
 pub use load::{DEFAULT_TOML, from_toml_str, load_default, load_file};

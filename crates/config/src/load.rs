@@ -14,13 +14,18 @@ pub fn load_default() -> Result<Config, ConfigError> {
     from_toml_str(DEFAULT_TOML, "embedded config/default.toml")
 }
 
-/// Read, parse and validate a configuration file.
+/// Read, parse and validate a configuration file. Relative paths in it (`canopen.drive.eds`)
+/// are made relative to the file's directory.
 pub fn load_file(path: &Path) -> Result<Config, ConfigError> {
     let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
         path: path.to_path_buf(),
         source,
     })?;
-    from_toml_str(&text, &path.display().to_string())
+    let mut config = from_toml_str(&text, &path.display().to_string())?;
+    if let Some(base) = path.parent() {
+        crate::drive::resolve_paths(&mut config, base);
+    }
+    Ok(config)
 }
 
 /// Parse and validate configuration text; `origin` names it in messages (a file path).

@@ -270,6 +270,36 @@ pub struct DriveConfig {
     /// The `[[canopen.bus]]` this drive is on (its `name`); absent: the only bus.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bus: Option<String>,
+    // ---- a real drive (crates/config/src/drive.rs, docs/canopen.md "Real drives") ----
+    /// The vendor's EDS (relative to the configuration file): objects it marks read-only or
+    /// lacks are never written, 0x6076 is read, fixed PDO mappings are verified.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eds: Option<std::path::PathBuf>,
+    /// Expected revision number (0x1018:03); absent: any revision.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub revision: Option<u32>,
+    /// Position actual increments per motor revolution (0x608F); absent:
+    /// `encoder_increments_per_rev` of the drive's motor.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub increments_per_rev: Option<u32>,
+    /// The unit of 0x606C / 0x60FF; absent: increments per second.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity_unit: Option<crate::drive::VelocityUnit>,
+    /// One velocity unit of the drive in `velocity_unit` (0.1 for 0.1 rpm); absent: 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity_factor: Option<f64>,
+    /// The start reference; absent: the drive reads 0 at the home pose at power-on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<crate::drive::Reference>,
+    /// 0x6098 homing method (`reference = "homing"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub homing_method: Option<i8>,
+    /// How long homing may take (ms); absent: 30 000.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub homing_timeout_ms: Option<u32>,
+    /// Position actual at the home pose (`reference = "absolute"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub encoder_offset_increments: Option<i32>,
 }
 
 /// The vision node.

@@ -56,6 +56,81 @@ pub struct SimulationConfig {
     /// Faults hil-sim injects on demand, `[[simulation.fault]]` (`faults.rs`); none by default.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub fault: Vec<crate::faults::SimFault>,
+    /// Per-drive emulation choices, `[[simulation.emulation]]` (one per chain at most); a
+    /// chain without one is the drive of `config/drive.eds` with the eq. 14 speed loop.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub emulation: Vec<DriveEmulation>,
+}
+
+/// The speed loop of an emulated drive in velocity modes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SpeedLoop {
+    /// The paper's eq. 14 loop (type 0: a steady-state error; a CSV target of 100 000 inc/s
+    /// settles at about 108 000 with the default plant).
+    #[default]
+    Eq14,
+    /// A PI speed loop like a commercial drive's: `w_cmd = w_ref + kp e + ki integral(e)`,
+    /// `e = w_ref - w`, around the eq. 14 loop, at the SYNC rate: the target is reached in
+    /// steady state (docs/hil-sim.md).
+    Pi,
+}
+
+/// The default `speed_pi_kp`.
+pub const DEFAULT_SPEED_PI_KP: f64 = 0.0;
+/// The default `speed_pi_ki_per_s`.
+pub const DEFAULT_SPEED_PI_KI_PER_S: f64 = 20.0;
+/// The default `homing_time_ms`.
+pub const DEFAULT_HOMING_TIME_MS: u32 = 50;
+
+/// How one chain's drive is emulated (`[[simulation.emulation]]`, docs/hil-sim.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveEmulation {
+    /// The chain 1..=4 whose drive this is.
+    pub chain: u8,
+    /// Speed loop in CSV/PV; absent: `eq14`.
+    #[serde(default)]
+    pub speed_loop: SpeedLoop,
+    /// `speed_loop = "pi"`: proportional gain on the speed error (rad/s per rad/s).
+    #[serde(default = "default_speed_pi_kp")]
+    pub speed_pi_kp: f64,
+    /// `speed_loop = "pi"`: integral gain on the speed error (1/s).
+    #[serde(default = "default_speed_pi_ki_per_s")]
+    pub speed_pi_ki_per_s: f64,
+    /// The drive's dictionary from this EDS (relative to the configuration file) instead of
+    /// `config/drive.eds`: its identity, read-only objects and fixed PDO mappings, its units
+    /// (0x608F, 0x60A9, 0x6076 as its defaults give them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eds: Option<std::path::PathBuf>,
+    /// Position actual at the home pose at power-on (increments): an incremental encoder
+    /// that has not been homed yet; homing (mode 6) makes it 0x607C.
+    #[serde(default)]
+    pub power_on_position_increments: i32,
+    /// How long the emulated homing takes (ms); the axis is at its home switch already, so it
+    /// does not move.
+    #[serde(default = "default_homing_time_ms")]
+    pub homing_time_ms: u32,
+    /// The home switch is never found: homing ends in a homing error (statusword bit 13).
+    #[serde(default)]
+    pub homing_error: bool,
+}
+
+fn default_speed_pi_kp() -> f64 {
+    DEFAULT_SPEED_PI_KP
+}
+fn default_speed_pi_ki_per_s() -> f64 {
+    DEFAULT_SPEED_PI_KI_PER_S
+}
+fn default_homing_time_ms() -> u32 {
+    DEFAULT_HOMING_TIME_MS
+}
+
+impl SimulationConfig {
+    /// The emulation of `chain`'s drive, if configured.
+    pub fn emulation_of(&self, chain: u8) -> Option<&DriveEmulation> {
+        self.emulation.iter().find(|e| e.chain == chain)
+    }
 }
 
 /// What the emulated drives add to the motor model of eq. 14.
@@ -214,6 +289,30 @@ pub(crate) fn check_simulation(config: &Config, c: &mut Checker) {
         d.quick_stop_decel_rad_s2,
         1e7,
     );
+
+    for (i, e) in s.emulation.iter().enumerate() {
+        let key = format!("simulation.emulation[{i}]");
+        c.int_range(&format!("{key}.chain"), e.chain.into(), 1, 4);
+        if s.emulation.iter().filter(|o| o.chain == e.chain).count() > 1 {
+            c.push(
+                format!("{key}.chain"),
+                format!("chain {} has more than one [[simulation.emulation]]", e.chain),
+            );
+        }
+        c.range(&format!("{key}.speed_pi_kp"), e.speed_pi_kp, 0.0, 10.0);
+        c.range(
+            &format!("{key}.speed_pi_ki_per_s"),
+            e.speed_pi_ki_per_s,
+            0.0,
+            1000.0,
+        );
+        c.int_range(
+            &format!("{key}.homing_time_ms"),
+            e.homing_time_ms.into(),
+            0,
+            600_000,
+        );
+    }
 
     let ch = &s.chain;
     c.range(

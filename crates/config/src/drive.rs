@@ -1,0 +1,151 @@
+//! A real drive's description (`[[canopen.drive]]` keys beyond node and identity, issue 14
+//! item 3): its vendor's EDS, its units, and how its position is referenced before the
+//! motion. Every key is optional; a drive without any of them is the emulated drive of
+//! `config/drive.eds`, started exactly as before (docs/canopen.md, "Real drives").
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::schema::DriveConfig;
+use crate::validate::Checker;
+
+/// The unit of a drive's velocity objects (0x606C velocity actual, 0x60FF target velocity),
+/// times `velocity_factor`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VelocityUnit {
+    /// Encoder increments per second (the emulated drive's unit).
+    IncrementsPerS,
+    /// Motor revolutions per minute.
+    Rpm,
+}
+
+/// How the drive's position is referenced before the motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Reference {
+    /// CiA 402 homing mode (6) with `homing_method` (0x6098), run by SDO before the cyclic
+    /// mode is set.
+    Homing,
+    /// An absolute encoder: the position actual reads `encoder_offset_increments` at the home
+    /// pose.
+    Absolute,
+}
+
+/// The default `homing_timeout_ms`.
+pub const DEFAULT_HOMING_TIMEOUT_MS: u32 = 30_000;
+
+/// Why a drive's EDS could not be read.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DriveEdsError {
+    #[error("canopen.drive (chain {chain}): cannot read eds = {path:?}: {message}; check the path (relative to the configuration file)")]
+    Read {
+        chain: u8,
+        path: PathBuf,
+        message: String,
+    },
+    #[error("canopen.drive (chain {chain}): eds = {path:?}: {error}")]
+    Parse {
+        chain: u8,
+        path: PathBuf,
+        error: canopen::eds::EdsError,
+    },
+}
+
+impl DriveConfig {
+    /// The drive's EDS, read and parsed; `None` without `eds`.
+    ///
+    /// # Errors
+    /// [`DriveEdsError`] naming the chain and the file.
+    pub fn read_eds(&self) -> Result<Option<canopen::eds::Eds>, DriveEdsError> {
+        let Some(path) = &self.eds else {
+            return Ok(None);
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| DriveEdsError::Read {
+            chain: self.chain,
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        canopen::eds::Eds::parse(&text)
+            .map(Some)
+            .map_err(|error| DriveEdsError::Parse {
+                chain: self.chain,
+                path: path.clone(),
+                error,
+            })
+    }
+
+    /// `homing_timeout_ms`, or [`DEFAULT_HOMING_TIMEOUT_MS`].
+    pub fn homing_timeout_ms(&self) -> u32 {
+        self.homing_timeout_ms.unwrap_or(DEFAULT_HOMING_TIMEOUT_MS)
+    }
+}
+
+/// Makes every relative `eds` path (of the drives and of their emulations) relative to `base` (the configuration
+/// file's directory), as `load_file` does.
+pub(crate) fn resolve_paths(config: &mut crate::Config, base: &Path) {
+    let paths = config
+        .canopen
+        .drive
+        .iter_mut()
+        .map(|d| &mut d.eds)
+        .chain(config.simulation.emulation.iter_mut().map(|e| &mut e.eds));
+    for p in paths.flatten() {
+        if p.is_relative() {
+            *p = base.join(&*p);
+        }
+    }
+}
+
+/// The range checks of the keys of this module.
+pub(crate) fn check(c: &mut Checker, key: &str, d: &DriveConfig) {
+    if let Some(f) = d.velocity_factor
+        && !(f.is_finite() && f > 0.0)
+    {
+        c.push(
+            format!("{key}.velocity_factor"),
+            format!("{f} is not a positive factor (one drive velocity unit in velocity_unit)"),
+        );
+    }
+    if d.velocity_factor.is_some() && d.velocity_unit.is_none() {
+        c.push(
+            format!("{key}.velocity_factor"),
+            "needs velocity_unit (\"increments_per_s\" or \"rpm\")",
+        );
+    }
+    if d.increments_per_rev == Some(0) {
+        c.push(
+            format!("{key}.increments_per_rev"),
+            "0 is not a resolution; use the drive's 0x608F:01",
+        );
+    }
+    match d.reference {
+        Some(Reference::Homing) if d.homing_method.is_none() => c.push(
+            format!("{key}.homing_method"),
+            "reference = \"homing\" needs homing_method (the drive's 0x6098 method)",
+        ),
+        Some(Reference::Absolute) if d.encoder_offset_increments.is_none() => c.push(
+            format!("{key}.encoder_offset_increments"),
+            "reference = \"absolute\" needs encoder_offset_increments (position actual at the home pose)",
+        ),
+        _ => {}
+    }
+    if d.reference != Some(Reference::Homing)
+        && (d.homing_method.is_some() || d.homing_timeout_ms.is_some())
+    {
+        c.push(
+            format!("{key}.homing_method"),
+            "homing_method and homing_timeout_ms need reference = \"homing\"",
+        );
+    }
+    if d.reference != Some(Reference::Absolute) && d.encoder_offset_increments.is_some() {
+        c.push(
+            format!("{key}.encoder_offset_increments"),
+            "needs reference = \"absolute\"",
+        );
+    }
+    if d.homing_timeout_ms == Some(0) {
+        c.push(format!("{key}.homing_timeout_ms"), "must be at least 1 ms");
+    }
+}
