@@ -6,7 +6,7 @@ use canopen::pdo::{ConfigError, MappingError, PdoId};
 use mechanism::KinematicsError;
 
 /// Why [`Gateway::new`](super::Gateway::new) refused a configuration.
-#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum SetupError {
     /// The configuration has no drive for a chain.
@@ -38,6 +38,9 @@ pub enum SetupError {
     /// The configured home pose has no motor angles.
     #[error("home pose: {0}")]
     HomePose(KinematicsError),
+    /// A drive's EDS (`canopen.drive.eds`) could not be read or parsed.
+    #[error("{0}")]
+    Eds(#[from] hilgate_config::DriveEdsError),
 }
 
 #[cfg(test)]

@@ -45,6 +45,68 @@ pub enum GatewayFault {
         actual: i8,
         waited_ms: u64,
     },
+    /// A unit object of a drive (0x608F, 0x60A9) differs from the configuration's.
+    #[error(
+        "node {node}: {what} (0x{index:04X}:{sub:02X}) is {drive} (0x{drive:08X}) on the drive, \
+         the configuration gives {config} (0x{config:08X}): set canopen.drive's units \
+         (increments_per_rev, velocity_unit, velocity_factor) to the drive's, or the drive's \
+         parameter to the configuration's"
+    )]
+    Units {
+        node: u8,
+        what: &'static str,
+        index: u16,
+        sub: u8,
+        drive: u32,
+        config: u32,
+    },
+    /// A fixed PDO mapping of a drive is not the one the configuration's layout needs.
+    #[error(
+        "node {node}: PDO mapping 0x{index:04X} is fixed (read-only in its EDS) and maps {}, \
+         the configuration's [canopen.pdo] maps {}: make the layout's PDO equal to the \
+         drive's fixed one",
+        mapping_text(.actual), mapping_text(.expected)
+    )]
+    FixedMapping {
+        node: u8,
+        index: u16,
+        /// Raw entries (index << 16 | sub << 8 | bits) the configuration maps.
+        expected: Vec<u32>,
+        /// What the drive maps.
+        actual: Vec<u32>,
+    },
+    /// The drive read 0x6076 as 0: no unit for its torque objects.
+    #[error(
+        "node {node}: motor rated torque (0x6076:00) reads 0 mN m: set it on the drive (its \
+         torque objects are per mille of it)"
+    )]
+    RatedTorque { node: u8 },
+    /// Homing (reference = "homing") did not establish the reference.
+    #[error(
+        "node {node}: homing with method {method} (0x6098) {failure} (statusword 0x{statusword:04X}) \
+         after {waited_ms} ms: nothing was enabled; check the home switch and canopen.drive's \
+         homing_method / homing_timeout_ms"
+    )]
+    Homing {
+        node: u8,
+        method: i8,
+        failure: HomingFailure,
+        statusword: u16,
+        waited_ms: u64,
+    },
+    /// The drive did not reach a CiA 402 state the start-up asked of it by SDO (homing).
+    #[error(
+        "node {node}: {what}: statusword 0x{statusword:04X} does not show the state within \
+         {waited_ms} ms (mask 0x{mask:04X}, want 0x{value:04X}); check the drive for faults"
+    )]
+    SdoState {
+        node: u8,
+        what: &'static str,
+        statusword: u16,
+        mask: u16,
+        value: u16,
+        waited_ms: u64,
+    },
     #[error("node {node} did not become operational after NMT start within {waited_ms} ms")]
     NotOperational { node: u8, waited_ms: u64 },
     #[error("chain {chain} (node {node}) could not be enabled: {reason}")]
@@ -110,6 +172,33 @@ pub enum GatewayFault {
         /// Drives the gateway could not reach.
         left: ChainSet,
     },
+}
+
+/// How homing failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HomingFailure {
+    /// Statusword bit 13: homing error.
+    Error,
+    /// Neither attained (bit 12) nor an error within the timeout.
+    Timeout,
+}
+
+impl fmt::Display for HomingFailure {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            HomingFailure::Error => "ended in a homing error (statusword bit 13)",
+            HomingFailure::Timeout => "was not attained (statusword bit 12) in time",
+        })
+    }
+}
+
+/// A PDO mapping as `[6041:00/16, 6064:00/32]`.
+fn mapping_text(raw: &[u32]) -> String {
+    let entries: Vec<String> = raw
+        .iter()
+        .map(|r| format!("{:04X}:{:02X}/{}", r >> 16, (r >> 8) & 0xFF, r & 0xFF))
+        .collect();
+    format!("[{}]", entries.join(", "))
 }
 
 /// How a bus was lost.

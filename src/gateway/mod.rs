@@ -58,7 +58,7 @@ mod safety;
 mod startup;
 
 pub use error::SetupError;
-pub use fault::{BusLoss, ChainSet, GatewayFault};
+pub use fault::{BusLoss, ChainSet, GatewayFault, HomingFailure};
 pub use io::{
     CycleRecord, GatewayEvent, GatewayStats, Outcome, Pacing, Phase, Settings, VisionStatus,
     Warning,

@@ -1,10 +1,18 @@
 //! What the gateway asks of each node at start-up, as a list of SDO operations: identity
 //! checks, then the configuration writes (PDO mappings by the CiA 301 procedure, modes,
 //! interpolation period, rated torque, heartbeats both ways, abort-connection reaction).
+//!
+//! A drive described by its vendor's EDS (`canopen.drive.eds`, docs/canopen.md "Real
+//! drives") gets a plan shaped by it: no write to an object the EDS marks read-only or lacks,
+//! the rated torque 0x6076 read instead of written, a fixed PDO mapping uploaded and compared
+//! instead of remapped, its units (0x608F, 0x60A9) checked, the revision (0x1018:03) checked
+//! when configured, and the homing of `reference = "homing"` (CiA 402 mode 6) run by SDO
+//! before the cyclic mode is set.
 
 use canopen::pdo::{MappingEntry, PdoCobId, PdoConfig as PdoSetup, PdoId, TransmissionType};
+use canopen::eds::Eds;
 use canopen::{Duration, NodeId};
-use hilgate_config::{Config, DriveMode, PdoSet};
+use hilgate_config::{Config, DriveConfig, DriveMode, PdoSet, Reference, VelocityUnit};
 
 use super::SetupError;
 
@@ -17,6 +25,16 @@ pub(crate) enum Expect {
     Profile(u16),
     /// An i8 (0x6061 modes of operation display); retried until it shows, within the timeout.
     ModeDisplay(i8),
+    /// 0x6076 read from the drive: the unit of its torque objects (mN m), kept by the node.
+    RatedTorque,
+    /// A unit object of the drive must equal the configuration's value.
+    Unit(u32),
+    /// The statusword masked by `mask` must show `value` (a CiA 402 state), retried within
+    /// the enable timeout.
+    State { mask: u16, value: u16 },
+    /// The statusword during homing: bit 12 and bit 10 (attained, reached) end it, bit 13
+    /// (homing error) fails it; retried within `timeout_ms`.
+    Homing { method: i8, timeout_ms: u32 },
 }
 
 /// One SDO operation of the plan.
@@ -33,6 +51,12 @@ pub(crate) enum SdoOp {
         sub: u8,
         data: heapless::Vec<u8, 4>,
         what: &'static str,
+    },
+    /// A fixed PDO mapping (`index` 0x1600.. / 0x1A00..): its count and entries uploaded and
+    /// compared with `expected` (raw mapping entries), nothing written.
+    VerifyMapping {
+        index: u16,
+        expected: heapless::Vec<u32, 8>,
     },
 }
 
@@ -67,12 +91,23 @@ impl SdoOp {
     pub(crate) fn object(&self) -> (u16, u8) {
         match *self {
             SdoOp::Check { index, sub, .. } | SdoOp::Write { index, sub, .. } => (index, sub),
+            SdoOp::VerifyMapping { index, .. } => (index, 0),
         }
     }
 
     pub(crate) fn what(&self) -> &'static str {
         match *self {
             SdoOp::Check { what, .. } | SdoOp::Write { what, .. } => what,
+            SdoOp::VerifyMapping { .. } => "fixed PDO mapping",
+        }
+    }
+
+    fn check(index: u16, sub: u8, expect: Expect, what: &'static str) -> SdoOp {
+        SdoOp::Check {
+            index,
+            sub,
+            expect,
+            what,
         }
     }
 }
@@ -102,9 +137,34 @@ pub(crate) fn interpolation_period(cycle: Duration) -> (u8, i8) {
     (255, 0)
 }
 
+/// Whether the EDS lets the master write `index:sub` (it has the object, not `ro`/`const`);
+/// without an EDS every object is written as before.
+fn writable(eds: Option<&Eds>, index: u16, sub: u8) -> bool {
+    let Some(eds) = eds else { return true };
+    entry(eds, index, sub).is_some_and(|s| s.access.writable())
+}
+
+fn entry(eds: &Eds, index: u16, sub: u8) -> Option<&canopen::eds::EdsSubObject> {
+    eds.object(index)?.subs.iter().find(|s| s.sub == sub)
+}
+
+/// Whether the EDS shows a fixed mapping at mapping object `index`: its count or its first
+/// entry not writable.
+fn fixed_mapping(eds: Option<&Eds>, index: u16) -> bool {
+    eds.is_some_and(|e| e.object(index).is_some())
+        && !(writable(eds, index, 0) && writable(eds, index, 1))
+}
+
 /// The SDO writes that set up all four RPDOs and TPDOs of a node for `set`: the configured
-/// ones by the reconfiguration procedure, the others destroyed.
-fn pdo_writes(node: NodeId, set: &PdoSet, ops: &mut Vec<SdoOp>) -> Result<(), SetupError> {
+/// ones by the reconfiguration procedure, the others destroyed. With an EDS, a configured
+/// PDO whose mapping is fixed is verified instead (its mapping writes are then refused by
+/// [`writable`] in [`drive_plan`]).
+fn pdo_writes(
+    node: NodeId,
+    set: &PdoSet,
+    eds: Option<&Eds>,
+    ops: &mut Vec<SdoOp>,
+) -> Result<(), SetupError> {
     for (tx, list) in [(false, &set.rpdo), (true, &set.tpdo)] {
         for number in 1..=4u8 {
             let id = if tx {
@@ -134,6 +194,16 @@ fn pdo_writes(node: NodeId, set: &PdoSet, ops: &mut Vec<SdoOp>) -> Result<(), Se
                         .with_mapping(&entries)
                         .map_err(refused)?;
                     setup.validate().map_err(refused)?;
+                    if fixed_mapping(eds, id.mapping_index()) {
+                        let mut expected = heapless::Vec::new();
+                        for e in &entries {
+                            let _ = expected.push(e.raw());
+                        }
+                        ops.push(SdoOp::VerifyMapping {
+                            index: id.mapping_index(),
+                            expected,
+                        });
+                    }
                     for w in setup.writes() {
                         ops.push(SdoOp::write(w.index, w.sub, w.data(), "PDO configuration"));
                     }
@@ -189,22 +259,36 @@ fn identity(vendor: u32, product: u32, profile: Option<u16>, ops: &mut Vec<SdoOp
     });
 }
 
-/// The start-up plan of one drive.
+/// The start-up plan of one drive; `eds` is its vendor's EDS when configured (module docs).
 pub(crate) fn drive_plan(
     config: &Config,
-    chain: u8,
+    d: &DriveConfig,
     node: NodeId,
-    mode: DriveMode,
-    vendor: u32,
-    product: u32,
+    eds: Option<&Eds>,
 ) -> Result<Vec<SdoOp>, SetupError> {
+    let chain = d.chain;
+    let mode = d.mode;
     let mut ops = Vec::new();
-    identity(vendor, product, Some(402), &mut ops);
+    identity(d.vendor_id, d.product_code, Some(402), &mut ops);
+    if let Some(revision) = d.revision {
+        ops.push(SdoOp::check(
+            0x1018,
+            3,
+            Expect::U32(revision),
+            "revision number",
+        ));
+    }
+    if let Some(eds) = eds {
+        unit_checks(config, d, eds, &mut ops);
+    }
     let set = match mode {
         DriveMode::Csv => &config.canopen.pdo.csv,
         DriveMode::Cst => &config.canopen.pdo.cst,
     };
-    pdo_writes(node, set, &mut ops)?;
+    pdo_writes(node, set, eds, &mut ops)?;
+    if d.reference == Some(Reference::Homing) {
+        homing(d, &mut ops);
+    }
     let mode_code: i8 = match mode {
         DriveMode::Csv => 9,
         DriveMode::Cst => 10,
@@ -228,12 +312,22 @@ pub(crate) fn drive_plan(
         &exp.to_le_bytes(),
         "interpolation period exponent",
     ));
-    ops.push(SdoOp::write(
-        0x6076,
-        0,
-        &config.motor_of(chain).rated_torque_mnm.to_le_bytes(),
-        "motor rated torque",
-    ));
+    match eds {
+        // The drive's own rated torque is the unit of its torque objects.
+        Some(e) if e.object(0x6076).is_some() => ops.push(SdoOp::check(
+            0x6076,
+            0,
+            Expect::RatedTorque,
+            "motor rated torque",
+        )),
+        Some(_) => {}
+        None => ops.push(SdoOp::write(
+            0x6076,
+            0,
+            &config.motor_of(chain).rated_torque_mnm.to_le_bytes(),
+            "motor rated torque",
+        )),
+    }
     // Abort connection option: quick stop when the gateway's heartbeat is lost.
     ops.push(SdoOp::write(
         0x6007,
@@ -248,7 +342,112 @@ pub(crate) fn drive_plan(
         expect: Expect::ModeDisplay(mode_code),
         what: "modes of operation display",
     });
+    if eds.is_some() {
+        ops.retain(|op| match *op {
+            SdoOp::Write { index, sub, .. } => writable(eds, index, sub),
+            SdoOp::Check { .. } | SdoOp::VerifyMapping { .. } => true,
+        });
+    }
     Ok(ops)
+}
+
+/// 0x60A9 SI unit velocity (CiA 402-2, the units of IEC 61800-7): prefix (power of ten, as
+/// an i8) in bits 24..31, the unit in bits 16..23 (0xB4 revolution, 0xB5 increment), the
+/// time in bits 8..15 (0x47 minute, 0x03 second). `None` when the factor is no power of ten.
+pub(crate) fn velocity_unit_code(unit: VelocityUnit, factor: f64) -> Option<u32> {
+    let exp = factor.log10().round();
+    if !(-9.0..=9.0).contains(&exp) || 10f64.powi(exp as i32) != factor {
+        return None;
+    }
+    let prefix = u32::from((exp as i8) as u8) << 24;
+    Some(match unit {
+        VelocityUnit::Rpm => prefix | 0x00B4_4700,
+        VelocityUnit::IncrementsPerS => prefix | 0x00B5_0300,
+    })
+}
+
+/// The unit checks of a drive against the objects its EDS has (module docs).
+fn unit_checks(config: &Config, d: &DriveConfig, eds: &Eds, ops: &mut Vec<SdoOp>) {
+    let increments = d
+        .increments_per_rev
+        .unwrap_or(config.motor_of(d.chain).encoder_increments_per_rev);
+    if entry(eds, 0x608F, 1).is_some() {
+        ops.push(SdoOp::check(
+            0x608F,
+            1,
+            Expect::Unit(increments),
+            "position encoder resolution, increments",
+        ));
+    }
+    if entry(eds, 0x608F, 2).is_some() {
+        ops.push(SdoOp::check(
+            0x608F,
+            2,
+            Expect::Unit(1),
+            "position encoder resolution, motor revolutions",
+        ));
+    }
+    let unit = d.velocity_unit.unwrap_or(VelocityUnit::IncrementsPerS);
+    if entry(eds, 0x60A9, 0).is_some()
+        && let Some(code) = velocity_unit_code(unit, d.velocity_factor.unwrap_or(1.0))
+    {
+        ops.push(SdoOp::check(
+            0x60A9,
+            0,
+            Expect::Unit(code),
+            "SI unit velocity",
+        ));
+    }
+}
+
+/// CiA 402 homing by SDO, in NMT pre-operational before the cyclic mode: method, mode 6,
+/// the power stage enabled (shutdown, switch on, enable operation), homing started
+/// (controlword bit 4), awaited, and the power stage off again (shutdown).
+fn homing(d: &DriveConfig, ops: &mut Vec<SdoOp>) {
+    let method = d.homing_method.unwrap_or(0);
+    ops.push(SdoOp::write(
+        0x6098,
+        0,
+        &method.to_le_bytes(),
+        "homing method",
+    ));
+    ops.push(SdoOp::write(0x6060, 0, &6i8.to_le_bytes(), "homing mode"));
+    ops.push(SdoOp::check(
+        0x6061,
+        0,
+        Expect::ModeDisplay(6),
+        "modes of operation display",
+    ));
+    // (controlword, the state it leads to as (mask, value) of the statusword).
+    for (cw, mask, value, what) in [
+        (0x0006u16, 0x006F, 0x0021, "controlword shutdown (homing)"),
+        (0x0007, 0x006F, 0x0023, "controlword switch on (homing)"),
+        (0x000F, 0x006F, 0x0027, "controlword enable operation (homing)"),
+    ] {
+        ops.push(SdoOp::write(0x6040, 0, &cw.to_le_bytes(), what));
+        ops.push(SdoOp::check(0x6041, 0, Expect::State { mask, value }, what));
+    }
+    ops.push(SdoOp::write(
+        0x6040,
+        0,
+        &0x001Fu16.to_le_bytes(),
+        "controlword homing start",
+    ));
+    ops.push(SdoOp::check(
+        0x6041,
+        0,
+        Expect::Homing {
+            method,
+            timeout_ms: d.homing_timeout_ms(),
+        },
+        "homing",
+    ));
+    ops.push(SdoOp::write(
+        0x6040,
+        0,
+        &0x0006u16.to_le_bytes(),
+        "controlword shutdown (after homing)",
+    ));
 }
 
 /// The start-up plan of the vision node.
@@ -256,7 +455,7 @@ pub(crate) fn vision_plan(config: &Config, node: NodeId) -> Result<Vec<SdoOp>, S
     let v = &config.canopen.vision;
     let mut ops = Vec::new();
     identity(v.vendor_id, v.product_code, None, &mut ops);
-    pdo_writes(node, &config.canopen.pdo.vision, &mut ops)?;
+    pdo_writes(node, &config.canopen.pdo.vision, None, &mut ops)?;
     heartbeat_writes(config, &mut ops);
     Ok(ops)
 }
@@ -277,5 +476,19 @@ mod tests {
         assert_eq!(interpolation_period(us(100_000)), (1, -1));
         // 1234 us has no exact form with a value <= 255: 123 * 10^-5 s.
         assert_eq!(interpolation_period(us(1234)), (123, -5));
+    }
+
+    #[test]
+    fn velocity_unit_codes_follow_cia_402() {
+        assert_eq!(
+            velocity_unit_code(VelocityUnit::Rpm, 0.1),
+            Some(0xFFB4_4700)
+        );
+        assert_eq!(velocity_unit_code(VelocityUnit::Rpm, 1.0), Some(0x00B4_4700));
+        assert_eq!(
+            velocity_unit_code(VelocityUnit::IncrementsPerS, 1.0),
+            Some(0x00B5_0300)
+        );
+        assert_eq!(velocity_unit_code(VelocityUnit::Rpm, 0.25), None);
     }
 }

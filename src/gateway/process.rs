@@ -5,7 +5,7 @@ use canopen::od::DataType;
 use canopen::od::Value;
 use canopen::pdo::{CompiledMapping, MappingEntry};
 use canopen::{CanId, Frame};
-use hilgate_config::{Config, PdoConfig};
+use hilgate_config::{Config, PdoConfig, VelocityUnit};
 
 use super::SetupError;
 
@@ -84,36 +84,58 @@ pub(crate) fn find(pdos: &[Pdo], index: u16, sub: u8) -> Slot {
         .find_map(|(i, p)| p.field(index, sub).map(|f| (i, f)))
 }
 
-/// Scaling between drive units and the motor's SI units.
+/// Scaling between a drive's units and the motor's SI units (per drive: its encoder, its
+/// velocity unit, its rated torque and its reference offset; docs/canopen.md "Real drives").
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DriveUnits {
     /// Encoder increments per radian.
     pub inc_per_rad: f64,
+    /// Velocity units (0x606C, 0x60FF) per rad/s: `inc_per_rad` for increments per second.
+    pub velocity_per_rad_s: f64,
     /// Rated torque (N m): the unit of the per-mille torque objects.
     pub rated_torque_nm: f64,
+    /// Position actual at the home pose (increments): `encoder_offset_increments` of an
+    /// absolute encoder, 0 otherwise.
+    pub offset_inc: i32,
 }
 
 impl DriveUnits {
-    /// The units of the drive of `chain` (its motor's rated torque).
+    /// The units of the drive of `chain`: its `[[canopen.drive]]` units, or those of its
+    /// motor (resolution, rated torque; increments per second) where it gives none. 0x6076
+    /// read from a drive with an EDS replaces `rated_torque_nm` at start-up.
     pub fn of_chain(c: &Config, chain: u8) -> DriveUnits {
         let m = c.motor_of(chain);
+        let d = c.drive(chain);
+        let increments = d
+            .and_then(|d| d.increments_per_rev)
+            .unwrap_or(m.encoder_increments_per_rev);
+        let inc_per_rad = f64::from(increments) / std::f64::consts::TAU;
+        let factor = d.and_then(|d| d.velocity_factor).unwrap_or(1.0);
+        let velocity_per_rad_s = match d.and_then(|d| d.velocity_unit) {
+            None => inc_per_rad,
+            Some(VelocityUnit::IncrementsPerS) => inc_per_rad / factor,
+            // One unit is `factor` rev/min = factor * 2 pi / 60 rad/s.
+            Some(VelocityUnit::Rpm) => 60.0 / (factor * std::f64::consts::TAU),
+        };
         DriveUnits {
-            inc_per_rad: f64::from(m.encoder_increments_per_rev) / std::f64::consts::TAU,
+            inc_per_rad,
+            velocity_per_rad_s,
             rated_torque_nm: f64::from(m.rated_torque_mnm) * 1e-3,
+            offset_inc: d.and_then(|d| d.encoder_offset_increments).unwrap_or(0),
         }
     }
     pub fn position_rad(&self, inc: i32) -> f64 {
-        f64::from(inc) / self.inc_per_rad
+        f64::from(inc.wrapping_sub(self.offset_inc)) / self.inc_per_rad
     }
     pub fn velocity_rad_s(&self, inc_s: i32) -> f64 {
-        f64::from(inc_s) / self.inc_per_rad
+        f64::from(inc_s) / self.velocity_per_rad_s
     }
     pub fn torque_nm(&self, permille: i16) -> f64 {
         f64::from(permille) * 1e-3 * self.rated_torque_nm
     }
-    /// Target velocity in increments/s, saturated to i32 (`true` when it saturated).
+    /// Target velocity in the drive's unit (increments/s by default), saturated to i32 (`true` when it saturated).
     pub fn velocity_inc_s(&self, rad_s: f64) -> (i32, bool) {
-        saturate_i32(rad_s * self.inc_per_rad)
+        saturate_i32(rad_s * self.velocity_per_rad_s)
     }
     /// Target torque in per mille of the rated torque, saturated to i16.
     pub fn torque_permille(&self, nm: f64) -> (i16, bool) {

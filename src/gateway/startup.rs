@@ -14,6 +14,7 @@ use super::bus;
 use super::cycle::{DriveIo, VisionIo, mode_of};
 use super::plan::{self, Expect, SdoOp};
 use super::process::{self, DriveUnits, Pdo, obj};
+use super::fault::HomingFailure;
 use super::{
     CycleLaw, Gateway, GatewayEvent, GatewayFault, GatewayStats, Phase, Settings, SetupError,
 };
@@ -30,6 +31,10 @@ pub(super) struct NodeSlot {
     first_try: Option<Instant>,
     pub(super) present: bool,
     pub(super) configured: bool,
+    /// 0x6076 as the drive reported it (a drive with an EDS), mN m.
+    pub(super) rated_torque_mnm: Option<u32>,
+    /// A fixed mapping being uploaded: its count, then its entries.
+    mapping_read: heapless::Vec<u32, 9>,
 }
 
 impl NodeSlot {
@@ -44,6 +49,8 @@ impl NodeSlot {
             first_try: None,
             present: false,
             configured: false,
+            rated_torque_mnm: None,
+            mapping_read: heapless::Vec::new(),
         }
     }
 }
@@ -59,7 +66,11 @@ impl<L: CycleLaw> Gateway<L> {
         let mut nodes = Vec::new();
         let mut drives = Vec::new();
         for chain in 1..=4u8 {
-            let (drive, plan) = DriveIo::build(config, chain, seq_cfg)?;
+            let eds = match config.drive(chain) {
+                Some(d) => d.read_eds()?,
+                None => None,
+            };
+            let (drive, plan) = DriveIo::build(config, chain, seq_cfg, eds.as_ref())?;
             nodes.push(NodeSlot::new(drive.node, settings.sdo, plan));
             drives.push(drive);
         }
@@ -246,6 +257,12 @@ impl<L: CycleLaw> Gateway<L> {
             return;
         }
         if self.nodes.iter().all(|n| n.configured) {
+            // A drive's own rated torque (read with its EDS) is the unit of its torque objects.
+            for (units, n) in self.units.iter_mut().zip(&self.nodes) {
+                if let Some(mnm) = n.rated_torque_mnm {
+                    units.rated_torque_nm = f64::from(mnm) * 1e-3;
+                }
+            }
             for n in &self.nodes {
                 let _ = self.hb.monitor(n.id, self.settings.heartbeat_timeout);
             }
@@ -272,8 +289,22 @@ impl NodeSlot {
     /// mode display.
     fn answer(&mut self, now: Instant, ev: ClientEvent<16>, patience: Duration) -> Answer {
         let op = self.plan[self.next].clone();
+        let answer = self.answer_op(now, ev, &op, patience);
+        if matches!(answer, Answer::Next) {
+            self.first_try = None;
+        }
+        answer
+    }
+
+    fn answer_op(
+        &mut self,
+        now: Instant,
+        ev: ClientEvent<16>,
+        op: &SdoOp,
+        patience: Duration,
+    ) -> Answer {
         let (index, sub) = op.object();
-        match (ev, &op) {
+        match (ev, op) {
             (ClientEvent::Failed { error, .. }, _)
                 if op.absent_ok() && error.abort_code() == canopen::AbortCode::NoObject =>
             {
@@ -325,11 +356,98 @@ impl NodeSlot {
                             Answer::Retry
                         }
                     }
+                    Expect::RatedTorque if v == 0 => {
+                        Answer::Failed(GatewayFault::RatedTorque { node: self.id.get() })
+                    }
+                    Expect::RatedTorque => {
+                        self.rated_torque_mnm = Some(v);
+                        Answer::Next
+                    }
+                    Expect::Unit(config) if v != config => Answer::Failed(GatewayFault::Units {
+                        node: self.id.get(),
+                        what,
+                        index,
+                        sub,
+                        drive: v,
+                        config,
+                    }),
+                    Expect::State { mask, value } if v as u16 & mask != value => {
+                        let waited = self.waited(now);
+                        if waited >= patience {
+                            Answer::Failed(GatewayFault::SdoState {
+                                node: self.id.get(),
+                                what,
+                                statusword: v as u16,
+                                mask,
+                                value,
+                                waited_ms: waited.as_millis(),
+                            })
+                        } else {
+                            self.retry_at = Some(now + Duration::from_millis(10));
+                            Answer::Retry
+                        }
+                    }
+                    Expect::Homing { method, timeout_ms } => {
+                        let sw = v as u16;
+                        let waited = self.waited(now);
+                        let failure = if sw & (1 << 13) != 0 {
+                            Some(HomingFailure::Error)
+                        } else if sw & (1 << 12) != 0 && sw & (1 << 10) != 0 {
+                            return Answer::Next;
+                        } else if waited >= Duration::from_millis(u64::from(timeout_ms)) {
+                            Some(HomingFailure::Timeout)
+                        } else {
+                            None
+                        };
+                        match failure {
+                            Some(failure) => Answer::Failed(GatewayFault::Homing {
+                                node: self.id.get(),
+                                method,
+                                failure,
+                                statusword: sw,
+                                waited_ms: waited.as_millis(),
+                            }),
+                            None => {
+                                self.retry_at = Some(now + Duration::from_millis(10));
+                                Answer::Retry
+                            }
+                        }
+                    }
                     _ => Answer::Next,
+                }
+            }
+            (ClientEvent::Uploaded { data, .. }, SdoOp::VerifyMapping { index, expected }) => {
+                let mut b = [0u8; 4];
+                let len = data.len().min(4);
+                b[..len].copy_from_slice(&data[..len]);
+                let v = u32::from_le_bytes(b);
+                let _ = self.mapping_read.push(v);
+                let count = self.mapping_read[0] as usize;
+                if count.min(8) + 1 > self.mapping_read.len() {
+                    // The next entry.
+                    return Answer::Retry;
+                }
+                let actual: Vec<u32> = self.mapping_read[1..].to_vec();
+                self.mapping_read.clear();
+                if actual.as_slice() == expected.as_slice() {
+                    Answer::Next
+                } else {
+                    Answer::Failed(GatewayFault::FixedMapping {
+                        node: self.id.get(),
+                        index: *index,
+                        expected: expected.to_vec(),
+                        actual,
+                    })
                 }
             }
             _ => Answer::Next,
         }
+    }
+
+    /// How long the current operation has been retried.
+    fn waited(&mut self, now: Instant) -> Duration {
+        let first = *self.first_try.get_or_insert(now);
+        now.saturating_duration_since(first)
     }
 
     /// Starts the plan's current operation.
@@ -339,6 +457,9 @@ impl NodeSlot {
             SdoOp::Write {
                 index, sub, data, ..
             } => self.sdo.download(now, *index, *sub, data),
+            SdoOp::VerifyMapping { index, .. } => {
+                self.sdo.upload(now, *index, self.mapping_read.len() as u8)
+            }
         };
         self.pending = id.ok();
     }
@@ -351,6 +472,7 @@ impl DriveIo {
         config: &Config,
         chain: u8,
         seq_cfg: SequencerConfig,
+        eds: Option<&canopen::eds::Eds>,
     ) -> Result<(DriveIo, Vec<SdoOp>), SetupError> {
         let d = config.drive(chain).ok_or(SetupError::NoDrive { chain })?;
         let node = NodeId::new(d.node_id).ok_or(SetupError::NodeId { node_id: d.node_id })?;
@@ -406,7 +528,7 @@ impl DriveIo {
             seq: Sequencer::new(seq_cfg),
             controlword: 0,
         };
-        let plan = plan::drive_plan(config, chain, node, d.mode, d.vendor_id, d.product_code)?;
+        let plan = plan::drive_plan(config, d, node, eds)?;
         Ok((drive, plan))
     }
 }
