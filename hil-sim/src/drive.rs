@@ -69,7 +69,7 @@ use canopen::cia402::{
 use canopen::nmt::{Command, NmtRepr, NmtState, Target};
 use canopen::od::{NoGuard, ObjectDictionary, PdoLock, WriteGuard, WriteRequest};
 use canopen::{AbortCode, Duration, Frame, Instant, NodeId};
-use hilgate_config::{Config, DriveConfig};
+use hilgate_config::{Config, DriveConfig, SpeedLoop};
 
 use canopen::slave::{
     CanopenNode, Handled, NodeConfig, NodeEvent, Outgoing, ResetKind, WriteSource,
@@ -172,6 +172,47 @@ pub struct DriveParams {
     pub cycle: Duration,
     pub node_config: NodeConfig,
     pub tuning: DriveTuning,
+    /// How this drive is emulated (`[[simulation.emulation]]`): see [`Emulation`].
+    pub emulation: Emulation,
+}
+
+/// A drive emulated from a vendor-like EDS, with a speed loop and homing (docs/hil-sim.md,
+/// "A vendor drive"). The default is the drive of `config/drive.eds` with the eq. 14 loop.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Emulation {
+    /// The dictionary's EDS instead of `config/drive.eds`. Its identity (0x1018), rated
+    /// torque (0x6076), resolution (0x608F) and velocity unit (0x60A9) are its defaults; the
+    /// configuration's identity and `[motor]` values are then not applied.
+    pub eds: Option<std::path::PathBuf>,
+    /// The speed loop in CSV and PV.
+    pub speed_loop: SpeedLoop,
+    /// PI speed loop: proportional gain (rad/s per rad/s of speed error).
+    pub speed_pi_kp: f64,
+    /// PI speed loop: integral gain (1/s).
+    pub speed_pi_ki_per_s: f64,
+    /// Position actual at the home pose at power-on (increments).
+    pub power_on_position_increments: i32,
+    /// How long homing takes.
+    pub homing_time: Duration,
+    /// Homing ends in a homing error (no home switch found).
+    pub homing_error: bool,
+}
+
+impl Emulation {
+    fn from_config(config: &Config, chain: u8) -> Emulation {
+        match config.simulation.emulation_of(chain) {
+            None => Emulation::default(),
+            Some(e) => Emulation {
+                eds: e.eds.clone(),
+                speed_loop: e.speed_loop,
+                speed_pi_kp: e.speed_pi_kp,
+                speed_pi_ki_per_s: e.speed_pi_ki_per_s,
+                power_on_position_increments: e.power_on_position_increments,
+                homing_time: Duration::from_millis(u64::from(e.homing_time_ms)),
+                homing_error: e.homing_error,
+            },
+        }
+    }
 }
 
 impl DriveParams {
@@ -193,6 +234,7 @@ impl DriveParams {
                 ..NodeConfig::default()
             },
             tuning: DriveTuning::default(),
+            emulation: Emulation::from_config(config, drive.chain),
         })
     }
 }
@@ -204,6 +246,14 @@ pub enum DriveError {
     Eds(String),
     #[error("config/drive.eds lacks {index:04X}:{sub:02X}, which a CiA 402 drive needs")]
     MissingObject { index: u16, sub: u8 },
+    #[error(
+        "simulation.emulation eds = {path:?}: {message}; check the path (relative to the \
+         configuration file)"
+    )]
+    EdsFile {
+        path: std::path::PathBuf,
+        message: String,
+    },
 }
 
 /// The drive's say on SDO writes, after the dictionary and the node.
@@ -251,7 +301,8 @@ struct Handles {
     error_code: canopen::od::EntryHandle,
     max_torque: canopen::od::EntryHandle,
     rated_torque: canopen::od::EntryHandle,
-    resolution: canopen::od::EntryHandle,
+    /// 0x2000 of `config/drive.eds`; a vendor EDS without it has 0x608F instead.
+    resolution: Option<canopen::od::EntryHandle>,
 }
 
 impl Handles {
@@ -274,7 +325,7 @@ impl Handles {
             error_code: h(0x603F, 0)?,
             max_torque: h(0x6072, 0)?,
             rated_torque: h(0x6076, 0)?,
-            resolution: h(0x2000, 0)?,
+            resolution: od.handle(0x2000, 0).ok(),
         })
     }
 }
@@ -309,13 +360,47 @@ pub struct VirtualDrive {
     late_targets: u64,
     syncs: u64,
     refusals: u64,
+    /// Added to the encoder's count in 0x6064: the power-on offset of the emulation until
+    /// homing replaces it.
+    position_offset_inc: i32,
+    homing: Homing,
+    /// Controlword bit 4 (homing operation start) of the last controlword.
+    homing_start_bit: bool,
+    /// PI speed loop: the integral of the speed error (rad).
+    speed_integral_rad: f64,
+}
+
+/// The emulated homing (mode 6).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Homing {
+    Idle,
+    Running { done_at: Instant },
+    Attained,
+    Error,
 }
 
 impl VirtualDrive {
     /// A drive with the dictionary of `config/drive.eds`, not powered.
     pub fn new(params: DriveParams) -> Result<Self, DriveError> {
-        let od = ObjectDictionary::from_eds_str(DRIVE_EDS, params.node)
-            .map_err(|e| DriveError::Eds(e.to_string()))?;
+        let text = match &params.emulation.eds {
+            None => std::borrow::Cow::Borrowed(DRIVE_EDS),
+            Some(path) => std::borrow::Cow::Owned(std::fs::read_to_string(path).map_err(|e| {
+                DriveError::EdsFile {
+                    path: path.clone(),
+                    message: e.to_string(),
+                }
+            })?),
+        };
+        let od = ObjectDictionary::from_eds_str(&text, params.node).map_err(|e| match &params
+            .emulation
+            .eds
+        {
+            None => DriveError::Eds(e.to_string()),
+            Some(path) => DriveError::EdsFile {
+                path: path.clone(),
+                message: e.to_string(),
+            },
+        })?;
         let h = Handles::of(&od)?;
         let supported = SupportedModes(od.get_u32(0x6502, 0).unwrap_or(0));
         let node = CanopenNode::new(params.node, od, params.node_config);
@@ -336,6 +421,10 @@ impl VirtualDrive {
             late_targets: 0,
             syncs: 0,
             refusals: 0,
+            position_offset_inc: 0,
+            homing: Homing::Idle,
+            homing_start_bit: false,
+            speed_integral_rad: 0.0,
         })
     }
 
@@ -409,7 +498,10 @@ impl VirtualDrive {
             }
         }
         if self.device.mode_display() == Mode::ProfileVelocity {
-            let target = f64::from(self.targets.velocity) / per_rad;
+            let target = match self.rad_s_per_velocity_unit() {
+                None => f64::from(self.targets.velocity) / per_rad,
+                Some(k) => f64::from(self.targets.velocity) * k,
+            };
             let reached =
                 (actuals.velocity_rad_s - target).abs() <= self.params.tuning.velocity_window_rad_s;
             self.device
@@ -445,6 +537,11 @@ impl VirtualDrive {
         self.node.handle_timeout(now);
         self.process_node_events(now);
         self.device.handle_timeout(now);
+        if let Homing::Running { done_at } = self.homing
+            && now >= done_at
+        {
+            self.finish_homing();
+        }
         self.finish(now);
     }
 
@@ -460,7 +557,11 @@ impl VirtualDrive {
     }
 
     pub fn poll_timeout(&self) -> Option<Instant> {
-        canopen::time::earliest(self.node.poll_timeout(), self.device.poll_timeout())
+        let t = canopen::time::earliest(self.node.poll_timeout(), self.device.poll_timeout());
+        match self.homing {
+            Homing::Running { done_at } => canopen::time::earliest(t, Some(done_at)),
+            _ => t,
+        }
     }
 
     /// What the power stage does now.
@@ -518,10 +619,38 @@ impl VirtualDrive {
     pub fn refusals(&self) -> u64 {
         self.refusals
     }
-    /// Encoder increments per motor revolution in force (0x2000).
+    /// Encoder increments per motor revolution in force (0x2000; with a vendor EDS without
+    /// it, 0x608F:01 increments per 0x608F:02 revolutions).
     pub fn resolution(&self) -> f64 {
-        let r = self.node.od().get_at::<u32>(self.h.resolution).unwrap_or(1);
-        f64::from(r.max(1))
+        match self.h.resolution {
+            Some(h) => {
+                let r = self.node.od().get_at::<u32>(h).unwrap_or(1);
+                f64::from(r.max(1))
+            }
+            None => {
+                let od = self.node.od();
+                let inc = od.get_u32(0x608F, 1).unwrap_or(1).max(1);
+                let rev = od.get_u32(0x608F, 2).unwrap_or(1).max(1);
+                f64::from(inc) / f64::from(rev)
+            }
+        }
+    }
+
+    /// rad/s per unit of 0x606C / 0x60FF when the dictionary has 0x60A9 (SI unit velocity:
+    /// 10^prefix rev/min or increments/s); `None`: increments per second, computed as before.
+    fn rad_s_per_velocity_unit(&self) -> Option<f64> {
+        let code = self.node.od().get_u32(0x60A9, 0).ok()?;
+        let scale = 10f64.powi(i32::from((code >> 24) as u8 as i8));
+        match (code >> 8) & 0xFFFF {
+            0xB447 => Some(scale * core::f64::consts::TAU / 60.0),
+            0xB503 => Some(scale * core::f64::consts::TAU / self.resolution()),
+            _ => None,
+        }
+    }
+
+    /// Whether the drive has been homed (mode 6 attained).
+    pub fn homed(&self) -> bool {
+        self.homing == Homing::Attained
     }
     /// 0x6076 in N m.
     pub fn rated_torque_nm(&self) -> f64 {
@@ -540,8 +669,12 @@ impl VirtualDrive {
     fn write_actuals(&mut self) -> i32 {
         let a = self.actuals;
         let per_rad = self.resolution() / core::f64::consts::TAU;
-        let position = (a.position_rad * per_rad).floor() as i64 as i32;
-        let velocity = (a.velocity_rad_s * per_rad).round() as i64 as i32;
+        let position = ((a.position_rad * per_rad).floor() as i64 as i32)
+            .wrapping_add(self.position_offset_inc);
+        let velocity = match self.rad_s_per_velocity_unit() {
+            None => (a.velocity_rad_s * per_rad).round() as i64 as i32,
+            Some(k) => (a.velocity_rad_s / k).round() as i64 as i32,
+        };
         let rated = self.rated_torque_nm();
         let torque = if rated > 0.0 {
             (a.torque_nm / rated * 1000.0)
@@ -570,8 +703,27 @@ impl VirtualDrive {
         }
     }
 
+    /// Homing done (the axis stands at its home switch, docs/hil-sim.md): position actual
+    /// becomes the home offset 0x607C here, or a homing error without a switch.
+    fn finish_homing(&mut self) {
+        if self.params.emulation.homing_error {
+            self.homing = Homing::Error;
+            return;
+        }
+        let home = self.node.od().get_i32(0x607C, 0).unwrap_or(0);
+        let per_rad = self.resolution() / core::f64::consts::TAU;
+        let raw = (self.actuals.position_rad * per_rad).floor() as i64 as i32;
+        self.position_offset_inc = home.wrapping_sub(raw);
+        self.homing = Homing::Attained;
+        self.write_actuals();
+    }
+
     /// Apply the drive's stored ("non-volatile") values after the dictionary was restored.
     fn apply_stored_values(&mut self) {
+        if self.params.emulation.eds.is_some() {
+            // A vendor drive: its EDS defaults are its stored values.
+            return;
+        }
         let p = &self.params;
         let (res, rated, vendor, product) = (
             p.encoder_increments_per_rev.max(1),
@@ -591,6 +743,12 @@ impl VirtualDrive {
             match e {
                 NodeEvent::Reset(kind) => {
                     self.apply_stored_values();
+                    if kind != ResetKind::Communication {
+                        // Power-on or application reset: the reference is lost.
+                        self.position_offset_inc = self.params.emulation.power_on_position_increments;
+                        self.homing = Homing::Idle;
+                        self.speed_integral_rad = 0.0;
+                    }
                     self.write_actuals();
                     if kind != ResetKind::Communication {
                         self.device = Device::new(device_config(&self.params, self.supported));
@@ -649,6 +807,17 @@ impl VirtualDrive {
                     cw &= !0x0080;
                 }
                 self.device.write_controlword(now, Controlword(cw));
+                let start = cw & 0x0010 != 0;
+                if start
+                    && !self.homing_start_bit
+                    && self.device.mode_display() == Mode::Homing
+                    && self.device.is_operation_enabled()
+                {
+                    self.homing = Homing::Running {
+                        done_at: now + self.params.emulation.homing_time,
+                    };
+                }
+                self.homing_start_bit = start;
             }
             (0x6060, 0) => {
                 let raw = self.node.od().get_at::<i8>(self.h.mode).unwrap_or(0);
@@ -703,6 +872,17 @@ impl VirtualDrive {
         };
         let mode = self.device.mode_display();
         let enabled = self.device.is_operation_enabled();
+        let velocity_unit = self.rad_s_per_velocity_unit();
+        let target_rad_s = |v: i32| match velocity_unit {
+            None => f64::from(v) * per_inc,
+            Some(k) => f64::from(v) * k,
+        };
+        let pi = (self.params.emulation.speed_loop == SpeedLoop::Pi).then_some((
+            self.params.emulation.speed_pi_kp,
+            self.params.emulation.speed_pi_ki_per_s,
+        ));
+        let measured_rad_s = self.actuals.velocity_rad_s;
+        let mut integral = self.speed_integral_rad;
         let mut limited = false;
         let mut clamp_speed = |w: f64| {
             if w.abs() > max_speed {
@@ -721,8 +901,22 @@ impl VirtualDrive {
             match mode {
                 Mode::CyclicSynchronousVelocity => {
                     self.ramp_rad_s = self.actuals.velocity_rad_s;
+                    let target = target_rad_s(self.targets.velocity);
+                    let rad_s = match pi {
+                        None => target,
+                        Some((kp, ki)) => {
+                            // PI around the eq. 14 loop, at the SYNC rate (docs/hil-sim.md).
+                            let e = target - measured_rad_s;
+                            if enabled {
+                                integral += e * dt;
+                            } else {
+                                integral = 0.0;
+                            }
+                            target + kp * e + ki * integral
+                        }
+                    };
                     DriveCommand::Velocity {
-                        rad_s: clamp_speed(f64::from(self.targets.velocity) * per_inc),
+                        rad_s: clamp_speed(rad_s),
                     }
                 }
                 Mode::CyclicSynchronousTorque | Mode::ProfileTorque => {
@@ -742,7 +936,10 @@ impl VirtualDrive {
                 }
                 Mode::CyclicSynchronousPosition => {
                     self.ramp_rad_s = self.actuals.velocity_rad_s;
-                    let actual = (self.actuals.position_rad / per_inc).floor();
+                    let mut actual = (self.actuals.position_rad / per_inc).floor();
+                    if self.position_offset_inc != 0 {
+                        actual += f64::from(self.position_offset_inc);
+                    }
                     let error = f64::from(self.targets.position) - actual;
                     let period = self.interpolation_period_s().unwrap_or(dt);
                     let ff = match self.targets.previous_position {
@@ -757,7 +954,7 @@ impl VirtualDrive {
                     }
                 }
                 Mode::ProfileVelocity => {
-                    let target = clamp_speed(f64::from(self.targets.velocity) * per_inc);
+                    let target = clamp_speed(target_rad_s(self.targets.velocity));
                     self.ramp_rad_s = if enabled {
                         ramp_to(self.ramp_rad_s, target)
                     } else {
@@ -774,6 +971,16 @@ impl VirtualDrive {
             }
         };
         self.device.set_internal_limit(limited && enabled);
+        if pi.is_some() {
+            // Conditional integration: no windup while the speed is clamped.
+            self.speed_integral_rad = if !enabled {
+                0.0
+            } else if limited {
+                self.speed_integral_rad
+            } else {
+                integral
+            };
+        }
         command
     }
 
@@ -810,8 +1017,17 @@ impl VirtualDrive {
     /// Statusword, mode display and error code into the dictionary; event-driven TPDOs
     /// mapping them are scheduled when they change.
     fn refresh_od(&mut self, now: Instant) {
-        let sw = self.device.statusword().raw();
+        let mut sw = self.device.statusword().raw();
         let mode = self.device.mode_display().raw();
+        if self.device.mode_display() == Mode::Homing {
+            // Mode 6: bit 10 target reached, bit 12 homing attained, bit 13 homing error.
+            sw &= !((1 << 10) | (1 << 12) | (1 << 13));
+            sw |= match self.homing {
+                Homing::Attained => (1 << 10) | (1 << 12),
+                Homing::Error => (1 << 10) | (1 << 13),
+                Homing::Idle | Homing::Running { .. } => 0,
+            };
+        }
         let code = self.device.error_code();
         let od = self.node.od_mut();
         let changed = [
