@@ -75,6 +75,8 @@ impl SdoOp {
 }
 
 const UNUSED_PDO: &str = "unused PDO disabled";
+/// The homing sequence's last operation: the power stage off again (also after a failure).
+pub(crate) const HOMING_OFF: &str = "controlword shutdown (after homing)";
 
 impl SdoOp {
     fn write(index: u16, sub: u8, data: &[u8], what: &'static str) -> SdoOp {
@@ -446,7 +448,7 @@ fn homing(d: &DriveConfig, ops: &mut Vec<SdoOp>) {
         0x6040,
         0,
         &0x0006u16.to_le_bytes(),
-        "controlword shutdown (after homing)",
+        HOMING_OFF,
     ));
 }
 

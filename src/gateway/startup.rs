@@ -35,6 +35,9 @@ pub(super) struct NodeSlot {
     pub(super) rated_torque_mnm: Option<u32>,
     /// A fixed mapping being uploaded: its count, then its entries.
     mapping_read: heapless::Vec<u32, 9>,
+    /// Homing failed: the power stage is being switched off (the plan's last homing op)
+    /// before this fault ends the start-up.
+    cleanup: Option<GatewayFault>,
 }
 
 impl NodeSlot {
@@ -51,6 +54,7 @@ impl NodeSlot {
             configured: false,
             rated_torque_mnm: None,
             mapping_read: heapless::Vec::new(),
+            cleanup: None,
         }
     }
 }
@@ -228,9 +232,24 @@ impl<L: CycleLaw> Gateway<L> {
                 n.pending = None;
                 self.stats.sdo_operations += 1;
                 match n.answer(now, ev, self.settings.enable_timeout) {
-                    Answer::Next => n.next += 1,
+                    Answer::Next => {
+                        n.next += 1;
+                        if let Some(f) = n.cleanup.take() {
+                            failure = Some(f);
+                        }
+                    }
                     Answer::Retry => continue,
-                    Answer::Failed(f) => failure = Some(f),
+                    Answer::Failed(f) => failure = Some(n.cleanup.take().unwrap_or(f)),
+                    Answer::Abort(f) => {
+                        match n.plan.iter().rposition(|op| op.what() == plan::HOMING_OFF) {
+                            Some(i) if i > n.next => {
+                                n.next = i;
+                                n.retry_at = None;
+                                n.cleanup = Some(f);
+                            }
+                            _ => failure = Some(f),
+                        }
+                    }
                 }
             }
             if failure.is_some() {
@@ -282,6 +301,8 @@ enum Answer {
     Retry,
     /// The plan failed.
     Failed(GatewayFault),
+    /// The plan failed with the power stage on (homing): switch it off, then fail.
+    Abort(GatewayFault),
 }
 
 impl NodeSlot {
@@ -374,7 +395,7 @@ impl NodeSlot {
                     Expect::State { mask, value } if v as u16 & mask != value => {
                         let waited = self.waited(now);
                         if waited >= patience {
-                            Answer::Failed(GatewayFault::SdoState {
+                            Answer::Abort(GatewayFault::SdoState {
                                 node: self.id.get(),
                                 what,
                                 statusword: v as u16,
@@ -400,7 +421,7 @@ impl NodeSlot {
                             None
                         };
                         match failure {
-                            Some(failure) => Answer::Failed(GatewayFault::Homing {
+                            Some(failure) => Answer::Abort(GatewayFault::Homing {
                                 node: self.id.get(),
                                 method,
                                 failure,

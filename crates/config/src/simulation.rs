@@ -77,9 +77,9 @@ pub enum SpeedLoop {
 }
 
 /// The default `speed_pi_kp`.
-pub const DEFAULT_SPEED_PI_KP: f64 = 0.0;
+pub const DEFAULT_SPEED_PI_KP: f64 = 0.5;
 /// The default `speed_pi_ki_per_s`.
-pub const DEFAULT_SPEED_PI_KI_PER_S: f64 = 20.0;
+pub const DEFAULT_SPEED_PI_KI_PER_S: f64 = 30.0;
 /// The default `homing_time_ms`.
 pub const DEFAULT_HOMING_TIME_MS: u32 = 50;
 
