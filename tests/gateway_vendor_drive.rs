@@ -1,0 +1,296 @@
+//! Start-up against hil-sim drives emulated from a vendor-like EDS (`config/vendor-drive.eds`:
+//! read-only 0x6076, a fixed TPDO1 mapping, 131 072 increments per revolution, velocity in
+//! 0.1 rpm, homing from an unreferenced power-on), in lockstep over the in-memory bus
+//! (docs/canopen.md "Real drives", docs/hil-sim.md "A vendor drive").
+
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use canopen::Frame;
+use canopen::cia402::State;
+use hilgate::gateway::{CycleLaw, GatewayFault, HomingFailure, LawInput, LawOutput, Outcome};
+use hilgate_config::{Config, DriveEmulation, MapEntry, Reference, SpeedLoop, VelocityUnit};
+use testkit::lockstep as kit;
+
+const VENDOR_EDS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/config/vendor-drive.eds");
+
+/// Holds still for `cycles` motion cycles.
+#[derive(Debug, Default)]
+struct Hold {
+    cycles: u64,
+}
+
+impl CycleLaw for Hold {
+    /// Holding still never fails.
+    type Error = std::convert::Infallible;
+
+    fn start(&mut self, _input: &LawInput) -> Result<(), Self::Error> {
+        Ok(())
+    }
+    fn compute(&mut self, _input: &LawInput, out: &mut LawOutput) -> Result<(), Self::Error> {
+        *out = LawOutput::default();
+        Ok(())
+    }
+    fn finished(&self, cycle: u64) -> bool {
+        cycle >= self.cycles
+    }
+    fn request_stop(&mut self, cycle: u64, _ramp_s: f64) {
+        self.cycles = cycle + 10;
+    }
+}
+
+/// The default configuration with every drive the vendor drive: described by its EDS to the
+/// gateway (units, identity with revision, homing), emulated from it by hil-sim (away from
+/// home at power-on).
+fn vendor_config() -> Config {
+    let mut config = kit::config();
+    for d in &mut config.canopen.drive {
+        d.eds = Some(VENDOR_EDS.into());
+        d.vendor_id = 0x0000_0E7A;
+        d.product_code = 0x0000_5202;
+        d.revision = Some(0x0003_0007);
+        d.increments_per_rev = Some(131_072);
+        d.velocity_unit = Some(VelocityUnit::Rpm);
+        d.velocity_factor = Some(0.1);
+        d.reference = Some(Reference::Homing);
+        d.homing_method = Some(35);
+    }
+    for chain in 1..=4 {
+        config.simulation.emulation.push(DriveEmulation {
+            chain,
+            speed_loop: SpeedLoop::Eq14,
+            speed_pi_kp: hilgate_config::DEFAULT_SPEED_PI_KP,
+            speed_pi_ki_per_s: hilgate_config::DEFAULT_SPEED_PI_KI_PER_S,
+            eds: Some(VENDOR_EDS.into()),
+            power_on_position_increments: 70_000 + i32::from(chain) * 1000,
+            homing_time_ms: 50,
+            homing_error: false,
+        });
+    }
+    config
+}
+
+/// SDO downloads (expedited or not) the gateway sent, as (node, index, sub, first data u32).
+fn sdo_downloads(tx: &[Frame]) -> Vec<(u8, u16, u8, u32)> {
+    tx.iter()
+        .filter(|f| (0x601..=0x67F).contains(&f.id().raw()))
+        .filter(|f| f.data().len() == 8 && f.data()[0] >> 5 == 1)
+        .map(|f| {
+            let d = f.data();
+            (
+                (f.id().raw() - 0x600) as u8,
+                u16::from_le_bytes([d[1], d[2]]),
+                d[3],
+                u32::from_le_bytes([d[4], d[5], d[6], d[7]]),
+            )
+        })
+        .collect()
+}
+
+/// Whether the gateway sent an NMT start (to any node) or any RPDO (COB-IDs 0x200..0x57F).
+fn nmt_start_or_rpdo(tx: &[Frame]) -> Option<Frame> {
+    tx.iter()
+        .find(|f| {
+            let id = f.id().raw();
+            (id == 0 && f.data().first() == Some(&0x01)) || (0x200..0x580).contains(&id)
+        })
+        .copied()
+}
+
+fn nothing_enabled(sim: &hil_sim::sim::Simulator) {
+    for chain in 1..=4 {
+        assert_ne!(sim.drive_state(chain), Some(State::OperationEnabled), "chain {chain}");
+    }
+}
+
+#[test]
+fn a_vendor_drive_is_homed_configured_without_writing_read_only_objects_and_cycles() {
+    let config = vendor_config();
+    let (gw, sim, log) = kit::run(&config, Hold { cycles: 200 });
+    assert_eq!(gw.outcome(), Some(&Outcome::Completed), "{:?}", gw.outcome());
+    let writes = sdo_downloads(&log.tx);
+    for (node, index, sub, _) in writes.iter().filter(|w| w.0 <= 4) {
+        assert!(
+            !matches!(index, 0x6076 | 0x1A00 | 0x608F | 0x60A9),
+            "node {node}: wrote 0x{index:04X}:{sub:02X}, read-only in the EDS"
+        );
+    }
+    // The rated torque is the drive's (2000 mN m), not `[motor]`'s.
+    for chain in 1..=4 {
+        assert_eq!(gw.units(chain).rated_torque_nm, 2.0, "chain {chain}");
+        assert!(sim.drive(chain).unwrap().homed(), "chain {chain} homed");
+    }
+    // Homing started (controlword 0x1F by SDO) before any NMT start or RPDO.
+    let homing_start = log
+        .tx
+        .iter()
+        .position(|f| {
+            f.id().raw() == 0x601 && f.data()[0] >> 5 == 1 && f.data()[1..4] == [0x40, 0x60, 0]
+                && f.data()[4] == 0x1F
+        })
+        .expect("homing start of node 1");
+    let first_motion = log
+        .tx
+        .iter()
+        .position(|f| nmt_start_or_rpdo(std::slice::from_ref(f)).is_some())
+        .expect("NMT start");
+    assert!(homing_start < first_motion);
+}
+
+/// Max |e| of y (mm), z (mm), beta (deg) over a 2 s lockstep circle of `config`.
+fn circle(config: Config) -> [f64; 3] {
+    let mut plan = kit::in_process_plan(config, "circle", 1.0);
+    plan.duration_s = Some(2.0);
+    let s = hilgate::run::execute(&plan, Arc::new(AtomicBool::new(false))).expect("run");
+    assert_eq!(s.outcome, "completed", "{:?}", s.fault);
+    [s.y.max_abs, s.z.max_abs, s.beta.max_abs]
+}
+
+#[test]
+fn a_short_circle_on_vendor_drives_with_pi_speed_loops_tracks_within_a_loose_bound() {
+    let mut config = vendor_config();
+    for e in config.simulation.emulation.iter_mut().filter(|e| e.chain <= 3) {
+        e.speed_loop = SpeedLoop::Pi;
+    }
+    // Measured: max |e| y 0.205 mm, z 0.0645 mm, beta 0.0117 deg (the law's model is
+    // eq. 14, which the PI loop is not: z suffers most). Bounds: 2x each.
+    let [y, z, beta] = circle(config);
+    assert!(y < 0.41, "y max {y} mm");
+    assert!(z < 0.13, "z max {z} mm");
+    assert!(beta < 0.024, "beta max {beta} deg");
+}
+
+#[test]
+fn a_short_circle_on_vendor_drives_tracks_within_a_loose_bound() {
+    // Measured: max |e| y 0.218 mm, z 0.0203 mm, beta 0.0114 deg, as with the default drives
+    // (tests/cli_run.rs): the approach dominates; the coarser units (8x fewer increments,
+    // 0.1 rpm velocity steps) do not show. Bounds: 2x each.
+    let [y, z, beta] = circle(vendor_config());
+    assert!(y < 0.44, "y max {y} mm");
+    assert!(z < 0.041, "z max {z} mm");
+    assert!(beta < 0.023, "beta max {beta} deg");
+}
+
+#[test]
+fn a_units_mismatch_stops_before_enable_naming_the_object() {
+    let config = vendor_config();
+    let mut gw_config = config.clone();
+    gw_config.canopen.drive[2].increments_per_rev = Some(1 << 20);
+    let (gw, sim, log) = kit::run_with(&gw_config, &config, Hold { cycles: 10 });
+    match gw.outcome() {
+        Some(Outcome::Faulted(
+            f @ GatewayFault::Units {
+                index: 0x608F,
+                sub: 1,
+                drive: 131_072,
+                config: 1_048_576,
+                ..
+            },
+        )) => {
+            let text = f.to_string();
+            assert!(text.contains("(0x608F:01) is 131072"), "{text}");
+            assert!(text.contains("the configuration gives 1048576"), "{text}");
+        }
+        other => panic!("expected a units fault, got {other:?}"),
+    }
+    assert_eq!(nmt_start_or_rpdo(&log.tx), None);
+    nothing_enabled(&sim);
+}
+
+#[test]
+fn a_velocity_unit_mismatch_names_0x60a9() {
+    let config = vendor_config();
+    let mut gw_config = config.clone();
+    gw_config.canopen.drive[0].velocity_factor = Some(1.0);
+    let (gw, _sim, log) = kit::run_with(&gw_config, &config, Hold { cycles: 10 });
+    match gw.outcome() {
+        Some(Outcome::Faulted(f @ GatewayFault::Units { index: 0x60A9, .. })) => {
+            assert!(f.to_string().contains("SI unit velocity (0x60A9:00)"), "{f}");
+        }
+        other => panic!("expected a units fault of 0x60A9, got {other:?}"),
+    }
+    assert_eq!(nmt_start_or_rpdo(&log.tx), None);
+}
+
+#[test]
+fn an_identity_mismatch_stops_before_enable_naming_the_object() {
+    let config = vendor_config();
+    let mut gw_config = config.clone();
+    gw_config.canopen.drive[1].revision = Some(0x0003_0008);
+    let (gw, sim, log) = kit::run_with(&gw_config, &config, Hold { cycles: 10 });
+    match gw.outcome() {
+        Some(Outcome::Faulted(f @ GatewayFault::Identity { index: 0x1018, sub: 3, .. })) => {
+            let text = f.to_string();
+            assert!(text.contains("revision number (0x1018:03) is 0x00030007"), "{text}");
+        }
+        other => panic!("expected an identity fault, got {other:?}"),
+    }
+    assert_eq!(nmt_start_or_rpdo(&log.tx), None);
+    nothing_enabled(&sim);
+
+    // Without `revision` any revision is accepted; vendor and product are still checked.
+    let mut gw_config = config.clone();
+    gw_config.canopen.drive[1].revision = None;
+    gw_config.canopen.drive[1].product_code = 0x0000_5203;
+    let (gw, _sim, log) = kit::run_with(&gw_config, &config, Hold { cycles: 10 });
+    match gw.outcome() {
+        Some(Outcome::Faulted(f @ GatewayFault::Identity { index: 0x1018, sub: 2, .. })) => {
+            assert!(f.to_string().contains("product code (0x1018:02)"), "{f}");
+        }
+        other => panic!("expected an identity fault, got {other:?}"),
+    }
+    assert_eq!(nmt_start_or_rpdo(&log.tx), None);
+}
+
+#[test]
+fn a_fixed_mapping_the_layout_does_not_match_stops_naming_both_mappings() {
+    let config = vendor_config();
+    let mut gw_config = config.clone();
+    let tpdo1 = gw_config
+        .canopen
+        .pdo
+        .csv
+        .tpdo
+        .iter_mut()
+        .find(|p| p.number == 1)
+        .expect("TPDO1 in the layout");
+    tpdo1.map.push(MapEntry {
+        index: 0x6061,
+        sub: 0,
+        bits: 8,
+    });
+    let (gw, _sim, log) = kit::run_with(&gw_config, &config, Hold { cycles: 10 });
+    match gw.outcome() {
+        Some(Outcome::Faulted(f @ GatewayFault::FixedMapping { index: 0x1A00, .. })) => {
+            let text = f.to_string();
+            assert!(text.contains("PDO mapping 0x1A00 is fixed"), "{text}");
+            assert!(text.contains("maps [6041:00/16, 6064:00/32], the configuration"), "{text}");
+            assert!(text.contains("[6041:00/16, 6064:00/32, 6061:00/8]"), "{text}");
+        }
+        other => panic!("expected a fixed-mapping fault, got {other:?}"),
+    }
+    assert_eq!(nmt_start_or_rpdo(&log.tx), None);
+}
+
+#[test]
+fn a_homing_error_stops_before_enable_with_the_power_stage_off() {
+    let mut config = vendor_config();
+    config.simulation.emulation[1].homing_error = true;
+    let (gw, sim, log) = kit::run(&config, Hold { cycles: 10 });
+    match gw.outcome() {
+        Some(Outcome::Faulted(
+            f @ GatewayFault::Homing {
+                node: 2,
+                method: 35,
+                failure: HomingFailure::Error,
+                ..
+            },
+        )) => {
+            assert!(f.to_string().contains("homing error (statusword bit 13)"), "{f}");
+        }
+        other => panic!("expected a homing fault of node 2, got {other:?}"),
+    }
+    assert_eq!(nmt_start_or_rpdo(&log.tx), None);
+    nothing_enabled(&sim);
+    assert!(!sim.drive(2).unwrap().homed());
+}
