@@ -172,6 +172,27 @@ fn a_short_circle_on_vendor_drives_tracks_within_a_loose_bound() {
 }
 
 #[test]
+fn an_absolute_encoder_offset_references_the_drive_without_homing() {
+    let mut config = vendor_config();
+    for d in &mut config.canopen.drive {
+        d.reference = Some(Reference::Absolute);
+        d.homing_method = None;
+        d.encoder_offset_increments = Some(70_000 + i32::from(d.chain) * 1000);
+    }
+    let [y, z, beta] = circle(config.clone());
+    assert!(y < 0.44 && z < 0.041 && beta < 0.023, "{y} {z} {beta}");
+
+    // The wrong offset: the measured start pose is far from the trajectory's, and the
+    // pre-motion check refuses (nothing moves).
+    config.canopen.drive[0].encoder_offset_increments = Some(0);
+    let mut plan = kit::in_process_plan(config, "circle", 1.0);
+    plan.duration_s = Some(2.0);
+    let s = hilgate::run::execute(&plan, Arc::new(AtomicBool::new(false))).expect("run");
+    let fault = s.fault.expect("a refused start");
+    assert!(fault.contains("move it to the start pose first"), "{fault}");
+}
+
+#[test]
 fn a_units_mismatch_stops_before_enable_naming_the_object() {
     let config = vendor_config();
     let mut gw_config = config.clone();

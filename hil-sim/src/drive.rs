@@ -703,17 +703,15 @@ impl VirtualDrive {
         }
     }
 
-    /// Homing done (the axis stands at its home switch, docs/hil-sim.md): position actual
-    /// becomes the home offset 0x607C here, or a homing error without a switch.
+    /// Homing done (docs/hil-sim.md): the home switch is at the nominal home pose (motor
+    /// angle 0), found without moving the axis; position actual reads the home offset 0x607C
+    /// there from now on. Without a switch (`homing_error`): a homing error.
     fn finish_homing(&mut self) {
         if self.params.emulation.homing_error {
             self.homing = Homing::Error;
             return;
         }
-        let home = self.node.od().get_i32(0x607C, 0).unwrap_or(0);
-        let per_rad = self.resolution() / core::f64::consts::TAU;
-        let raw = (self.actuals.position_rad * per_rad).floor() as i64 as i32;
-        self.position_offset_inc = home.wrapping_sub(raw);
+        self.position_offset_inc = self.node.od().get_i32(0x607C, 0).unwrap_or(0);
         self.homing = Homing::Attained;
         self.write_actuals();
     }

@@ -113,7 +113,11 @@ fn the_vendor_drive_homes_in_mode_6_to_its_home_offset() {
     m.advance(Duration::from_millis(60));
     let sw = m.read_u16(1, 0x6041, 0);
     assert_eq!(sw & 0x3400, 0x1400, "attained and reached: 0x{sw:04X}");
-    assert_eq!(m.read_i32(1, 0x6064, 0), 0, "position actual is the home offset");
+    assert_eq!(
+        m.read_i32(1, 0x6064, 0),
+        encoder(&m, 1),
+        "position actual counts from the home offset (0) at the home pose"
+    );
     assert!(m.sim.drive_by_node(node(1)).unwrap().homed());
 }
 
