@@ -149,3 +149,72 @@ pub(crate) fn check(c: &mut Checker, key: &str, d: &DriveConfig) {
         c.push(format!("{key}.homing_timeout_ms"), "must be at least 1 ms");
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::{ConfigError, DEFAULT_TOML, from_toml_str, load_file};
+
+    const FIRST_DRIVE: &str = "[[canopen.drive]]\nchain = 1\n";
+
+    fn with_drive_keys(keys: &str) -> String {
+        assert!(DEFAULT_TOML.contains(FIRST_DRIVE), "default.toml layout");
+        DEFAULT_TOML.replacen(FIRST_DRIVE, &format!("{FIRST_DRIVE}{keys}\n"), 1)
+    }
+
+    fn issues(text: &str) -> Vec<String> {
+        match from_toml_str(text, "test.toml") {
+            Err(ConfigError::Invalid { issues, .. }) => {
+                issues.iter().map(ToString::to_string).collect()
+            }
+            other => panic!("expected validation issues, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn an_eds_path_is_relative_to_the_configuration_file() {
+        let dir = std::env::temp_dir().join(format!("hilgate-drive-eds-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("rig.toml");
+        std::fs::write(&file, with_drive_keys("eds = \"vendor.eds\"")).unwrap();
+        let config = load_file(&file).expect("loads");
+        assert_eq!(config.canopen.drive[0].eds, Some(dir.join("vendor.eds")));
+        // The file does not exist: the error names the chain and the path.
+        let err = config.canopen.drive[0].read_eds().unwrap_err().to_string();
+        assert!(err.starts_with("canopen.drive (chain 1): cannot read eds = "), "{err}");
+        assert!(err.contains("vendor.eds"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn reference_keys_need_each_other() {
+        let found = issues(&with_drive_keys("reference = \"homing\""));
+        assert!(
+            found
+                .iter()
+                .any(|m| m.starts_with("canopen.drive[0].homing_method: reference = \"homing\" needs")),
+            "{found:?}"
+        );
+        let found = issues(&with_drive_keys("reference = \"absolute\""));
+        assert!(
+            found
+                .iter()
+                .any(|m| m.starts_with("canopen.drive[0].encoder_offset_increments:")),
+            "{found:?}"
+        );
+        let found = issues(&with_drive_keys("velocity_factor = 0.1"));
+        assert!(
+            found.iter().any(|m| m.contains("needs velocity_unit")),
+            "{found:?}"
+        );
+        // Complete: loads, and the default drives have none of the keys.
+        let c = from_toml_str(
+            &with_drive_keys(
+                "reference = \"homing\"\nhoming_method = 35\nvelocity_unit = \"rpm\"\nvelocity_factor = 0.1",
+            ),
+            "t",
+        )
+        .expect("loads");
+        assert_eq!(c.canopen.drive[0].homing_timeout_ms(), 30_000);
+        assert!(c.canopen.drive[1].eds.is_none() && c.canopen.drive[1].reference.is_none());
+    }
+}
