@@ -99,7 +99,11 @@ fn nmt_start_or_rpdo(tx: &[Frame]) -> Option<Frame> {
 
 fn nothing_enabled(sim: &hil_sim::sim::Simulator) {
     for chain in 1..=4 {
-        assert_ne!(sim.drive_state(chain), Some(State::OperationEnabled), "chain {chain}");
+        assert_ne!(
+            sim.drive_state(chain),
+            Some(State::OperationEnabled),
+            "chain {chain}"
+        );
     }
 }
 
@@ -107,7 +111,12 @@ fn nothing_enabled(sim: &hil_sim::sim::Simulator) {
 fn a_vendor_drive_is_homed_configured_without_writing_read_only_objects_and_cycles() {
     let config = vendor_config();
     let (gw, sim, log) = kit::run(&config, Hold { cycles: 200 });
-    assert_eq!(gw.outcome(), Some(&Outcome::Completed), "{:?}", gw.outcome());
+    assert_eq!(
+        gw.outcome(),
+        Some(&Outcome::Completed),
+        "{:?}",
+        gw.outcome()
+    );
     let writes = sdo_downloads(&log.tx);
     for (node, index, sub, _) in writes.iter().filter(|w| w.0 <= 4) {
         assert!(
@@ -125,7 +134,9 @@ fn a_vendor_drive_is_homed_configured_without_writing_read_only_objects_and_cycl
         .tx
         .iter()
         .position(|f| {
-            f.id().raw() == 0x601 && f.data()[0] >> 5 == 1 && f.data()[1..4] == [0x40, 0x60, 0]
+            f.id().raw() == 0x601
+                && f.data()[0] >> 5 == 1
+                && f.data()[1..4] == [0x40, 0x60, 0]
                 && f.data()[4] == 0x1F
         })
         .expect("homing start of node 1");
@@ -149,7 +160,12 @@ fn circle(config: Config) -> [f64; 3] {
 #[test]
 fn a_short_circle_on_vendor_drives_with_pi_speed_loops_tracks_within_a_loose_bound() {
     let mut config = vendor_config();
-    for e in config.simulation.emulation.iter_mut().filter(|e| e.chain <= 3) {
+    for e in config
+        .simulation
+        .emulation
+        .iter_mut()
+        .filter(|e| e.chain <= 3)
+    {
         e.speed_loop = SpeedLoop::Pi;
     }
     // Measured: max |e| y 0.205 mm, z 0.0645 mm, beta 0.0117 deg (the law's model is
@@ -226,7 +242,10 @@ fn a_velocity_unit_mismatch_names_0x60a9() {
     let (gw, _sim, log) = kit::run_with(&gw_config, &config, Hold { cycles: 10 });
     match gw.outcome() {
         Some(Outcome::Faulted(f @ GatewayFault::Units { index: 0x60A9, .. })) => {
-            assert!(f.to_string().contains("SI unit velocity (0x60A9:00)"), "{f}");
+            assert!(
+                f.to_string().contains("SI unit velocity (0x60A9:00)"),
+                "{f}"
+            );
         }
         other => panic!("expected a units fault of 0x60A9, got {other:?}"),
     }
@@ -240,9 +259,18 @@ fn an_identity_mismatch_stops_before_enable_naming_the_object() {
     gw_config.canopen.drive[1].revision = Some(0x0003_0008);
     let (gw, sim, log) = kit::run_with(&gw_config, &config, Hold { cycles: 10 });
     match gw.outcome() {
-        Some(Outcome::Faulted(f @ GatewayFault::Identity { index: 0x1018, sub: 3, .. })) => {
+        Some(Outcome::Faulted(
+            f @ GatewayFault::Identity {
+                index: 0x1018,
+                sub: 3,
+                ..
+            },
+        )) => {
             let text = f.to_string();
-            assert!(text.contains("revision number (0x1018:03) is 0x00030007"), "{text}");
+            assert!(
+                text.contains("revision number (0x1018:03) is 0x00030007"),
+                "{text}"
+            );
         }
         other => panic!("expected an identity fault, got {other:?}"),
     }
@@ -255,7 +283,13 @@ fn an_identity_mismatch_stops_before_enable_naming_the_object() {
     gw_config.canopen.drive[1].product_code = 0x0000_5203;
     let (gw, _sim, log) = kit::run_with(&gw_config, &config, Hold { cycles: 10 });
     match gw.outcome() {
-        Some(Outcome::Faulted(f @ GatewayFault::Identity { index: 0x1018, sub: 2, .. })) => {
+        Some(Outcome::Faulted(
+            f @ GatewayFault::Identity {
+                index: 0x1018,
+                sub: 2,
+                ..
+            },
+        )) => {
             assert!(f.to_string().contains("product code (0x1018:02)"), "{f}");
         }
         other => panic!("expected an identity fault, got {other:?}"),
@@ -285,8 +319,14 @@ fn a_fixed_mapping_the_layout_does_not_match_stops_naming_both_mappings() {
         Some(Outcome::Faulted(f @ GatewayFault::FixedMapping { index: 0x1A00, .. })) => {
             let text = f.to_string();
             assert!(text.contains("PDO mapping 0x1A00 is fixed"), "{text}");
-            assert!(text.contains("maps [6041:00/16, 6064:00/32], the configuration"), "{text}");
-            assert!(text.contains("[6041:00/16, 6064:00/32, 6061:00/8]"), "{text}");
+            assert!(
+                text.contains("maps [6041:00/16, 6064:00/32], the configuration"),
+                "{text}"
+            );
+            assert!(
+                text.contains("[6041:00/16, 6064:00/32, 6061:00/8]"),
+                "{text}"
+            );
         }
         other => panic!("expected a fixed-mapping fault, got {other:?}"),
     }
@@ -307,7 +347,10 @@ fn a_homing_error_stops_before_enable_with_the_power_stage_off() {
                 ..
             },
         )) => {
-            assert!(f.to_string().contains("homing error (statusword bit 13)"), "{f}");
+            assert!(
+                f.to_string().contains("homing error (statusword bit 13)"),
+                "{f}"
+            );
         }
         other => panic!("expected a homing fault of node 2, got {other:?}"),
     }

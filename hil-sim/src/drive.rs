@@ -391,15 +391,14 @@ impl VirtualDrive {
                 }
             })?),
         };
-        let od = ObjectDictionary::from_eds_str(&text, params.node).map_err(|e| match &params
-            .emulation
-            .eds
-        {
-            None => DriveError::Eds(e.to_string()),
-            Some(path) => DriveError::EdsFile {
-                path: path.clone(),
-                message: e.to_string(),
-            },
+        let od = ObjectDictionary::from_eds_str(&text, params.node).map_err(|e| {
+            match &params.emulation.eds {
+                None => DriveError::Eds(e.to_string()),
+                Some(path) => DriveError::EdsFile {
+                    path: path.clone(),
+                    message: e.to_string(),
+                },
+            }
         })?;
         let h = Handles::of(&od)?;
         let supported = SupportedModes(od.get_u32(0x6502, 0).unwrap_or(0));
@@ -743,7 +742,8 @@ impl VirtualDrive {
                     self.apply_stored_values();
                     if kind != ResetKind::Communication {
                         // Power-on or application reset: the reference is lost.
-                        self.position_offset_inc = self.params.emulation.power_on_position_increments;
+                        self.position_offset_inc =
+                            self.params.emulation.power_on_position_increments;
                         self.homing = Homing::Idle;
                         self.speed_integral_rad = 0.0;
                     }

@@ -34,7 +34,12 @@ fn settled_speed(config: &hilgate_config::Config, target: i32) -> f64 {
     for k in 0..500 {
         m.cycle(&rpdos);
         if k >= 400 {
-            let w = m.sim.drive_by_node(node(1)).unwrap().actuals().velocity_rad_s;
+            let w = m
+                .sim
+                .drive_by_node(node(1))
+                .unwrap()
+                .actuals()
+                .velocity_rad_s;
             sum += w / core::f64::consts::TAU * REV;
         }
     }
@@ -47,7 +52,10 @@ fn the_eq14_loop_settles_a_csv_target_of_100000_at_about_108000() {
     let v = settled_speed(&config, 100_000);
     // Type 0 (paper eq. 14): the steady state is the loop's DC gain times the target
     // (measured 107 931).
-    assert!((v - 108_000.0).abs() < 1_000.0, "eq. 14 steady speed {v} inc/s");
+    assert!(
+        (v - 108_000.0).abs() < 1_000.0,
+        "eq. 14 steady speed {v} inc/s"
+    );
 }
 
 #[test]
@@ -88,7 +96,9 @@ fn the_vendor_drive_refuses_writes_to_its_read_only_objects() {
     assert_eq!(m.read_u32(1, 0x6076, 0), 2000);
     assert_eq!(m.read_u32(1, 0x608F, 1), 131_072);
     assert_eq!(m.read_u32(1, 0x60A9, 0), 0xFFB4_4700);
-    let e = m.sdo_write(1, 0x6076, 0, &2400u32.to_le_bytes()).unwrap_err();
+    let e = m
+        .sdo_write(1, 0x6076, 0, &2400u32.to_le_bytes())
+        .unwrap_err();
     assert_eq!(abort(e), 0x0601_0002, "0x6076 is read-only");
     let e = m.sdo_write(1, 0x1A00, 0, &[0]).unwrap_err();
     assert_eq!(abort(e), 0x0601_0002, "the TPDO1 mapping is fixed");
@@ -140,4 +150,3 @@ fn a_vendor_drive_without_home_switch_reports_a_homing_error() {
         "still unreferenced"
     );
 }
-

@@ -9,8 +9,8 @@
 //! when configured, and the homing of `reference = "homing"` (CiA 402 mode 6) run by SDO
 //! before the cyclic mode is set.
 
-use canopen::pdo::{MappingEntry, PdoCobId, PdoConfig as PdoSetup, PdoId, TransmissionType};
 use canopen::eds::Eds;
+use canopen::pdo::{MappingEntry, PdoCobId, PdoConfig as PdoSetup, PdoId, TransmissionType};
 use canopen::{Duration, NodeId};
 use hilgate_config::{Config, DriveConfig, DriveMode, PdoSet, Reference, VelocityUnit};
 
@@ -424,7 +424,12 @@ fn homing(d: &DriveConfig, ops: &mut Vec<SdoOp>) {
     for (cw, mask, value, what) in [
         (0x0006u16, 0x006F, 0x0021, "controlword shutdown (homing)"),
         (0x0007, 0x006F, 0x0023, "controlword switch on (homing)"),
-        (0x000F, 0x006F, 0x0027, "controlword enable operation (homing)"),
+        (
+            0x000F,
+            0x006F,
+            0x0027,
+            "controlword enable operation (homing)",
+        ),
     ] {
         ops.push(SdoOp::write(0x6040, 0, &cw.to_le_bytes(), what));
         ops.push(SdoOp::check(0x6041, 0, Expect::State { mask, value }, what));
@@ -486,7 +491,10 @@ mod tests {
             velocity_unit_code(VelocityUnit::Rpm, 0.1),
             Some(0xFFB4_4700)
         );
-        assert_eq!(velocity_unit_code(VelocityUnit::Rpm, 1.0), Some(0x00B4_4700));
+        assert_eq!(
+            velocity_unit_code(VelocityUnit::Rpm, 1.0),
+            Some(0x00B4_4700)
+        );
         assert_eq!(
             velocity_unit_code(VelocityUnit::IncrementsPerS, 1.0),
             Some(0x00B5_0300)

@@ -12,9 +12,9 @@ use hilgate_config::{Config, DriveMode};
 
 use super::bus;
 use super::cycle::{DriveIo, VisionIo, mode_of};
+use super::fault::HomingFailure;
 use super::plan::{self, Expect, SdoOp};
 use super::process::{self, DriveUnits, Pdo, obj};
-use super::fault::HomingFailure;
 use super::{
     CycleLaw, Gateway, GatewayEvent, GatewayFault, GatewayStats, Phase, Settings, SetupError,
 };
@@ -377,9 +377,9 @@ impl NodeSlot {
                             Answer::Retry
                         }
                     }
-                    Expect::RatedTorque if v == 0 => {
-                        Answer::Failed(GatewayFault::RatedTorque { node: self.id.get() })
-                    }
+                    Expect::RatedTorque if v == 0 => Answer::Failed(GatewayFault::RatedTorque {
+                        node: self.id.get(),
+                    }),
                     Expect::RatedTorque => {
                         self.rated_torque_mnm = Some(v);
                         Answer::Next

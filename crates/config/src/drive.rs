@@ -39,7 +39,9 @@ pub const DEFAULT_HOMING_TIMEOUT_MS: u32 = 30_000;
 /// Why a drive's EDS could not be read.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DriveEdsError {
-    #[error("canopen.drive (chain {chain}): cannot read eds = {path:?}: {message}; check the path (relative to the configuration file)")]
+    #[error(
+        "canopen.drive (chain {chain}): cannot read eds = {path:?}: {message}; check the path (relative to the configuration file)"
+    )]
     Read {
         chain: u8,
         path: PathBuf,
@@ -49,7 +51,7 @@ pub enum DriveEdsError {
     Parse {
         chain: u8,
         path: PathBuf,
-        error: canopen::eds::EdsError,
+        error: Box<canopen::eds::EdsError>,
     },
 }
 
@@ -72,7 +74,7 @@ impl DriveConfig {
             .map_err(|error| DriveEdsError::Parse {
                 chain: self.chain,
                 path: path.clone(),
-                error,
+                error: Box::new(error),
             })
     }
 
@@ -180,7 +182,10 @@ mod tests {
         assert_eq!(config.canopen.drive[0].eds, Some(dir.join("vendor.eds")));
         // The file does not exist: the error names the chain and the path.
         let err = config.canopen.drive[0].read_eds().unwrap_err().to_string();
-        assert!(err.starts_with("canopen.drive (chain 1): cannot read eds = "), "{err}");
+        assert!(
+            err.starts_with("canopen.drive (chain 1): cannot read eds = "),
+            "{err}"
+        );
         assert!(err.contains("vendor.eds"), "{err}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
@@ -191,7 +196,8 @@ mod tests {
         assert!(
             found
                 .iter()
-                .any(|m| m.starts_with("canopen.drive[0].homing_method: reference = \"homing\" needs")),
+                .any(|m| m
+                    .starts_with("canopen.drive[0].homing_method: reference = \"homing\" needs")),
             "{found:?}"
         );
         let found = issues(&with_drive_keys("reference = \"absolute\""));

@@ -296,7 +296,10 @@ pub(crate) fn check_simulation(config: &Config, c: &mut Checker) {
         if s.emulation.iter().filter(|o| o.chain == e.chain).count() > 1 {
             c.push(
                 format!("{key}.chain"),
-                format!("chain {} has more than one [[simulation.emulation]]", e.chain),
+                format!(
+                    "chain {} has more than one [[simulation.emulation]]",
+                    e.chain
+                ),
             );
         }
         c.range(&format!("{key}.speed_pi_kp"), e.speed_pi_kp, 0.0, 10.0);
