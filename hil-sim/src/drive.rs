@@ -30,13 +30,21 @@
 //! | 0x6076 motor rated torque | mN m (`motor.rated_torque_mnm` at power-on) |
 //! | 0x60C2 interpolation period | 0x60C2:01 * 10^(0x60C2:02) s (CSP feed-forward) |
 //!
+//! A drive emulated from a vendor EDS ([`Emulation::eds`], e.g. `config/vendor-drive.eds`)
+//! has its resolution in 0x608F (:01 increments per :02 revolutions) where it lacks 0x2000,
+//! its velocity in the unit of 0x60A9 where it has it, and its identity and 0x6076 from its
+//! EDS; 0x6064 adds the power-on offset until homing (mode 6) replaces it by 0x607C.
+//!
 //! Position actual is `floor(theta / 2 pi * res)`, velocity actual `round(w / 2 pi * res)`,
 //! torque actual `round(T / rated * 1000)`, saturated to `i16`. A write of 0x2000 or 0x6076
 //! changes the scaling at once, as on a real drive.
 //!
 //! # Modes
 //!
-//! - CSV (9): speed loop on 0x60FF, clamped to the maximum motor speed (statusword bit 11).
+//! - CSV (9): speed loop on 0x60FF (eq. 14, or with [`Emulation::speed_loop`] `pi` a PI loop
+//!   around it at the SYNC rate), clamped to the maximum motor speed (statusword bit 11).
+//! - HM (6, vendor EDS only): controlword bit 4 starts homing in operation enabled; after
+//!   [`Emulation::homing_time`] statusword bits 12 + 10 (attained) or 13 (homing error).
 //! - CST (10), PT (4): current loop on 0x6071, clamped to 0x6072 (bit 11). PT has no torque
 //!   slope object in this EDS: the target is applied as a step.
 //! - CSP (8): the drive's own position loop, `w = K_p (p_target - p_actual) + v_ff` with

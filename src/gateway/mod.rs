@@ -20,7 +20,11 @@
 //! 2. **Configure**: per node, by SDO: identity (0x1000 profile, 0x1018 vendor and product)
 //!    against the configuration, the PDO mappings by the CiA 301 procedure, the mode (CSV for
 //!    chains 1-3, CST for chain 4), the interpolation period, the rated torque, heartbeats both
-//!    ways, the abort-connection reaction, and the mode display read back.
+//!    ways, the abort-connection reaction, and the mode display read back. A drive described
+//!    by its vendor's EDS (`canopen.drive.eds`) is not written where the EDS forbids it, its
+//!    rated torque is read, its fixed PDO mappings verified, its units checked, and its
+//!    reference established (homing by SDO) before its cyclic mode is set (`plan.rs`,
+//!    docs/canopen.md "Real drives").
 //! 3. **Start**: NMT start; every node must report operational in its heartbeat.
 //! 4. **Enable**: SYNC runs; the CiA 402 sequencers bring every drive to operation enabled
 //!    (targets zero).

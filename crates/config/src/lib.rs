@@ -2,7 +2,8 @@
 //!
 //! - [`schema`]: the serde types, `deny_unknown_fields`, units in every key name;
 //! - [`validate`]: range checks whose messages name the key and the allowed range;
-//! - [`load`]: read, parse and validate, collecting every error at once.
+//! - [`load`]: read, parse and validate, collecting every error at once;
+//! - [`drive`]: a real drive's keys of `[[canopen.drive]]` (EDS, units, reference).
 //!
 //! The default configuration `config/default.toml` is embedded ([`DEFAULT_TOML`]) so the
 //! gateway's main job runs on a fresh clone with no arguments.
