@@ -97,6 +97,16 @@ fn nmt_start_or_rpdo(tx: &[Frame]) -> Option<Frame> {
         .copied()
 }
 
+/// No controlword written by SDO either (the homing's power-stage enable comes after the
+/// identity and unit checks).
+fn no_controlword_by_sdo(tx: &[Frame]) {
+    let cw: Vec<_> = sdo_downloads(tx)
+        .into_iter()
+        .filter(|w| w.1 == 0x6040)
+        .collect();
+    assert!(cw.is_empty(), "controlwords by SDO: {cw:?}");
+}
+
 fn nothing_enabled(sim: &hil_sim::sim::Simulator) {
     for chain in 1..=4 {
         assert_ne!(
@@ -231,6 +241,7 @@ fn a_units_mismatch_stops_before_enable_naming_the_object() {
         other => panic!("expected a units fault, got {other:?}"),
     }
     assert_eq!(nmt_start_or_rpdo(&log.tx), None);
+    no_controlword_by_sdo(&log.tx);
     nothing_enabled(&sim);
 }
 
@@ -275,6 +286,7 @@ fn an_identity_mismatch_stops_before_enable_naming_the_object() {
         other => panic!("expected an identity fault, got {other:?}"),
     }
     assert_eq!(nmt_start_or_rpdo(&log.tx), None);
+    no_controlword_by_sdo(&log.tx);
     nothing_enabled(&sim);
 
     // Without `revision` any revision is accepted; vendor and product are still checked.
@@ -337,6 +349,15 @@ fn a_fixed_mapping_the_layout_does_not_match_stops_naming_both_mappings() {
 fn a_homing_error_stops_before_enable_with_the_power_stage_off() {
     let mut config = vendor_config();
     config.simulation.emulation[1].homing_error = true;
+    // The others are still homing, power stage on, when drive 2 fails.
+    for e in config
+        .simulation
+        .emulation
+        .iter_mut()
+        .filter(|e| e.chain != 2)
+    {
+        e.homing_time_ms = 2_000;
+    }
     let (gw, sim, log) = kit::run(&config, Hold { cycles: 10 });
     match gw.outcome() {
         Some(Outcome::Faulted(
@@ -357,4 +378,51 @@ fn a_homing_error_stops_before_enable_with_the_power_stage_off() {
     assert_eq!(nmt_start_or_rpdo(&log.tx), None);
     nothing_enabled(&sim);
     assert!(!sim.drive(2).unwrap().homed());
+    let writes = sdo_downloads(&log.tx);
+    for node in 1..=4u8 {
+        assert!(
+            writes.contains(&(node, 0x6040, 0, 0x0006)),
+            "power stage of node {node} switched off"
+        );
+        assert!(
+            !sim.drive(node).unwrap().homed(),
+            "node {node}: homing interrupted"
+        );
+    }
+}
+
+#[test]
+fn homing_that_is_not_attained_in_time_stops_before_enable() {
+    let mut config = vendor_config();
+    config.simulation.emulation[2].homing_time_ms = 5_000;
+    let mut gw_config = config.clone();
+    gw_config.canopen.drive[2].homing_timeout_ms = Some(300);
+    let (gw, sim, log) = kit::run_with(&gw_config, &config, Hold { cycles: 10 });
+    match gw.outcome() {
+        Some(Outcome::Faulted(
+            f @ GatewayFault::Homing {
+                node: 3,
+                failure: HomingFailure::Timeout,
+                waited_ms,
+                ..
+            },
+        )) => {
+            assert!((300..400).contains(waited_ms), "{f}");
+            assert!(
+                f.to_string()
+                    .contains("was not attained (statusword bit 12)"),
+                "{f}"
+            );
+        }
+        other => panic!("expected a homing timeout of node 3, got {other:?}"),
+    }
+    assert_eq!(nmt_start_or_rpdo(&log.tx), None);
+    // The power stage was switched off again after the failed homing.
+    assert!(
+        sdo_downloads(&log.tx)
+            .iter()
+            .any(|w| *w == (3, 0x6040, 0, 0x0006)),
+        "shutdown sent to node 3"
+    );
+    nothing_enabled(&sim);
 }

@@ -1012,6 +1012,10 @@ impl VirtualDrive {
                 _ => {}
             }
         }
+        if matches!(self.homing, Homing::Running { .. }) && !self.device.is_operation_enabled() {
+            // Homing is interrupted by leaving operation enabled (CiA 402).
+            self.homing = Homing::Idle;
+        }
         self.refresh_od(now);
         self.command = match self.device.state() {
             State::OperationEnabled => self.enabled_command,

@@ -115,6 +115,8 @@ pub struct Gateway<L: CycleLaw> {
     sync_count: u64,
     motion_cycle: u64,
     outcome: Option<Outcome>,
+    /// A start-up failure held while a homing drive switches its power stage off.
+    startup_failure: Option<GatewayFault>,
     stop_requested: bool,
     /// Plain bus errors since the last warning about them (`bus.rs`).
     bus_errors: bus::BusErrorWindow,

@@ -77,6 +77,8 @@ impl SdoOp {
 const UNUSED_PDO: &str = "unused PDO disabled";
 /// The homing sequence's last operation: the power stage off again (also after a failure).
 pub(crate) const HOMING_OFF: &str = "controlword shutdown (after homing)";
+/// The homing sequence's first controlword.
+pub(crate) const HOMING_FIRST: &str = "controlword shutdown (homing)";
 
 impl SdoOp {
     fn write(index: u16, sub: u8, data: &[u8], what: &'static str) -> SdoOp {
@@ -422,7 +424,7 @@ fn homing(d: &DriveConfig, ops: &mut Vec<SdoOp>) {
     ));
     // (controlword, the state it leads to as (mask, value) of the statusword).
     for (cw, mask, value, what) in [
-        (0x0006u16, 0x006F, 0x0021, "controlword shutdown (homing)"),
+        (0x0006u16, 0x006F, 0x0021, HOMING_FIRST),
         (0x0007, 0x006F, 0x0023, "controlword switch on (homing)"),
         (
             0x000F,

@@ -35,9 +35,8 @@ pub(super) struct NodeSlot {
     pub(super) rated_torque_mnm: Option<u32>,
     /// A fixed mapping being uploaded: its count, then its entries.
     mapping_read: heapless::Vec<u32, 9>,
-    /// Homing failed: the power stage is being switched off (the plan's last homing op)
-    /// before this fault ends the start-up.
-    cleanup: Option<GatewayFault>,
+    /// The plan stopped after a start-up failure (its power stage off, if homing had it on).
+    halted: bool,
 }
 
 impl NodeSlot {
@@ -54,7 +53,7 @@ impl NodeSlot {
             configured: false,
             rated_torque_mnm: None,
             mapping_read: heapless::Vec::new(),
-            cleanup: None,
+            halted: false,
         }
     }
 }
@@ -129,6 +128,7 @@ impl<L: CycleLaw> Gateway<L> {
             sync_count: 0,
             motion_cycle: 0,
             outcome: None,
+            startup_failure: None,
             stop_requested: false,
             bus_errors: bus::BusErrorWindow::default(),
             stats: GatewayStats::default(),
@@ -225,39 +225,36 @@ impl<L: CycleLaw> Gateway<L> {
     }
 
     /// Runs every node's plan, one SDO operation at a time per node, nodes in parallel.
+    ///
+    /// A failure stops every plan; a drive whose homing has its power stage on gets the
+    /// plan's shutdown first, and the fault ends the start-up once none is left on (at once
+    /// when no drive homes).
     fn configure(&mut self, now: Instant) {
         let mut failure = None;
         let mut configured = Vec::new();
+        let stopping = self.startup_failure.is_some();
         for n in &mut self.nodes {
-            if n.configured {
+            if n.configured || n.halted {
                 continue;
             }
             while let Some(ev) = n.sdo.poll_event() {
                 n.pending = None;
                 self.stats.sdo_operations += 1;
+                if stopping {
+                    n.wind_down(true);
+                    continue;
+                }
                 match n.answer(now, ev, self.settings.enable_timeout) {
-                    Answer::Next => {
-                        n.next += 1;
-                        if let Some(f) = n.cleanup.take() {
-                            failure = Some(f);
-                        }
-                    }
+                    Answer::Next => n.next += 1,
                     Answer::Retry => continue,
-                    Answer::Failed(f) => failure = Some(n.cleanup.take().unwrap_or(f)),
-                    Answer::Abort(f) => {
-                        match n.plan.iter().rposition(|op| op.what() == plan::HOMING_OFF) {
-                            Some(i) if i > n.next => {
-                                n.next = i;
-                                n.retry_at = None;
-                                n.cleanup = Some(f);
-                            }
-                            _ => failure = Some(f),
-                        }
-                    }
+                    Answer::Failed(f) => failure = Some(f),
                 }
             }
             if failure.is_some() {
                 break;
+            }
+            if n.halted {
+                continue;
             }
             if n.retry_at.is_some_and(|t| now < t) {
                 continue;
@@ -276,7 +273,24 @@ impl<L: CycleLaw> Gateway<L> {
             self.emit(GatewayEvent::NodeConfigured { at: now, node });
         }
         if let Some(f) = failure {
-            self.fault(now, f);
+            self.startup_failure.get_or_insert(f);
+            for n in self.nodes.iter_mut().filter(|n| !n.configured && !n.halted) {
+                if n.pending.is_none() {
+                    n.wind_down(false);
+                    if !n.halted {
+                        n.send_next(now);
+                    }
+                }
+            }
+        }
+        if self.startup_failure.is_some() {
+            let powered = self
+                .nodes
+                .iter()
+                .any(|n| !n.configured && !n.halted && n.homing_off_due().is_some());
+            if !powered && let Some(f) = self.startup_failure.take() {
+                self.fault(now, f);
+            }
             return;
         }
         if self.nodes.iter().all(|n| n.configured) {
@@ -297,6 +311,34 @@ impl<L: CycleLaw> Gateway<L> {
     }
 }
 
+impl NodeSlot {
+    /// The index of the homing's power-stage-off operation when the plan is between its
+    /// first homing controlword and it (the power stage may be on).
+    fn homing_off_due(&self) -> Option<usize> {
+        let off = self
+            .plan
+            .iter()
+            .rposition(|op| op.what() == plan::HOMING_OFF)?;
+        let first = self
+            .plan
+            .iter()
+            .position(|op| op.what() == plan::HOMING_FIRST)?;
+        (self.next > first && self.next <= off).then_some(off)
+    }
+
+    /// After a start-up failure: on to the power stage off when homing may have it on,
+    /// otherwise (or once that is `answered`) the plan stops.
+    fn wind_down(&mut self, answered: bool) {
+        match self.homing_off_due() {
+            Some(off) if !(answered && self.next == off) => {
+                self.next = off;
+                self.retry_at = None;
+            }
+            _ => self.halted = true,
+        }
+    }
+}
+
 /// What an SDO answer means for a node's plan.
 enum Answer {
     /// The operation is done: on to the next.
@@ -305,8 +347,6 @@ enum Answer {
     Retry,
     /// The plan failed.
     Failed(GatewayFault),
-    /// The plan failed with the power stage on (homing): switch it off, then fail.
-    Abort(GatewayFault),
 }
 
 impl NodeSlot {
@@ -399,7 +439,7 @@ impl NodeSlot {
                     Expect::State { mask, value } if v as u16 & mask != value => {
                         let waited = self.waited(now);
                         if waited >= patience {
-                            Answer::Abort(GatewayFault::SdoState {
+                            Answer::Failed(GatewayFault::SdoState {
                                 node: self.id.get(),
                                 what,
                                 statusword: v as u16,
@@ -425,7 +465,7 @@ impl NodeSlot {
                             None
                         };
                         match failure {
-                            Some(failure) => Answer::Abort(GatewayFault::Homing {
+                            Some(failure) => Answer::Failed(GatewayFault::Homing {
                                 node: self.id.get(),
                                 method,
                                 failure,
