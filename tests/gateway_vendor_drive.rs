@@ -419,9 +419,7 @@ fn homing_that_is_not_attained_in_time_stops_before_enable() {
     assert_eq!(nmt_start_or_rpdo(&log.tx), None);
     // The power stage was switched off again after the failed homing.
     assert!(
-        sdo_downloads(&log.tx)
-            .iter()
-            .any(|w| *w == (3, 0x6040, 0, 0x0006)),
+        sdo_downloads(&log.tx).contains(&(3, 0x6040, 0, 0x0006)),
         "shutdown sent to node 3"
     );
     nothing_enabled(&sim);
