@@ -424,3 +424,48 @@ fn homing_that_is_not_attained_in_time_stops_before_enable() {
     );
     nothing_enabled(&sim);
 }
+
+mod support;
+
+#[test]
+fn a_rig_configuration_file_with_vendor_drives_runs_and_replays_bit_for_bit() {
+    // The EDS next to the configuration file, named relative to it.
+    let d = support::scratch("vendor_drive", "rig");
+    std::fs::create_dir_all(&d).unwrap();
+    std::fs::copy(VENDOR_EDS, d.join("vendor-drive.eds")).unwrap();
+    let keys = "eds = \"vendor-drive.eds\"\nrevision = 0x00030007\nincrements_per_rev = 131072\n\
+                velocity_unit = \"rpm\"\nvelocity_factor = 0.1\nreference = \"homing\"\nhoming_method = 35\n";
+    let mut text = hilgate_config::DEFAULT_TOML.replace(
+        "vendor_id = 0x00000A1C\nproduct_code = 0x00040201\n",
+        &format!("vendor_id = 0x00000E7A\nproduct_code = 0x00005202\n{keys}"),
+    );
+    assert_eq!(text.matches("homing_method").count(), 4, "four drives");
+    for chain in 1..=4 {
+        text += &format!(
+            "\n[[simulation.emulation]]\nchain = {chain}\neds = \"vendor-drive.eds\"\n\
+             power_on_position_increments = {}\n",
+            70_000 + chain * 1000
+        );
+    }
+    let config = d.join("rig.toml");
+    std::fs::write(&config, text).unwrap();
+    let p = |p: &std::path::Path| p.to_str().unwrap().to_owned();
+    let o = support::hilgate(&[
+        "run",
+        "--config",
+        &p(&config),
+        "--duration-s",
+        "0.4",
+        "--json",
+        "--out",
+        &p(&d),
+        "--name",
+        "v",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).expect("summary JSON");
+    assert_eq!(s["outcome"], "completed", "{s}");
+    let o = support::hilgate(&["replay", &p(&d.join("v").join("run.mcap")), "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("replay JSON");
+    assert_eq!(v["comparison"]["identical"], true, "{v}");
+}
