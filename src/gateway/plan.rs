@@ -358,6 +358,7 @@ pub(crate) fn drive_plan(
 /// 0x60A9 SI unit velocity (CiA 402-2, the units of IEC 61800-7): prefix (power of ten, as
 /// an i8) in bits 24..31, the unit in bits 16..23 (0xB4 revolution, 0xB5 increment), the
 /// time in bits 8..15 (0x47 minute, 0x03 second). `None` when the factor is no power of ten.
+/// The rpm codes match vendors' manuals; 0xB5 (increment) is not yet checked against a drive.
 pub(crate) fn velocity_unit_code(unit: VelocityUnit, factor: f64) -> Option<u32> {
     let exp = factor.log10().round();
     if !(-9.0..=9.0).contains(&exp) || 10f64.powi(exp as i32) != factor {
