@@ -28,6 +28,7 @@ fn cycle(c: &mut Criterion) {
                 CycleInput {
                     theta: [th.z[0], th.z[1], th.z[2]],
                     omega: None,
+                    torque_nm: None,
                 },
             )
         })

@@ -381,6 +381,7 @@ fn three_chains(kind: ControllerKind) -> (Result<(), ControlError>, Vector3<f64>
         let input = CycleInput {
             theta: theta.map(quantize),
             omega: None,
+            torque_nm: None,
         };
         let window = ReferenceWindow::sample(&plan, t + CYCLE, CYCLE);
         let u = match ctl.step(&input, &window) {

@@ -2,7 +2,9 @@
 //! `CycleController::step_trajectory` (trajectory sampling, IK, observers, laws, dynamics,
 //! force distribution, chain-4 torque), for every law.
 
-use hilgate::control::{ControllerKind, CycleController, CycleInput, CycleSettings};
+use hilgate::control::{
+    ControllerKind, CycleController, CycleInput, CycleSettings, IdentificationSettings,
+};
 use hilgate::trajectory::{self, CircleSpec, MotionLimits, Trajectory};
 use mechanism::{Dynamics, MassProperties, MotorParams, Screw};
 use testkit::alloc::{Counting, allocations_in, installed};
@@ -17,9 +19,15 @@ fn cycle_controller_never_allocates() {
     let geometry = config.geometry_si();
     let plan = trajectory::circle(&geometry, &MotionLimits::default(), &CircleSpec::paper())
         .expect("plan");
-    for kind in ControllerKind::ALL {
+    // Every law, and bio and biosat with the online identification (issue 15) on.
+    let cases = ControllerKind::ALL.into_iter().map(|k| (k, None)).chain(
+        [ControllerKind::Bio, ControllerKind::Biosat]
+            .map(|k| (k, Some(IdentificationSettings::default()))),
+    );
+    for (kind, identification) in cases {
         let settings = CycleSettings {
             kind,
+            identification,
             ..CycleSettings::from_config(&config)
         };
         let dynamics = Dynamics::new(geometry, MassProperties::default()).unwrap();
@@ -39,13 +47,22 @@ fn cycle_controller_never_allocates() {
                 let input = CycleInput {
                     theta: [th.z[0] + 1e-3, th.z[1] - 1e-3, th.z[2]],
                     omega: (k % 2 == 0).then_some([th.zd[0], th.zd[1], th.zd[2]]),
+                    // The rotor's inertia torque: excites the identification.
+                    torque_nm: (k % 2 == 0)
+                        .then_some([th.zdd[0], th.zdd[1], th.zdd[2]].map(|a| 0.318 * a)),
                 };
                 if ctl.step_trajectory(&input, &plan, t + dt).is_err() {
                     faults += 1; // errors are Copy values: no allocation either
                 }
             }
         });
-        assert_eq!(n, 0, "{} allocated {n} times in 2000 cycles", kind.name());
+        assert_eq!(
+            n,
+            0,
+            "{} (identification {}) allocated {n} times in 2000 cycles",
+            kind.name(),
+            identification.is_some()
+        );
         // The printed law cannot follow (its output is bounded to ~15); the others do.
         if kind != ControllerKind::Paper {
             assert_eq!(faults, 0, "{}", kind.name());

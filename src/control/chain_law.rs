@@ -17,6 +17,8 @@
 //!   `Dhat' = gamma s`, with `w = x / B` the output of a shunting neuron driven by `s`
 //!   ([`ShuntingNeuron`], eq. 39) in place of `sgn(s)`.
 //! * [`ControllerKind::Smc`]: the same law with `w = sgn(s)`.
+//! * [`ControllerKind::Biosat`]: the same law with `w = x / B + k_s sat(s / phi)`, the neuron
+//!   plus a bounded boundary-layer term (docs/control.md section 4a).
 //! * [`ControllerKind::Paper`]: eq. 35 as printed (coefficients `(k1 c1 - k2)`,
 //!   `-(k1 + k2 c2 + 1)`, `-(k2 + c1 + c2)`, no `xd'''`; `beta sin(s)` read as `beta sgn(s)`),
 //!   its output filtered by eq. 40 as printed ([`PaperFilter`]). For comparison only: it
@@ -56,6 +58,10 @@ pub struct ChainGains {
     pub gamma: f64,
     /// The shunting neuron (bio).
     pub shunting: ShuntingParams,
+    /// `biosat`: weight `k_s` of `sat(s / phi)` in `w` (dimensionless, `>= 0`).
+    pub switching_k: f64,
+    /// `biosat`: boundary-layer width `phi` (units of `s`, `> 0`).
+    pub switching_phi: f64,
     /// PD: proportional gain (1/s).
     pub pd_kp_per_s: f64,
     /// PD: derivative gain (dimensionless).
@@ -83,6 +89,8 @@ impl ChainGains {
             beta: 2.0,
             gamma: 2.0,
             shunting: ShuntingParams::PAPER,
+            switching_k: 0.5,
+            switching_phi: 0.5,
             pd_kp_per_s: 60.0,
             pd_kd: 0.5,
             u_limit,
@@ -112,6 +120,8 @@ impl ChainGains {
                 b: c.shunting_b,
                 d: c.shunting_d,
             },
+            switching_k: c.switching_k,
+            switching_phi: c.switching_phi,
             pd_kp_per_s: c.pd_kp_per_s,
             pd_kd: c.pd_kd,
             u_limit,
@@ -134,6 +144,7 @@ impl ChainGains {
             ("h", self.h),
             ("u_limit", self.u_limit),
             ("dhat_limit", self.dhat_limit),
+            ("switching_phi", self.switching_phi),
         ] {
             if !(value.is_finite() && value > 0.0) {
                 return Err(ControlError::InvalidParameter { what, value });
@@ -144,6 +155,7 @@ impl ChainGains {
             ("gamma", self.gamma),
             ("pd_kp_per_s", self.pd_kp_per_s),
             ("pd_kd", self.pd_kd),
+            ("switching_k", self.switching_k),
         ] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(ControlError::InvalidParameter { what, value });
@@ -205,7 +217,7 @@ pub struct ChainInternals {
     /// The switching term `h beta w` (rad/s^3, in units of `b u`).
     pub switching: f64,
     /// `w`, what stands in for `sgn(s)`: `sgn(s)` (smc, paper) or the shunting neuron's output
-    /// `x / B` (bio), in `[-D/B, 1]`; 0 for PD.
+    /// `x / B` (bio), in `[-D/B, 1]`; `x / B + k_s sat(s / phi)` (biosat); 0 for PD.
     pub w: f64,
     /// The neuron's activity `x` (bio), or the printed filter's state `u'` (paper).
     pub neuron_x: f64,
@@ -286,6 +298,9 @@ pub struct ChainController {
     a1: f64,
     a2: f64,
     b: f64,
+    /// The nominal `a2`, `b` (the identification scales them, [`Self::set_model_scale`]).
+    a2_nominal: f64,
+    b_nominal: f64,
     k_v: f64,
     dt: f64,
     /// Coefficients of `e1`, `e2`, `e3` in `b u` (corrected or printed).
@@ -346,6 +361,8 @@ impl ChainController {
             a1: motor.a1()?,
             a2: motor.a2()?,
             b: motor.b()?,
+            a2_nominal: motor.a2()?,
+            b_nominal: motor.b()?,
             k_v: motor.k_v,
             dt,
             coeff,
@@ -374,6 +391,22 @@ impl ChainController {
         self.dhat
     }
 
+    /// Scales the model's `a2` and `b` (both `~ 1/J`) by `r = J_nominal / J_hat`, the
+    /// identified rotor inertia (`crate::control::InertiaEstimator`); `r = 1` is the nominal
+    /// model. Non-finite or non-positive `r` is ignored.
+    pub fn set_model_scale(&mut self, r: f64) {
+        if r.is_finite() && r > 0.0 {
+            self.a2 = self.a2_nominal * r;
+            self.b = self.b_nominal * r;
+        }
+    }
+
+    /// The model's `(a2, b)` in use.
+    #[must_use]
+    pub fn model(&self) -> (f64, f64) {
+        (self.a2, self.b)
+    }
+
     /// Back to the initial state (`Dhat = 0`, neuron and filter at rest).
     pub fn reset(&mut self) {
         self.dhat = 0.0;
@@ -388,7 +421,7 @@ impl ChainController {
     #[must_use]
     pub fn feedforward(&self, r: &ChainReference) -> f64 {
         match self.kind {
-            ControllerKind::Bio | ControllerKind::Smc => {
+            ControllerKind::Bio | ControllerKind::Smc | ControllerKind::Biosat => {
                 (r.jerk - self.a1 * r.alpha - self.a2 * r.omega) / self.b
             }
             ControllerKind::Paper => (-self.a1 * r.alpha - self.a2 * r.omega) / self.b,
@@ -492,6 +525,11 @@ impl ChainController {
             ControllerKind::Bio => {
                 let xn = self.neuron.step(s, self.dt);
                 (xn / g.shunting.b, xn)
+            }
+            ControllerKind::Biosat => {
+                let xn = self.neuron.step(s, self.dt);
+                let sat = (s / g.switching_phi).clamp(-1.0, 1.0);
+                (xn / g.shunting.b + g.switching_k * sat, xn)
             }
             _ => (sgn(s), 0.0),
         };

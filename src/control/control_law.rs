@@ -169,12 +169,18 @@ impl CycleLaw for ControlLaw {
             input.drives[2].velocity_rad_s,
         ];
         let fresh = input.drives[..3].iter().all(|d| d.fresh);
+        let torque = [
+            input.drives[0].torque_nm,
+            input.drives[1].torque_nm,
+            input.drives[2].torque_nm,
+        ];
         let step = self
             .controller
             .step(
                 &CycleInput {
                     theta,
                     omega: fresh.then_some(omega),
+                    torque_nm: fresh.then_some(torque),
                 },
                 &reference,
             )
@@ -207,6 +213,10 @@ impl CycleLaw for ControlLaw {
                 trace.s = c.s;
                 trace.dhat = c.dhat;
                 trace.switching = c.w;
+                if let Some(ids) = &step.identification {
+                    trace.inertia_kg_m2 = Some(ids[i].inertia_kg_m2);
+                    trace.inertia_in_use = Some(ids[i].in_use);
+                }
             } else {
                 trace.theta = input.drives[3].position_rad;
                 trace.theta_dot = input.drives[3].velocity_rad_s;

@@ -10,6 +10,7 @@ use super::chain_law::{
     ChainController, ChainGains, ChainInternals, ChainReference, ChainState, target_velocity_rad_s,
 };
 use super::error::ControlError;
+use super::identify::{IdentificationSettings, InertiaEstimate, InertiaEstimator};
 use super::observer::{ChainObserver, ObserverEstimate, ObserverSettings};
 use super::redundant::{Chain4Command, RedundantDrive};
 use crate::trajectory::{MotionLimits, PoseJet, SliderJets, Trajectory, slider_jets_at};
@@ -39,6 +40,9 @@ pub struct CycleSettings {
     pub rated_torque_nm: f64,
     /// Slider following error that stops the motion (m).
     pub max_following_error_m: f64,
+    /// Online identification of the rotor inertias (`controller.identification`; `None`:
+    /// off, the nominal model throughout). docs/control.md section 10d.
+    pub identification: Option<IdentificationSettings>,
 }
 
 impl CycleSettings {
@@ -69,6 +73,10 @@ impl CycleSettings {
             f4_preload_n: config.controller.f4_preload_n,
             rated_torque_nm: f64::from(config.motor_of(4).rated_torque_mnm) * 1e-3,
             max_following_error_m: config.safety.max_following_error_mm * 1e-3,
+            identification: config
+                .controller
+                .identification
+                .then(IdentificationSettings::default),
         }
     }
 }
@@ -82,6 +90,9 @@ pub struct CycleInput {
     pub theta: [f64; 3],
     /// Measured motor velocities of chains 1-3 (rad/s), if the drives send them.
     pub omega: Option<[f64; 3]>,
+    /// Measured motor torques of chains 1-3 (N m, torque actual 0x6077), if the drives send
+    /// them; used by the identification only.
+    pub torque_nm: Option<[f64; 3]>,
 }
 
 /// The reference over the hold interval of the command being computed: the pose jet at
@@ -136,6 +147,8 @@ pub struct CycleOutput {
     pub forces_n: Vector4<f64>,
     /// The chain-4 CST command.
     pub chain4: Chain4Command,
+    /// The identification of chains 1-3 (when on).
+    pub identification: Option<[InertiaEstimate; 3]>,
 }
 
 /// The three chain controllers and observers, the dynamics and the chain-4 torque path.
@@ -152,6 +165,9 @@ pub struct CycleController {
     settings: CycleSettings,
     chains: [ChainController; 3],
     observers: [ChainObserver; 3],
+    /// The identification of chains 1-3 (when on) and the nominal `a2 / b`.
+    identifiers: Option<[InertiaEstimator; 3]>,
+    a2_over_b: f64,
     /// The commands in effect over `[t_k, t_{k+1}]` (the previous cycle's output).
     applied: [f64; 3],
     last: CycleOutput,
@@ -197,6 +213,10 @@ impl CycleController {
         }
         let chain = ChainController::new(settings.kind, settings.gains, &motor, settings.cycle_s)?;
         let observer = ChainObserver::new(&motor, settings.cycle_s, &settings.observer)?;
+        let identifiers = match settings.identification {
+            Some(id) => Some([InertiaEstimator::new(motor.j, settings.cycle_s, id)?; 3]),
+            None => None,
+        };
         Ok(Self {
             geometry: *dynamics.geometry(),
             dynamics,
@@ -205,6 +225,8 @@ impl CycleController {
             settings,
             chains: [chain; 3],
             observers: [observer; 3],
+            identifiers,
+            a2_over_b: motor.a2()? / motor.b()?,
             applied: [0.0; 3],
             last: CycleOutput::default(),
         })
@@ -260,6 +282,11 @@ impl CycleController {
         for o in &mut self.observers {
             o.reset();
         }
+        if let Some(ids) = &mut self.identifiers {
+            for e in ids {
+                e.reset();
+            }
+        }
         self.applied = [0.0; 3];
         self.last = CycleOutput::default();
     }
@@ -311,6 +338,20 @@ impl CycleController {
                 });
             }
         }
+        if let Some(ids) = &mut self.identifiers {
+            let mut estimates = [InertiaEstimate::default(); 3];
+            for (i, (e, est)) in ids.iter_mut().zip(&mut estimates).enumerate() {
+                let sample = match (input.omega, input.torque_nm) {
+                    (Some(w), Some(t)) => Some((w[i], t[i])),
+                    _ => None,
+                };
+                *est = e.update(sample);
+            }
+            for (c, est) in self.chains.iter_mut().zip(&estimates) {
+                c.set_model_scale(est.model_scale);
+            }
+            self.last.identification = Some(estimates);
+        }
         if let Some(w) = input.omega {
             for (i, v) in w.iter().enumerate() {
                 if !v.is_finite() {
@@ -333,7 +374,10 @@ impl CycleController {
             (cfg_next, th_next, reference.next)
         };
 
-        let mut out = CycleOutput::default();
+        let mut out = CycleOutput {
+            identification: self.last.identification,
+            ..CycleOutput::default()
+        };
         let to_slider = self.geometry.m_per_rad();
         let mut worst: Option<(u8, f64)> = None;
         for i in 0..4 {
@@ -345,11 +389,17 @@ impl CycleController {
             };
         }
         for i in 0..3 {
-            let est = self.observers[i].update(
-                input.theta[i],
-                input.omega.map(|w| w[i]),
-                self.applied[i],
-            );
+            // With the identification, the observer runs on the identified model: the part
+            // of `b u + a2 x2` the nominal model misses is a known input (section 10d).
+            let applied = match &out.identification {
+                Some(ids) => {
+                    let r = ids[i].model_scale;
+                    let w = self.observers[i].estimate().omega;
+                    self.applied[i] * r + (r - 1.0) * self.a2_over_b * w
+                }
+                None => self.applied[i],
+            };
+            let est = self.observers[i].update(input.theta[i], input.omega.map(|w| w[i]), applied);
             let state = ChainState {
                 theta: est.theta,
                 omega: est.omega,

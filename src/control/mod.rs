@@ -12,6 +12,8 @@
 //!   command takes effect.
 //! * [`RedundantDrive`]: the CST torque of chain 4 (force `f4` through `Kc`, plus the rotor
 //!   inertia feed-forward).
+//! * [`InertiaEstimator`]: online identification of a chain's rotor inertia from the drive's
+//!   torque actual value (issue 15, optional).
 //! * [`CycleController`]: all of it for one cycle, allocation-free.
 //!
 //! # Timing
@@ -36,7 +38,7 @@
 //! let dt = ctl.settings().cycle_s;
 //! let start = trajectory::slider_jets(ctl.geometry(), &plan.sample(0.0))?
 //!     .motor_angles(ctl.geometry().pitch);
-//! let input = CycleInput { theta: [start.z[0], start.z[1], start.z[2]], omega: None };
+//! let input = CycleInput { theta: [start.z[0], start.z[1], start.z[2]], omega: None, torque_nm: None };
 //! let out = ctl.step_trajectory(&input, &plan, dt)?; // cycle 0: commands for t_1
 //! assert!(out.u.iter().all(|u| u.is_finite()));
 //! # Ok::<(), Box<dyn std::error::Error>>(())
@@ -47,6 +49,7 @@ mod chain_law;
 mod control_law;
 mod cycle;
 mod error;
+mod identify;
 mod observer;
 mod redundant;
 mod shunting;
@@ -58,6 +61,7 @@ pub use chain_law::{
 pub use control_law::{ControlLaw, LawError};
 pub use cycle::{CycleController, CycleInput, CycleOutput, CycleSettings, ReferenceWindow};
 pub use error::ControlError;
+pub use identify::{IdentificationSettings, InertiaEstimate, InertiaEstimator};
 pub use observer::{ChainObserver, ObserverEstimate, ObserverSettings};
 pub use redundant::{Chain4Command, RedundantDrive, torque_permille};
 pub use shunting::{ShuntingNeuron, ShuntingParams};

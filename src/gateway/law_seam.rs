@@ -87,6 +87,10 @@ pub struct ChainTrace {
     pub switching: f64,
     /// Slider force of the force distribution (N): f1..f4 (eq. 12, chain 4 in force mode).
     pub force_n: f64,
+    /// The identified rotor inertia (kg m^2) and whether the law uses it, when
+    /// `controller.identification` is on (chains 1-3; docs/control.md section 10d).
+    pub inertia_kg_m2: Option<f64>,
+    pub inertia_in_use: Option<bool>,
 }
 
 /// A control law driven by the gateway's cycle.

@@ -121,7 +121,25 @@ pub struct Summary {
     /// The live view (`--foxglove`, docs/live.md): clients and what its tap dropped; null
     /// when no live server ran.
     pub live: Option<LiveSummary>,
+    /// The online identification at the end of the run, chains 1-3
+    /// (`controller.identification`; absent when off). docs/control.md section 10d.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub identification: Option<[IdentificationSummary; 3]>,
     pub run_folder: String,
+}
+
+/// One chain's identification at the end of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct IdentificationSummary {
+    pub chain: u8,
+    /// Identified rotor inertia (kg m^2).
+    pub inertia_kg_m2: f64,
+    /// Identified torque bias (N m).
+    pub torque_bias_nm: f64,
+    /// Excited samples that went into it.
+    pub excited_samples: u32,
+    /// The law used it by the end.
+    pub in_use: bool,
 }
 
 /// `summary.json` `live`: what the live view served (docs/live.md).
@@ -294,7 +312,7 @@ pub fn comparison_plan(plan: &RunPlan) -> Option<RunPlan> {
         return None;
     }
     let other = match plan.config.controller.kind {
-        ControllerKind::Bio => ControllerKind::Smc,
+        ControllerKind::Bio | ControllerKind::Biosat => ControllerKind::Smc,
         ControllerKind::Smc => ControllerKind::Bio,
         ControllerKind::Paper | ControllerKind::Pd => return None,
     };
@@ -601,6 +619,20 @@ fn execute_inner(
     summary.timing = timing_summary;
     summary.bus = BusSummary::of(sink.tx_not_sent, &gw.stats());
     summary.live = live_summary.map(|f| f());
+    summary.identification = gw
+        .law()
+        .controller()
+        .last_output()
+        .identification
+        .map(|ids| {
+            std::array::from_fn(|i| IdentificationSummary {
+                chain: i as u8 + 1,
+                inertia_kg_m2: ids[i].inertia_kg_m2,
+                torque_bias_nm: ids[i].bias_nm,
+                excited_samples: ids[i].excited_samples,
+                in_use: ids[i].in_use,
+            })
+        });
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     write(&plan.folder.join("summary.json"), &json)?;
     write(&plan.folder.join("summary.txt"), &render(&summary))?;
@@ -908,6 +940,7 @@ pub(crate) fn summarize(
         timing: None,
         bus: None,
         live: None,
+        identification: None,
         run_folder: plan.folder.display().to_string(),
     }
 }

@@ -290,6 +290,10 @@ impl RunSink {
                 target,
                 mode,
                 following_error_rad: c.output.following_error_rad[i],
+                identification: ch.inertia_kg_m2.map(|j| runlog::ChainIdentification {
+                    j_kg_m2: j,
+                    in_use: ch.inertia_in_use.unwrap_or(false),
+                }),
             }));
         }
     }

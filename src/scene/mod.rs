@@ -544,6 +544,7 @@ mod tests {
             target: 0,
             mode: runlog::DriveMode::Cst,
             following_error_rad: 0.0,
+            identification: None,
         };
         assert!(s.record(&Record::Chain(c)).is_none());
         let (_, scene) = s

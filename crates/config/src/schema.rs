@@ -126,14 +126,19 @@ pub enum ControllerKind {
     Paper,
     /// A PD baseline.
     Pd,
+    /// `bio` plus a bounded boundary-layer switching term `k_s sat(s / phi)` (issue 15,
+    /// docs/control.md section 4a): sgn(s)'s push near the surface, the neuron's smoothness
+    /// away from it.
+    Biosat,
 }
 
 impl ControllerKind {
-    pub const ALL: [ControllerKind; 4] = [
+    pub const ALL: [ControllerKind; 5] = [
         ControllerKind::Bio,
         ControllerKind::Smc,
         ControllerKind::Paper,
         ControllerKind::Pd,
+        ControllerKind::Biosat,
     ];
 
     pub fn name(self) -> &'static str {
@@ -142,13 +147,14 @@ impl ControllerKind {
             ControllerKind::Smc => "smc",
             ControllerKind::Paper => "paper",
             ControllerKind::Pd => "pd",
+            ControllerKind::Biosat => "biosat",
         }
     }
 }
 
 /// A controller name that is none of [`ControllerKind::ALL`].
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown controller `{name}`: use one of bio, smc, paper, pd")]
+#[error("unknown controller `{name}`: use one of bio, smc, paper, pd, biosat")]
 pub struct UnknownController {
     /// The name as given.
     pub name: String,
@@ -218,6 +224,26 @@ pub struct ControllerConfig {
     /// or occluded (status 0x2001); more, and the calibration refuses. Default 0.2.
     #[serde(default = "default_vision_calibration_max_invalid_fraction")]
     pub vision_calibration_max_invalid_fraction: f64,
+    // ---- issue 15: online identification and the `biosat` switching term ----
+    /// Identify each chain's rotor inertia online from the drives' torque actual value
+    /// (0x6077) and velocity, and use it in the law and the observer (docs/control.md
+    /// section 10d). Default off.
+    #[serde(default)]
+    pub identification: bool,
+    /// `biosat`: weight `k_s` of the boundary-layer term `k_s sat(s / phi)` in `w`
+    /// (dimensionless; docs/control.md section 4a).
+    #[serde(default = "default_switching_k")]
+    pub switching_k: f64,
+    /// `biosat`: boundary-layer width `phi` (rad/s^2, units of `s`).
+    #[serde(default = "default_switching_phi")]
+    pub switching_phi: f64,
+}
+
+fn default_switching_k() -> f64 {
+    0.5
+}
+fn default_switching_phi() -> f64 {
+    0.5
 }
 
 fn default_vision_calibration_s() -> f64 {
@@ -494,7 +520,7 @@ mod tests {
         assert_eq!(err.name, "pid");
         assert_eq!(
             err.to_string(),
-            "unknown controller `pid`: use one of bio, smc, paper, pd"
+            "unknown controller `pid`: use one of bio, smc, paper, pd, biosat"
         );
     }
 }

@@ -50,6 +50,7 @@ fn chain(k: u64) -> Record {
         target: 1000,
         mode: DriveMode::Csv,
         following_error_rad: 1e-3,
+        identification: None,
     })
 }
 

@@ -62,9 +62,9 @@ pub use info::{Info, MetadataInfo, TopicInfo, info};
 pub use metadata::{META_CONFIG, META_RUN, META_RUN_END, META_RUN_STATS, RunMetadata, TimeBase};
 pub use read::{Contents, LoggedRecord, Message, RecordReader, read_messages};
 pub use record::{
-    BusCall, BusCallEvent, Call, CallRecord, ChainRecord, CycleTiming, DriveMode,
-    EVENT_TEXT_CAPACITY, EventRecord, EventText, FrameRecord, FrameRecordError, IfaceLabel, Level,
-    PoseRecord, PoseSource, RECORD_SIZE, Record, RecordKind,
+    BusCall, BusCallEvent, Call, CallRecord, ChainIdentification, ChainRecord, CycleTiming,
+    DriveMode, EVENT_TEXT_CAPACITY, EventRecord, EventText, FrameRecord, FrameRecordError,
+    IfaceLabel, Level, PoseRecord, PoseSource, RECORD_SIZE, Record, RecordKind,
 };
 pub use recover::{RecoverError, RecoverStats, recover};
 pub use scan::{ReadError, Truncation};

@@ -8,7 +8,7 @@
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
-use super::{Payload, integer, nan_if_null, number, one_of, t_us};
+use super::{Payload, boolean, integer, nan_if_null, number, one_of, t_us};
 
 /// The drive's cyclic mode, which says what [`ChainRecord::target`] means.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -68,6 +68,19 @@ pub struct ChainRecord {
     /// Following error theta_d - theta (rad).
     #[serde(deserialize_with = "nan_if_null")]
     pub following_error_rad: f64,
+    /// The online identification of the rotor inertia (chains 1-3, when
+    /// `controller.identification` is on; absent otherwise, and in logs written before it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identification: Option<ChainIdentification>,
+}
+
+/// One chain's online identification in one cycle (docs/control.md section 10d).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ChainIdentification {
+    /// Identified rotor inertia J (kg m^2).
+    pub j_kg_m2: f64,
+    /// Whether the law uses it (enough excited samples).
+    pub in_use: bool,
 }
 
 impl ChainRecord {
@@ -100,6 +113,16 @@ impl Payload for ChainRecord {
             ),
             "mode": one_of("drive mode: csv (velocity) or cst (torque)", &["csv", "cst"]),
             "following_error_rad": number("following error theta_d - theta [rad]"),
+            "identification": {
+                "type": "object",
+                "description": "online identification of the rotor inertia (controller.identification; absent when off)",
+                "properties": {
+                    "j_kg_m2": { "type": "number", "description": "identified rotor inertia J [kg m^2]" },
+                    "in_use": boolean("the law uses the identified J (enough excited samples)"),
+                },
+                "required": ["j_kg_m2", "in_use"],
+                "additionalProperties": false,
+            },
         })
     }
 
@@ -144,6 +167,7 @@ mod tests {
             target: -300,
             mode: DriveMode::Cst,
             following_error_rad: 0.5,
+            identification: None,
         };
         let v = serde_json::to_value(r).unwrap();
         assert_eq!(v["mode"], "cst");

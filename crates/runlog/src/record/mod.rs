@@ -26,7 +26,7 @@ mod pose;
 
 pub use call::{BusCall, BusCallEvent, IfaceLabel};
 pub use call::{Call, CallRecord};
-pub use chain::{ChainRecord, DriveMode};
+pub use chain::{ChainIdentification, ChainRecord, DriveMode};
 pub use cycle::CycleTiming;
 pub use event::{EVENT_TEXT_CAPACITY, EventRecord, EventText, Level};
 pub use frame::{FrameRecord, FrameRecordError};

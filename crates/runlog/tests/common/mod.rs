@@ -130,6 +130,7 @@ pub fn chain_record(t_us: u64, chain: u8, s: f64) -> ChainRecord {
             DriveMode::Csv
         },
         following_error_rad: 1e-4,
+        identification: None,
     }
 }
 
