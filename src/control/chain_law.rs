@@ -74,7 +74,8 @@ pub struct ChainGains {
 
 impl ChainGains {
     /// The paper's gains (section 4) with `c2 = 5`: `c1 = 5`, `k1 = 300`, `k2 = 100`, `h = 600`,
-    /// `beta = 2`, `gamma = 2`, `A = 10`, `B = D = 15`; PD `kp = 60/s`, `kd = 0.5`; `u_limit`
+    /// `beta = 2`, `gamma = 2`, `A = 10`, `B = D = 15`; biosat `k_s = 2`, `phi = 3` (not the
+    /// paper's: docs/control.md section 4a); PD `kp = 60/s`, `kd = 0.5`; `u_limit`
     /// for 6000 rpm with `Kv = 2.6`, `dhat_limit = b u_limit` of the paper's motor.
     #[must_use]
     pub fn paper() -> Self {
@@ -89,8 +90,8 @@ impl ChainGains {
             beta: 2.0,
             gamma: 2.0,
             shunting: ShuntingParams::PAPER,
-            switching_k: 0.5,
-            switching_phi: 0.5,
+            switching_k: 2.0,
+            switching_phi: 3.0,
             pd_kp_per_s: 60.0,
             pd_kd: 0.5,
             u_limit,

@@ -240,10 +240,10 @@ pub struct ControllerConfig {
 }
 
 fn default_switching_k() -> f64 {
-    0.5
+    2.0
 }
 fn default_switching_phi() -> f64 {
-    0.5
+    3.0
 }
 
 fn default_vision_calibration_s() -> f64 {

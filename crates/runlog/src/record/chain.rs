@@ -121,7 +121,6 @@ impl Payload for ChainRecord {
                     "in_use": boolean("the law uses the identified J (enough excited samples)"),
                 },
                 "required": ["j_kg_m2", "in_use"],
-                "additionalProperties": false,
             },
         })
     }
