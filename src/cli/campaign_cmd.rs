@@ -13,7 +13,7 @@ pub(crate) struct CampaignArgs {
     /// Repetitions of the path per controller (the paper: 20).
     #[arg(long, default_value_t = 20, value_name = "N")]
     reps: u32,
-    /// Controllers, one run each: bio, smc, paper, pd.
+    /// Controllers, one run each: bio, smc, paper, pd, biosat.
     #[arg(long, default_value = "bio,smc", value_name = "LIST")]
     controllers: String,
     /// Configuration file (default: the embedded config/default.toml); its

@@ -28,7 +28,7 @@ pub(crate) struct ReplayArgs {
     /// Replay with this configuration instead of the recorded one (e.g. other gains).
     #[arg(long, value_name = "FILE", conflicts_with = "to")]
     config: Option<PathBuf>,
-    /// Replay with this controller of chains 1-3: bio, smc, paper, pd.
+    /// Replay with this controller of chains 1-3: bio, smc, paper, pd, biosat.
     #[arg(long, conflicts_with = "to")]
     controller: Option<String>,
     /// Also write the replayed gateway's log (frames, calls, cycles, controller state) here.

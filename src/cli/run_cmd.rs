@@ -17,7 +17,7 @@ pub(crate) struct RunArgs {
     /// Configuration file (default: the embedded config/default.toml).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Controller of chains 1-3: bio (default), smc, paper, pd.
+    /// Controller of chains 1-3: bio (default), smc, paper, pd, biosat.
     #[arg(long)]
     controller: Option<String>,
     /// circle, table1, or a waypoint file (TOML, [[waypoint]] y_mm z_mm beta_deg dwell_s).

@@ -264,12 +264,15 @@ mod tests {
         let dt = 2e-3;
         let mut e = InertiaEstimator::new(0.318, dt, IdentificationSettings::default()).unwrap();
         let j = 0.4;
-        for k in 0..3000 {
+        let mut w_last = 0.0;
+        // Up to the speed's peak at t = 5.5 s, where the acceleration is 0.
+        for k in 0..=2750 {
             let t = f64::from(k) * dt;
             let w = 300.0 * (core::f64::consts::PI * t).sin();
             let a = 300.0 * core::f64::consts::PI * (core::f64::consts::PI * t).cos();
             let torque = ((j * a + 2.0) * 10.0).round() / 10.0;
             e.update(Some((w, torque)));
+            w_last = w;
         }
         let est = e.estimate();
         assert!(est.in_use);
@@ -277,14 +280,14 @@ mod tests {
         assert!((est.bias_nm - 2.0).abs() < 0.1, "{est:?}");
         let before = e.estimate();
         for _ in 0..1000 {
-            e.update(Some((100.0, 2.0)));
+            e.update(Some((w_last, 2.0)));
         }
         let after = e.estimate();
         assert!(!after.excited);
         assert_eq!(before.inertia_kg_m2, after.inertia_kg_m2);
         assert_eq!(e.p, {
             let mut f = e;
-            f.update(Some((100.0, 2.0)));
+            f.update(Some((w_last, 2.0)));
             f.p
         });
     }
