@@ -159,6 +159,56 @@ fn every_message_of_a_lockstep_run_validates_against_its_schema() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
+/// With `controller.identification` on (biosat), the chain records carry the identification
+/// (docs/mcap.md) and still validate.
+#[test]
+fn the_identification_of_a_run_with_it_on_validates_against_its_schema() {
+    let out = scratch("identification");
+    let config = out.join("config.toml");
+    let text =
+        hilgate_config::DEFAULT_TOML.replacen("identification = false", "identification = true", 1);
+    assert_ne!(text, hilgate_config::DEFAULT_TOML);
+    std::fs::write(&config, text).unwrap();
+    let o = hilgate(&[
+        "run",
+        "--controller",
+        "biosat",
+        "--config",
+        config.to_str().unwrap(),
+        "--duration-s",
+        "1.0",
+        "--no-plots",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+        "--name",
+        "id",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let log = out.join("id").join("run.mcap");
+    validate_file(&log);
+    let bytes = std::fs::read(&log).unwrap();
+    let mut with = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic.starts_with("/chain/") {
+            let msg: Value = serde_json::from_slice(&m.data).unwrap();
+            let e = with.entry(m.channel.topic.clone()).or_insert((0u64, 0u64));
+            e.0 += 1;
+            if let Some(id) = msg.get("identification") {
+                e.1 += 1;
+                assert!(id["j_kg_m2"].as_f64().unwrap() > 0.0, "{msg}");
+            }
+        }
+    }
+    for c in 1..=3 {
+        let (n, k) = with[&format!("/chain/{c}")];
+        assert!(n > 0 && k == n, "/chain/{c}: {k} of {n} records identified");
+    }
+    assert_eq!(with["/chain/4"].1, 0, "chain 4 is not identified");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
 #[test]
 fn every_message_of_the_edge_case_sample_validates_against_its_schema() {
     let dir = scratch("sample");
