@@ -101,8 +101,9 @@ impl<L: CycleLaw> Gateway<L> {
 
     /// Every drive shut down by `kind`; the run ends once all are safe (or at the timeout).
     pub(super) fn safe_stop(&mut self, now: Instant, kind: ShutdownKind, outcome: Outcome) {
+        let plant_now = self.plant_time(now);
         for d in &mut self.drives {
-            d.seq.shutdown(now, kind);
+            d.seq.shutdown(plant_now, kind);
         }
         self.outcome = Some(outcome);
         self.set_phase(now, Phase::SafeStop);
@@ -201,10 +202,10 @@ impl<L: CycleLaw> Gateway<L> {
     /// The deadlines of the enable (every drive enabled) and of the safe stop (every drive
     /// safe).
     pub(super) fn check_deadlines(&mut self, now: Instant) {
-        let enable_by =
-            self.phase_since + self.settings.enable_timeout + self.settings.enable_timeout;
+        if !self.phase_timed_out(now) {
+            return;
+        }
         if self.phase == Phase::Enable
-            && now >= enable_by
             && let Some(d) = self
                 .drives
                 .iter()
@@ -219,7 +220,6 @@ impl<L: CycleLaw> Gateway<L> {
             self.fault(now, f);
         }
         if self.phase == Phase::SafeStop
-            && now >= self.phase_since + self.settings.safe_state_timeout
             && let Some(d) = self
                 .drives
                 .iter()
@@ -235,17 +235,23 @@ impl<L: CycleLaw> Gateway<L> {
         }
     }
 
-    /// A drive silent for more than `safety.max_missed_tpdo_cycles` cycles is a fault.
+    /// A drive silent for more than `safety.max_missed_tpdo_cycles` cycles is a fault, and
+    /// the drive is silent from then on (`DriveIo::lost`): no cycle waits for its TPDOs
+    /// again (in lockstep over a bus each wait would be `lockstep_tpdo_timeout`), and the
+    /// safe stop does not wait for a state it cannot see. It was sent the quick stop with
+    /// the others; the gateway's end stops its heartbeat, and its consumer stops it if the
+    /// commands did not reach it (CiA 301, 0x1029 / 0x6007).
     pub(super) fn check_missed(&mut self, now: Instant) {
-        if let Some(d) = self
-            .drives
-            .iter()
-            .find(|d| d.missed > self.settings.max_missed_cycles)
-        {
-            let f = GatewayFault::MissedTpdo {
+        let limit = self.settings.max_missed_cycles;
+        let mut first = None;
+        for d in self.drives.iter_mut().filter(|d| !d.lost && d.missed > limit) {
+            d.lost = true;
+            first.get_or_insert(GatewayFault::MissedTpdo {
                 node: d.node.get(),
                 cycles: d.missed,
-            };
+            });
+        }
+        if let Some(f) = first {
             self.fault(now, f);
         }
     }
