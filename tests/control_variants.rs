@@ -10,9 +10,9 @@ use std::process::Command;
 use hilgate_config::DEFAULT_TOML;
 use serde_json::Value;
 
-/// Replaces `key = ...` lines of `base` (every key must be there) and adds `extra` lines
-/// (keys with a serde default) under `[controller]`.
-fn config(base: &str, changes: &[(&str, &str)], extra: &[(&str, &str)]) -> String {
+/// Replaces `key = ...` lines of `base`; every key must be there (config/default.toml has
+/// them all).
+fn config(base: &str, changes: &[(&str, &str)]) -> String {
     let key_of = |l: &str| l.split('=').next().map(str::trim).unwrap_or("").to_string();
     for (k, _) in changes {
         assert!(
@@ -25,11 +25,6 @@ fn config(base: &str, changes: &[(&str, &str)], extra: &[(&str, &str)]) -> Strin
         match changes.iter().find(|(k, _)| key_of(l) == *k) {
             Some((k, v)) => out += &format!("{k} = {v}\n"),
             None => out += &format!("{l}\n"),
-        }
-        if l == "[controller]" {
-            for (k, v) in extra {
-                out += &format!("{k} = {v}\n");
-            }
         }
     }
     out
@@ -110,7 +105,7 @@ fn identified(s: &Value) -> [f64; 3] {
 
 const ID: (&str, &str) = ("identification", "true");
 
-/// The variants of the table: name, controller, `[controller]` keys added.
+/// The variants of the table: name, controller, `[controller]` keys changed.
 const VARIANTS: [(&str, &str, &[(&str, &str)]); 6] = [
     ("smc", "smc", &[]),
     ("bio", "bio", &[]),
@@ -137,7 +132,7 @@ fn table(base: &str, seeds: &[u64], tag: &str) -> Vec<Vec<Value>> {
                     let (name, ctl, extra) = VARIANTS[v];
                     let s = run(
                         ctl,
-                        &config(base, &[], extra),
+                        &config(base, extra),
                         seed,
                         &format!("{tag}-{name}-{seed}"),
                     );
@@ -172,9 +167,9 @@ fn table(base: &str, seeds: &[u64], tag: &str) -> Vec<Vec<Value>> {
     out
 }
 
-/// The identified inertia converges to hil-sim's true one (within 5 %, measured 0.4 %); with
-/// `identification = false` written out the run is the default run to the last bit, and its
-/// summary has no identification.
+/// The identified inertia converges to hil-sim's true one (within 5 %, measured 0.4 %); the
+/// default run (`identification = false`) is the run of the configuration without issue 15's
+/// keys to the last bit, and its summary has no identification.
 #[test]
 fn the_identified_inertia_converges_and_off_reproduces_the_default() {
     let truth = true_inertia(DEFAULT_TOML);
@@ -186,7 +181,7 @@ fn the_identified_inertia_converges_and_off_reproduces_the_default() {
         (truth / nominal - 1.2).abs() < 1e-12,
         "the default perturbation is J +20 %"
     );
-    let on = run("bio", &config(DEFAULT_TOML, &[], &[ID]), 1, "id-on");
+    let on = run("bio", &config(DEFAULT_TOML, &[ID]), 1, "id-on");
     for (i, j) in identified(&on).into_iter().enumerate() {
         assert!(
             (j - truth).abs() <= 0.05 * truth,
@@ -195,14 +190,20 @@ fn the_identified_inertia_converges_and_off_reproduces_the_default() {
         );
     }
     let default = run("bio", DEFAULT_TOML, 1, "id-default");
-    let off = run(
-        "bio",
-        &config(DEFAULT_TOML, &[], &[("identification", "false")]),
-        1,
-        "id-off",
-    );
+    // The configuration as it was before issue 15: none of its keys.
+    let keys = ["identification", "switching_k", "switching_phi"];
+    let before: String = DEFAULT_TOML
+        .lines()
+        .filter(|l| !keys.iter().any(|k| l.starts_with(&format!("{k} = "))))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert_eq!(before.lines().count() + 3, DEFAULT_TOML.lines().count());
+    let off = run("bio", &before, 1, "id-before");
     assert!(default.get("identification").is_none(), "{default}");
-    assert_eq!(off, default, "identification = false is the default run");
+    assert_eq!(
+        off, default,
+        "identification = false is the run without the key, to the last bit"
+    );
     // The identification changes the run (it is used).
     assert_ne!(maxima(&on), maxima(&default));
 }

@@ -244,7 +244,11 @@ impl<L: CycleLaw> Gateway<L> {
     pub(super) fn check_missed(&mut self, now: Instant) {
         let limit = self.settings.max_missed_cycles;
         let mut first = None;
-        for d in self.drives.iter_mut().filter(|d| !d.lost && d.missed > limit) {
+        for d in self
+            .drives
+            .iter_mut()
+            .filter(|d| !d.lost && d.missed > limit)
+        {
             d.lost = true;
             first.get_or_insert(GatewayFault::MissedTpdo {
                 node: d.node.get(),
