@@ -48,8 +48,9 @@ fn cycle_controller_never_allocates() {
                     theta: [th.z[0] + 1e-3, th.z[1] - 1e-3, th.z[2]],
                     omega: (k % 2 == 0).then_some([th.zd[0], th.zd[1], th.zd[2]]),
                     // The rotor's inertia torque: excites the identification.
-                    torque_nm: (k % 2 == 0)
-                        .then_some([th.zdd[0], th.zdd[1], th.zdd[2]].map(|a| 0.318 * a)),
+                    torque_nm: (k % 2 == 0).then_some(
+                        [th.zdd[0], th.zdd[1], th.zdd[2]].map(|a| MotorParams::paper().j * a),
+                    ),
                 };
                 if ctl.step_trajectory(&input, &plan, t + dt).is_err() {
                     faults += 1; // errors are Copy values: no allocation either

@@ -105,8 +105,14 @@ fn identified(s: &Value) -> [f64; 3] {
 
 const ID: (&str, &str) = ("identification", "true");
 
-/// The variants of the table: name, controller, `[controller]` keys changed.
-const VARIANTS: [(&str, &str, &[(&str, &str)]); 6] = [
+/// A variant of the table: name, controller, `[controller]` keys changed.
+type Variant = (
+    &'static str,
+    &'static str,
+    &'static [(&'static str, &'static str)],
+);
+
+const VARIANTS: [Variant; 6] = [
     ("smc", "smc", &[]),
     ("bio", "bio", &[]),
     ("biosat", "biosat", &[]),

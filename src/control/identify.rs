@@ -257,12 +257,18 @@ impl InertiaEstimator {
 mod tests {
     use super::*;
 
+    /// The printed rotor inertia (kg m^2).
+    fn j_paper() -> f64 {
+        mechanism::MotorParams::paper().j
+    }
+
     /// A rotor with J = 0.4 on a sinusoidal speed, with torque quantised to 0.1 N m: the
     /// estimate converges to J and is frozen at constant speed.
     #[test]
     fn converges_on_a_sine_and_freezes_at_constant_speed() {
         let dt = 2e-3;
-        let mut e = InertiaEstimator::new(0.318, dt, IdentificationSettings::default()).unwrap();
+        let mut e =
+            InertiaEstimator::new(j_paper(), dt, IdentificationSettings::default()).unwrap();
         let j = 0.4;
         let mut w_last = 0.0;
         // Up to the speed's peak at t = 5.5 s, where the acceleration is 0.
@@ -296,13 +302,17 @@ mod tests {
     #[test]
     fn the_estimate_stays_in_its_bounds() {
         let dt = 2e-3;
-        let mut e = InertiaEstimator::new(0.318, dt, IdentificationSettings::default()).unwrap();
+        let mut e =
+            InertiaEstimator::new(j_paper(), dt, IdentificationSettings::default()).unwrap();
         for k in 0..2000 {
             let t = f64::from(k) * dt;
             let w = 300.0 * (core::f64::consts::PI * t).sin();
             e.update(Some((w, 1e9 * (core::f64::consts::PI * t).cos())));
             let j = e.estimate().inertia_kg_m2;
-            assert!((0.159 - 1e-12..=0.636 + 1e-12).contains(&j), "{j}");
+            assert!(
+                (0.5 * j_paper() - 1e-12..=2.0 * j_paper() + 1e-12).contains(&j),
+                "{j}"
+            );
         }
         e.update(Some((f64::NAN, 0.0)));
         assert!(e.estimate().inertia_kg_m2.is_finite());
