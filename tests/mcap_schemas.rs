@@ -160,7 +160,7 @@ fn every_message_of_a_lockstep_run_validates_against_its_schema() {
 }
 
 /// With `controller.identification` on (biosat), the chain records carry the identification
-/// (docs/mcap.md) and still validate.
+/// (docs/mcap.md), still validate, and the log replays identical.
 #[test]
 fn the_identification_of_a_run_with_it_on_validates_against_its_schema() {
     let out = scratch("identification");
@@ -206,6 +206,12 @@ fn the_identification_of_a_run_with_it_on_validates_against_its_schema() {
         assert!(n > 0 && k == n, "/chain/{c}: {k} of {n} records identified");
     }
     assert_eq!(with["/chain/4"].1, 0, "chain 4 is not identified");
+    // The identification runs on what the log records (the drives' TPDOs): it replays bit for
+    // bit.
+    let r = hilgate(&["replay", "--json", log.to_str().unwrap()]);
+    let v: Value = serde_json::from_slice(&r.stdout)
+        .unwrap_or_else(|e| panic!("replay JSON ({e}): {}", String::from_utf8_lossy(&r.stderr)));
+    assert_eq!(v["comparison"]["identical"], true, "{v}");
     let _ = std::fs::remove_dir_all(&out);
 }
 
