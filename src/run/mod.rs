@@ -307,8 +307,9 @@ fn realtime_asked(plan: &RunPlan) -> Option<String> {
 }
 
 /// The comparison run for the figures (Figs. 4-6, docs/plots.md): the other of bio and smc
-/// on the same configuration and seed, in lockstep, quiet, into `compare-<controller>/` in
-/// the run folder. `None` unless the run is in-process with bio or smc and writes its log.
+/// (smc for biosat) on the same configuration and seed, in lockstep, quiet, into
+/// `compare-<controller>/` in the run folder. `None` unless the run is in-process with bio,
+/// biosat or smc and writes its log.
 pub fn comparison_plan(plan: &RunPlan) -> Option<RunPlan> {
     use hilgate_config::ControllerKind;
     if plan.target != Target::InProcess || !plan.mcap {
