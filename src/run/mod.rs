@@ -122,7 +122,25 @@ pub struct Summary {
     /// The live view (`--foxglove`, docs/live.md): clients and what its tap dropped; null
     /// when no live server ran.
     pub live: Option<LiveSummary>,
+    /// The online identification at the end of the run, chains 1-3
+    /// (`controller.identification`; absent when off). docs/control.md section 10d.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub identification: Option<[IdentificationSummary; 3]>,
     pub run_folder: String,
+}
+
+/// One chain's identification at the end of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct IdentificationSummary {
+    pub chain: u8,
+    /// Identified rotor inertia (kg m^2).
+    pub inertia_kg_m2: f64,
+    /// Identified torque bias (N m).
+    pub torque_bias_nm: f64,
+    /// Excited samples that went into it.
+    pub excited_samples: u32,
+    /// The law used it by the end.
+    pub in_use: bool,
 }
 
 /// `summary.json` `live`: what the live view served (docs/live.md).
@@ -290,15 +308,16 @@ fn realtime_asked(plan: &RunPlan) -> Option<String> {
 }
 
 /// The comparison run for the figures (Figs. 4-6, docs/plots.md): the other of bio and smc
-/// on the same configuration and seed, in lockstep, quiet, into `compare-<controller>/` in
-/// the run folder. `None` unless the run is in-process with bio or smc and writes its log.
+/// (smc for biosat) on the same configuration and seed, in lockstep, quiet, into
+/// `compare-<controller>/` in the run folder. `None` unless the run is in-process with bio,
+/// biosat or smc and writes its log.
 pub fn comparison_plan(plan: &RunPlan) -> Option<RunPlan> {
     use hilgate_config::ControllerKind;
     if plan.target != Target::InProcess || !plan.mcap {
         return None;
     }
     let other = match plan.config.controller.kind {
-        ControllerKind::Bio => ControllerKind::Smc,
+        ControllerKind::Bio | ControllerKind::Biosat => ControllerKind::Smc,
         ControllerKind::Smc => ControllerKind::Bio,
         ControllerKind::Paper | ControllerKind::Pd => return None,
     };
@@ -621,6 +640,20 @@ pub(crate) fn conclude(
         calibration,
     );
     summary.bus = BusSummary::of(sink.tx_not_sent, &gw.stats());
+    summary.identification = gw
+        .law()
+        .controller()
+        .last_output()
+        .identification
+        .map(|ids| {
+            std::array::from_fn(|i| IdentificationSummary {
+                chain: i as u8 + 1,
+                inertia_kg_m2: ids[i].inertia_kg_m2,
+                torque_bias_nm: ids[i].bias_nm,
+                excited_samples: ids[i].excited_samples,
+                in_use: ids[i].in_use,
+            })
+        });
     fill(&mut summary);
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     write(&plan.folder.join("summary.json"), &json)?;
@@ -929,6 +962,7 @@ pub(crate) fn summarize(
         timing: None,
         bus: None,
         live: None,
+        identification: None,
         run_folder: plan.folder.display().to_string(),
     }
 }
