@@ -5,6 +5,8 @@
 //! and 10f have the figures (`cargo test --test control_variants -- --nocapture` prints them)
 //! and what limits them.
 
+mod support;
+
 use std::process::Command;
 
 use hilgate_config::DEFAULT_TOML;
@@ -33,19 +35,7 @@ fn config(base: &str, changes: &[(&str, &str)]) -> String {
 /// `text` at a 1 ms cycle on two 1 Mbit/s buses `a` (drives 1, 2) and `b` (drives 3, 4 and
 /// the vision node), as tests/two_buses.rs sets them up.
 fn two_buses_1ms(text: &str) -> String {
-    let buses = "[[canopen.bus]]\nname = \"a\"\ninterface = \"vcan0\"\nbitrate_bps = 1000000\n\n\
-                 [[canopen.bus]]\nname = \"b\"\ninterface = \"vcan1\"\nbitrate_bps = 1000000\n\n\
-                 [[canopen.drive]]\nchain = 1\n";
-    let mut t = text.replacen("cycle_us = 2000", "cycle_us = 1000", 1);
-    t = t.replacen("\n[[canopen.drive]]\nchain = 1\n", &format!("\n{buses}"), 1);
-    for (n, bus) in [(1, "a"), (2, "a"), (3, "b"), (4, "b")] {
-        let line = format!("chain = {n}\nnode_id = {n}\n");
-        assert!(t.contains(&line), "default.toml has no `{line}`");
-        t = t.replacen(&line, &format!("{line}bus = \"{bus}\"\n"), 1);
-    }
-    let vision = "[canopen.vision]\nnode_id = 10\n";
-    assert!(t.contains(vision));
-    t.replacen(vision, &format!("{vision}bus = \"b\"\n"), 1)
+    support::two_buses(&text.replacen("cycle_us = 2000", "cycle_us = 1000", 1), "b")
 }
 
 /// A completed lockstep run of the whole circle; its summary.

@@ -19,3 +19,20 @@ pub(crate) fn scratch(suite: &str, name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&d);
     d
 }
+
+/// `text` (a configuration like config/default.toml) on two 1 Mbit/s buses `a` (vcan0:
+/// drives 1, 2) and `b` (vcan1: drives 3, 4 and the vision node on `vision_bus`).
+pub(crate) fn two_buses(text: &str, vision_bus: &str) -> String {
+    let buses = "[[canopen.bus]]\nname = \"a\"\ninterface = \"vcan0\"\nbitrate_bps = 1000000\n\n\
+                 [[canopen.bus]]\nname = \"b\"\ninterface = \"vcan1\"\nbitrate_bps = 1000000\n\n\
+                 [[canopen.drive]]\nchain = 1\n";
+    let mut t = text.replacen("\n[[canopen.drive]]\nchain = 1\n", &format!("\n{buses}"), 1);
+    for (n, bus) in [(1, "a"), (2, "a"), (3, "b"), (4, "b")] {
+        let line = format!("chain = {n}\nnode_id = {n}\n");
+        assert!(t.contains(&line), "default.toml has no `{line}`");
+        t = t.replacen(&line, &format!("{line}bus = \"{bus}\"\n"), 1);
+    }
+    let vision = "[canopen.vision]\nnode_id = 10\n";
+    assert!(t.contains(vision));
+    t.replacen(vision, &format!("{vision}bus = \"{vision_bus}\"\n"), 1)
+}
