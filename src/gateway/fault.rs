@@ -45,12 +45,13 @@ pub enum GatewayFault {
         actual: i8,
         waited_ms: u64,
     },
-    /// A unit object of a drive (0x608F, 0x60A9) differs from the configuration's.
+    /// A unit object of a drive (0x608F, 0x60A9, 0x6091 gear, 0x6092 feed) differs from the
+    /// configuration's.
     #[error(
         "node {node}: {what} (0x{index:04X}:{sub:02X}) is {drive} (0x{drive:08X}) on the drive, \
          the configuration gives {config} (0x{config:08X}): set canopen.drive's units \
-         (increments_per_rev, velocity_unit, velocity_factor) to the drive's, or the drive's \
-         parameter to the configuration's"
+         (increments_per_rev, velocity_unit, velocity_factor, gear_motor_revs, gear_shaft_revs) \
+         to the drive's, or the drive's parameter to the configuration's"
     )]
     Units {
         node: u8,

@@ -5,8 +5,8 @@
 //! A drive described by its vendor's EDS (`canopen.drive.eds`, docs/canopen.md "Real
 //! drives") gets a plan shaped by it: no write to an object the EDS marks read-only or lacks,
 //! the rated torque 0x6076 read instead of written, a fixed PDO mapping uploaded and compared
-//! instead of remapped, its units (0x608F, 0x60A9) checked, the revision (0x1018:03) checked
-//! when configured, and the homing of `reference = "homing"` (CiA 402 mode 6) run by SDO
+//! instead of remapped, its units (0x608F, 0x60A9) and its gear and feed (0x6091, 0x6092)
+//! checked, the revision (0x1018:03) checked when configured, and the homing of `reference = "homing"` (CiA 402 mode 6) run by SDO
 //! before the cyclic mode is set.
 
 use canopen::eds::Eds;
@@ -390,6 +390,42 @@ fn unit_checks(config: &Config, d: &DriveConfig, eds: &Eds, ops: &mut Vec<SdoOp>
             2,
             Expect::Unit(1),
             "position encoder resolution, motor revolutions",
+        ));
+    }
+    // Gear and feed (docs/canopen.md "Gear and feed"): read and compared, never written.
+    let (motor_revs, shaft_revs) = d.gear().unwrap_or((1, 1));
+    if entry(eds, 0x6091, 1).is_some() {
+        ops.push(SdoOp::check(
+            0x6091,
+            1,
+            Expect::Unit(motor_revs),
+            "gear ratio, motor revolutions (gear_motor_revs)",
+        ));
+    }
+    if entry(eds, 0x6091, 2).is_some() {
+        ops.push(SdoOp::check(
+            0x6091,
+            2,
+            Expect::Unit(shaft_revs),
+            "gear ratio, shaft revolutions (gear_shaft_revs)",
+        ));
+    }
+    // Validation refuses a feed that overflows; u32::MAX then matches no drive anyway.
+    let (feed, feed_revs) = d.feed_constant(increments).unwrap_or((u32::MAX, shaft_revs));
+    if entry(eds, 0x6092, 1).is_some() {
+        ops.push(SdoOp::check(
+            0x6092,
+            1,
+            Expect::Unit(feed),
+            "feed constant, position units (motor increments: increments_per_rev * gear_motor_revs)",
+        ));
+    }
+    if entry(eds, 0x6092, 2).is_some() {
+        ops.push(SdoOp::check(
+            0x6092,
+            2,
+            Expect::Unit(feed_revs),
+            "feed constant, shaft revolutions (gear_shaft_revs)",
         ));
     }
     let unit = d.velocity_unit.unwrap_or(VelocityUnit::IncrementsPerS);

@@ -97,6 +97,11 @@ pub struct DriveUnits {
     /// Position actual at the home pose (increments): `encoder_offset_increments` of an
     /// absolute encoder, 0 otherwise.
     pub offset_inc: i32,
+    /// Gear ratio (0x6091): motor revolutions per screw revolution; `None` without a gear.
+    /// The law's angle, speed and torque are the screw's (eq. 9: theta = 2 pi z / p); the
+    /// drive's objects are the motor's: angle and speed times the ratio, torque divided by it
+    /// (an ideal gear, no loss nor backlash). `None` keeps the ungeared expressions exactly.
+    pub gear: Option<f64>,
 }
 
 impl DriveUnits {
@@ -122,24 +127,49 @@ impl DriveUnits {
             velocity_per_rad_s,
             rated_torque_nm: f64::from(m.rated_torque_mnm) * 1e-3,
             offset_inc: d.and_then(|d| d.encoder_offset_increments).unwrap_or(0),
+            gear: d.and_then(|d| d.gear_ratio()),
         }
     }
+    /// Screw angle (rad from home) of a position actual (motor increments).
     pub fn position_rad(&self, inc: i32) -> f64 {
-        f64::from(inc.wrapping_sub(self.offset_inc)) / self.inc_per_rad
+        let motor = f64::from(inc.wrapping_sub(self.offset_inc)) / self.inc_per_rad;
+        match self.gear {
+            None => motor,
+            Some(r) => motor / r,
+        }
     }
+    /// Screw speed (rad/s) of a velocity actual (the motor's, in the drive's unit).
     pub fn velocity_rad_s(&self, inc_s: i32) -> f64 {
-        f64::from(inc_s) / self.velocity_per_rad_s
+        let motor = f64::from(inc_s) / self.velocity_per_rad_s;
+        match self.gear {
+            None => motor,
+            Some(r) => motor / r,
+        }
     }
+    /// Screw torque (N m) of a torque actual (per mille of the motor's rated torque).
     pub fn torque_nm(&self, permille: i16) -> f64 {
-        f64::from(permille) * 1e-3 * self.rated_torque_nm
+        let motor = f64::from(permille) * 1e-3 * self.rated_torque_nm;
+        match self.gear {
+            None => motor,
+            Some(r) => motor * r,
+        }
     }
-    /// Target velocity in the drive's unit (increments/s by default), saturated to i32 (`true` when it saturated).
+    /// Target velocity in the drive's unit (increments/s by default) of a screw speed (rad/s),
+    /// saturated to i32 (`true` when it saturated).
     pub fn velocity_inc_s(&self, rad_s: f64) -> (i32, bool) {
-        saturate_i32(rad_s * self.velocity_per_rad_s)
+        match self.gear {
+            None => saturate_i32(rad_s * self.velocity_per_rad_s),
+            Some(r) => saturate_i32(rad_s * r * self.velocity_per_rad_s),
+        }
     }
-    /// Target torque in per mille of the rated torque, saturated to i16.
+    /// Target torque in per mille of the motor's rated torque of a screw torque (N m),
+    /// saturated to i16.
     pub fn torque_permille(&self, nm: f64) -> (i16, bool) {
-        let v = (nm / self.rated_torque_nm * 1e3).round();
+        let motor = match self.gear {
+            None => nm,
+            Some(r) => nm / r,
+        };
+        let v = (motor / self.rated_torque_nm * 1e3).round();
         if !v.is_finite() {
             return (0, true);
         }

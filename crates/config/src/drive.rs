@@ -82,6 +82,30 @@ impl DriveConfig {
     pub fn homing_timeout_ms(&self) -> u32 {
         self.homing_timeout_ms.unwrap_or(DEFAULT_HOMING_TIMEOUT_MS)
     }
+
+    /// The gear (0x6091) as (motor revolutions, shaft revolutions); `None` without
+    /// `gear_motor_revs` and `gear_shaft_revs`: the motor turns the screw directly.
+    pub fn gear(&self) -> Option<(u32, u32)> {
+        match (self.gear_motor_revs, self.gear_shaft_revs) {
+            (None, None) => None,
+            (m, s) => Some((m.unwrap_or(1), s.unwrap_or(1))),
+        }
+    }
+
+    /// The gear ratio: motor revolutions per screw revolution; `None` without a gear (the
+    /// conversions then keep their ungeared expressions, docs/canopen.md "Gear and feed").
+    pub fn gear_ratio(&self) -> Option<f64> {
+        self.gear().map(|(m, s)| f64::from(m) / f64::from(s))
+    }
+
+    /// The feed constant (0x6092) the gateway's units need, as (position units, shaft
+    /// revolutions): position units are motor encoder increments (`increments`, 0x608F:01,
+    /// per motor revolution), so one screw revolution is `increments * gear_motor_revs /
+    /// gear_shaft_revs` of them; `None` when that does not fit in a u32.
+    pub fn feed_constant(&self, increments: u32) -> Option<(u32, u32)> {
+        let (m, s) = self.gear().unwrap_or((1, 1));
+        increments.checked_mul(m).map(|f| (f, s))
+    }
 }
 
 /// Makes every relative `eds` path (of the drives and of their emulations) relative to `base` (the configuration
@@ -101,7 +125,8 @@ pub(crate) fn resolve_paths(config: &mut crate::Config, base: &Path) {
 }
 
 /// The range checks of the keys of this module.
-pub(crate) fn check(c: &mut Checker, key: &str, d: &DriveConfig) {
+/// `motor_increments`: the resolution of the drive's motor (the default of `increments_per_rev`).
+pub(crate) fn check(c: &mut Checker, key: &str, d: &DriveConfig, motor_increments: u32) {
     if let Some(f) = d.velocity_factor
         && !(f.is_finite() && f > 0.0)
     {
@@ -145,6 +170,26 @@ pub(crate) fn check(c: &mut Checker, key: &str, d: &DriveConfig) {
         c.push(
             format!("{key}.encoder_offset_increments"),
             "needs reference = \"absolute\"",
+        );
+    }
+    for (value, name, object) in [
+        (d.gear_motor_revs, "gear_motor_revs", "0x6091:01"),
+        (d.gear_shaft_revs, "gear_shaft_revs", "0x6091:02"),
+    ] {
+        if value == Some(0) {
+            c.push(
+                format!("{key}.{name}"),
+                format!("0 revolutions is not a gear; use the drive's {object} (1 or more)"),
+            );
+        }
+    }
+    if d
+        .feed_constant(d.increments_per_rev.unwrap_or(motor_increments))
+        .is_none()
+    {
+        c.push(
+            format!("{key}.gear_motor_revs"),
+            "increments_per_rev * gear_motor_revs (the feed constant 0x6092:01) exceeds 2^32 - 1",
         );
     }
     if d.homing_timeout_ms == Some(0) {

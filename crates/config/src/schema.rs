@@ -351,6 +351,13 @@ pub struct DriveConfig {
     /// Position actual at the home pose (`reference = "absolute"`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub encoder_offset_increments: Option<i32>,
+    /// Gear between motor and screw (CiA 402 0x6091:01): motor revolutions per
+    /// `gear_shaft_revs` screw revolutions; absent with `gear_shaft_revs`: no gear (1:1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gear_motor_revs: Option<u32>,
+    /// 0x6091:02: screw (driving shaft) revolutions per `gear_motor_revs`; absent: 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gear_shaft_revs: Option<u32>,
 }
 
 /// The vision node.
