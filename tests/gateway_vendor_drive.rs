@@ -1,6 +1,7 @@
 //! Start-up against hil-sim drives emulated from a vendor-like EDS (`config/vendor-drive.eds`:
 //! read-only 0x6076, a fixed TPDO1 mapping, 131 072 increments per revolution, velocity in
-//! 0.1 rpm, homing from an unreferenced power-on), in lockstep over the in-memory bus
+//! 0.1 rpm, a 3:1 gear (0x6091) with its feed constant (0x6092), homing from an unreferenced
+//! power-on), in lockstep over the in-memory bus
 //! (docs/canopen.md "Real drives", docs/hil-sim.md "A vendor drive").
 
 use std::sync::Arc;
@@ -54,6 +55,7 @@ fn vendor_config() -> Config {
         d.velocity_factor = Some(0.1);
         d.reference = Some(Reference::Homing);
         d.homing_method = Some(35);
+        d.gear_motor_revs = Some(3);
     }
     for chain in 1..=4 {
         config.simulation.emulation.push(DriveEmulation {
@@ -209,8 +211,9 @@ fn an_absolute_encoder_offset_references_the_drive_without_homing() {
     assert!(y < 0.44 && z < 0.041 && beta < 0.023, "{y} {z} {beta}");
 
     // The wrong offset: the measured start pose is far from the trajectory's, and the
-    // pre-motion check refuses (nothing moves).
-    config.canopen.drive[0].encoder_offset_increments = Some(0);
+    // pre-motion check refuses (nothing moves). The offset is off by 3 x 71 000 motor
+    // increments: 71 000 of the screw's 131 072 per revolution behind the 3:1 gear.
+    config.canopen.drive[0].encoder_offset_increments = Some(71_000 - 3 * 71_000);
     let mut plan = kit::in_process_plan(config, "circle", 1.0);
     plan.duration_s = Some(2.0);
     let s = hilgate::run::execute(&plan, Arc::new(AtomicBool::new(false))).expect("run");
@@ -434,7 +437,8 @@ fn a_rig_configuration_file_with_vendor_drives_runs_and_replays_bit_for_bit() {
     std::fs::create_dir_all(&d).unwrap();
     std::fs::copy(VENDOR_EDS, d.join("vendor-drive.eds")).unwrap();
     let keys = "eds = \"vendor-drive.eds\"\nrevision = 0x00030007\nincrements_per_rev = 131072\n\
-                velocity_unit = \"rpm\"\nvelocity_factor = 0.1\nreference = \"homing\"\nhoming_method = 35\n";
+                velocity_unit = \"rpm\"\nvelocity_factor = 0.1\nreference = \"homing\"\nhoming_method = 35\n\
+                gear_motor_revs = 3\n";
     let mut text = hilgate_config::DEFAULT_TOML.replace(
         "vendor_id = 0x00000A1C\nproduct_code = 0x00040201\n",
         &format!("vendor_id = 0x00000E7A\nproduct_code = 0x00005202\n{keys}"),

@@ -483,7 +483,7 @@ impl VirtualDrive {
         self.actuals = *actuals;
         let position = self.write_actuals();
         let res = self.resolution();
-        let per_rad = res / core::f64::consts::TAU;
+        let per_rad = self.screw_resolution() / core::f64::consts::TAU;
 
         if actuals.quick_stop_complete {
             self.device.motion_stopped(now);
@@ -505,7 +505,7 @@ impl VirtualDrive {
             }
         }
         if self.device.mode_display() == Mode::ProfileVelocity {
-            let target = match self.rad_s_per_velocity_unit() {
+            let target = match self.screw_rad_s_per_velocity_unit() {
                 None => f64::from(self.targets.velocity) / per_rad,
                 Some(k) => f64::from(self.targets.velocity) * k,
             };
@@ -655,6 +655,44 @@ impl VirtualDrive {
         }
     }
 
+    /// The gear 0x6091 (:01 motor revolutions per :02 shaft revolutions) where the
+    /// dictionary has it (a vendor EDS); `None`: the motor turns the screw directly. The plant's
+    /// angle, speed and torque are the screw's; the drive's objects are the motor's (an ideal
+    /// gear).
+    pub fn gear_ratio(&self) -> Option<f64> {
+        let od = self.node.od();
+        let motor = od.get_u32(0x6091, 1).ok()?;
+        let shaft = od.get_u32(0x6091, 2).unwrap_or(1).max(1);
+        Some(f64::from(motor.max(1)) / f64::from(shaft))
+    }
+
+    /// Encoder increments per screw revolution: [`resolution`](Self::resolution) times the
+    /// gear ratio (exactly the resolution without a gear).
+    fn screw_resolution(&self) -> f64 {
+        match self.gear_ratio() {
+            None => self.resolution(),
+            Some(r) => self.resolution() * r,
+        }
+    }
+
+    /// Screw rad/s per unit of 0x606C / 0x60FF (the motor's speed in 0x60A9's unit, divided
+    /// by the gear ratio); `None`: increments per second.
+    fn screw_rad_s_per_velocity_unit(&self) -> Option<f64> {
+        let k = self.rad_s_per_velocity_unit()?;
+        Some(match self.gear_ratio() {
+            None => k,
+            Some(r) => k / r,
+        })
+    }
+
+    /// The screw torque (N m) of the motor's rated torque: 0x6076 times the gear ratio.
+    fn screw_rated_torque_nm(&self) -> f64 {
+        match self.gear_ratio() {
+            None => self.rated_torque_nm(),
+            Some(r) => self.rated_torque_nm() * r,
+        }
+    }
+
     /// Whether the drive has been homed (mode 6 attained).
     pub fn homed(&self) -> bool {
         self.homing == Homing::Attained
@@ -675,14 +713,14 @@ impl VirtualDrive {
     /// returns the position in increments.
     fn write_actuals(&mut self) -> i32 {
         let a = self.actuals;
-        let per_rad = self.resolution() / core::f64::consts::TAU;
+        let per_rad = self.screw_resolution() / core::f64::consts::TAU;
         let position = ((a.position_rad * per_rad).floor() as i64 as i32)
             .wrapping_add(self.position_offset_inc);
-        let velocity = match self.rad_s_per_velocity_unit() {
+        let velocity = match self.screw_rad_s_per_velocity_unit() {
             None => (a.velocity_rad_s * per_rad).round() as i64 as i32,
             Some(k) => (a.velocity_rad_s / k).round() as i64 as i32,
         };
-        let rated = self.rated_torque_nm();
+        let rated = self.screw_rated_torque_nm();
         let torque = if rated > 0.0 {
             (a.torque_nm / rated * 1000.0)
                 .round()
@@ -865,7 +903,7 @@ impl VirtualDrive {
     /// by one cycle).
     fn compute_enabled_command(&mut self) -> DriveCommand {
         let dt = self.params.cycle.as_secs_f64();
-        let res = self.resolution();
+        let res = self.screw_resolution();
         let per_inc = core::f64::consts::TAU / res;
         let max_speed = self.params.max_motor_speed_rad_s;
         let step = self.params.tuning.profile_acceleration_rad_s2 * dt;
@@ -878,7 +916,7 @@ impl VirtualDrive {
         };
         let mode = self.device.mode_display();
         let enabled = self.device.is_operation_enabled();
-        let velocity_unit = self.rad_s_per_velocity_unit();
+        let velocity_unit = self.screw_rad_s_per_velocity_unit();
         let target_rad_s = |v: i32| match velocity_unit {
             None => f64::from(v) * per_inc,
             Some(k) => f64::from(v) * k,
@@ -937,7 +975,7 @@ impl VirtualDrive {
                         t
                     };
                     DriveCommand::Torque {
-                        nm: t * 1e-3 * self.rated_torque_nm(),
+                        nm: t * 1e-3 * self.screw_rated_torque_nm(),
                     }
                 }
                 Mode::CyclicSynchronousPosition => {

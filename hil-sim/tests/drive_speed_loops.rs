@@ -80,10 +80,11 @@ fn vendor_config() -> hilgate_config::Config {
     config
 }
 
-/// The encoder's own count of drive `n` (131 072 per revolution), without any offset.
+/// The motor encoder's own count of drive `n` (131 072 per motor revolution, three motor
+/// revolutions per screw revolution of the plant: the 3:1 gear 0x6091), without any offset.
 fn encoder(m: &Master, n: u8) -> i32 {
     let theta = m.sim.drive_by_node(node(n)).unwrap().actuals().position_rad;
-    (theta * 131_072.0 / core::f64::consts::TAU).floor() as i32
+    (theta * (131_072.0 * 3.0) / core::f64::consts::TAU).floor() as i32
 }
 
 #[test]
@@ -96,6 +97,19 @@ fn the_vendor_drive_refuses_writes_to_its_read_only_objects() {
     assert_eq!(m.read_u32(1, 0x6076, 0), 2000);
     assert_eq!(m.read_u32(1, 0x608F, 1), 131_072);
     assert_eq!(m.read_u32(1, 0x60A9, 0), 0xFFB4_4700);
+    assert_eq!(
+        (m.read_u32(1, 0x6091, 1), m.read_u32(1, 0x6091, 2)),
+        (3, 1),
+        "a 3:1 gear"
+    );
+    assert_eq!(
+        (m.read_u32(1, 0x6092, 1), m.read_u32(1, 0x6092, 2)),
+        (3 * 131_072, 1),
+        "feed in motor increments per screw revolution"
+    );
+    assert_eq!(m.sim.drive_by_node(node(1)).unwrap().gear_ratio(), Some(3.0));
+    let e = m.sdo_write(1, 0x6091, 1, &1u32.to_le_bytes()).unwrap_err();
+    assert_eq!(abort(e), 0x0601_0002, "the gear is read-only");
     let e = m
         .sdo_write(1, 0x6076, 0, &2400u32.to_le_bytes())
         .unwrap_err();

@@ -6,8 +6,8 @@
 //! drives") gets a plan shaped by it: no write to an object the EDS marks read-only or lacks,
 //! the rated torque 0x6076 read instead of written, a fixed PDO mapping uploaded and compared
 //! instead of remapped, its units (0x608F, 0x60A9) and its gear and feed (0x6091, 0x6092)
-//! checked, the revision (0x1018:03) checked when configured, and the homing of `reference = "homing"` (CiA 402 mode 6) run by SDO
-//! before the cyclic mode is set.
+//! checked, the revision (0x1018:03) checked when configured, and the homing of
+//! `reference = "homing"` (CiA 402 mode 6) run by SDO before the cyclic mode is set.
 
 use canopen::eds::Eds;
 use canopen::pdo::{MappingEntry, PdoCobId, PdoConfig as PdoSetup, PdoId, TransmissionType};
