@@ -132,12 +132,25 @@ fn a_vendor_drive_is_homed_configured_without_writing_read_only_objects_and_cycl
     let writes = sdo_downloads(&log.tx);
     for (node, index, sub, _) in writes.iter().filter(|w| w.0 <= 4) {
         assert!(
-            !matches!(index, 0x6076 | 0x1A00 | 0x608F | 0x60A9),
+            !matches!(index, 0x6076 | 0x1A00 | 0x608F | 0x60A9 | 0x6091 | 0x6092),
             "node {node}: wrote 0x{index:04X}:{sub:02X}, read-only in the EDS"
         );
     }
+    // The gear and feed were read (SDO upload requests 0x40) from every drive.
+    for node in 1..=4u32 {
+        for (index, sub) in [(0x6091u16, 1u8), (0x6091, 2), (0x6092, 1), (0x6092, 2)] {
+            let [lo, hi] = index.to_le_bytes();
+            assert!(
+                log.tx
+                    .iter()
+                    .any(|f| f.id().raw() == 0x600 + node && f.data()[..4] == [0x40, lo, hi, sub]),
+                "node {node}: 0x{index:04X}:{sub:02X} read"
+            );
+        }
+    }
     // The rated torque is the drive's (2000 mN m), not `[motor]`'s.
     for chain in 1..=4 {
+        assert_eq!(gw.units(chain).gear, Some(3.0), "chain {chain}");
         assert_eq!(gw.units(chain).rated_torque_nm, 2.0, "chain {chain}");
         assert!(sim.drive(chain).unwrap().homed(), "chain {chain} homed");
     }
@@ -264,6 +277,101 @@ fn a_velocity_unit_mismatch_names_0x60a9() {
         other => panic!("expected a units fault of 0x60A9, got {other:?}"),
     }
     assert_eq!(nmt_start_or_rpdo(&log.tx), None);
+}
+
+#[test]
+fn a_gear_mismatch_stops_before_enable_naming_0x6091() {
+    let config = vendor_config();
+    let mut gw_config = config.clone();
+    gw_config.canopen.drive[1].gear_motor_revs = Some(4);
+    let (gw, sim, log) = kit::run_with(&gw_config, &config, Hold { cycles: 10 });
+    match gw.outcome() {
+        Some(Outcome::Faulted(
+            f @ GatewayFault::Units {
+                node: 2,
+                index: 0x6091,
+                sub: 1,
+                drive: 3,
+                config: 4,
+                ..
+            },
+        )) => {
+            let text = f.to_string();
+            assert!(
+                text.contains("gear ratio, motor revolutions (gear_motor_revs) (0x6091:01) is 3"),
+                "{text}"
+            );
+            assert!(text.contains("the configuration gives 4"), "{text}");
+            assert!(text.contains("gear_motor_revs, gear_shaft_revs"), "{text}");
+        }
+        other => panic!("expected a gear fault, got {other:?}"),
+    }
+    assert_eq!(nmt_start_or_rpdo(&log.tx), None);
+    no_controlword_by_sdo(&log.tx);
+    nothing_enabled(&sim);
+    // Without the gear keys the drive's 3:1 is refused too (the default is 1:1).
+    let mut gw_config = config.clone();
+    gw_config.canopen.drive[0].gear_motor_revs = None;
+    let (gw, _sim, log) = kit::run_with(&gw_config, &config, Hold { cycles: 10 });
+    assert!(
+        matches!(
+            gw.outcome(),
+            Some(Outcome::Faulted(GatewayFault::Units {
+                node: 1,
+                index: 0x6091,
+                drive: 3,
+                config: 1,
+                ..
+            }))
+        ),
+        "{:?}",
+        gw.outcome()
+    );
+    assert_eq!(nmt_start_or_rpdo(&log.tx), None);
+    no_controlword_by_sdo(&log.tx);
+}
+
+#[test]
+fn a_feed_mismatch_stops_before_enable_naming_0x6092() {
+    // The drive's feed constant in micrometres (4000 um per screw revolution) instead of
+    // motor increments: its position objects would not be increments.
+    let text = std::fs::read_to_string(VENDOR_EDS).unwrap();
+    let feed = "ParameterName=Feed\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=0x00060000";
+    assert!(text.contains(feed), "vendor-drive.eds layout");
+    let d = support::scratch("vendor_drive", "feed");
+    std::fs::create_dir_all(&d).unwrap();
+    let eds = d.join("feed-um.eds");
+    std::fs::write(
+        &eds,
+        text.replace(feed, &feed.replace("0x00060000", "0x00000FA0")),
+    )
+    .unwrap();
+    let mut config = vendor_config();
+    config.canopen.drive[3].eds = Some(eds.clone());
+    config.simulation.emulation[3].eds = Some(eds);
+    let (gw, sim, log) = kit::run(&config, Hold { cycles: 10 });
+    match gw.outcome() {
+        Some(Outcome::Faulted(
+            f @ GatewayFault::Units {
+                node: 4,
+                index: 0x6092,
+                sub: 1,
+                drive: 4000,
+                config: 393_216,
+                ..
+            },
+        )) => {
+            let text = f.to_string();
+            assert!(text.contains("feed constant"), "{text}");
+            assert!(text.contains("(0x6092:01) is 4000"), "{text}");
+            assert!(text.contains("the configuration gives 393216"), "{text}");
+        }
+        other => panic!("expected a feed fault, got {other:?}"),
+    }
+    assert_eq!(nmt_start_or_rpdo(&log.tx), None);
+    no_controlword_by_sdo(&log.tx);
+    nothing_enabled(&sim);
+    std::fs::remove_dir_all(&d).unwrap();
 }
 
 #[test]

@@ -107,7 +107,10 @@ fn the_vendor_drive_refuses_writes_to_its_read_only_objects() {
         (3 * 131_072, 1),
         "feed in motor increments per screw revolution"
     );
-    assert_eq!(m.sim.drive_by_node(node(1)).unwrap().gear_ratio(), Some(3.0));
+    assert_eq!(
+        m.sim.drive_by_node(node(1)).unwrap().gear_ratio(),
+        Some(3.0)
+    );
     let e = m.sdo_write(1, 0x6091, 1, &1u32.to_le_bytes()).unwrap_err();
     assert_eq!(abort(e), 0x0601_0002, "the gear is read-only");
     let e = m

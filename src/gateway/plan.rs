@@ -411,7 +411,9 @@ fn unit_checks(config: &Config, d: &DriveConfig, eds: &Eds, ops: &mut Vec<SdoOp>
         ));
     }
     // Validation refuses a feed that overflows; u32::MAX then matches no drive anyway.
-    let (feed, feed_revs) = d.feed_constant(increments).unwrap_or((u32::MAX, shaft_revs));
+    let (feed, feed_revs) = d
+        .feed_constant(increments)
+        .unwrap_or((u32::MAX, shaft_revs));
     if entry(eds, 0x6092, 1).is_some() {
         ops.push(SdoOp::check(
             0x6092,

@@ -224,3 +224,34 @@ pub(crate) fn encode(pdo: &Pdo, values: &[(usize, Value)]) -> Frame {
     Frame::new(CanId::std(pdo.cob), &buf[..len])
         .unwrap_or_else(|_| Frame::from_array(CanId::std(pdo.cob), buf))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::DriveUnits;
+
+    fn units(gear: Option<f64>) -> DriveUnits {
+        DriveUnits {
+            inc_per_rad: 4096.0 / std::f64::consts::TAU,
+            velocity_per_rad_s: 4096.0 / std::f64::consts::TAU,
+            rated_torque_nm: 2.0,
+            offset_inc: 0,
+            gear,
+        }
+    }
+
+    #[test]
+    fn a_gear_turns_the_motor_faster_than_the_screw_and_divides_its_torque() {
+        let (direct, geared) = (units(None), units(Some(3.0)));
+        // One screw revolution is 3 motor revolutions of 4096 increments.
+        let rev = std::f64::consts::TAU;
+        assert!((geared.position_rad(3 * 4096) - rev).abs() < 1e-12);
+        assert!((direct.position_rad(4096) - rev).abs() < 1e-12);
+        assert!((geared.velocity_rad_s(3 * 4096) - rev).abs() < 1e-12);
+        assert_eq!(geared.velocity_inc_s(rev), (3 * 4096, false));
+        assert_eq!(direct.velocity_inc_s(rev), (4096, false));
+        // 3 N m at the screw is 1 N m of the motor: 500 per mille of 2 N m.
+        assert_eq!(geared.torque_permille(3.0), (500, false));
+        assert_eq!(direct.torque_permille(3.0), (1500, false));
+        assert!((geared.torque_nm(500) - 3.0).abs() < 1e-12);
+    }
+}

@@ -183,8 +183,7 @@ pub(crate) fn check(c: &mut Checker, key: &str, d: &DriveConfig, motor_increment
             );
         }
     }
-    if d
-        .feed_constant(d.increments_per_rev.unwrap_or(motor_increments))
+    if d.feed_constant(d.increments_per_rev.unwrap_or(motor_increments))
         .is_none()
     {
         c.push(
@@ -233,6 +232,38 @@ mod tests {
         );
         assert!(err.contains("vendor.eds"), "{err}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_gear_needs_revolutions_and_a_feed_that_fits_0x6092() {
+        let found = issues(&with_drive_keys("gear_motor_revs = 0\ngear_shaft_revs = 0"));
+        for key in ["gear_motor_revs", "gear_shaft_revs"] {
+            assert!(
+                found.iter().any(|m| m.starts_with(&format!(
+                    "canopen.drive[0].{key}: 0 revolutions is not a gear"
+                ))),
+                "{key}: {found:?}"
+            );
+        }
+        let found = issues(&with_drive_keys(
+            "increments_per_rev = 131072\ngear_motor_revs = 40000",
+        ));
+        assert!(
+            found
+                .iter()
+                .any(|m| m.starts_with("canopen.drive[0].gear_motor_revs: increments_per_rev *")),
+            "{found:?}"
+        );
+        let c = from_toml_str(&with_drive_keys("gear_motor_revs = 3"), "t").expect("loads");
+        let d = &c.canopen.drive[0];
+        assert_eq!(d.gear(), Some((3, 1)));
+        assert_eq!(d.gear_ratio(), Some(3.0));
+        assert_eq!(d.feed_constant(131_072), Some((393_216, 1)));
+        let c = from_toml_str(&with_drive_keys("gear_shaft_revs = 2"), "t").expect("loads");
+        assert_eq!(c.canopen.drive[0].gear_ratio(), Some(0.5));
+        // No keys: no gear at all (the conversions keep their ungeared expressions).
+        assert_eq!(c.canopen.drive[1].gear(), None);
+        assert_eq!(c.canopen.drive[1].feed_constant(4096), Some((4096, 1)));
     }
 
     #[test]

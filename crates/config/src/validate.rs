@@ -353,7 +353,12 @@ fn canopen(c: &mut Checker, config: &Config) {
     for (i, d) in co.drive.iter().enumerate() {
         let key = format!("canopen.drive[{i}]");
         node(c, format!("{key}.node_id"), d.node_id);
-        crate::drive::check(c, &key, d, config.motor_of(d.chain).encoder_increments_per_rev);
+        crate::drive::check(
+            c,
+            &key,
+            d,
+            config.motor_of(d.chain).encoder_increments_per_rev,
+        );
         if !(1..=4).contains(&d.chain) {
             c.push(
                 format!("{key}.chain"),
