@@ -33,7 +33,10 @@
 //! A drive emulated from a vendor EDS ([`Emulation::eds`], e.g. `config/vendor-drive.eds`)
 //! has its resolution in 0x608F (:01 increments per :02 revolutions) where it lacks 0x2000,
 //! its velocity in the unit of 0x60A9 where it has it, and its identity and 0x6076 from its
-//! EDS; 0x6064 adds the power-on offset until homing (mode 6) replaces it by 0x607C.
+//! EDS; 0x6064 adds the power-on offset until homing (mode 6) replaces it by 0x607C. With a
+//! gear 0x6091 (r motor revolutions per screw revolution) its objects are the motor's and the
+//! plant's values the screw's: `res` below is then `res * r`, the velocity unit is divided by
+//! r and the rated torque multiplied by it (an ideal gear, [`VirtualDrive::gear_ratio`]).
 //!
 //! Position actual is `floor(theta / 2 pi * res)`, velocity actual `round(w / 2 pi * res)`,
 //! torque actual `round(T / rated * 1000)`, saturated to `i16`. A write of 0x2000 or 0x6076
