@@ -1,6 +1,6 @@
 //! `hilgate doctor`: on this host (no CAN in the kernel: every bus fails with what to
-//! install; exit 1; the JSON's shape), and its checks against recorded answers of a real CAN
-//! card's interface (tests/fixtures/doctor/): all good, bitrate mismatch, bus-off,
+//! install; exit 1; the JSON's shape), and its checks against a CAN card's answers in
+//! iproute2's layout (tests/fixtures/doctor/, composed, not captured from a card: its README): all good, bitrate mismatch, bus-off,
 //! restart-ms 0, each with its message and its fix.
 
 use std::process::Command;

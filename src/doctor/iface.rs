@@ -5,8 +5,9 @@
 //! The netlink attributes (IFLA_CAN_BITTIMING, IFLA_CAN_RESTART_MS, IFLA_CAN_STATE,
 //! IFLA_CAN_BERR_COUNTER) are read through iproute2's JSON answer ([`parse_ip_link`]): the
 //! pinned socketcan 4 has no netlink getters for them without its `netlink` feature and neli,
-//! and iproute2 is on every machine that configures a CAN card. The recorded answers of real
-//! cards under `tests/fixtures/doctor/` go through the same parser.
+//! and iproute2 is on every machine that configures a CAN card. The answers under
+//! `tests/fixtures/doctor/` (a CAN card's, composed in iproute2's layout, not captured: its
+//! README says so) go through the same parser.
 
 use std::path::Path;
 use std::process::Command;

@@ -2,7 +2,8 @@
 //!
 //! Facts are gathered once each (an interface: [`iface::gather`]; the host:
 //! [`machine::gather`]), and every check is a pure function of them, so the tests feed
-//! recorded answers of real cards (`tests/fixtures/doctor/`). Each check is pass, warn, fail
+//! a CAN card's answers (`tests/fixtures/doctor/`: composed in iproute2's layout, not captured
+//! from a card). Each check is pass, warn, fail
 //! or skip with what was found and the exact command that fixes it ([`report`]); `--probe`
 //! adds the configured nodes and their identity ([`probe`]). docs/deploy.md walks through
 //! a bring-up with it.
