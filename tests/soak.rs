@@ -31,6 +31,9 @@ fn report(out: &Output) -> Value {
     })
 }
 
+/// Every fault kind the soak draws from (docs/soak.md, "Faults").
+const KINDS: usize = hilgate::soak::SoakFaultKind::ALL.len();
+
 /// CI's soak: 22 s of wall time (the last run ends a few seconds later), in a debug build.
 #[test]
 fn a_short_soak_passes_and_accounts_for_every_fault() {
@@ -71,7 +74,7 @@ fn a_short_soak_passes_and_accounts_for_every_fault() {
     // Each round draws every kind once before any twice.
     let distinct: std::collections::BTreeSet<_> =
         runs.iter().map(|x| x["kind"].as_str().unwrap()).collect();
-    assert_eq!(distinct.len(), runs.len().min(11));
+    assert_eq!(distinct.len(), runs.len().min(KINDS));
     let m = &r["memory"];
     for key in ["first_rss_kib", "last_rss_kib", "max_rss_kib", "hwm_kib"] {
         assert!(m[key].as_u64().is_some_and(|v| v > 0), "{key}: {m}");
