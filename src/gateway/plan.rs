@@ -376,59 +376,54 @@ fn unit_checks(config: &Config, d: &DriveConfig, eds: &Eds, ops: &mut Vec<SdoOp>
     let increments = d
         .increments_per_rev
         .unwrap_or(config.motor_of(d.chain).encoder_increments_per_rev);
-    if entry(eds, 0x608F, 1).is_some() {
-        ops.push(SdoOp::check(
-            0x608F,
-            1,
-            Expect::Unit(increments),
-            "position encoder resolution, increments",
-        ));
-    }
-    if entry(eds, 0x608F, 2).is_some() {
-        ops.push(SdoOp::check(
-            0x608F,
-            2,
-            Expect::Unit(1),
-            "position encoder resolution, motor revolutions",
-        ));
-    }
     // Gear and feed (docs/canopen.md "Gear and feed"): read and compared, never written.
     let (motor_revs, shaft_revs) = d.gear().unwrap_or((1, 1));
-    if entry(eds, 0x6091, 1).is_some() {
-        ops.push(SdoOp::check(
-            0x6091,
-            1,
-            Expect::Unit(motor_revs),
-            "gear ratio, motor revolutions (gear_motor_revs)",
-        ));
-    }
-    if entry(eds, 0x6091, 2).is_some() {
-        ops.push(SdoOp::check(
-            0x6091,
-            2,
-            Expect::Unit(shaft_revs),
-            "gear ratio, shaft revolutions (gear_shaft_revs)",
-        ));
-    }
     // Validation refuses a feed that overflows; u32::MAX then matches no drive anyway.
     let (feed, feed_revs) = d
         .feed_constant(increments)
         .unwrap_or((u32::MAX, shaft_revs));
-    if entry(eds, 0x6092, 1).is_some() {
-        ops.push(SdoOp::check(
+    let expected = [
+        (
+            0x608F,
+            1,
+            increments,
+            "position encoder resolution, increments",
+        ),
+        (
+            0x608F,
+            2,
+            1,
+            "position encoder resolution, motor revolutions",
+        ),
+        (
+            0x6091,
+            1,
+            motor_revs,
+            "gear ratio, motor revolutions (gear_motor_revs)",
+        ),
+        (
+            0x6091,
+            2,
+            shaft_revs,
+            "gear ratio, shaft revolutions (gear_shaft_revs)",
+        ),
+        (
             0x6092,
             1,
-            Expect::Unit(feed),
+            feed,
             "feed constant, position units (motor increments: increments_per_rev * gear_motor_revs)",
-        ));
-    }
-    if entry(eds, 0x6092, 2).is_some() {
-        ops.push(SdoOp::check(
+        ),
+        (
             0x6092,
             2,
-            Expect::Unit(feed_revs),
+            feed_revs,
             "feed constant, shaft revolutions (gear_shaft_revs)",
-        ));
+        ),
+    ];
+    for (index, sub, value, what) in expected {
+        if entry(eds, index, sub).is_some() {
+            ops.push(SdoOp::check(index, sub, Expect::Unit(value), what));
+        }
     }
     let unit = d.velocity_unit.unwrap_or(VelocityUnit::IncrementsPerS);
     if entry(eds, 0x60A9, 0).is_some()
