@@ -34,13 +34,13 @@ fn report(out: &Output) -> Value {
 /// Every fault kind the soak draws from (docs/soak.md, "Faults").
 const KINDS: usize = hilgate::soak::SoakFaultKind::ALL.len();
 
-/// CI's soak: 22 s of wall time (the last run ends a few seconds later), in a debug build.
+/// CI's soak: 30 s of wall time (the last run ends a few seconds later), in a debug build.
 #[test]
 fn a_short_soak_passes_and_accounts_for_every_fault() {
     let dir = folder("ci");
     let out = soak(&[
         "--duration-s",
-        "22",
+        "30",
         "--seed",
         "13",
         "--json",

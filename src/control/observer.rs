@@ -10,7 +10,8 @@
 //!
 //! `n = (n_jerk, n_D)` white with densities `q_jerk`, `q_D`. Discretised exactly for the
 //! command held over a cycle (zero-order hold: `Phi = exp(A T)`, `Gamma = int exp(A s) B ds`
-//! from the exponential of the augmented matrix) and the noise by Van Loan's method. The
+//! from the exponential of the augmented matrix) and the noise by Van Loan's method (on a
+//! sub-interval short against the fastest mode, then doubled: `process_noise`). The
 //! steady-state Kalman gain is computed once at construction (iterating the Riccati
 //! difference equation to convergence); the per-cycle update is two small matrix-vector
 //! products, no allocation.
@@ -154,23 +155,13 @@ impl ChainObserver {
         let phi: Matrix4<f64> = e.fixed_view::<4, 4>(0, 0).into_owned();
         let gamma: Vector4<f64> = e.fixed_view::<4, 1>(0, 4).into_owned();
 
-        // Van Loan: exp([[-A, G Qc G^T], [0, A^T]] T) = [[., Phi^-1 Qd], [0, Phi^T]].
         let q_d = if settings.estimate_disturbance {
             settings.disturbance_density
         } else {
             0.0
         };
         let qc = Matrix4::from_diagonal(&Vector4::new(0.0, 0.0, settings.jerk_noise_density, q_d));
-        let mut vl = SMatrix::<f64, 8, 8>::zeros();
-        vl.fixed_view_mut::<4, 4>(0, 0).copy_from(&(-a * dt));
-        vl.fixed_view_mut::<4, 4>(0, 4).copy_from(&(qc * dt));
-        vl.fixed_view_mut::<4, 4>(4, 4)
-            .copy_from(&(a.transpose() * dt));
-        let ev = vl.exp();
-        let phi_t: Matrix4<f64> = ev.fixed_view::<4, 4>(4, 4).into_owned();
-        let upper: Matrix4<f64> = ev.fixed_view::<4, 4>(0, 4).into_owned();
-        let mut qd = phi_t.transpose() * upper;
-        qd = (qd + qd.transpose()) * 0.5;
+        let mut qd = process_noise(&a, &qc, dt, motor_spectral_radius(a1, a2));
         if !settings.estimate_disturbance {
             // Exactly zero, so the decoupled D state keeps zero covariance.
             for i in 0..4 {
@@ -266,6 +257,55 @@ impl ChainObserver {
     }
 }
 
+/// The largest `|lambda|` of the motor block `[[0, 1], [a2, a1]]` of `A` (1/s), the roots of
+/// `s^2 - a1 s - a2 = 0` (eq. 15): the rate of the fastest mode.
+fn motor_spectral_radius(a1: f64, a2: f64) -> f64 {
+    let disc = a1 * a1 + 4.0 * a2;
+    if disc >= 0.0 {
+        let r = disc.sqrt();
+        ((a1 + r) / 2.0).abs().max(((a1 - r) / 2.0).abs())
+    } else {
+        // A complex pair: |lambda|^2 is the product of the roots, -a2.
+        (-a2).sqrt()
+    }
+}
+
+/// `Qd = int_0^T exp(A s) Qc exp(A^T s) ds`, the covariance that one cycle of white noise of
+/// density `Qc` adds: Van Loan's method on a sub-interval `h = T / 2^n`, then `n` doublings
+/// `Q(2h) = Q(h) + Phi(h) Q(h) Phi(h)^T`, `Phi(2h) = Phi(h)^2`.
+///
+/// Van Loan's exponential `exp([[-A, Qc], [0, A^T]] h) = [[., Phi^-1 Qd], [0, Phi^T]]`
+/// holds `exp(-A h)`, which grows as `exp(rho h)` (`rho` the fastest mode's rate): over a
+/// whole cycle of 50 ms with the paper's motor that is `exp(44)`, `Qd` came out as rounding
+/// noise and the Riccati iteration did not converge. `n` is the smallest with `rho h <= 2`
+/// (a growth of at most `e^2`), so the default 2 ms cycle (`rho T = 1.76`) is one interval,
+/// computed exactly as before.
+fn process_noise(a: &Matrix4<f64>, qc: &Matrix4<f64>, dt: f64, rho: f64) -> Matrix4<f64> {
+    let mut h = dt;
+    let mut doublings = 0;
+    while rho * h > 2.0 && doublings < 64 {
+        h *= 0.5;
+        doublings += 1;
+    }
+    let mut vl = SMatrix::<f64, 8, 8>::zeros();
+    vl.fixed_view_mut::<4, 4>(0, 0).copy_from(&(-a * h));
+    vl.fixed_view_mut::<4, 4>(0, 4).copy_from(&(qc * h));
+    vl.fixed_view_mut::<4, 4>(4, 4)
+        .copy_from(&(a.transpose() * h));
+    let ev = vl.exp();
+    let phi_t: Matrix4<f64> = ev.fixed_view::<4, 4>(4, 4).into_owned();
+    let upper: Matrix4<f64> = ev.fixed_view::<4, 4>(0, 4).into_owned();
+    let mut qd = phi_t.transpose() * upper;
+    qd = (qd + qd.transpose()) * 0.5;
+    let mut phi = phi_t.transpose();
+    for _ in 0..doublings {
+        qd += phi * qd * phi.transpose();
+        qd = (qd + qd.transpose()) * 0.5;
+        phi *= phi;
+    }
+    qd
+}
+
 /// The steady-state Kalman (filter-form) gain `K = P C^T (C P C^T + R)^-1` with `P` the
 /// converged prior covariance of the Riccati difference equation
 /// `P+ = Phi ((I - K C) P (I - K C)^T + K R K^T) Phi^T + Qd` (Joseph form).
@@ -316,6 +356,85 @@ mod tests {
 
     /// With no noise and a known command, the prediction of an exact model converges to the
     /// true state (here a motor accelerating under a constant command and disturbance).
+    /// A cycle up to the 100 ms `canopen.cycle_us` allows builds an observer (at 50 ms the
+    /// Riccati iteration did not converge: `process_noise`), and the covariance one cycle
+    /// adds is the integral it stands for, here by the trapezoid rule on 1 us steps.
+    #[test]
+    fn long_cycles_build_and_their_process_noise_is_the_integral() {
+        let motor = MotorParams::paper();
+        let settings = ObserverSettings {
+            disturbance_density: 1e8,
+            ..ObserverSettings::default()
+        };
+        for dt in [2e-3, 20e-3, 50e-3, 100e-3] {
+            ChainObserver::new(&motor, dt, &settings)
+                .unwrap_or_else(|e| panic!("cycle {dt} s: {e}"));
+        }
+        let (a1, a2) = (motor.a1().unwrap(), motor.a2().unwrap());
+        assert!((motor_spectral_radius(a1, a2) - 878.0).abs() < 1.0);
+        #[rustfmt::skip]
+        let a = Matrix4::new(
+            0.0, 1.0, 0.0, 0.0,
+            0.0, 0.0, 1.0, 0.0,
+            0.0, a2, a1, 1.0,
+            0.0, 0.0, 0.0, 0.0,
+        );
+        let qc = Matrix4::from_diagonal(&Vector4::new(0.0, 0.0, 333.0, 1e8));
+        let dt = 50e-3;
+        let qd = process_noise(&a, &qc, dt, motor_spectral_radius(a1, a2));
+        let h = 1e-6;
+        let step = (a * h).exp();
+        let mut e = Matrix4::<f64>::identity();
+        let mut integral = Matrix4::<f64>::zeros();
+        let steps = (dt / h).round() as usize;
+        for i in 0..=steps {
+            let w = if i == 0 || i == steps { 0.5 } else { 1.0 };
+            integral += e * qc * e.transpose() * (w * h);
+            e = step * e;
+        }
+        for i in 0..4 {
+            let (got, want) = (qd[(i, i)], integral[(i, i)]);
+            assert!(
+                (got - want).abs() <= 1e-6 * want.abs(),
+                "Qd[{i}][{i}] = {got:e}, the integral {want:e}"
+            );
+        }
+    }
+
+    /// At a 50 ms cycle the prediction still converges to the state of the exact model.
+    #[test]
+    fn converges_on_the_exact_model_at_a_long_cycle() {
+        let motor = MotorParams::paper();
+        let dt = 50e-3;
+        let mut obs = ChainObserver::new(&motor, dt, &ObserverSettings::default()).unwrap();
+        let (a1, a2, b) = (motor.a1().unwrap(), motor.a2().unwrap(), motor.b().unwrap());
+        let (d, u) = (1000.0, 50.0);
+        let (mut th, mut w, mut al) = (0.0f64, 0.0f64, 0.0f64);
+        let h = 1e-5;
+        let mut est = ObserverEstimate::default();
+        for _ in 0..200 {
+            est = obs.update(th, None, u);
+            for _ in 0..5_000 {
+                let f = |w: f64, al: f64| (al, a1 * al + a2 * w + b * u + d);
+                let (dw1, dal1) = f(w, al);
+                let (dw2, dal2) = f(w + h * dw1, al + h * dal1);
+                th += h * w + 0.5 * h * h * dw1;
+                w += 0.5 * h * (dw1 + dw2);
+                al += 0.5 * h * (dal1 + dal2);
+            }
+        }
+        assert!(
+            (est.theta - th).abs() < 1e-6 * th.abs().max(1.0),
+            "{} {th}",
+            est.theta
+        );
+        assert!(
+            (est.omega - w).abs() < 1e-5 * w.abs().max(1.0),
+            "{} {w}",
+            est.omega
+        );
+    }
+
     #[test]
     fn converges_on_the_exact_model() {
         let motor = MotorParams::paper();

@@ -2,7 +2,7 @@
 """Differential test of hilgate's EDS parser against python-canopen's import_od.
 
 For each shipped EDS file (config/*.eds), every object and sub-object as the Rust parser reads
-it (`cargo run -p hilgate-canopen --example eds_dump FILE NODE`, JSON) is compared with what
+it (the example `eds_dump FILE NODE` of hilgate-canopen, JSON) is compared with what
 `canopen.import_od(FILE, node_id=NODE)` (python-canopen 2.4.1) reads: index, sub-index, object
 and sub-object names, object type, data type, access type, default value ($NODEID resolved),
 PDO mappable, low and high limits. Each difference is printed as `index:sub field rust python`.
@@ -54,9 +54,30 @@ def octal_default(raw, rust_value):
             and "9" not in text and rust_value == int(text, 8))
 
 
+_EDS_DUMP = []
+
+
+def eds_dump_exe():
+    """The eds_dump example, built once with the workspace's features (`--workspace`, as
+    `cargo test --workspace` builds it, so after that nothing is rebuilt; `-p
+    hilgate-canopen` resolves features for that package alone and rebuilt it and its
+    dependencies)."""
+    if not _EDS_DUMP:
+        cmd = ["cargo", "build", "--quiet", "--workspace", "--example", "eds_dump",
+               "--message-format=json"]
+        out = subprocess.run(cmd, check=True, stdout=subprocess.PIPE, text=True).stdout
+        for line in out.splitlines():
+            msg = json.loads(line)
+            if msg.get("reason") == "compiler-artifact" and msg.get("executable") \
+                    and msg["target"]["name"] == "eds_dump":
+                _EDS_DUMP.append(msg["executable"])
+        if not _EDS_DUMP:
+            raise SystemExit("cargo built no eds_dump example: " + " ".join(cmd))
+    return _EDS_DUMP[0]
+
+
 def rust_dump(path, node):
-    cmd = ["cargo", "run", "--quiet", "-p", "hilgate-canopen", "--example", "eds_dump", "--",
-           path, str(node)]
+    cmd = [eds_dump_exe(), path, str(node)]
     out = subprocess.run(cmd, check=True, stdout=subprocess.PIPE, text=True).stdout
     return json.loads(out)
 

@@ -1,0 +1,148 @@
+#!/usr/bin/env bash
+# tests/vcan/paced_two_process.sh — a paced two-process run over vcan: `hilgate run --bus vcan0
+# --realtime` (SYNC strictly every cycle, on the monotonic clock) against `hil-sim --bus vcan0`,
+# with the release binaries (what is deployed), at the cycle the TCG guest holds: 20 ms
+# ($PACED_CYCLE_US). 2 ms is about 57 % of a 1 Mbit/s bus and, in the guest, more CPU than it
+# has (the plant diverged, link_down.sh); debug binaries do not hold 20 ms there (docs/faults.md,
+# "Paced", has the figures); 50 ms is beyond what the controller's gains, tuned at 2 ms, hold
+# (the circle diverges in lockstep too).
+#
+# The configuration scales the safety figures of the 2 ms default with the cycle (factor
+# cycle / 2 ms): the heartbeats (producer 100 ms, consumer 300 ms), the enable and safe-state
+# timeouts, and the following-error limit (the reference moves speed times cycle between two
+# SYNCs); limits counted in cycles (safety.max_missed_tpdo_cycles = 3) stay. No vision
+# calibration hold (vision_calibration_s = 0), 2 s of motion.
+#
+# Asserted (no functional error): the run completes (outcome "completed", no fault, exit 0;
+# missed TPDOs within safety.max_missed_tpdo_cycles are a figure, not an error), no overrun
+# storm (at most 10 % of the cycles), and every drive ended out of operation enabled (hil-sim's
+# status line). The timing figures of summary.json (`timing`), the missed TPDOs and the tracking
+# errors are printed (TIMING and TRACKING lines), not asserted: the guest has no real-time
+# guarantees (../shared/notes/vcan-vm.md).
+#
+# The binaries: $HILGATE_PACED_BIN_DIR (default target/release). scripts/test-all builds them
+# on the host while the guest runs the other vcan tests and writes the build's exit status to
+# $HILGATE_PACED_BUILD_RC, which this script waits for (up to $PACED_BUILD_WAIT_S, 1500 s). By
+# hand:
+#   cargo build --release --bins -p hilgate -p hil-sim
+#   hil-sim/vm/run -- bash tests/vcan/paced_two_process.sh
+# (exit 0 passes, 77 skips).
+set -uo pipefail
+
+# The release build scripts/test-all runs beside the guest: wait for its exit status.
+if [ -n "${HILGATE_PACED_BUILD_RC:-}" ]; then
+    waited=0
+    limit=${PACED_BUILD_WAIT_S:-1500}
+    while [ ! -s "$HILGATE_PACED_BUILD_RC" ] && [ "$waited" -lt "$limit" ]; do
+        sleep 5
+        waited=$((waited + 5))
+    done
+    if [ ! -s "$HILGATE_PACED_BUILD_RC" ]; then
+        echo "FAIL: the release build of hilgate and hil-sim did not end within $limit s" \
+            "(no $HILGATE_PACED_BUILD_RC; see release-build.log beside it)"
+        exit 1
+    fi
+    read -r build_rc build_s <"$HILGATE_PACED_BUILD_RC"
+    if [ "$build_rc" != 0 ]; then
+        echo "FAIL: the release build of hilgate and hil-sim failed (exit $build_rc):" \
+            "see release-build.log beside $HILGATE_PACED_BUILD_RC"
+        exit 1
+    fi
+    echo "release binaries built on the host in $build_s s; waited $waited s for them here"
+fi
+HILGATE_BIN_DIR=${HILGATE_PACED_BIN_DIR:-target/release}
+
+. tests/vcan/lib/common.bash
+. tests/vcan/lib/faults.bash
+
+cycle=${PACED_CYCLE_US:-20000}
+k=$((cycle / 2000))
+[ "$k" -ge 1 ] || k=1
+FAULT_HB_MS=$((300 * k))
+fault_setup "s/^cycle_us = .*/cycle_us = $cycle/" \
+    "s/^heartbeat_producer_ms = .*/heartbeat_producer_ms = $((100 * k))/" \
+    "s/^enable_timeout_ms = .*/enable_timeout_ms = $((2000 * k))/" \
+    "s/^safe_state_timeout_ms = .*/safe_state_timeout_ms = $((1000 * k))/" \
+    "s/^max_following_error_mm = .*/max_following_error_mm = $((2 * k)).0/"
+echo "cycle $cycle us; heartbeats $((100 * k)) ms / consumer $FAULT_HB_MS ms"
+
+# Warm-up: a short lockstep run first, against a hil-sim of its own. In the guest the binaries
+# are read from the host over 9p: the first cycles of a fresh process page its code in and
+# took longer than several 20 ms cycles (the first TPDO came 115 ms after the first SYNC).
+fault_start warmup
+"$GW" run --lockstep --no-plots --no-mcap --json --config "$tmp/config.toml" --out "$tmp" \
+    --name warmup --bus "$IFACE" --duration-s 0.2 >"$tmp/warmup.json" 2>"$tmp/warmup.err"
+echo "warm-up run (lockstep): exit $?"
+fault_stop
+
+name=paced
+fault_start "$name"
+"$GW" run --realtime --no-plots --json --config "$tmp/config.toml" --out "$tmp" --name "$name" \
+    --bus "$IFACE" --duration-s 2 --steady-after-s 0.5 >"$tmp/$name.json" 2>"$tmp/$name.err" &
+gw_pid=$!
+fault_wait_gateway 300
+sleep 1.5
+fault_stop
+check "$name: the run exited 0: $gw_status" "[ '$gw_status' = 0 ]" || true
+[ "$gw_status" = 0 ] || cat "$tmp/$name.err"
+summary_check "$name" "s['outcome'] == 'completed' and not fault" "completed, no fault"
+python3 - "$tmp/$name/summary.json" "$cycle" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1]))
+t = s.get("timing") or {}
+def spread(k):
+    v = t.get(k) or {}
+    return "/".join(f"{v.get(q)}" for q in ("p50", "p99", "max")) if v else "none"
+cycles = t.get("cycles", 0)
+print(f"TIMING cycle_us={sys.argv[2]} cycles={cycles} overruns={t.get('overruns')} "
+      f"skipped_syncs={t.get('skipped_syncs')} worst_wake_us={t.get('worst_wake_us')} "
+      f"wake_latency_us(p50/p99/max)={spread('wake_latency_us')} "
+      f"compute_us={spread('compute_us')} sync_to_last_rpdo_us={spread('sync_to_last_rpdo_us')} "
+      f"send_errors={t.get('send_errors')} dropped_events={t.get('dropped_events')} "
+      f"missed_tpdos={s.get('missed_tpdos')}")
+def err(k):
+    v = s.get(k) or {}
+    return f"{v.get('max_abs', float('nan')):.3f}/{v.get('rms', float('nan')):.3f}"
+print(f"TRACKING cycle_us={sys.argv[2]} motion_s={s.get('motion_s')} "
+      f"error max/rms y_mm={err('y')} z_mm={err('z')} beta_deg={err('beta')}")
+ok = cycles > 0 and t.get("overruns", 0) * 10 <= cycles
+print(("PASS: " if ok else "FAIL: ") + f"paced: {cycles} cycles timed, "
+      f"{t.get('overruns')} overrun(s) (at most 10 %: no overrun storm)")
+sys.exit(0 if ok else 1)
+PY
+check "paced: the loop's timing holds (above)" "[ $? -eq 0 ]"
+# The same cycles on the wire (candump's receive stamps in the guest): the SYNC period, and
+# SYNC to the last drive TPDO and to the last RPDO of each cycle while SYNC ran.
+python3 - "$tmp/$name.log" "$cycle" <<'PY'
+import sys
+cycles, sync = [], None
+for line in open(sys.argv[1], encoding="ascii", errors="replace"):
+    p = line.split()
+    if len(p) < 3 or not p[0].startswith("("):
+        continue
+    t, cid = float(p[0].strip("()")), int(p[2].split("#")[0], 16)
+    if cid == 0x080:
+        if sync is not None:
+            cycles.append((sync, t, tpdo, rpdo))
+        sync, tpdo, rpdo = t, None, None
+    elif sync is not None and cid in (0x181, 0x182, 0x183, 0x184, 0x281, 0x282, 0x283, 0x284):
+        tpdo = t
+    elif sync is not None and 0x201 <= cid <= 0x204:
+        rpdo = t
+def spread(v):
+    v = sorted(v)
+    if not v:
+        return "none"
+    q = lambda f: v[min(len(v) - 1, int(f * len(v)))]
+    return f"{q(0.5):.2f}/{q(0.99):.2f}/{v[-1]:.2f}"
+print(f"WIRE cycle_us={sys.argv[2]} syncs={len(cycles) + (sync is not None)} "
+      f"sync_period_ms(p50/p99/max)={spread([(b - a) * 1e3 for a, b, _, _ in cycles])} "
+      f"sync_to_last_tpdo_ms={spread([(x - a) * 1e3 for a, _, x, _ in cycles if x])} "
+      f"sync_to_last_rpdo_ms={spread([(x - a) * 1e3 for a, _, _, x in cycles if x])}")
+PY
+last=$(grep 'drives=' "$tmp/$name.sim" | tail -1)
+echo "hil-sim's last status: $last"
+check "paced: no hil-sim drive left in operation enabled" \
+    "[ -n \"\$last\" ] && ! printf '%s' \"\$last\" | grep -q 'operation enabled'"
+fault_keep
+finish
