@@ -354,8 +354,6 @@ fn steady_state_gain<const M: usize>(
 mod tests {
     use super::*;
 
-    /// With no noise and a known command, the prediction of an exact model converges to the
-    /// true state (here a motor accelerating under a constant command and disturbance).
     /// A cycle up to the 100 ms `canopen.cycle_us` allows builds an observer (at 50 ms the
     /// Riccati iteration did not converge: `process_noise`), and the covariance one cycle
     /// adds is the integral it stands for, here by the trapezoid rule on 1 us steps.
@@ -435,6 +433,8 @@ mod tests {
         );
     }
 
+    /// With no noise and a known command, the prediction of an exact model converges to the
+    /// true state (here a motor accelerating under a constant command and disturbance).
     #[test]
     fn converges_on_the_exact_model() {
         let motor = MotorParams::paper();

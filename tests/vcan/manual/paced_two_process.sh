@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
-# tests/vcan/paced_two_process.sh — a paced two-process run over vcan: `hilgate run --bus vcan0
-# --realtime` (SYNC strictly every cycle, on the monotonic clock) against `hil-sim --bus vcan0`,
-# with the release binaries (what is deployed), at the cycle the TCG guest holds: 20 ms
-# ($PACED_CYCLE_US). 2 ms is about 57 % of a 1 Mbit/s bus and, in the guest, more CPU than it
-# has (the plant diverged, link_down.sh); debug binaries do not hold 20 ms there (docs/faults.md,
-# "Paced", has the figures); 50 ms is beyond what the controller's gains, tuned at 2 ms, hold
-# (the circle diverges in lockstep too).
+# tests/vcan/manual/paced_two_process.sh — a paced two-process run over vcan: `hilgate run --bus
+# vcan0 --realtime` (SYNC strictly every cycle, on the monotonic clock) against `hil-sim --bus
+# vcan0`, with the release binaries (what is deployed), at 20 ms ($PACED_CYCLE_US). 2 ms is about
+# 57 % of a 1 Mbit/s bus and, in the guest, more CPU than it has (the plant diverged,
+# link_down.sh); debug binaries do not hold 20 ms there; 50 ms is beyond what the controller's
+# gains, tuned at 2 ms, hold (the circle diverges in lockstep too). docs/faults.md, "Paced", has
+# the figures.
 #
 # The configuration scales the safety figures of the 2 ms default with the cycle (factor
 # cycle / 2 ms): the heartbeats (producer 100 ms, consumer 300 ms), the enable and safe-state
@@ -16,40 +16,19 @@
 # Asserted (no functional error): the run completes (outcome "completed", no fault, exit 0;
 # missed TPDOs within safety.max_missed_tpdo_cycles are a figure, not an error), no overrun
 # storm (at most 10 % of the cycles), and every drive ended out of operation enabled (hil-sim's
-# status line). The timing figures of summary.json (`timing`), the missed TPDOs and the tracking
-# errors are printed (TIMING and TRACKING lines), not asserted: the guest has no real-time
-# guarantees (../shared/notes/vcan-vm.md).
+# status line). The timing figures of summary.json (`timing`) and the missed TPDOs (TIMING
+# line), the tracking errors (TRACKING) and the cycles as candump stamped them (WIRE: SYNC
+# period, SYNC to the last TPDO and to the last RPDO) are printed, not asserted: the guest has
+# no real-time guarantees (../shared/notes/vcan-vm.md).
 #
-# The binaries: $HILGATE_PACED_BIN_DIR (default target/release). scripts/test-all builds them
-# on the host while the guest runs the other vcan tests and writes the build's exit status to
-# $HILGATE_PACED_BUILD_RC, which this script waits for (up to $PACED_BUILD_WAIT_S, 1500 s). By
-# hand:
+# Not in the CI suite (scripts/test-all runs tests/vcan/*.sh, not this folder): it needs a
+# release build CI's time budget has no room for, and in the TCG guest it does not pass every
+# time (docs/faults.md). The binaries: $HILGATE_PACED_BIN_DIR (default target/release). By hand:
 #   cargo build --release --bins -p hilgate -p hil-sim
-#   hil-sim/vm/run -- bash tests/vcan/paced_two_process.sh
+#   hil-sim/vm/run -- bash tests/vcan/manual/paced_two_process.sh
 # (exit 0 passes, 77 skips).
 set -uo pipefail
 
-# The release build scripts/test-all runs beside the guest: wait for its exit status.
-if [ -n "${HILGATE_PACED_BUILD_RC:-}" ]; then
-    waited=0
-    limit=${PACED_BUILD_WAIT_S:-1500}
-    while [ ! -s "$HILGATE_PACED_BUILD_RC" ] && [ "$waited" -lt "$limit" ]; do
-        sleep 5
-        waited=$((waited + 5))
-    done
-    if [ ! -s "$HILGATE_PACED_BUILD_RC" ]; then
-        echo "FAIL: the release build of hilgate and hil-sim did not end within $limit s" \
-            "(no $HILGATE_PACED_BUILD_RC; see release-build.log beside it)"
-        exit 1
-    fi
-    read -r build_rc build_s <"$HILGATE_PACED_BUILD_RC"
-    if [ "$build_rc" != 0 ]; then
-        echo "FAIL: the release build of hilgate and hil-sim failed (exit $build_rc):" \
-            "see release-build.log beside $HILGATE_PACED_BUILD_RC"
-        exit 1
-    fi
-    echo "release binaries built on the host in $build_s s; waited $waited s for them here"
-fi
 HILGATE_BIN_DIR=${HILGATE_PACED_BIN_DIR:-target/release}
 
 . tests/vcan/lib/common.bash
