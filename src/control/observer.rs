@@ -399,20 +399,27 @@ mod tests {
         }
     }
 
-    /// At a 50 ms cycle the prediction still converges to the state of the exact model.
-    #[test]
-    fn converges_on_the_exact_model_at_a_long_cycle() {
+    /// A motor accelerating under a constant command `u` and disturbance `d`, integrated
+    /// (RK2, `steps` of `h` per cycle) over `cycles` cycles of `dt`, the observer updated at
+    /// each cycle's start: its last estimate (the state it predicts for the end of the last
+    /// interval) and the true `theta`, `theta'` there.
+    fn on_the_exact_model(
+        dt: f64,
+        cycles: usize,
+        steps: usize,
+        h: f64,
+        u: f64,
+        d: f64,
+    ) -> (ObserverEstimate, f64, f64) {
         let motor = MotorParams::paper();
-        let dt = 50e-3;
         let mut obs = ChainObserver::new(&motor, dt, &ObserverSettings::default()).unwrap();
         let (a1, a2, b) = (motor.a1().unwrap(), motor.a2().unwrap(), motor.b().unwrap());
-        let (d, u) = (1000.0, 50.0);
         let (mut th, mut w, mut al) = (0.0f64, 0.0f64, 0.0f64);
-        let h = 1e-5;
         let mut est = ObserverEstimate::default();
-        for _ in 0..200 {
+        for _ in 0..cycles {
             est = obs.update(th, None, u);
-            for _ in 0..5_000 {
+            for _ in 0..steps {
+                // RK2 on the continuous model over the cycle.
                 let f = |w: f64, al: f64| (al, a1 * al + a2 * w + b * u + d);
                 let (dw1, dal1) = f(w, al);
                 let (dw2, dal2) = f(w + h * dw1, al + h * dal1);
@@ -421,6 +428,13 @@ mod tests {
                 al += 0.5 * h * (dal1 + dal2);
             }
         }
+        (est, th, w)
+    }
+
+    /// At a 50 ms cycle the prediction still converges to the state of the exact model.
+    #[test]
+    fn converges_on_the_exact_model_at_a_long_cycle() {
+        let (est, th, w) = on_the_exact_model(50e-3, 200, 5_000, 1e-5, 50.0, 1000.0);
         assert!(
             (est.theta - th).abs() < 1e-6 * th.abs().max(1.0),
             "{} {th}",
@@ -437,28 +451,8 @@ mod tests {
     /// true state (here a motor accelerating under a constant command and disturbance).
     #[test]
     fn converges_on_the_exact_model() {
-        let motor = MotorParams::paper();
-        let dt = 2e-3;
-        let mut obs = ChainObserver::new(&motor, dt, &ObserverSettings::default()).unwrap();
-        let (a1, a2, b) = (motor.a1().unwrap(), motor.a2().unwrap(), motor.b().unwrap());
         let d = 1000.0;
-        let (mut th, mut w, mut al) = (0.0f64, 0.0f64, 0.0f64);
-        let u = 50.0;
-        let h = 1e-6;
-        let mut est = ObserverEstimate::default();
-        for _ in 0..2000 {
-            est = obs.update(th, None, u);
-            for _ in 0..2000 {
-                // RK2 on the continuous model over the cycle.
-                let f = |w: f64, al: f64| (al, a1 * al + a2 * w + b * u + d);
-                let (dw1, dal1) = f(w, al);
-                let (dw2, dal2) = f(w + h * dw1, al + h * dal1);
-                th += h * w + 0.5 * h * h * dw1;
-                w += 0.5 * h * (dw1 + dw2);
-                al += 0.5 * h * (dal1 + dal2);
-            }
-            // est predicted the state at the end of this interval.
-        }
+        let (est, th, w) = on_the_exact_model(2e-3, 2000, 2000, 1e-6, 50.0, d);
         assert!(
             (est.theta - th).abs() < 1e-6 * th.abs().max(1.0),
             "{} {th}",

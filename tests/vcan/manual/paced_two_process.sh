@@ -92,14 +92,13 @@ PY
 check "paced: the loop's timing holds (above)" "[ $? -eq 0 ]"
 # The same cycles on the wire (candump's receive stamps in the guest): the SYNC period, and
 # SYNC to the last drive TPDO and to the last RPDO of each cycle while SYNC ran.
-python3 - "$tmp/$name.log" "$cycle" <<'PY'
-import sys
+python3 - "$tmp/$name.log" "$cycle" "$WIRE_TIME" <<'PY'
+import os, sys
+sys.path.insert(0, os.path.dirname(sys.argv[3]))
+from wire_time import frames
 cycles, sync = [], None
-for line in open(sys.argv[1], encoding="ascii", errors="replace"):
-    p = line.split()
-    if len(p) < 3 or not p[0].startswith("("):
-        continue
-    t, cid = float(p[0].strip("()")), int(p[2].split("#")[0], 16)
+for t, frame in frames(sys.argv[1]):
+    cid = int(frame.split("#")[0], 16)
     if cid == 0x080:
         if sync is not None:
             cycles.append((sync, t, tpdo, rpdo))
