@@ -25,7 +25,7 @@ need_tool candump
 sed 's/^heartbeat_consumer_timeout_ms = .*/heartbeat_consumer_timeout_ms = 2000/' \
     config/default.toml >"$tmp/config.toml"
 
-candump -L "$IFACE" >"$tmp/bus.log" 2>"$tmp/candump.err" &
+candump -L -r "$CANDUMP_RCVBUF" "$IFACE" >"$tmp/bus.log" 2>"$tmp/candump.err" &
 dump_pid=$!
 wait_listening "$dump_pid"
 "$SIM" --bus "$IFACE" --config "$tmp/config.toml" -v >"$tmp/sim.log" 2>&1 &
@@ -63,7 +63,7 @@ sleep 1
 ip link set "$IFACE" up
 echo "$IFACE up again"
 # candump ends on the link loss (its read fails): a second one records what follows.
-candump -L "$IFACE" >"$tmp/bus2.log" 2>"$tmp/candump2.err" &
+candump -L -r "$CANDUMP_RCVBUF" "$IFACE" >"$tmp/bus2.log" 2>"$tmp/candump2.err" &
 dump2_pid=$!
 
 waited=0

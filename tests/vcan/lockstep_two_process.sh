@@ -22,7 +22,7 @@ command -v candump >/dev/null || echo "NOTE: candump not found (Debian package c
 sim_pid='' dump_pid=''
 
 if command -v candump >/dev/null; then
-    candump -L "$IFACE" >"$tmp/bus.log" 2>"$tmp/candump.err" &
+    candump -L -r "$CANDUMP_RCVBUF" "$IFACE" >"$tmp/bus.log" 2>"$tmp/candump.err" &
     dump_pid=$!
     wait_listening "$dump_pid"
 fi

@@ -21,9 +21,8 @@ if ! "$GW" run --duration-s 0.2 --json --out "$tmp" --name rec >"$tmp/run.json" 
 fi
 mcap=$tmp/rec/run.mcap
 
-# A large receive buffer: the TCG guest schedules candump late, and bursts (SYNC + 4 RPDOs)
-# must not overflow its socket.
-candump -L -r 4000000 "$IFACE" >"$tmp/bus.log" &
+# A large receive buffer (CANDUMP_RCVBUF, lib/common.bash): bursts must not overflow it.
+candump -L -r "$CANDUMP_RCVBUF" "$IFACE" >"$tmp/bus.log" &
 dump=$!
 wait_listening $dump
 if ! "$GW" replay "$mcap" --to "$IFACE" --speed $SPEED --json >"$tmp/play.json" 2>"$tmp/play.err"; then

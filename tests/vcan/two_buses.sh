@@ -45,7 +45,7 @@ PY
 check "the two-bus configuration is valid" "'$GW' config check '$tmp/config.toml' >'$tmp/check.txt' 2>&1"
 grep '^# cyclic bus load' "$tmp/check.txt"
 
-candump -L vcan0 vcan1 >"$tmp/bus.log" 2>"$tmp/candump.err" &
+candump -L -r "$CANDUMP_RCVBUF" vcan0 vcan1 >"$tmp/bus.log" 2>"$tmp/candump.err" &
 dump_pid=$!
 wait_listening "$dump_pid"
 "$SIM" --config "$tmp/config.toml" --verbose >"$tmp/sim.log" 2>&1 &

@@ -2,9 +2,10 @@
 # test itself): the common preamble and the check helper.
 #
 # Preamble (sourcing does it): BIN (target/debug or $HILGATE_BIN_DIR), SIM and GW (the
-# hil-sim and hilgate binaries built on the host), IFACE (vcan0), VCAN_TEST (the script's
-# name); a fresh $tmp, removed on exit together with every background job the script started
-# and every pid given to `track` (the cleanup trap); wait_listening (lib/listening.bash).
+# hil-sim and hilgate binaries built on the host), IFACE (vcan0), CANDUMP_RCVBUF (candump -r),
+# VCAN_TEST (the script's name); a fresh $tmp, removed on exit together with every background
+# job the script started and every pid given to `track` (the cleanup trap); wait_listening
+# (lib/listening.bash).
 #
 # Requirements, each ending the script when unmet:
 #   need_bins FILE...   the prebuilt binaries: missing is a failure (exit 1);
@@ -23,6 +24,11 @@ SIM=$BIN/hil-sim
 # shellcheck disable=SC2034
 GW=$BIN/hilgate
 IFACE=${IFACE:-vcan0}
+# candump's socket receive buffer (-r): the default holds some hundred frames, and a candump
+# the guest descheduled while a lockstep run bursts loses frames silently (the bus log then
+# misses a stretch the MCAP has).
+# shellcheck disable=SC2034
+CANDUMP_RCVBUF=4000000
 VCAN_TEST=$(basename "$0" .sh)
 fails=0
 

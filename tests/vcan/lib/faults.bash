@@ -49,7 +49,7 @@ fault_start() {
     shift
     local args=(--bus "$IFACE" --config "$tmp/config.toml" -v)
     for spec in "$@"; do args+=(--fault "$spec"); done
-    candump -L "$IFACE" >"$tmp/$name.log" 2>"$tmp/$name.candump.err" &
+    candump -L -r "$CANDUMP_RCVBUF" "$IFACE" >"$tmp/$name.log" 2>"$tmp/$name.candump.err" &
     dump_pid=$!
     wait_listening "$dump_pid"
     "$SIM" "${args[@]}" >"$tmp/$name.sim" 2>&1 &

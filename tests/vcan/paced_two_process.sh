@@ -1,11 +1,10 @@
 #!/usr/bin/env bash
-# tests/vcan/manual/paced_two_process.sh — a paced two-process run over vcan: `hilgate run --bus
+# tests/vcan/paced_two_process.sh — a paced two-process run over vcan: `hilgate run --bus
 # vcan0 --realtime` (SYNC strictly every cycle, on the monotonic clock) against `hil-sim --bus
-# vcan0`, with the release binaries (what is deployed), at 20 ms ($PACED_CYCLE_US). 2 ms is about
-# 57 % of a 1 Mbit/s bus and, in the guest, more CPU than it has (the plant diverged,
-# link_down.sh); debug binaries do not hold 20 ms there; 50 ms is beyond what the controller's
-# gains, tuned at 2 ms, hold (the circle diverges in lockstep too). docs/faults.md, "Paced", has
-# the figures.
+# vcan0`, at 20 ms ($PACED_CYCLE_US), with the tests' binaries (the dev profile, opt-level 1:
+# Cargo.toml). 2 ms is about 57 % of a 1 Mbit/s bus and, in the TCG guest, more CPU than it has
+# (the plant diverged, link_down.sh); 50 ms is beyond what the controller's gains, tuned at
+# 2 ms, hold (the circle diverges in lockstep too). docs/faults.md, "Paced", has the figures.
 #
 # The configuration scales the safety figures of the 2 ms default with the cycle (factor
 # cycle / 2 ms): the heartbeats (producer 100 ms, consumer 300 ms), the enable and safe-state
@@ -13,23 +12,29 @@
 # SYNCs); limits counted in cycles (safety.max_missed_tpdo_cycles = 3) stay. No vision
 # calibration hold (vision_calibration_s = 0), 2 s of motion.
 #
+# Before it, a paced warm-up run of 0.5 s against a hil-sim of its own, and every process of the
+# script without address-space randomisation (setarch -R, inherited by the children): in the
+# TCG guest the first run of code in a fresh process is translated first, and translations are
+# found again only at the same virtual address. Without both, the first 25 cycles of the paced
+# run had the TPDOs 10 to 26 ms after SYNC, some missed (a run faulted there, node 1 missing 4
+# TPDOs in a row); with both, 4 to 6 ms from the first cycle (docs/faults.md).
+#
 # Asserted (no functional error): the run completes (outcome "completed", no fault, exit 0;
 # missed TPDOs within safety.max_missed_tpdo_cycles are a figure, not an error), no overrun
 # storm (at most 10 % of the cycles), and every drive ended out of operation enabled (hil-sim's
 # status line). The timing figures of summary.json (`timing`) and the missed TPDOs (TIMING
 # line), the tracking errors (TRACKING) and the cycles as candump stamped them (WIRE: SYNC
 # period, SYNC to the last TPDO and to the last RPDO) are printed, not asserted: the guest has
-# no real-time guarantees (../shared/notes/vcan-vm.md).
+# no real-time guarantees (../shared/notes/vcan-vm.md). So is the guest's load before the run
+# (LOAD, and the busiest processes).
 #
-# Not in the CI suite (scripts/test-all runs tests/vcan/*.sh, not this folder): it needs a
-# release build CI's time budget has no room for, and in the TCG guest it does not pass every
-# time (docs/faults.md). The binaries: $HILGATE_PACED_BIN_DIR (default target/release). By hand:
-#   cargo build --release --bins -p hilgate -p hil-sim
-#   hil-sim/vm/run -- bash tests/vcan/manual/paced_two_process.sh
-# (exit 0 passes, 77 skips).
+# By hand: hil-sim/vm/run -- bash tests/vcan/paced_two_process.sh (exit 0 passes, 77 skips);
+# HILGATE_BIN_DIR=target/release for the release binaries.
 set -uo pipefail
 
-HILGATE_BIN_DIR=${HILGATE_PACED_BIN_DIR:-target/release}
+if [ -z "${PACED_NO_ASLR:-}" ] && command -v setarch >/dev/null; then
+    PACED_NO_ASLR=1 exec setarch -R bash "$0" "$@"
+fi
 
 . tests/vcan/lib/common.bash
 . tests/vcan/lib/faults.bash
@@ -43,15 +48,16 @@ fault_setup "s/^cycle_us = .*/cycle_us = $cycle/" \
     "s/^enable_timeout_ms = .*/enable_timeout_ms = $((2000 * k))/" \
     "s/^safe_state_timeout_ms = .*/safe_state_timeout_ms = $((1000 * k))/" \
     "s/^max_following_error_mm = .*/max_following_error_mm = $((2 * k)).0/"
-echo "cycle $cycle us; heartbeats $((100 * k)) ms / consumer $FAULT_HB_MS ms"
+echo "cycle $cycle us; heartbeats $((100 * k)) ms / consumer $FAULT_HB_MS ms;" \
+    "address-space randomisation $([ -n "${PACED_NO_ASLR:-}" ] && echo off || echo 'on (no setarch)')"
+echo "LOAD $(cat /proc/loadavg); $(grep -E '^(MemFree|Cached):' /proc/meminfo | tr -s ' \n' ' ')"
+ps -e -o pid,stat,pcpu,rss,etime,args --sort=-pcpu | head -6
 
-# Warm-up: a short lockstep run first, against a hil-sim of its own. In the guest the binaries
-# are read from the host over 9p: the first cycles of a fresh process page its code in and
-# took longer than several 20 ms cycles (the first TPDO came 115 ms after the first SYNC).
+# Warm-up (above): the same paced run for 0.5 s, its outcome only printed.
 fault_start warmup
-"$GW" run --lockstep --no-plots --no-mcap --json --config "$tmp/config.toml" --out "$tmp" \
-    --name warmup --bus "$IFACE" --duration-s 0.2 >"$tmp/warmup.json" 2>"$tmp/warmup.err"
-echo "warm-up run (lockstep): exit $?"
+"$GW" run --realtime --no-plots --json --config "$tmp/config.toml" --out "$tmp" \
+    --name warmup --bus "$IFACE" --duration-s 0.5 >"$tmp/warmup.json" 2>"$tmp/warmup.err"
+echo "warm-up run (paced, 0.5 s): exit $?"
 fault_stop
 
 name=paced
