@@ -5,12 +5,12 @@
 //! timeout out before the disable commands went out, and the gateway was done with the drives
 //! still enabled (docs/soak.md, "Findings").
 
-use canbus::{FaultBus, FaultConfig, FaultSpec, Filter, MemoryBus, VirtualClock};
+use canbus::{FaultConfig, FaultSpec, Filter};
 use canopen::cia402::State;
 use canopen::{CanId, Frame, Instant};
 use hil_sim::sim::Simulator;
 use hilgate::gateway::{GatewayEvent, GatewayFault, Outcome, Phase};
-use hilgate::harness::lockstep::{self, Direction, Observer, Wiring};
+use hilgate::harness::lockstep::{self, Direction, FaultRig, Observer};
 use hilgate::run::Target;
 
 /// The safe stop's start and the SYNCs sent in it.
@@ -55,27 +55,19 @@ fn run(target: Target, p: f64, seed: u64) -> Ended {
     plan.duration_s = Some(0.2);
     let mut gw = hilgate::run::gateway(&plan).expect("gateway");
     let mut sim = Simulator::new(&plan.config, Instant::ZERO).expect("simulator");
-    let clock = VirtualClock::new(Instant::ZERO);
-    let hub = MemoryBus::lockstep(clock.clone());
     let tpdos = [0x180u16, 0x280, 0x380, 0x480]
         .into_iter()
         .map(|b| Filter::masked(CanId::std(b), 0x780))
         .collect::<Vec<_>>();
     let mut faults = FaultConfig::new(seed);
     faults.rx.drop = FaultSpec::with_probability(p).only(tpdos);
-    let mut gw_bus = FaultBus::new(hub.endpoint(), faults);
-    let mut sim_bus = hub.endpoint();
+    let mut rig = FaultRig::new(faults);
     let mut watch = SafeStop::default();
-    let wiring = Wiring {
-        gateway_bus: &mut gw_bus,
-        sim_bus: &mut sim_bus,
-        clock: &clock,
-    };
     let limit = Instant::ZERO + canopen::Duration::from_secs(3600);
     let end = lockstep::step(
         &mut gw,
         &mut sim,
-        wiring,
+        rig.wiring(),
         limit,
         &mut watch,
         None,

@@ -223,9 +223,7 @@ impl<L: CycleLaw> Gateway<L> {
         let Some(open) = self.open else { return };
         // The plant stood still for the wait past the period (see `plant_time`), counted
         // before the sequencers look at the time.
-        if self.settings.pacing == Pacing::Lockstep {
-            self.stalled = self.stalled + (now - (open.at + self.settings.cycle));
-        }
+        self.stalled = self.stalled + self.open_cycle_stall(now);
         self.open = None;
         let missed = self.count_missed();
         let input = self.law_input();

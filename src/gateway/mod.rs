@@ -337,13 +337,19 @@ impl<L: CycleLaw> Gateway<L> {
     /// eat a 1 s safe-state timeout before the disable commands go out. Paced, and in every
     /// lockstep cycle whose TPDOs come in time, it is `now`.
     pub(super) fn plant_time(&self, now: Instant) -> Instant {
-        let mut stalled = self.stalled;
-        if self.settings.pacing == Pacing::Lockstep
-            && let Some(open) = self.open
-        {
-            stalled = stalled + (now - (open.at + self.settings.cycle));
-        }
+        let stalled = self.stalled + self.open_cycle_stall(now);
         Instant::from_micros(now.as_micros().saturating_sub(stalled.as_micros()))
+    }
+
+    /// How long the open lockstep cycle has waited past its period at `now` (zero when paced,
+    /// with no cycle open, or within the period): the plant stood still for it.
+    fn open_cycle_stall(&self, now: Instant) -> Duration {
+        match self.open {
+            Some(open) if self.settings.pacing == Pacing::Lockstep => {
+                now - (open.at + self.settings.cycle)
+            }
+            _ => Duration::ZERO,
+        }
     }
 
     /// How long the phase may last, on [`plant_time`](Self::plant_time).

@@ -13,8 +13,8 @@
 //! frame was on ([`Observer::frame_on`]).
 
 use canbus::{
-    Bus, BusError, BusSet, FaultBus, Filter, Members, MemoryBus, MemoryEndpoint, RouteError,
-    Routes, VirtualClock,
+    Bus, BusError, BusSet, FaultBus, FaultConfig, Filter, Members, MemoryBus, MemoryEndpoint,
+    RouteError, Routes, VirtualClock,
 };
 use canopen::{Duration, Frame, Instant};
 
@@ -176,6 +176,36 @@ pub struct Wiring<'a, G, S> {
     pub gateway_bus: &'a mut G,
     pub sim_bus: &'a mut S,
     pub clock: &'a VirtualClock,
+}
+
+/// One in-memory lockstep bus with a [`FaultBus`] on the gateway's end (the soak, the tests
+/// of lost frames): the virtual clock at zero, the gateway's faulty end and the simulator's
+/// plain one. [`wiring`](Self::wiring) lends them to [`step`].
+#[derive(Debug)]
+pub struct FaultRig {
+    pub clock: VirtualClock,
+    pub gateway_bus: FaultBus<MemoryEndpoint>,
+    pub sim_bus: MemoryEndpoint,
+}
+
+impl FaultRig {
+    pub fn new(faults: FaultConfig) -> Self {
+        let clock = VirtualClock::new(Instant::ZERO);
+        let hub = MemoryBus::lockstep(clock.clone());
+        Self {
+            gateway_bus: FaultBus::new(hub.endpoint(), faults),
+            sim_bus: hub.endpoint(),
+            clock,
+        }
+    }
+
+    pub fn wiring(&mut self) -> Wiring<'_, FaultBus<MemoryEndpoint>, MemoryEndpoint> {
+        Wiring {
+            gateway_bus: &mut self.gateway_bus,
+            sim_bus: &mut self.sim_bus,
+            clock: &self.clock,
+        }
+    }
 }
 
 /// The loop of every lockstep run: frames are moved until both sides are quiet at an

@@ -19,17 +19,14 @@ use std::cell::Cell;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use canbus::{
-    Bus, BusState, ErrorFrame, FaultBus, FaultConfig, FaultSpec, Filter, MemoryBus, MemoryEndpoint,
-    VirtualClock,
-};
+use canbus::{Bus, BusState, ErrorFrame, FaultBus, FaultConfig, FaultSpec, Filter, MemoryEndpoint};
 use canopen::cia402::State;
 use canopen::{CanId, Duration, Frame, Instant};
 use hil_sim::sim::Simulator;
 
 use super::fault::{DrawnFault, Injection};
 use crate::gateway::{GatewayEvent, Phase};
-use crate::harness::lockstep::{self, Call, Direction, LockstepError, Observer, Wiring};
+use crate::harness::lockstep::{self, Call, Direction, FaultRig, LockstepError, Observer};
 use crate::run::{self, RunError, RunPlan, RunSink, Summary};
 
 /// How long the simulator runs on alone after the gateway is done, past the drives' heartbeat
@@ -196,15 +193,7 @@ pub fn execute(plan: &RunPlan, fault: &DrawnFault, bus_seed: u64) -> Result<Exec
         injected_at: &injected_at,
         reacted_at: None,
     };
-    let clock = VirtualClock::new(Instant::ZERO);
-    let hub = MemoryBus::lockstep(clock.clone());
-    let mut gw_bus = FaultBus::new(hub.endpoint(), FaultConfig::new(bus_seed));
-    let mut sim_bus = hub.endpoint();
-    let wiring = Wiring {
-        gateway_bus: &mut gw_bus,
-        sim_bus: &mut sim_bus,
-        clock: &clock,
-    };
+    let mut rig = FaultRig::new(FaultConfig::new(bus_seed));
     let arm_at_its_sync = |now: Instant, f: &Frame, bus: &mut FaultBus<MemoryEndpoint>| {
         if is_sync(f) {
             syncs.set(syncs.get() + 1);
@@ -218,7 +207,7 @@ pub fn execute(plan: &RunPlan, fault: &DrawnFault, bus_seed: u64) -> Result<Exec
     let end = lockstep::step(
         &mut gw,
         &mut sim,
-        wiring,
+        rig.wiring(),
         limit,
         &mut watch,
         None,
@@ -232,7 +221,7 @@ pub fn execute(plan: &RunPlan, fault: &DrawnFault, bus_seed: u64) -> Result<Exec
         + Duration::from_millis(u64::from(plan.config.canopen.heartbeat_consumer_timeout_ms))
         + SETTLE_MARGIN;
     while let Some(t) = sim.poll_timeout().filter(|t| *t <= settle_until) {
-        let now = clock.set(t.max(clock.now()));
+        let now = rig.clock.set(t.max(rig.clock.now()));
         sim.handle_timeout(now);
         while sim.poll_transmit().is_some() {}
     }

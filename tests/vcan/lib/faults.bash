@@ -7,7 +7,8 @@
 #                         (vision_calibration_s = 0: the motion starts at once, so a fault
 #                         1 s into the run is a fault in motion); "$@" are more sed scripts.
 # fault_start NAME SPEC.. candump -L of $IFACE into $tmp/NAME.log, then hil-sim with one
-#                         --fault per SPEC (none: a clean sim), stderr in $tmp/NAME.sim.
+#                         --fault per SPEC (none: a clean sim), stderr in $tmp/NAME.sim; under
+#                         the command in the array SIM_PREFIX when a script sets one (chrt).
 # fault_gateway NAME ARG.. `hilgate run --lockstep` in the background ($gw_pid), summary in
 #                         $tmp/NAME/summary.json, stdout/stderr in $tmp/NAME.json/.err.
 # fault_wait_gateway S    waits up to S s for the gateway to end; its status in $gw_status
@@ -20,6 +21,7 @@
 
 # shellcheck disable=SC2034,SC2154 # set for the scripts that source this file; tmp: common.bash
 FAULT_HB_MS=2000
+SIM_PREFIX=()
 WIRE_TIME=$(dirname "${BASH_SOURCE[0]}")/wire_time.py
 # The gateway's reaction on the wire: an RPDO of a drive (0x201..0x204) whose controlword is
 # quick stop (0x0002, little endian first).
@@ -52,7 +54,7 @@ fault_start() {
     candump -L -r "$CANDUMP_RCVBUF" "$IFACE" >"$tmp/$name.log" 2>"$tmp/$name.candump.err" &
     dump_pid=$!
     wait_listening "$dump_pid"
-    "$SIM" "${args[@]}" >"$tmp/$name.sim" 2>&1 &
+    "${SIM_PREFIX[@]}" "$SIM" "${args[@]}" >"$tmp/$name.sim" 2>&1 &
     sim_pid=$!
     wait_listening "$sim_pid"
 }
