@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# tests/vcan/paced_two_process.sh — a paced two-process run over vcan: `hilgate run --bus
+# tests/vcan/manual/paced_two_process.sh — a paced two-process run over vcan: `hilgate run --bus
 # vcan0 --realtime` (SYNC strictly every cycle, on the monotonic clock) against `hil-sim --bus
 # vcan0`, at 20 ms ($PACED_CYCLE_US), with the tests' binaries (the dev profile, opt-level 1:
 # Cargo.toml). 2 ms is about 57 % of a 1 Mbit/s bus and, in the TCG guest, more CPU than it has
@@ -35,7 +35,9 @@
 # and a timing bound is a benchmark's, not a test's. So is the guest's load before the run
 # (LOAD, and the busiest processes).
 #
-# By hand: hil-sim/vm/run -- bash tests/vcan/paced_two_process.sh (exit 0 passes, 77 skips);
+# Not in the CI suite (scripts/test-all runs tests/vcan/*.sh, not this folder): in CI it passed
+# twice and faulted once, at start-up (docs/faults.md, "Why it is not in CI"). By hand:
+# hil-sim/vm/run -- bash tests/vcan/manual/paced_two_process.sh (exit 0 passes, 77 skips);
 # HILGATE_BIN_DIR=target/release for the release binaries.
 set -uo pipefail
 
