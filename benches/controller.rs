@@ -29,6 +29,7 @@ fn cycle(c: &mut Criterion) {
                     theta: [th.z[0], th.z[1], th.z[2]],
                     omega: None,
                     torque_nm: None,
+                    missing: [false; 3],
                 },
             )
         })

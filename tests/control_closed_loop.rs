@@ -382,6 +382,7 @@ fn three_chains(kind: ControllerKind) -> (Result<(), ControlError>, Vector3<f64>
             theta: theta.map(quantize),
             omega: None,
             torque_nm: None,
+            missing: [false; 3],
         };
         let window = ReferenceWindow::sample(&plan, t + CYCLE, CYCLE);
         let u = match ctl.step(&input, &window) {

@@ -51,6 +51,8 @@ fn cycle_controller_never_allocates() {
                     torque_nm: (k % 2 == 0).then_some(
                         [th.zdd[0], th.zdd[1], th.zdd[2]].map(|a| MotorParams::paper().j * a),
                     ),
+                    // Every 7th cycle chain 2's TPDO is missing: the prediction alone.
+                    missing: [false, k % 7 == 3, false],
                 };
                 if ctl.step_trajectory(&input, &plan, t + dt).is_err() {
                     faults += 1; // errors are Copy values: no allocation either

@@ -12,26 +12,6 @@ use std::process::Command;
 use hilgate_config::DEFAULT_TOML;
 use serde_json::Value;
 
-/// Replaces `key = ...` lines of `base`; every key must be there (config/default.toml has
-/// them all).
-fn config(base: &str, changes: &[(&str, &str)]) -> String {
-    let key_of = |l: &str| l.split('=').next().map(str::trim).unwrap_or("").to_string();
-    for (k, _) in changes {
-        assert!(
-            base.lines().any(|l| key_of(l) == *k),
-            "the configuration has no `{k} = ` line"
-        );
-    }
-    let mut out = String::new();
-    for l in base.lines() {
-        match changes.iter().find(|(k, _)| key_of(l) == *k) {
-            Some((k, v)) => out += &format!("{k} = {v}\n"),
-            None => out += &format!("{l}\n"),
-        }
-    }
-    out
-}
-
 /// `text` at a 1 ms cycle on two 1 Mbit/s buses `a` (drives 1, 2) and `b` (drives 3, 4 and
 /// the vision node), as tests/two_buses.rs sets them up.
 fn two_buses_1ms(text: &str) -> String {
@@ -128,7 +108,7 @@ fn table(base: &str, seeds: &[u64], tag: &str) -> Vec<Vec<Value>> {
                     let (name, ctl, extra) = VARIANTS[v];
                     let s = run(
                         ctl,
-                        &config(base, extra),
+                        &support::with_keys(base, extra),
                         seed,
                         &format!("{tag}-{name}-{seed}"),
                     );
@@ -177,7 +157,7 @@ fn the_identified_inertia_converges_and_off_reproduces_the_default() {
         (truth / nominal - 1.2).abs() < 1e-12,
         "the default perturbation is J +20 %"
     );
-    let on = run("bio", &config(DEFAULT_TOML, &[ID]), 1, "id-on");
+    let on = run("bio", &support::with_keys(DEFAULT_TOML, &[ID]), 1, "id-on");
     for (i, j) in identified(&on).into_iter().enumerate() {
         assert!(
             (j - truth).abs() <= 0.05 * truth,

@@ -42,6 +42,12 @@
 //! 5. the targets latched in step 4 take effect for the next interval (the drives' commands
 //!    go to the plant).
 //!
+//! [`run_realtime`](Simulator::run_realtime) does step 1 ahead of time
+//! ([`advance_ahead`](Simulator::advance_ahead)): once a SYNC's frames are out it integrates
+//! the next interval, so at the next SYNC the TPDOs go out at once, as a drive's do, instead
+//! of after a cycle's worth of sub-steps (in the TCG guest, 16 ms of a 50 ms cycle). The
+//! result is the same bits; a drive input that changes before that SYNC drops it.
+//!
 //! # Determinism
 //!
 //! Everything random draws from the seeded streams of [`crate::rng`] (plant disturbance,
@@ -151,6 +157,22 @@ pub struct Simulator {
     all_buses: u32,
     /// The buses whose SYNC of the cycle under way has arrived.
     sync_seen: u32,
+    /// The plant integrated ahead to the next SYNC ([`advance_ahead`](Simulator::advance_ahead)),
+    /// dropped when a drive input changes before that SYNC.
+    ahead: Option<Plant>,
+    lookahead: LookaheadStats,
+}
+
+/// What [`Simulator::advance_ahead`] did: how often it integrated the next interval ahead of
+/// its SYNC, and how often a SYNC found that plant valid (used) or a drive input had changed
+/// first (dropped, integrated again at the SYNC). Not part of
+/// [`state_digest`](Simulator::state_digest): it says when the work was done, not what the
+/// state is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LookaheadStats {
+    pub integrated: u64,
+    pub used: u64,
+    pub dropped: u64,
 }
 
 fn input_of(command: DriveCommand) -> DriveInput {
@@ -274,6 +296,8 @@ impl Simulator {
                 (1u32 << buses) - 1
             },
             sync_seen: 0,
+            ahead: None,
+            lookahead: LookaheadStats::default(),
         };
         for i in 0..sim.drives.len() {
             sim.drives[i].power_on(now);
@@ -383,7 +407,16 @@ impl Simulator {
         self.syncs += 1;
         self.stats.syncs += 1;
         let t_us = self.syncs * self.cycle_us;
-        // 1. The plant, with the targets in effect.
+        // 1. The plant, with the targets in effect: integrated ahead already if no input
+        // changed since (`advance_ahead`; `advance_to` is then a no-op, or the same error).
+        if let Some(p) = self.ahead.take() {
+            if p.clock_us() == t_us {
+                self.plant = p;
+                self.lookahead.used += 1;
+            } else {
+                self.lookahead.dropped += 1;
+            }
+        }
         if self.plant_error.is_none()
             && let Err(e) = self.plant.advance_to(t_us)
         {
@@ -512,8 +545,35 @@ impl Simulator {
             if self.plant.drive_input(chain) != input {
                 // A non-finite target cannot come out of the drive's integer objects.
                 let _ = self.plant.set_drive_input(chain, input);
+                if self.ahead.take().is_some() {
+                    self.lookahead.dropped += 1;
+                }
             }
         }
+    }
+
+    /// Integrates the plant ahead to the next SYNC's simulated time, `(syncs + 1) *
+    /// cycle_us`, with the drive inputs in effect now, so that at that SYNC (step 1 of the
+    /// cycle, module doc) the state is there already and the TPDOs go out at once, as a real
+    /// drive's do. Call it when idle between SYNCs: [`run_realtime`](Self::run_realtime) does
+    /// after each burst of frames it sent, and a lockstep harness need not.
+    ///
+    /// The result is bit for bit the plant step 1 would integrate: the plant depends on
+    /// nothing but its state and the drive inputs, and the integrated plant is dropped if a
+    /// drive input changes before that SYNC (a CiA 402 state change, a fault reaction, an NMT
+    /// command); step 1 then integrates as it would have. A plant that fails ahead fails at
+    /// the SYNC with the same error. Does nothing if it is done already or the plant has
+    /// failed; returns whether it integrated.
+    pub fn advance_ahead(&mut self) -> bool {
+        if self.ahead.is_some() || self.plant_error.is_some() {
+            return false;
+        }
+        let mut p = self.plant.clone();
+        // An error is latched in `p` and comes out of step 1's `advance_to`.
+        let _ = p.advance_to((self.syncs + 1) * self.cycle_us);
+        self.ahead = Some(p);
+        self.lookahead.integrated += 1;
+        true
     }
 
     // ---- outputs -------------------------------------------------------------------------
@@ -598,6 +658,11 @@ impl Simulator {
 
     pub fn stats(&self) -> SimStats {
         self.stats
+    }
+
+    /// What [`advance_ahead`](Self::advance_ahead) did.
+    pub fn lookahead_stats(&self) -> LookaheadStats {
+        self.lookahead
     }
 
     pub fn fault_stats(&self) -> FaultStats {
@@ -742,6 +807,8 @@ impl Simulator {
                     Err(e) => return Err(e.into()),
                 }
             }
+            // The frames are out (a SYNC's TPDOs first): the next interval's plant now.
+            self.advance_ahead();
             let now = bus.now();
             if now >= next_tick {
                 report.sim = self.stats;

@@ -181,6 +181,7 @@ impl CycleLaw for ControlLaw {
                     theta,
                     omega: fresh.then_some(omega),
                     torque_nm: fresh.then_some(torque),
+                    missing: [0, 1, 2].map(|i| !input.drives[i].fresh),
                 },
                 &reference,
             )

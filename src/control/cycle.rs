@@ -93,6 +93,11 @@ pub struct CycleInput {
     /// Measured motor torques of chains 1-3 (N m, torque actual 0x6077), if the drives send
     /// them; used by the identification only.
     pub torque_nm: Option<[f64; 3]>,
+    /// The chains whose angle was not measured at `t_k` (their TPDO missed the cycle):
+    /// `theta[i]` is ignored and the observer predicts without a correction, from the
+    /// commands it knows (a Kalman filter's time update alone). An observer not started yet
+    /// starts at `theta[i]` all the same.
+    pub missing: [bool; 3],
 }
 
 /// The reference over the hold interval of the command being computed: the pose jet at
@@ -399,7 +404,11 @@ impl CycleController {
                 }
                 None => self.applied[i],
             };
-            let est = self.observers[i].update(input.theta[i], input.omega.map(|w| w[i]), applied);
+            let est = if input.missing[i] && self.observers[i].started() {
+                self.observers[i].predict(applied)
+            } else {
+                self.observers[i].update(input.theta[i], input.omega.map(|w| w[i]), applied)
+            };
             let state = ChainState {
                 theta: est.theta,
                 omega: est.omega,

@@ -38,7 +38,7 @@
 //! let dt = ctl.settings().cycle_s;
 //! let start = trajectory::slider_jets(ctl.geometry(), &plan.sample(0.0))?
 //!     .motor_angles(ctl.geometry().pitch);
-//! let input = CycleInput { theta: [start.z[0], start.z[1], start.z[2]], omega: None, torque_nm: None };
+//! let input = CycleInput { theta: [start.z[0], start.z[1], start.z[2]], omega: None, torque_nm: None, missing: [false; 3] };
 //! let out = ctl.step_trajectory(&input, &plan, dt)?; // cycle 0: commands for t_1
 //! assert!(out.u.iter().all(|u| u.is_finite()));
 //! # Ok::<(), Box<dyn std::error::Error>>(())

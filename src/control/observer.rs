@@ -244,6 +244,28 @@ impl ChainObserver {
         self.estimate()
     }
 
+    /// A cycle without a measurement (the angle's TPDO missed it): propagates to `t_{k+1}`
+    /// with `u_applied` alone, as [`ChainObserver::update`] does after its correction, and
+    /// returns the prediction; the innovation is 0 (nothing was measured). Call it only on a
+    /// started observer ([`ChainObserver::started`]); an unstarted one stays where it is.
+    pub fn predict(&mut self, u_applied: f64) -> ObserverEstimate {
+        if self.started {
+            let x = self.phi * self.x + self.gamma * u_applied;
+            if x.iter().all(|v| v.is_finite()) {
+                self.x = x;
+            }
+        }
+        self.innovation = 0.0;
+        self.estimate()
+    }
+
+    /// Whether the observer has a state: started by [`ChainObserver::start_at`] or the first
+    /// [`ChainObserver::update`], until [`ChainObserver::reset`].
+    #[must_use]
+    pub fn started(&self) -> bool {
+        self.started
+    }
+
     /// The current prediction (after the last [`ChainObserver::update`]).
     #[must_use]
     pub fn estimate(&self) -> ObserverEstimate {
@@ -402,7 +424,8 @@ mod tests {
     /// A motor accelerating under a constant command `u` and disturbance `d`, integrated
     /// (RK2, `steps` of `h` per cycle) over `cycles` cycles of `dt`, the observer updated at
     /// each cycle's start: its last estimate (the state it predicts for the end of the last
-    /// interval) and the true `theta`, `theta'` there.
+    /// interval) and the true `theta`, `theta'` there. Every `miss`-th cycle (0: none) has
+    /// no measurement: the observer only predicts.
     fn on_the_exact_model(
         dt: f64,
         cycles: usize,
@@ -410,14 +433,19 @@ mod tests {
         h: f64,
         u: f64,
         d: f64,
+        miss: usize,
     ) -> (ObserverEstimate, f64, f64) {
         let motor = MotorParams::paper();
         let mut obs = ChainObserver::new(&motor, dt, &ObserverSettings::default()).unwrap();
         let (a1, a2, b) = (motor.a1().unwrap(), motor.a2().unwrap(), motor.b().unwrap());
         let (mut th, mut w, mut al) = (0.0f64, 0.0f64, 0.0f64);
         let mut est = ObserverEstimate::default();
-        for _ in 0..cycles {
-            est = obs.update(th, None, u);
+        for k in 0..cycles {
+            est = if miss > 0 && k % miss == miss - 1 {
+                obs.predict(u)
+            } else {
+                obs.update(th, None, u)
+            };
             for _ in 0..steps {
                 // RK2 on the continuous model over the cycle.
                 let f = |w: f64, al: f64| (al, a1 * al + a2 * w + b * u + d);
@@ -434,7 +462,7 @@ mod tests {
     /// At a 50 ms cycle the prediction still converges to the state of the exact model.
     #[test]
     fn converges_on_the_exact_model_at_a_long_cycle() {
-        let (est, th, w) = on_the_exact_model(50e-3, 200, 5_000, 1e-5, 50.0, 1000.0);
+        let (est, th, w) = on_the_exact_model(50e-3, 200, 5_000, 1e-5, 50.0, 1000.0, 0);
         assert!(
             (est.theta - th).abs() < 1e-6 * th.abs().max(1.0),
             "{} {th}",
@@ -447,12 +475,35 @@ mod tests {
         );
     }
 
+    /// A cycle in three without its angle (a missed TPDO): the prediction alone, and the
+    /// estimate stays on the exact model, in the last cycle (a prediction) too. The stale
+    /// angle taken as a measurement would pull it back by a whole cycle's travel.
+    #[test]
+    fn missing_measurements_are_predicted_over() {
+        let (est, th, w) = on_the_exact_model(50e-3, 201, 5_000, 1e-5, 50.0, 1000.0, 3);
+        assert!(
+            (est.theta - th).abs() < 1e-6 * th.abs().max(1.0),
+            "{} {th}",
+            est.theta
+        );
+        assert!(
+            (est.omega - w).abs() < 1e-5 * w.abs().max(1.0),
+            "{} {w}",
+            est.omega
+        );
+        assert_eq!(est.innovation, 0.0, "nothing measured in the last cycle");
+        let mut idle =
+            ChainObserver::new(&MotorParams::paper(), 2e-3, &ObserverSettings::default()).unwrap();
+        assert!(!idle.started());
+        assert_eq!(idle.predict(10.0).theta, 0.0, "an unstarted observer stays");
+    }
+
     /// With no noise and a known command, the prediction of an exact model converges to the
     /// true state (here a motor accelerating under a constant command and disturbance).
     #[test]
     fn converges_on_the_exact_model() {
         let d = 1000.0;
-        let (est, th, w) = on_the_exact_model(2e-3, 2000, 2000, 1e-6, 50.0, d);
+        let (est, th, w) = on_the_exact_model(2e-3, 2000, 2000, 1e-6, 50.0, d, 0);
         assert!(
             (est.theta - th).abs() < 1e-6 * th.abs().max(1.0),
             "{} {th}",

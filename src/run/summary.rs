@@ -4,7 +4,9 @@
 //! Time alignment: the command computed in cycle k takes effect at SYNC k+1, and the law
 //! reports the reference pose for that instant. The pose reached at SYNC k+1 is what the drives
 //! report in cycle k+1 (forward kinematics of the encoders), or the simulator's truth at that
-//! SYNC. So the error of cycle k+1 is `actual(k+1) - desired(k)`.
+//! SYNC. So the error of cycle k+1 is `actual(k+1) - desired(k)`. A cycle in which a TPDO of
+//! chains 1-3 was missed has no encoder pose (the last angle received is a cycle old): it adds
+//! no sample to the encoder errors.
 
 use mechanism::Pose;
 use serde::Serialize;
@@ -205,10 +207,12 @@ impl SummaryBuilder {
         let steady = t >= self.steady_after_s && t < self.steady_until_s;
         if let Some(d) = self.prev_desired {
             let d = [d.y, d.z, d.beta];
-            let m = r.output.measured_pose;
-            let m = [m.y, m.z, m.beta];
-            for i in 0..3 {
-                self.encoder[i].add(m[i] - d[i], steady);
+            if r.input.drives[..3].iter().all(|x| x.fresh) {
+                let m = r.output.measured_pose;
+                let m = [m.y, m.z, m.beta];
+                for i in 0..3 {
+                    self.encoder[i].add(m[i] - d[i], steady);
+                }
             }
             if let Some(tr) = truth {
                 self.have_truth = true;
@@ -288,5 +292,58 @@ impl SummaryBuilder {
 
     pub fn motion_seconds(&self) -> f64 {
         self.motion_cycles as f64 * self.cycle_s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gateway::{DriveSample, LawInput, LawOutput};
+    use canopen::Instant;
+
+    /// Motion cycle `k`: desired y = 0, the encoders' pose at `y_m`; chain 2's TPDO missed
+    /// unless `fresh`.
+    fn record(k: u64, y_m: f64, fresh: bool) -> CycleRecord {
+        let mut input = LawInput::default();
+        for (i, d) in input.drives.iter_mut().enumerate() {
+            *d = DriveSample {
+                fresh: fresh || i != 1,
+                ..DriveSample::default()
+            };
+        }
+        let mut output = LawOutput::default();
+        output.measured_pose.y = y_m;
+        CycleRecord {
+            motion_cycle: Some(k),
+            sync: k,
+            sync_at: Instant::ZERO,
+            computed_at: Instant::ZERO,
+            input,
+            output,
+            target_velocity: [0; 3],
+            target_torque: 0,
+            controlword: [0; 4],
+            statusword: [0; 4],
+            missed: if fresh { 0 } else { 0b10 },
+            saturated: false,
+        }
+    }
+
+    #[test]
+    fn a_cycle_with_a_missed_tpdo_adds_no_encoder_sample() {
+        let mut b = SummaryBuilder::new(2e-3, 0.0, 1.0);
+        b.add(&record(0, 0.0, true), None);
+        b.add(&record(1, 1e-3, true), None);
+        // A stale encoder pose, 5 mm off: not a measurement.
+        b.add(&record(2, 5e-3, false), None);
+        b.add(&record(3, 1e-3, true), None);
+        let y = b.encoder_errors().y;
+        assert!((y.max_abs - 1.0).abs() < 1e-9, "{y:?}");
+        assert!((y.rms - 1.0).abs() < 1e-9, "two samples of 1 mm: {y:?}");
+        assert_eq!(
+            b.motion_seconds(),
+            4.0 * 2e-3,
+            "the cycle still counts as motion"
+        );
     }
 }

@@ -36,3 +36,23 @@ pub(crate) fn two_buses(text: &str, vision_bus: &str) -> String {
     assert!(t.contains(vision));
     t.replacen(vision, &format!("{vision}bus = \"{vision_bus}\"\n"), 1)
 }
+
+/// `base` with its `key = ...` lines replaced by `key = value`; every key must be there
+/// (config/default.toml has them all).
+pub(crate) fn with_keys(base: &str, changes: &[(&str, &str)]) -> String {
+    let key_of = |l: &str| l.split('=').next().map(str::trim).unwrap_or("").to_string();
+    for (k, _) in changes {
+        assert!(
+            base.lines().any(|l| key_of(l) == *k),
+            "the configuration has no `{k} = ` line"
+        );
+    }
+    let mut out = String::new();
+    for l in base.lines() {
+        match changes.iter().find(|(k, _)| key_of(l) == *k) {
+            Some((k, v)) => out += &format!("{k} = {v}\n"),
+            None => out += &format!("{l}\n"),
+        }
+    }
+    out
+}

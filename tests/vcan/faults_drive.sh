@@ -11,7 +11,7 @@
 #
 # Each run must end faulted with the cause named, and send every node to pre-operational
 # (NMT 000#80 00) after the stop. Lockstep pacing: a paced 2 ms cycle does not hold in the TCG
-# guest (tests/vcan/manual/paced_two_process.sh runs paced at 20 ms). The heartbeats are
+# guest (tests/vcan/paced_two_process.sh runs paced at 50 ms). The heartbeats are
 # supervised on the wall clock, 2 s consumers (tests/vcan/lib/faults.bash).
 # Run by scripts/test-all's vcan phase (exit 0 passes, 77 skips).
 set -uo pipefail

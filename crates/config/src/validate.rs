@@ -320,6 +320,17 @@ fn canopen(c: &mut Checker, config: &Config) {
         10,
         600_000,
     );
+    if co.boot_timeout_ms <= u32::from(co.heartbeat_producer_ms) {
+        c.push(
+            "canopen.boot_timeout_ms",
+            format!(
+                "{} ms must be longer than canopen.heartbeat_producer_ms = {} ms: after NMT start \
+                 the gateway sees each node operational in its heartbeat (raise it, or lower \
+                 the producer time)",
+                co.boot_timeout_ms, co.heartbeat_producer_ms
+            ),
+        );
+    }
     c.int_range(
         "canopen.sdo_timeout_ms",
         co.sdo_timeout_ms.into(),

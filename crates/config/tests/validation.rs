@@ -56,6 +56,38 @@ fn leg_too_short_for_its_offset() {
 }
 
 #[test]
+fn a_boot_timeout_within_one_heartbeat_period_is_refused() {
+    let text = with(
+        "heartbeat_producer_ms = 100",
+        "heartbeat_producer_ms = 5000",
+    )
+    .replacen(
+        "heartbeat_consumer_timeout_ms = 300",
+        "heartbeat_consumer_timeout_ms = 15000",
+        1,
+    );
+    let found = issues(&text);
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(
+        found[0].starts_with(
+            "canopen.boot_timeout_ms: 5000 ms must be longer than canopen.heartbeat_producer_ms \
+             = 5000 ms"
+        ),
+        "{found:?}"
+    );
+    let ok = with(
+        "heartbeat_producer_ms = 100",
+        "heartbeat_producer_ms = 4999",
+    )
+    .replacen(
+        "heartbeat_consumer_timeout_ms = 300",
+        "heartbeat_consumer_timeout_ms = 15000",
+        1,
+    );
+    from_toml_str(&ok, "test.toml").expect("4999 ms < 5000 ms");
+}
+
+#[test]
 fn every_issue_is_reported_at_once() {
     let text = with("cycle_us = 2000", "cycle_us = 10")
         .replacen("node_id = 2", "node_id = 1", 1)

@@ -38,6 +38,8 @@ pub struct Master {
     pub now: Instant,
     /// Every frame the simulator sent, stamped.
     pub log: Vec<(Instant, Frame)>,
+    /// After every input, [`Simulator::advance_ahead`], as `run_realtime` does.
+    pub lookahead: bool,
 }
 
 impl Master {
@@ -48,6 +50,7 @@ impl Master {
             sim,
             now,
             log: Vec::new(),
+            lookahead: false,
         };
         m.drain();
         m
@@ -59,6 +62,9 @@ impl Master {
         while let Some(f) = self.sim.poll_transmit() {
             self.log.push((self.now, f));
             n += 1;
+        }
+        if self.lookahead {
+            self.sim.advance_ahead();
         }
         n
     }
@@ -287,7 +293,11 @@ pub fn abort(e: SdoError) -> u32 {
 /// Boot, configure every PDO, NMT start, select the modes (9 / 10) and enable every drive
 /// through its RPDOs (shutdown, switch on, enable operation).
 pub fn commissioned(config: &Config) -> Master {
-    let mut m = Master::new(config);
+    commission(Master::new(config), config)
+}
+
+/// [`commissioned`] from the master `m`.
+pub fn commission(mut m: Master, config: &Config) -> Master {
     m.boot();
     m.configure_pdos(config);
     for d in &config.canopen.drive {

@@ -1,28 +1,27 @@
 #!/usr/bin/env bash
-# tests/vcan/manual/paced_two_process.sh — a paced two-process run over vcan: `hilgate run --bus
-# vcan0 --realtime` (SYNC strictly every cycle, on the monotonic clock) against `hil-sim --bus
-# vcan0`, at 20 ms ($PACED_CYCLE_US), with the tests' binaries (the dev profile, opt-level 1:
+# tests/vcan/paced_two_process.sh — a paced two-process run over vcan: `hilgate run --bus vcan0
+# --realtime` (SYNC strictly every cycle, on the monotonic clock) against `hil-sim --bus vcan0`,
+# at 50 ms ($PACED_CYCLE_US), with the tests' binaries (the dev profile, opt-level 1:
 # Cargo.toml). 2 ms is about 57 % of a 1 Mbit/s bus and, in the TCG guest, more CPU than it has
-# (the plant diverged, link_down.sh); 50 ms is beyond what the controller's gains, tuned at
-# 2 ms, hold (the circle diverges in lockstep too). docs/faults.md, "Paced", has the figures.
+# (the plant diverged, link_down.sh); at 20 ms a stall of the guest of 60 ms faulted one CI run
+# in three. docs/faults.md, "Paced", has the figures.
 #
 # The configuration scales the safety figures of the 2 ms default with the cycle (factor
 # cycle / 2 ms): the heartbeats (producer 100 ms, consumer 300 ms), the enable and safe-state
-# timeouts, and the following-error limit (the reference moves speed times cycle between two
-# SYNCs); limits counted in cycles (safety.max_missed_tpdo_cycles = 3) stay. No vision
-# calibration hold (vision_calibration_s = 0), 2 s of motion on the circle at half speed
-# (--speed-scale 0.5, $PACED_SPEED_SCALE). hil-sim runs at SCHED_FIFO 70 (chrt), as drives of
-# their own would: beside the gateway's MCAP writer at SCHED_OTHER its TPDOs came late, and the
-# torque-controlled chain 4 overspeeded on the stale commands. Six runs in a row in one guest
-# (docs/faults.md): 2 completed at full speed and SCHED_OTHER, 5 with SCHED_FIFO, 6 with
-# SCHED_FIFO at half speed.
+# timeouts; the following-error limit is its 2 mm plus the reference's travel in one cycle
+# (157 mm/s on the circle times the speed scale); limits counted in cycles
+# (safety.max_missed_tpdo_cycles = 3) stay. The law's switching gain h (600 /s, tuned at 2 ms)
+# is retuned to h x cycle = 10 (200 /s at 50 ms): the loop loses stability past h x cycle of
+# about 20, so the 2 ms gain does not hold a cycle longer than 30 ms (docs/control.md section
+# 6b; tests/control_long_cycle.rs checks both in lockstep). No vision calibration hold
+# (vision_calibration_s = 0), 5 s of motion on the circle at half speed (--speed-scale 0.5,
+# $PACED_SPEED_SCALE, $PACED_DURATION_S). hil-sim runs at SCHED_FIFO 70 (chrt), as drives of
+# their own would: beside the gateway's MCAP writer at SCHED_OTHER its TPDOs came late.
 #
 # Before it, a paced warm-up run of 0.5 s against a hil-sim of its own, and every process of the
 # script without address-space randomisation (setarch -R, inherited by the children): in the
 # TCG guest the first run of code in a fresh process is translated first, and translations are
-# found again only at the same virtual address. Without both, the first 25 cycles of the paced
-# run had the TPDOs 10 to 26 ms after SYNC, some missed (a run faulted there, node 1 missing 4
-# TPDOs in a row); with both, 4 to 8 ms from the first cycle (docs/faults.md).
+# found again only at the same virtual address (docs/faults.md).
 #
 # Asserted (no functional error): the run completes (outcome "completed", no fault, exit 0;
 # missed TPDOs within safety.max_missed_tpdo_cycles are a figure, not an error), every drive
@@ -35,10 +34,9 @@
 # and a timing bound is a benchmark's, not a test's. So is the guest's load before the run
 # (LOAD, and the busiest processes).
 #
-# Not in the CI suite (scripts/test-all runs tests/vcan/*.sh, not this folder): in CI it passed
-# twice and faulted once, at start-up (docs/faults.md, "Why it is not in CI"). By hand:
-# hil-sim/vm/run -- bash tests/vcan/manual/paced_two_process.sh (exit 0 passes, 77 skips);
-# HILGATE_BIN_DIR=target/release for the release binaries.
+# Run by scripts/test-all's vcan phase; by hand: hil-sim/vm/run -- bash
+# tests/vcan/paced_two_process.sh (exit 0 passes, 77 skips); HILGATE_BIN_DIR=target/release for
+# the release binaries, PACED_CYCLE_US=20000 for the 20 ms run.
 set -uo pipefail
 
 if [ -z "${PACED_NO_ASLR:-}" ] && command -v setarch >/dev/null; then
@@ -48,22 +46,26 @@ fi
 . tests/vcan/lib/common.bash
 . tests/vcan/lib/faults.bash
 
-cycle=${PACED_CYCLE_US:-20000}
+cycle=${PACED_CYCLE_US:-50000}
+speed_scale=${PACED_SPEED_SCALE:-0.5}
 k=$((cycle / 2000))
 [ "$k" -ge 1 ] || k=1
 FAULT_HB_MS=$((300 * k))
+h=$((10000000 / cycle))
+[ "$h" -le 600 ] || h=600
+following=$(awk -v c="$cycle" -v s="$speed_scale" 'BEGIN { printf "%.1f", 2 + 157 * s * c / 1e6 }')
 fault_setup "s/^cycle_us = .*/cycle_us = $cycle/" \
     "s/^heartbeat_producer_ms = .*/heartbeat_producer_ms = $((100 * k))/" \
     "s/^enable_timeout_ms = .*/enable_timeout_ms = $((2000 * k))/" \
     "s/^safe_state_timeout_ms = .*/safe_state_timeout_ms = $((1000 * k))/" \
-    "s/^max_following_error_mm = .*/max_following_error_mm = $((2 * k)).0/"
-speed_scale=${PACED_SPEED_SCALE:-0.5}
+    "s/^max_following_error_mm = .*/max_following_error_mm = $following/" \
+    "s/^h = .*/h = $h.0/"
 # hil-sim plays the drives, hardware of their own on a rig: SCHED_FIFO 70, below the gateway's
 # cycle thread (realtime.priority 80), above its MCAP writer and tokio threads.
 sim_sched="SCHED_FIFO 70"
 if chrt -f 70 true 2>/dev/null; then SIM_PREFIX=(chrt -f 70); else sim_sched="SCHED_OTHER (chrt -f 70 refused)"; fi
-echo "cycle $cycle us; heartbeats $((100 * k)) ms / consumer $FAULT_HB_MS ms; speed scale" \
-    "$speed_scale; hil-sim $sim_sched; address-space randomisation" \
+echo "cycle $cycle us; controller.h $h /s; following error $following mm; heartbeats" \
+    "$((100 * k)) ms / consumer $FAULT_HB_MS ms; speed scale $speed_scale; hil-sim $sim_sched; address-space randomisation" \
     "$([ -n "${PACED_NO_ASLR:-}" ] && echo off || echo 'on (no setarch)')"
 echo "LOAD $(cat /proc/loadavg); $(grep -E '^(MemFree|Cached):' /proc/meminfo | tr -s ' \n' ' ')"
 ps -e -o pid,stat,pcpu,rss,etime,args --sort=-pcpu | head -6
@@ -79,7 +81,7 @@ fault_stop
 name=paced
 fault_start "$name"
 "$GW" run --realtime --no-plots --json --config "$tmp/config.toml" --out "$tmp" --name "$name" \
-    --bus "$IFACE" --duration-s 2 --steady-after-s 0.5 --speed-scale "$speed_scale" \
+    --bus "$IFACE" --duration-s "${PACED_DURATION_S:-5}" --steady-after-s 1 --speed-scale "$speed_scale" \
     >"$tmp/$name.json" 2>"$tmp/$name.err" &
 gw_pid=$!
 fault_wait_gateway 300
