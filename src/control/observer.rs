@@ -459,10 +459,9 @@ mod tests {
         (est, th, w)
     }
 
-    /// At a 50 ms cycle the prediction still converges to the state of the exact model.
-    #[test]
-    fn converges_on_the_exact_model_at_a_long_cycle() {
-        let (est, th, w) = on_the_exact_model(50e-3, 200, 5_000, 1e-5, 50.0, 1000.0, 0);
+    /// The estimate's angle within 1e-6 and its velocity within 1e-5 of the model's (relative,
+    /// or absolute below 1).
+    fn assert_on_the_model(est: &ObserverEstimate, th: f64, w: f64) {
         assert!(
             (est.theta - th).abs() < 1e-6 * th.abs().max(1.0),
             "{} {th}",
@@ -475,22 +474,20 @@ mod tests {
         );
     }
 
+    /// At a 50 ms cycle the prediction still converges to the state of the exact model.
+    #[test]
+    fn converges_on_the_exact_model_at_a_long_cycle() {
+        let (est, th, w) = on_the_exact_model(50e-3, 200, 5_000, 1e-5, 50.0, 1000.0, 0);
+        assert_on_the_model(&est, th, w);
+    }
+
     /// A cycle in three without its angle (a missed TPDO): the prediction alone, and the
     /// estimate stays on the exact model, in the last cycle (a prediction) too. The stale
     /// angle taken as a measurement would pull it back by a whole cycle's travel.
     #[test]
     fn missing_measurements_are_predicted_over() {
         let (est, th, w) = on_the_exact_model(50e-3, 201, 5_000, 1e-5, 50.0, 1000.0, 3);
-        assert!(
-            (est.theta - th).abs() < 1e-6 * th.abs().max(1.0),
-            "{} {th}",
-            est.theta
-        );
-        assert!(
-            (est.omega - w).abs() < 1e-5 * w.abs().max(1.0),
-            "{} {w}",
-            est.omega
-        );
+        assert_on_the_model(&est, th, w);
         assert_eq!(est.innovation, 0.0, "nothing measured in the last cycle");
         let mut idle =
             ChainObserver::new(&MotorParams::paper(), 2e-3, &ObserverSettings::default()).unwrap();
@@ -504,16 +501,7 @@ mod tests {
     fn converges_on_the_exact_model() {
         let d = 1000.0;
         let (est, th, w) = on_the_exact_model(2e-3, 2000, 2000, 1e-6, 50.0, d, 0);
-        assert!(
-            (est.theta - th).abs() < 1e-6 * th.abs().max(1.0),
-            "{} {th}",
-            est.theta
-        );
-        assert!(
-            (est.omega - w).abs() < 1e-5 * w.abs().max(1.0),
-            "{} {w}",
-            est.omega
-        );
+        assert_on_the_model(&est, th, w);
         assert!((est.disturbance - d).abs() < 1.0, "{}", est.disturbance);
     }
 }
