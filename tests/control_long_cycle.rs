@@ -2,7 +2,8 @@
 //! retuned to `h T = 10` holds the circle at half speed where the 2 ms default (`h = 600`,
 //! `h T = 30`) is past the loop's stability edge, and a TPDO missing one cycle in five costs
 //! nothing (the observer predicts that cycle instead of correcting with the stale angle).
-//! Lockstep over the in-memory bus; docs/control.md section 6b has the sweep.
+//! Lockstep over the in-memory bus; docs/control.md section 6b has the sweep. `hilgate run`
+//! warns of a switching gain past the edge.
 
 mod support;
 
@@ -87,4 +88,25 @@ fn at_50_ms_a_tpdo_missing_one_cycle_in_five_costs_nothing() {
         y_max_mm(&lossy),
         y_max_mm(&clean)
     );
+}
+
+#[test]
+fn run_warns_of_a_switching_gain_past_the_edge_for_the_cycle() {
+    let warns = |h: &str| {
+        let dir = support::scratch("long-cycle", &format!("warn-{h}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let cfg = dir.join("config.toml");
+        std::fs::write(&cfg, config(h, "")).unwrap();
+        let o = support::hilgate(&["run", "--dry-run", "--config", cfg.to_str().unwrap()]);
+        let _ = std::fs::remove_dir_all(&dir);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let err = warns("600.0");
+    assert!(err.contains("h T = 30.0"), "{err}");
+    assert!(err.contains("set controller.h to about 200"), "{err}");
+    assert!(!warns("200.0").contains("h T ="));
+    // The default, 600 /s at 2 ms: h T = 1.2, no warning.
+    let o = support::hilgate(&["run", "--dry-run"]);
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("h T ="));
 }

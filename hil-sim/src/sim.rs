@@ -45,7 +45,7 @@
 //! [`run_realtime`](Simulator::run_realtime) does step 1 ahead of time
 //! ([`advance_ahead`](Simulator::advance_ahead)): once a SYNC's frames are out it integrates
 //! the next interval, so at the next SYNC the TPDOs go out at once, as a drive's do, instead
-//! of after a cycle's worth of sub-steps (in the TCG guest, 16 ms of a 50 ms cycle). The
+//! of after a cycle's worth of sub-steps (in the TCG guest up to 16 ms of a 50 ms cycle). The
 //! result is the same bits; a drive input that changes before that SYNC drops it.
 //!
 //! # Determinism

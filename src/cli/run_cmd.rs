@@ -207,6 +207,7 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
         config,
         require_rt: args.require_rt,
     };
+    warn_switching_gain(&plan.config);
     if args.dry_run {
         let d = run::dry_run::dry_run(&plan).map_err(|e| CliError::bad_input(e.to_string()))?;
         if args.json {
@@ -250,6 +251,32 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
     match summary.fault {
         Some(f) => Err(CliError::failure(format!("run faulted: {f}"))),
         None => Ok(()),
+    }
+}
+
+/// `h T` (the switching gain times the cycle) above which [`warn_switching_gain`] warns. The
+/// loop was measured to lose stability between `h T` = 18 and 21 at cycles of 20 to 50 ms
+/// (docs/control.md section 6b); `h T = 10` keeps a gain margin of about 2.
+const SWITCHING_GAIN_WARN_HT: f64 = 15.0;
+
+/// A warning when the law's switching gain is too high for the cycle: the paper's gains are
+/// for 2 ms, and a long cycle with them oscillates (docs/control.md section 6b). Not for `pd`,
+/// which has no switching term.
+fn warn_switching_gain(config: &hilgate_config::Config) {
+    if config.controller.kind == ControllerKind::Pd {
+        return;
+    }
+    let cycle_s = config.canopen.cycle().as_micros() as f64 * 1e-6;
+    let ht = config.controller.h * cycle_s;
+    if ht > SWITCHING_GAIN_WARN_HT {
+        tracing::warn!(
+            h_per_s = config.controller.h,
+            cycle_us = config.canopen.cycle_us,
+            "controller.h x canopen.cycle_us is h T = {ht:.1}, above 15: near or past the \
+             loop's stability edge (h T of 18 to 21, docs/control.md section 6b): set controller.h to about {:.0} \
+             /s (h T = 10) for this cycle",
+            10.0 / cycle_s
+        );
     }
 }
 
