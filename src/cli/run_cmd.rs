@@ -273,8 +273,8 @@ fn warn_switching_gain(config: &hilgate_config::Config) {
             h_per_s = config.controller.h,
             cycle_us = config.canopen.cycle_us,
             "controller.h x canopen.cycle_us is h T = {ht:.1}, above 15: near or past the \
-             loop's stability edge (h T of 18 to 21, docs/control.md section 6b): set controller.h to about {:.0} \
-             /s (h T = 10) for this cycle",
+             loop's stability edge (h T of 18 to 21, docs/control.md section 6b): set \
+             controller.h to about {:.0} /s (h T = 10) for this cycle",
             10.0 / cycle_s
         );
     }
