@@ -136,7 +136,7 @@ fn the_real_time_loop_allocates_nothing_through_warnings_refused_frames_and_a_bu
             TraceItem::Call {
                 call: runlog::Call::Bus(b),
                 at,
-            } => kinds.push(realtime::bus_event_of(at, &b).1.kind),
+            } => kinds.push(realtime::bus_event_of(at, &b).2.kind),
             TraceItem::Frame(f) if f.not_sent.is_some() => not_sent += 1,
             _ => {}
         }

@@ -1,14 +1,15 @@
 //! Bus states and link faults: what the gateway does with a [`BusEvent`] of its bus.
 //!
 //! - **Bus-off** or **link down**: the bus is lost. Every drive on it becomes unreachable
-//!   (`DriveIo::reachable`); with one bus that is every drive, so no quick stop can be sent
-//!   and all are left to their heartbeat consumers (the drives quick-stop when the master's
-//!   heartbeat stops: 0x1016 with the abort-connection reaction 0x6007). The drives still
-//!   reachable (on another bus, once the shell routes several) are quick-stopped. A warning
-//!   says which were reached and which were not, and the run ends with
-//!   [`GatewayFault::BusLost`] naming the interface and the state; with nothing left to wait
-//!   for it ends at once. Before the cycle runs (boot, configuration, NMT start) nothing is
-//!   enabled: the start-up is abandoned with the same fault.
+//!   (`DriveIo::reachable`) and is sent nothing more; it is left to its heartbeat consumer
+//!   (the drives quick-stop when the master's heartbeat stops: 0x1016 with the
+//!   abort-connection reaction 0x6007). With one bus that is every drive, so no quick stop
+//!   can be sent. The drives still reachable (on the other `[[canopen.bus]]`) are
+//!   quick-stopped at once over their bus. A warning says which were reached and which were
+//!   not, and the run ends with [`GatewayFault::BusLost`] naming the interface and the
+//!   state; with nothing left to wait for it ends at once. Before the cycle runs (boot,
+//!   configuration, NMT start) nothing is enabled: the start-up is abandoned with the same
+//!   fault.
 //! - **Error-warning, error-passive, error-active again**: a warning; the run goes on.
 //! - **Overflow**: a warning (frames were lost; the missed-TPDO limit judges the damage).
 //! - **Bus errors** (protocol, lost arbitration, TX timeout, transceiver): counted; a warning
@@ -17,9 +18,9 @@
 //! - **Restarted, link up**: a warning that the run is not resumed. Motion never resumes by
 //!   itself: the run has ended (or is ending) with the fault.
 //!
-//! Which drives a lost bus takes with it is `drives_on`: today every drive, since the gateway
-//! knows one bus. With several buses the shell routes each drive to its bus, and `drives_on`
-//! narrows to the drives configured on `iface` (the seam for issue 11 item 9).
+//! Which drives a lost bus takes with it is `is_on`: the drives configured on the bus the event
+//! is of (`bus`, the index the shell's bus set gives, [`canbus::Bus::event_bus`]), or every
+//! drive for an event of no one bus (one bus, or a shell that cannot tell).
 
 use canbus::{BusEvent, BusEventKind, BusState, ErrorCounters, IfaceName};
 use canopen::cia402::ShutdownKind;
@@ -27,6 +28,21 @@ use canopen::{Duration, Instant};
 
 use super::fault::{BusLoss, ChainSet, GatewayFault};
 use super::{CycleLaw, Gateway, Outcome, Phase, Warning};
+
+/// The node a frame the gateway sends is for: the node ID in the low 7 bits of its COB-ID
+/// (RPDOs, SDO requests), or the node an NMT command addresses; `None` for SYNC and NMT to
+/// all (node bits 0). The gateway's own heartbeat has the master's node ID, no drive's.
+fn addressed_node(f: &canopen::Frame) -> Option<u8> {
+    let canopen::CanId::Standard(id) = f.id() else {
+        return None;
+    };
+    let node = if id == 0 {
+        *f.data().get(1)?
+    } else {
+        (id & 0x7F) as u8
+    };
+    (node != 0).then_some(node)
+}
 
 /// At most one bus-error warning per this interval.
 const BUS_ERROR_WARNING_INTERVAL: Duration = Duration::from_secs(1);
@@ -43,14 +59,22 @@ pub(super) struct BusErrorWindow {
 
 impl<L: CycleLaw> Gateway<L> {
     /// The reaction to one bus event (see the module docs).
-    pub(super) fn on_bus_event(&mut self, now: Instant, iface: IfaceName, event: &BusEvent) {
+    pub(super) fn on_bus_event(
+        &mut self,
+        now: Instant,
+        iface: IfaceName,
+        bus: Option<u8>,
+        event: &BusEvent,
+    ) {
         self.stats.bus_events += 1;
         if self.phase == Phase::Done {
             return;
         }
         match event.kind {
-            BusEventKind::State(BusState::BusOff) => self.lose_bus(now, iface, BusLoss::BusOff),
-            BusEventKind::LinkDown => self.lose_bus(now, iface, BusLoss::LinkDown),
+            BusEventKind::State(BusState::BusOff) => {
+                self.lose_bus(now, iface, bus, BusLoss::BusOff)
+            }
+            BusEventKind::LinkDown => self.lose_bus(now, iface, bus, BusLoss::LinkDown),
             BusEventKind::State(state) => self.warn(
                 now,
                 Warning::BusState {
@@ -97,21 +121,30 @@ impl<L: CycleLaw> Gateway<L> {
         }
     }
 
-    /// The drives the bus on `iface` carries (indices into `drives`): every drive while the
-    /// gateway knows one bus (the seam for several, see the module docs).
-    fn drives_on(&self, _iface: IfaceName) -> impl Iterator<Item = usize> + use<L> {
-        0..self.drives.len()
+    /// Whether drive `d` is on the bus an event of `bus` is of: every drive for `None` (one
+    /// bus, or an event of no one bus).
+    fn is_on(d: &super::cycle::DriveIo, bus: Option<u8>) -> bool {
+        bus.is_none_or(|b| d.bus == b)
     }
 
-    /// Bus-off or link down: the drives on it unreachable, the rest quick-stopped, the run
-    /// ends with the fault.
-    fn lose_bus(&mut self, now: Instant, iface: IfaceName, loss: BusLoss) {
+    /// Bus-off or link down of `bus` (`None`: of every bus): the drives on it unreachable,
+    /// the rest quick-stopped, the run ends with the fault.
+    fn lose_bus(&mut self, now: Instant, iface: IfaceName, bus: Option<u8>, loss: BusLoss) {
         let mut left = ChainSet::default();
-        for i in self.drives_on(iface) {
-            let d = &mut self.drives[i];
+        let mut nodes = 0u128;
+        for d in self.drives.iter_mut().filter(|d| Self::is_on(d, bus)) {
             d.reachable = false;
+            nodes |= 1 << d.node.get();
             if !d.lost {
                 left.insert(d.chain);
+            }
+        }
+        // What is queued for them already (this cycle's RPDOs) cannot reach them either.
+        for _ in 0..self.tx.len() {
+            if let Some(f) = self.tx.pop_front()
+                && addressed_node(&f).is_none_or(|n| nodes & (1 << n) == 0)
+            {
+                let _ = self.tx.push_back(f);
             }
         }
         let in_cycle = matches!(

@@ -41,6 +41,8 @@ pub(super) struct DriveIo {
     /// The shell can reach the drive: its bus is not bus-off and its link is up. Cleared by a
     /// bus loss (`bus.rs`); an unreachable drive is left to its heartbeat consumer.
     pub(super) reachable: bool,
+    /// The `[[canopen.bus]]` the drive is on (its index; 0 on one bus).
+    pub(super) bus: u8,
     pub(super) seq: Sequencer,
     pub(super) controlword: u16,
 }
@@ -437,6 +439,10 @@ impl<L: CycleLaw> Gateway<L> {
             };
             record.controlword[i] = d.controlword;
             record.statusword[i] = d.statusword;
+            if !d.reachable {
+                // Its bus is lost: nothing can reach it (its heartbeat consumer stops it).
+                continue;
+            }
             let frame = process::encode(
                 &d.rpdo,
                 &[

@@ -253,10 +253,12 @@ impl<L: CycleLaw> Gateway<L> {
     }
 
     /// A bus-state event of the bus on `iface` (the shell drains [`canbus::Bus::poll_event`]
-    /// after every receive and hands each event here, `now` its stamp or later). Bus-off or
-    /// link down in the run: every reachable drive quick-stopped, the others left to their
-    /// heartbeat consumers, the run ends with [`GatewayFault::BusLost`]; before the cycle
-    /// runs the start-up is abandoned. Error-warning, error-passive, overflows and bus errors
+    /// after every receive and hands each event here, `now` its stamp or later). `bus` is
+    /// the index of the `[[canopen.bus]]` the event is of ([`canbus::Bus::event_bus`]);
+    /// `None` on one bus, or for an event the shell cannot put on one bus: it is then taken
+    /// as of every bus. Bus-off or link down in the run: the drives on that bus left to their
+    /// heartbeat consumers, every other drive quick-stopped, the run ends with
+    /// [`GatewayFault::BusLost`]; before the cycle runs the start-up is abandoned. Error-warning, error-passive, overflows and bus errors
     /// are warnings (bus errors at most one a second, counted in
     /// [`GatewayStats::bus_errors`]); a restart or link-up never resumes the run. See
     /// docs/canopen.md, "Bus states and link faults".
@@ -264,10 +266,11 @@ impl<L: CycleLaw> Gateway<L> {
         &mut self,
         now: Instant,
         iface: canbus::IfaceName,
+        bus: Option<u8>,
         event: &canbus::BusEvent,
     ) {
         self.ensure_started(now);
-        self.on_bus_event(now, iface, event);
+        self.on_bus_event(now, iface, bus, event);
         self.process(now);
     }
 

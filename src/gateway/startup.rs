@@ -592,6 +592,11 @@ impl DriveIo {
             missed: 0,
             lost: false,
             reachable: true,
+            bus: config
+                .canopen
+                .bus_index(d.bus.as_deref())
+                .and_then(|b| u8::try_from(b).ok())
+                .unwrap_or(0),
             seq: Sequencer::new(seq_cfg),
             controlword: 0,
         };

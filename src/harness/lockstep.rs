@@ -18,7 +18,7 @@ use canbus::{
 };
 use canopen::{Duration, Frame, Instant};
 
-use super::bus_watch::BusWatch;
+use super::bus_watch::{BusWatch, Refused};
 use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Phase};
 
 /// A simulated network the harness can step: the device side of the bus.
@@ -243,7 +243,7 @@ where
         // Move frames until both sides are quiet at this instant.
         loop {
             let mut moved = false;
-            let mut refused = None;
+            let mut refused = Refused::Nothing;
             while let Some(f) = gateway.poll_transmit() {
                 moved = true;
                 let bus = gw_bus.tx_bus(&f);
@@ -254,17 +254,11 @@ where
                     }
                     Err(e) => {
                         observer.not_sent(now, &f, e.errno());
-                        refused = Some(refused.unwrap_or(false) | e.is_link_error());
+                        refused.add(&e);
                     }
                 }
             }
-            match refused {
-                Some(true) => watch.link_lost(gateway, gw_bus, observer),
-                Some(false) => {
-                    watch.drain(gateway, gw_bus, observer);
-                }
-                None => {}
-            }
+            watch.after_sends(refused, gateway, gw_bus, observer);
             while let Some(r) = sim_bus.try_recv()? {
                 match sim_bus.rx_bus() {
                     Some(bus) => sim.handle_frame_on(bus, r.at, &r.frame),

@@ -63,7 +63,7 @@ use canbus::{Bus, BusError, BusEvent, BusEventKind, IfaceName, MonotonicClock, R
 use canopen::{CanId, Frame, Instant};
 use runlog::{BusCall, BusCallEvent, IfaceLabel};
 
-use super::bus_watch::BusWatch;
+use super::bus_watch::{BusWatch, Refused};
 use super::lockstep::{Call, Direction, Ignore, Observer};
 use super::rt::AbsoluteSleep;
 use crate::gateway::{CycleLaw, Gateway, GatewayEvent, Pacing, Phase};
@@ -177,9 +177,10 @@ impl Observer for TraceProducer {
     }
 }
 
-/// The trace of a bus event: its error frame (or the one a controller would send for it), or
-/// the link change. Replay rebuilds the event with [`bus_event_of`].
-pub fn bus_call(iface: IfaceName, ev: &BusEvent) -> BusCall {
+/// The trace of a bus event of `iface` (member `bus` of a set, `None`: the only bus or every
+/// bus): its error frame (or the one a controller would send for it), or the link change.
+/// Replay rebuilds the event with [`bus_event_of`].
+pub fn bus_call(iface: IfaceName, bus: Option<u8>, ev: &BusEvent) -> BusCall {
     let event = match (ev.kind, ev.error_frame) {
         (BusEventKind::LinkDown, _) => BusCallEvent::LinkDown,
         (BusEventKind::LinkUp, _) => BusCallEvent::LinkUp,
@@ -197,12 +198,13 @@ pub fn bus_call(iface: IfaceName, ev: &BusEvent) -> BusCall {
     };
     BusCall {
         iface: IfaceLabel::new(iface.as_str()),
+        bus,
         event,
     }
 }
 
-/// The bus event a traced [`BusCall`] reports, stamped `at`, and its interface.
-pub fn bus_event_of(at: Instant, call: &BusCall) -> (IfaceName, BusEvent) {
+/// The bus event a traced [`BusCall`] reports, stamped `at`, its interface and its member bus.
+pub fn bus_event_of(at: Instant, call: &BusCall) -> (IfaceName, Option<u8>, BusEvent) {
     let iface = IfaceName::new(call.iface.as_str()).unwrap_or(IfaceName::MEMORY);
     let ev = match call.event {
         BusCallEvent::LinkDown => BusEvent::new(at, BusEventKind::LinkDown),
@@ -211,7 +213,7 @@ pub fn bus_event_of(at: Instant, call: &BusCall) -> (IfaceName, BusEvent) {
             BusEvent::from_error_frame(at, canbus::ErrorFrame::new(class, data))
         }
     };
-    (iface, ev)
+    (iface, call.bus, ev)
 }
 
 /// Runs `gateway` on `bus` on the calling thread until the gateway is done. `clock` is the
@@ -453,7 +455,7 @@ fn transmit<L: CycleLaw, B: Bus>(
     let mut sent = Sent::default();
     let mut traced_at = None;
     loop {
-        let mut refused = None;
+        let mut refused = Refused::Nothing;
         while let Some(f) = gateway.poll_transmit() {
             let at = *traced_at.get_or_insert_with(|| bus.now());
             if f.id() == CanId::std(canopen::node::cob::SYNC) {
@@ -469,19 +471,14 @@ fn transmit<L: CycleLaw, B: Bus>(
                     counters.send_errors.fetch_add(1, Ordering::Relaxed);
                     counters.tx_not_sent.fetch_add(1, Ordering::Relaxed);
                     trace.not_sent(at, &f, e.errno());
-                    refused = Some(refused.unwrap_or(false) | e.is_link_error());
+                    refused.add(&e);
                 }
             }
             sent.last = Some(std::time::Instant::now());
         }
-        match refused {
-            None => return sent,
-            Some(true) => watch.link_lost(gateway, bus, trace),
-            Some(false) => {
-                if !watch.drain(gateway, bus, trace) {
-                    return sent;
-                }
-            }
+        // A lost link's reaction, or the events of another refusal, may have frames to send.
+        if !watch.after_sends(refused, gateway, bus, trace) {
+            return sent;
         }
     }
 }

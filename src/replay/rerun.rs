@@ -219,8 +219,8 @@ pub fn rerun_observed<O: Observer>(
                     Call::Timeout => gw.handle_timeout(at),
                     Call::Stop => gw.request_stop(at),
                     Call::Bus(b) => {
-                        let (iface, ev) = crate::harness::realtime::bus_event_of(at, &b);
-                        gw.handle_bus_event(at, iface, &ev);
+                        let (iface, bus, ev) = crate::harness::realtime::bus_event_of(at, &b);
+                        gw.handle_bus_event(at, iface, bus, &ev);
                     }
                 }
                 last = at;

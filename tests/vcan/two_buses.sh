@@ -23,25 +23,7 @@ sim_pid='' dump_pid=''
 # The default configuration on two buses; heartbeats supervise wall-clock time, and a TCG
 # guest stalls for longer than the default 300 ms consumer timeout: 5 s here (the lockstep
 # figures do not depend on it).
-python3 - config/default.toml "$tmp/config.toml" <<'PY'
-import sys
-t = open(sys.argv[1]).read()
-buses = ('[[canopen.bus]]\nname = "a"\ninterface = "vcan0"\nbitrate_bps = 1000000\n\n'
-         '[[canopen.bus]]\nname = "b"\ninterface = "vcan1"\nbitrate_bps = 1000000\n\n')
-first = '\n[[canopen.drive]]\nchain = 1\n'
-assert first in t
-t = t.replace(first, '\n' + buses + first[1:], 1)
-for n, bus in ((1, 'a'), (2, 'a'), (3, 'b'), (4, 'b')):
-    line = f'chain = {n}\nnode_id = {n}\n'
-    assert line in t
-    t = t.replace(line, f'{line}bus = "{bus}"\n', 1)
-vision = '[canopen.vision]\nnode_id = 10\n'
-assert vision in t
-t = t.replace(vision, vision + 'bus = "b"\n', 1)
-lines = [('heartbeat_consumer_timeout_ms = 5000' if l.startswith('heartbeat_consumer_timeout_ms =')
-          else l) for l in t.split('\n')]
-open(sys.argv[2], 'w').write('\n'.join(lines))
-PY
+python3 tests/vcan/lib/two_buses_config.py config/default.toml "$tmp/config.toml" 5000
 check "the two-bus configuration is valid" "'$GW' config check '$tmp/config.toml' >'$tmp/check.txt' 2>&1"
 grep '^# cyclic bus load' "$tmp/check.txt"
 

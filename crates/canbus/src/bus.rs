@@ -98,6 +98,24 @@ pub trait Bus {
     fn iface(&self) -> IfaceName {
         IfaceName::MEMORY
     }
+
+    /// On a set of buses: the member bus the event the last [`poll_event`](Self::poll_event)
+    /// returned is of; `None` on a single bus, and for an event of the whole set.
+    fn event_bus(&self) -> Option<u8> {
+        None
+    }
+
+    /// The interface of member bus `bus` of a set; a single bus answers its own
+    /// [`iface`](Self::iface) whatever `bus` says.
+    fn member_iface(&self, _bus: u8) -> IfaceName {
+        self.iface()
+    }
+
+    /// On a set of buses: the member bus whose interface is `iface` (a link error names its
+    /// interface); `None` on a single bus.
+    fn member_of_iface(&self, _iface: IfaceName) -> Option<u8> {
+        None
+    }
 }
 
 impl<B: Bus + ?Sized> Bus for &mut B {
@@ -131,6 +149,15 @@ impl<B: Bus + ?Sized> Bus for &mut B {
     fn iface(&self) -> IfaceName {
         (**self).iface()
     }
+    fn event_bus(&self) -> Option<u8> {
+        (**self).event_bus()
+    }
+    fn member_iface(&self, bus: u8) -> IfaceName {
+        (**self).member_iface(bus)
+    }
+    fn member_of_iface(&self, iface: IfaceName) -> Option<u8> {
+        (**self).member_of_iface(iface)
+    }
 }
 
 impl<B: Bus + ?Sized> Bus for Box<B> {
@@ -163,6 +190,15 @@ impl<B: Bus + ?Sized> Bus for Box<B> {
     }
     fn iface(&self) -> IfaceName {
         (**self).iface()
+    }
+    fn event_bus(&self) -> Option<u8> {
+        (**self).event_bus()
+    }
+    fn member_iface(&self, bus: u8) -> IfaceName {
+        (**self).member_iface(bus)
+    }
+    fn member_of_iface(&self, iface: IfaceName) -> Option<u8> {
+        (**self).member_of_iface(iface)
     }
 }
 
@@ -324,6 +360,16 @@ impl BusError {
             Self::NetDown { .. } => Some(libc::ENETDOWN),
             Self::NoDevice { .. } | Self::ReopenGaveUp { .. } => Some(libc::ENODEV),
             Self::Io { source, .. } => source.raw_os_error(),
+            _ => None,
+        }
+    }
+
+    /// The interface a link error names (`NetDown`, `NoDevice`, `ReopenGaveUp`).
+    pub fn iface(&self) -> Option<IfaceName> {
+        match self {
+            Self::NetDown { iface }
+            | Self::NoDevice { iface }
+            | Self::ReopenGaveUp { iface, .. } => Some(*iface),
             _ => None,
         }
     }

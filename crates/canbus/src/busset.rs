@@ -142,8 +142,8 @@ pub trait Members {
     fn send_on(&mut self, bus: u8, frame: &Frame) -> Result<(), BusError>;
     /// [`Bus::recv`] over all the buses: the next frame and the bus it came on.
     fn recv_any(&mut self, timeout: Option<Duration>) -> Result<Option<(u8, Received)>, BusError>;
-    /// The next bus-state event of any bus.
-    fn poll_event(&mut self) -> Option<BusEvent>;
+    /// The next bus-state event of any bus, with the bus it is of (`None`: of every bus).
+    fn poll_event(&mut self) -> Option<(Option<u8>, BusEvent)>;
     /// The clock every bus stamps with.
     fn now(&self) -> Instant;
     /// The counters of all buses, summed.
@@ -151,6 +151,10 @@ pub trait Members {
     /// The interface a fault or an event of the set names ([`Bus::iface`]).
     fn iface(&self) -> IfaceName {
         IfaceName::MEMORY
+    }
+    /// The interface of bus `bus` ([`Bus::member_iface`]).
+    fn iface_of(&self, _bus: u8) -> IfaceName {
+        self.iface()
     }
 }
 
@@ -166,14 +170,35 @@ impl Members for MemoryEndpoint {
     fn recv_any(&mut self, timeout: Option<Duration>) -> Result<Option<(u8, Received)>, BusError> {
         self.recv_on(timeout)
     }
-    fn poll_event(&mut self) -> Option<BusEvent> {
-        Bus::poll_event(self)
+    fn poll_event(&mut self) -> Option<(Option<u8>, BusEvent)> {
+        self.poll_event_on()
     }
     fn now(&self) -> Instant {
         Bus::now(self)
     }
     fn stats(&self) -> BusStats {
         Bus::stats(self)
+    }
+    /// `memory` on one segment; `memory0`, `memory1`, ... on several, so that a fault of one
+    /// segment ([`MemoryBus::inject_event_on`](crate::MemoryBus::inject_event_on)) names it.
+    fn iface_of(&self, bus: u8) -> IfaceName {
+        if self.count() <= 1 {
+            return IfaceName::MEMORY;
+        }
+        // `memory` and the segment's number, built without allocating.
+        let mut name = *b"memory00";
+        let len = if bus < 10 {
+            name[6] = b'0' + bus;
+            7
+        } else {
+            name[6] = b'0' + bus / 10 % 10;
+            name[7] = b'0' + bus % 10;
+            8
+        };
+        core::str::from_utf8(&name[..len])
+            .ok()
+            .and_then(IfaceName::new)
+            .unwrap_or(IfaceName::MEMORY)
     }
 }
 
@@ -206,28 +231,51 @@ impl SocketCanSet {
         &self.buses
     }
 
-    /// Error frames and reopens of all buses: each queues an event.
+    /// Error frames, reopens and lost links of all buses: each queues an event.
     fn event_count(&self) -> u64 {
-        self.buses
+        let queued: u64 = self
+            .buses
             .iter()
             .map(|b| {
                 let s = b.stats();
                 s.error_frames + s.reopens
             })
-            .sum()
+            .sum();
+        queued + self.link_transitions()
     }
 
     /// Reads ahead, without waiting, on every bus that has no frame read ahead. `Ok(true)`
-    /// if any has one after.
+    /// if any has one after. A bus whose link is lost (it queued its `LinkDown` event, and
+    /// reopens by its policy) does not keep the others from being read: its link error
+    /// comes out only when every bus has one.
     fn fill(&mut self) -> Result<bool, BusError> {
         let mut any = false;
+        let mut link_error = None;
+        let mut up = 0;
         for (bus, slot) in self.buses.iter_mut().zip(self.ahead.iter_mut()) {
             if slot.is_none() {
-                *slot = bus.try_recv()?;
+                match bus.try_recv() {
+                    Ok(r) => *slot = r,
+                    Err(e) if e.is_link_error() => {
+                        link_error.get_or_insert(e);
+                        continue;
+                    }
+                    Err(e) => return Err(e),
+                }
             }
+            up += 1;
             any |= slot.is_some();
         }
-        Ok(any)
+        match link_error {
+            Some(e) if up == 0 => Err(e),
+            _ => Ok(any),
+        }
+    }
+
+    /// Links lost on all buses (each queued a `LinkDown` event; a link back counts in
+    /// `reopens`).
+    fn link_transitions(&self) -> u64 {
+        self.buses.iter().map(SocketCanBus::link_downs).sum()
     }
 
     /// Takes the read-ahead frame with the earliest stamp (ties: the lowest bus).
@@ -307,13 +355,13 @@ impl Members for SocketCanSet {
         }
     }
 
-    fn poll_event(&mut self) -> Option<BusEvent> {
+    fn poll_event(&mut self) -> Option<(Option<u8>, BusEvent)> {
         let n = self.buses.len();
         for k in 0..n {
             let i = (self.event_from + k) % n;
             if let Some(ev) = self.buses[i].poll_event() {
                 self.event_from = (i + 1) % n;
-                return Some(ev);
+                return Some((Some(i as u8), ev));
             }
         }
         None
@@ -330,6 +378,12 @@ impl Members for SocketCanSet {
     /// Bus 0's: a set names one interface (the events of each socket name their own).
     fn iface(&self) -> IfaceName {
         Bus::iface(&self.buses[0])
+    }
+
+    fn iface_of(&self, bus: u8) -> IfaceName {
+        self.buses
+            .get(usize::from(bus))
+            .map_or_else(|| self.iface(), Bus::iface)
     }
 }
 
@@ -361,6 +415,8 @@ pub struct BusSet<M: Members> {
     members: M,
     routes: Routes,
     last_rx: Option<u8>,
+    /// The member the last polled event is of.
+    last_event: Option<u8>,
     max_skew: Duration,
     skew: SyncSkew,
 }
@@ -378,6 +434,7 @@ impl<M: Members> BusSet<M> {
             members,
             routes,
             last_rx: None,
+            last_event: None,
             max_skew,
             skew: SyncSkew::default(),
         })
@@ -398,17 +455,32 @@ impl<M: Members> BusSet<M> {
         self.skew
     }
 
+    /// Sends `frame` on every bus, even after one refused. `Ok` when at least one bus took
+    /// it and the others refused only for a lost link (a bus-off or link-down member: its own
+    /// event tells the caller, and the buses still up carry the SYNC on); otherwise the first
+    /// error.
     fn broadcast(&mut self, frame: &Frame) -> Result<(), BusError> {
         let first = self.members.now();
-        let mut result = Ok(());
+        let mut error = None;
+        let mut taken = 0;
         for bus in 0..self.routes.buses {
-            // Every bus gets it, even after one refused.
-            if let Err(e) = self.members.send_on(bus, frame)
-                && result.is_ok()
-            {
-                result = Err(e);
+            match self.members.send_on(bus, frame) {
+                Ok(()) => taken += 1,
+                Err(e) => {
+                    let lost = e.is_link_error() || matches!(e, BusError::BusOff);
+                    match &error {
+                        None => error = Some((lost, e)),
+                        Some((true, _)) if !lost => error = Some((lost, e)),
+                        Some(_) => {}
+                    }
+                }
             }
         }
+        let result = match error {
+            Some((true, _)) if taken > 0 => Ok(()),
+            Some((_, e)) => Err(e),
+            None => Ok(()),
+        };
         if frame.id() == CanId::Standard(0x080) && self.routes.buses > 1 {
             let width = self.members.now().saturating_duration_since(first);
             self.skew.syncs += 1;
@@ -437,11 +509,31 @@ impl<M: Members> Bus for BusSet<M> {
     }
 
     fn poll_event(&mut self) -> Option<BusEvent> {
-        self.members.poll_event()
+        let (bus, ev) = self.members.poll_event()?;
+        self.last_event = bus.filter(|_| self.routes.bus_count() > 1);
+        Some(ev)
     }
 
     fn now(&self) -> Instant {
         self.members.now()
+    }
+
+    fn event_bus(&self) -> Option<u8> {
+        self.last_event
+    }
+
+    fn member_iface(&self, bus: u8) -> IfaceName {
+        match self.routes.bus_count() {
+            1 => self.members.iface(),
+            _ => self.members.iface_of(bus),
+        }
+    }
+
+    fn member_of_iface(&self, iface: IfaceName) -> Option<u8> {
+        match self.routes.bus_count() {
+            1 => None,
+            n => (0..n as u8).find(|&b| self.members.iface_of(b) == iface),
+        }
     }
 
     fn stats(&self) -> BusStats {
@@ -558,6 +650,33 @@ mod tests {
         set.send_on(Some(1), &f(0x201, &[9])).unwrap();
         assert_eq!(ids(&mut b), vec![0x201]);
         assert!(ids(&mut a).is_empty());
+    }
+
+    #[test]
+    fn an_event_of_one_segment_is_of_that_member_and_names_it() {
+        let clock = VirtualClock::default();
+        let hub = MemoryBus::lockstep(clock.clone());
+        let gw = hub.endpoint_on_segments(0b11, vec![crate::Filter::ALL], false);
+        let mut set = BusSet::new(gw, routes(), Duration::from_micros(100)).unwrap();
+        let off = BusEvent::new(clock.now(), crate::BusEventKind::LinkDown);
+        hub.inject_event_on(1, off);
+        hub.inject_event(off);
+        assert_eq!(set.poll_event(), Some(off));
+        assert_eq!(set.event_bus(), Some(1));
+        assert_eq!(set.member_iface(1).as_str(), "memory1");
+        let one = IfaceName::new("memory1").unwrap();
+        assert_eq!(set.member_of_iface(one), Some(1));
+        assert_eq!(set.member_of_iface(IfaceName::MEMORY), None);
+        // An event of the whole hub is of no one member.
+        assert_eq!(set.poll_event(), Some(off));
+        assert_eq!(set.event_bus(), None);
+        assert_eq!(set.poll_event(), None);
+        // An endpoint not on segment 1 does not get its event; a single bus names itself.
+        let mut zero = hub.endpoint_on(0);
+        hub.inject_event_on(1, off);
+        assert_eq!(Bus::poll_event(&mut zero), None);
+        assert_eq!(zero.member_iface(1), IfaceName::MEMORY);
+        assert_eq!(zero.event_bus(), None);
     }
 
     #[test]

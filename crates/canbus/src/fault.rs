@@ -261,6 +261,8 @@ pub struct FaultBus<B> {
     /// Error frames of the configuration already reported.
     error_frames_done: usize,
     events: VecDeque<BusEvent>,
+    /// The last polled event came from the wrapped bus (not from this wrapper's faults).
+    inner_event: bool,
     /// An event was queued that `recv` has not yet returned early for.
     notice: bool,
     stats: FaultStats,
@@ -311,6 +313,7 @@ impl<B: Bus> FaultBus<B> {
             in_link_down: false,
             error_frames_done: 0,
             events: VecDeque::with_capacity(16),
+            inner_event: false,
             notice: false,
             stats: FaultStats::default(),
             delivered: 0,
@@ -744,7 +747,13 @@ impl<B: Bus> Bus for FaultBus<B> {
         let now = self.inner.now();
         self.update_bus_off(now);
         self.update_link(now);
-        self.events.pop_front().or_else(|| self.inner.poll_event())
+        if let Some(ev) = self.events.pop_front() {
+            self.inner_event = false;
+            return Some(ev);
+        }
+        let ev = self.inner.poll_event();
+        self.inner_event = ev.is_some();
+        ev
     }
 
     fn now(&self) -> Instant {
@@ -766,5 +775,22 @@ impl<B: Bus> Bus for FaultBus<B> {
 
     fn iface(&self) -> IfaceName {
         self.inner.iface()
+    }
+
+    /// The wrapped bus's, for its own events; this wrapper's faults are of the whole bus.
+    fn event_bus(&self) -> Option<u8> {
+        if self.inner_event {
+            self.inner.event_bus()
+        } else {
+            None
+        }
+    }
+
+    fn member_iface(&self, bus: u8) -> IfaceName {
+        self.inner.member_iface(bus)
+    }
+
+    fn member_of_iface(&self, iface: IfaceName) -> Option<u8> {
+        self.inner.member_of_iface(iface)
     }
 }

@@ -133,7 +133,8 @@ struct Slot {
     filters: Vec<Filter>,
     /// Frames with the segment each came on.
     queue: VecDeque<(u8, Received)>,
-    events: VecDeque<BusEvent>,
+    /// Events, each with the segment it is of (`None`: the whole bus).
+    events: VecDeque<(Option<u8>, BusEvent)>,
     /// An event was queued that `recv` has not yet returned early for.
     notice: bool,
     stats: BusStats,
@@ -315,9 +316,25 @@ impl MemoryBus {
 
     /// Delivers an event to every open endpoint.
     pub fn inject_event(&self, event: BusEvent) {
+        self.queue_event(None, event);
+    }
+
+    /// `event` to every endpoint on `segment`, as the event of that segment alone: a set of
+    /// buses over the segments says it is of that member ([`Bus::event_bus`]), as a
+    /// SocketCAN set does for the event of one of its sockets.
+    pub fn inject_event_on(&self, segment: u8, event: BusEvent) {
+        self.queue_event(Some(segment), event);
+    }
+
+    fn queue_event(&self, segment: Option<u8>, event: BusEvent) {
         let mut hub = self.shared.lock();
         let cap = hub.event_capacity;
-        for slot in hub.slots.iter_mut().filter(|s| s.open) {
+        let on = segment.map_or(u32::MAX, |s| 1u32.checked_shl(u32::from(s)).unwrap_or(0));
+        for slot in hub
+            .slots
+            .iter_mut()
+            .filter(|s| s.open && s.segments & on != 0)
+        {
             if slot.events.len() >= cap {
                 slot.events.pop_front();
                 slot.stats.drops += 1;
@@ -325,7 +342,7 @@ impl MemoryBus {
             if event.error_frame.is_some() {
                 slot.stats.error_frames += 1;
             }
-            slot.events.push_back(event);
+            slot.events.push_back((segment, event));
             slot.notice = true;
         }
         drop(hub);
@@ -385,6 +402,11 @@ impl MemoryEndpoint {
     /// The segment of the frame the last `recv` returned (its lowest before any).
     pub fn last_segment(&self) -> u8 {
         self.last_segment
+    }
+
+    /// [`Bus::poll_event`], with the segment the event is of (`None`: the whole bus).
+    pub fn poll_event_on(&mut self) -> Option<(Option<u8>, BusEvent)> {
+        self.shared.lock().slots[self.index].events.pop_front()
     }
 
     /// Sends `frame` on `segment`, which must be one of this endpoint's.
@@ -511,7 +533,7 @@ impl Bus for MemoryEndpoint {
     }
 
     fn poll_event(&mut self) -> Option<BusEvent> {
-        self.shared.lock().slots[self.index].events.pop_front()
+        self.poll_event_on().map(|(_, ev)| ev)
     }
 
     fn now(&self) -> Instant {

@@ -124,4 +124,16 @@ impl<B: Bus, W: Write> Bus for Recorder<B, W> {
     fn iface(&self) -> crate::bus::IfaceName {
         self.inner.iface()
     }
+
+    fn event_bus(&self) -> Option<u8> {
+        self.inner.event_bus()
+    }
+
+    fn member_iface(&self, bus: u8) -> crate::bus::IfaceName {
+        self.inner.member_iface(bus)
+    }
+
+    fn member_of_iface(&self, iface: crate::bus::IfaceName) -> Option<u8> {
+        self.inner.member_of_iface(iface)
+    }
 }

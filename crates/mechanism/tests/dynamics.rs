@@ -201,7 +201,11 @@ proptest! {
         let mdot = (mass_matrix(&d, &(q + qd * h)) - mass_matrix(&d, &(q - qd * h))) / (2.0 * h);
         let s = mdot - 2.0 * t.c;
         let scale = mdot.norm() + t.c.norm() + 1e-9;
-        prop_assert!((s + s.transpose()).norm() <= 1e-7 * scale, "{s}");
+        // The central difference takes M at two poses, each rounded to about 100 eps |M|
+        // (tens of operations per entry): an error of 100 eps |M| / h in `mdot`, which for a
+        // slow motion (small `mdot`) is above 1e-7 of it.
+        let rounding = 100.0 * f64::EPSILON * t.m.norm() / h;
+        prop_assert!((s + s.transpose()).norm() <= 1e-7 * scale + rounding, "{s}");
     }
 
     #[test]

@@ -58,6 +58,11 @@ impl SocketCanBus {
         self.core.state
     }
 
+    /// How many times the link was lost (each queued a `LinkDown` event).
+    pub fn link_downs(&self) -> u64 {
+        self.core.link_downs
+    }
+
     pub fn iface(&self) -> &str {
         self.core.iface.as_str()
     }

@@ -384,6 +384,8 @@ struct Core {
     stats: BusStats,
     last_at: Instant,
     state: BusState,
+    /// `LinkDown` events queued so far.
+    link_downs: u64,
 }
 
 /// Opens the socket of a shell now; `open` makes its kind of socket (blocking or tokio).
@@ -453,6 +455,7 @@ impl Core {
             stats: BusStats::default(),
             last_at: Instant::ZERO,
             state: BusState::ErrorActive,
+            link_downs: 0,
         })
     }
 
@@ -478,6 +481,9 @@ impl Core {
     fn push_event(&mut self, ev: BusEvent) {
         if let Some(s) = ev.state() {
             self.state = s;
+        }
+        if ev.kind == BusEventKind::LinkDown {
+            self.link_downs += 1;
         }
         if let BusEventKind::BusError { classes } = ev.kind
             && let Some(last) = self.events.back_mut()

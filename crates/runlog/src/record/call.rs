@@ -19,7 +19,7 @@ pub enum Call {
     Timeout,
     /// `Gateway::request_stop(now)` (SIGINT/SIGTERM).
     Stop,
-    /// `Gateway::handle_bus_event(now, iface, event)`: a bus-state event of the bus.
+    /// `Gateway::handle_bus_event(now, iface, bus, event)`: a bus-state event of the bus.
     Bus(BusCall),
 }
 
@@ -29,6 +29,11 @@ pub enum Call {
 pub struct BusCall {
     /// The interface (`vcan0`, `can0`; `memory` for the in-memory bus).
     pub iface: IfaceLabel,
+    /// With several `[[canopen.bus]]`: the bus the event is of (its index there); absent: the
+    /// only bus, or the event could not be put on one (then it is taken as of every bus).
+    /// Written only when set, so one-bus logs are unchanged.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bus: Option<u8>,
     /// What happened.
     pub event: BusCallEvent,
 }
@@ -112,8 +117,10 @@ impl Payload for CallRecord {
             "t_us": t_us(),
             "call": {
                 "description": "timeout: handle_timeout(now); stop: request_stop(now); \
-                    {\"bus\": {iface, event}}: handle_bus_event(now, iface, event), event one of \
-                    {\"error_frame\": {class, data}}, \"link_down\", \"link_up\"",
+                    {\"bus\": {iface, bus, event}}: handle_bus_event(now, iface, bus, event), \
+                    bus the index of the [[canopen.bus]] the event is of (absent: the only bus, \
+                    or every bus), event one of {\"error_frame\": {class, data}}, \
+                    \"link_down\", \"link_up\"",
                 "oneOf": [
                     one_of("a call without arguments", &["timeout", "stop"]),
                     {
@@ -122,6 +129,11 @@ impl Payload for CallRecord {
                             "type": "object",
                             "properties": {
                                 "iface": { "type": "string", "maxLength": 15 },
+                                "bus": integer(
+                                    "the index of the [[canopen.bus]] the event is of",
+                                    0,
+                                    31,
+                                ),
                                 "event": {},
                             },
                             "required": ["iface", "event"],
@@ -167,6 +179,7 @@ mod tests {
             t_us: 5,
             call: Call::Bus(BusCall {
                 iface: IfaceLabel::new("vcan0"),
+                bus: None,
                 event: BusCallEvent::ErrorFrame {
                     class: 0x40,
                     data: [0; 8],
@@ -183,13 +196,18 @@ mod tests {
         assert_eq!(serde_json::from_str::<CallRecord>(&json).unwrap(), r);
         let down = CallRecord {
             call: Call::Bus(BusCall {
-                iface: IfaceLabel::new("can0"),
+                iface: IfaceLabel::new("can1"),
+                bus: Some(1),
                 event: BusCallEvent::LinkDown,
             }),
             ..r
         };
         let json = serde_json::to_string(&down).unwrap();
-        assert!(json.contains(r#""event":"link_down""#), "{json}");
+        assert!(
+            json.contains(r#"{"iface":"can1","bus":1,"event":"link_down"}"#),
+            "{json}"
+        );
+        crate::record::test_util::assert_matches_schema(&down);
         assert_eq!(serde_json::from_str::<CallRecord>(&json).unwrap(), down);
     }
 

@@ -296,6 +296,7 @@ pub fn write_sample(path: &Path) -> RunStats {
     for (i, call) in [
         Call::Bus(runlog::BusCall {
             iface,
+            bus: None,
             event: runlog::BusCallEvent::ErrorFrame {
                 class: 0x0004,
                 data: [0, 0x08, 0, 0, 0, 0, 0x60, 0],
@@ -303,10 +304,12 @@ pub fn write_sample(path: &Path) -> RunStats {
         }),
         Call::Bus(runlog::BusCall {
             iface,
+            bus: Some(1),
             event: runlog::BusCallEvent::LinkDown,
         }),
         Call::Bus(runlog::BusCall {
             iface,
+            bus: None,
             event: runlog::BusCallEvent::LinkUp,
         }),
         Call::Stop,
