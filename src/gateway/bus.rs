@@ -22,27 +22,12 @@
 //! is of (`bus`, the index the shell's bus set gives, [`canbus::Bus::event_bus`]), or every
 //! drive for an event of no one bus (one bus, or a shell that cannot tell).
 
-use canbus::{BusEvent, BusEventKind, BusState, ErrorCounters, IfaceName};
+use canbus::{BusEvent, BusEventKind, BusState, ErrorCounters, IfaceName, addressed_node};
 use canopen::cia402::ShutdownKind;
 use canopen::{Duration, Instant};
 
 use super::fault::{BusLoss, ChainSet, GatewayFault};
 use super::{CycleLaw, Gateway, Outcome, Phase, Warning};
-
-/// The node a frame the gateway sends is for: the node ID in the low 7 bits of its COB-ID
-/// (RPDOs, SDO requests), or the node an NMT command addresses; `None` for SYNC and NMT to
-/// all (node bits 0). The gateway's own heartbeat has the master's node ID, no drive's.
-fn addressed_node(f: &canopen::Frame) -> Option<u8> {
-    let canopen::CanId::Standard(id) = f.id() else {
-        return None;
-    };
-    let node = if id == 0 {
-        *f.data().get(1)?
-    } else {
-        (id & 0x7F) as u8
-    };
-    (node != 0).then_some(node)
-}
 
 /// At most one bus-error warning per this interval.
 const BUS_ERROR_WARNING_INTERVAL: Duration = Duration::from_secs(1);
@@ -139,7 +124,8 @@ impl<L: CycleLaw> Gateway<L> {
                 left.insert(d.chain);
             }
         }
-        // What is queued for them already (this cycle's RPDOs) cannot reach them either.
+        // What is queued for them already (this cycle's RPDOs) cannot reach them either. (The
+        // gateway's own heartbeat has the master's node ID, no drive's.)
         for _ in 0..self.tx.len() {
             if let Some(f) = self.tx.pop_front()
                 && addressed_node(&f).is_none_or(|n| nodes & (1 << n) == 0)

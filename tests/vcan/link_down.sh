@@ -16,6 +16,7 @@
 set -uo pipefail
 
 . tests/vcan/lib/common.bash
+. tests/vcan/lib/link_loss.bash
 need_bins "$SIM" "$GW"
 need_iface "$IFACE"
 need_tool candump
@@ -36,28 +37,9 @@ sleep 1
 gw_pid=$!
 
 # The cycle runs: RPDOs of chain 1 (0x201) with the controlword "enable operation" (0x000F)
-# have gone out for a while.
-waited=0
-until [ "$(grep -c ' 201#0F00' "$tmp/bus.log" 2>/dev/null)" -ge 200 ]; do
-    sleep 1
-    waited=$((waited + 1))
-    if [ "$waited" -ge 400 ] || ! kill -0 "$gw_pid" 2>/dev/null; then
-        echo "FAIL: the cycle never ran (waited ${waited} s):"
-        cat "$tmp/run.err"; tail -5 "$tmp/sim.log"; exit 1
-    fi
-done
-# hil-sim's status line (every second of bus time) shows the drives enabled before the loss.
-until grep 'drives=' "$tmp/sim.log" | tail -1 | grep -q '4:op/operation enabled'; do
-    sleep 1
-    waited=$((waited + 1))
-    [ "$waited" -ge 400 ] && { echo "FAIL: hil-sim never reported its drives enabled"; exit 1; }
-done
-before=$(grep 'drives=' "$tmp/sim.log" | tail -1)
-echo "hil-sim before: $before"
-if ! kill -0 "$gw_pid" 2>/dev/null; then
-    echo "FAIL: the run ended before the link loss:"; cat "$tmp/run.err"; exit 1
-fi
-echo "the cycle runs after ${waited} s: taking $IFACE down"
+# have gone out for a while, and hil-sim shows its drives enabled.
+wait_motion "$tmp/bus.log" ' 201#0F00' "$gw_pid" "$tmp/sim.log"
+echo "taking $IFACE down"
 ip link set "$IFACE" down
 sleep 1
 ip link set "$IFACE" up
@@ -66,32 +48,14 @@ echo "$IFACE up again"
 candump -L -r "$CANDUMP_RCVBUF" "$IFACE" >"$tmp/bus2.log" 2>"$tmp/candump2.err" &
 dump2_pid=$!
 
-waited=0
-while kill -0 "$gw_pid" 2>/dev/null; do
-    sleep 1
-    waited=$((waited + 1))
-    if [ "$waited" -ge 120 ]; then
-        echo "FAIL: the gateway did not end within 120 s of the link loss"; cat "$tmp/run.err"
-        exit 1
-    fi
-done
-wait "$gw_pid"
-status=$?
-check "the run exited with the fault status (1), not a set-up error: $status" "[ $status -eq 1 ]"
-cat "$tmp/run.err"
+wait_fault_exit "$gw_pid"
 
 # The drives: once their heartbeat consumers (2 s) have seen the gateway gone, and a status
 # line (every second of bus time) later.
 sleep 5
 kill "$sim_pid" 2>/dev/null; wait "$sim_pid" 2>/dev/null
 kill "$dump_pid" "$dump2_pid" 2>/dev/null; wait "$dump_pid" "$dump2_pid" 2>/dev/null
-last=$(grep 'drives=' "$tmp/sim.log" | tail -1)
-echo "hil-sim's last status: $last"
-check "hil-sim's drives were all enabled before the link loss" \
-    "[ \"\$(printf '%s' \"\$before\" | grep -o 'op/operation enabled' | wc -l)\" -eq 4 ]"
-check "hil-sim reports its drives after it" "[ -n \"\$last\" ] && [ \"\$last\" != \"\$before\" ]"
-check "no hil-sim drive is left in operation enabled" \
-    "! printf '%s' \"\$last\" | grep -q 'operation enabled'"
+check_drives_left "$tmp/sim.log"
 
 python3 - "$tmp/linkdown/summary.json" "$IFACE" <<'PY'
 import json, sys

@@ -17,6 +17,7 @@
 set -uo pipefail
 
 . tests/vcan/lib/common.bash
+. tests/vcan/lib/link_loss.bash
 need_bins "$SIM" "$GW"
 need_iface vcan0 vcan1
 need_tool candump
@@ -39,27 +40,9 @@ sleep 1
 gw_pid=$!
 
 # The cycle runs: RPDOs of chain 3 (0x203, on vcan1) with "enable operation" (0x000F) have
-# gone out for a while, and hil-sim reports its four drives enabled.
-waited=0
-until [ "$(grep -c ' 203#0F00' "$tmp/bus1.log" 2>/dev/null)" -ge 200 ]; do
-    sleep 1
-    waited=$((waited + 1))
-    if [ "$waited" -ge 400 ] || ! kill -0 "$gw_pid" 2>/dev/null; then
-        echo "FAIL: the cycle never ran (waited ${waited} s):"
-        cat "$tmp/run.err"; tail -5 "$tmp/sim.log"; exit 1
-    fi
-done
-until grep 'drives=' "$tmp/sim.log" | tail -1 | grep -q '4:op/operation enabled'; do
-    sleep 1
-    waited=$((waited + 1))
-    [ "$waited" -ge 400 ] && { echo "FAIL: hil-sim never reported its drives enabled"; exit 1; }
-done
-before=$(grep 'drives=' "$tmp/sim.log" | tail -1)
-echo "hil-sim before: $before"
-if ! kill -0 "$gw_pid" 2>/dev/null; then
-    echo "FAIL: the run ended before the link loss:"; cat "$tmp/run.err"; exit 1
-fi
-echo "the cycle runs after ${waited} s: taking vcan1 down"
+# gone out for a while, and hil-sim shows its four drives enabled.
+wait_motion "$tmp/bus1.log" ' 203#0F00' "$gw_pid" "$tmp/sim.log"
+echo "taking vcan1 down"
 down_at=$(date +%s.%N)
 ip link set vcan1 down
 echo "ip link set vcan1 down: from $down_at to $(date +%s.%N)"
@@ -69,19 +52,7 @@ echo "vcan1 up again"
 candump -L -r "$CANDUMP_RCVBUF" vcan1 >"$tmp/bus1b.log" 2>"$tmp/candump1b.err" &
 dump1b_pid=$!
 
-waited=0
-while kill -0 "$gw_pid" 2>/dev/null; do
-    sleep 1
-    waited=$((waited + 1))
-    if [ "$waited" -ge 120 ]; then
-        echo "FAIL: the gateway did not end within 120 s of the link loss"; cat "$tmp/run.err"
-        exit 1
-    fi
-done
-wait "$gw_pid"
-status=$?
-check "the run exited with the fault status (1), not a set-up error: $status" "[ $status -eq 1 ]"
-cat "$tmp/run.err"
+wait_fault_exit "$gw_pid"
 
 # Drives 3 and 4: once their heartbeat consumers (2 s) have seen the gateway gone, and a
 # status line (every second of bus time) later.
@@ -89,12 +60,7 @@ sleep 5
 kill "$sim_pid" 2>/dev/null; wait "$sim_pid" 2>/dev/null
 kill "$dump0_pid" "$dump1_pid" "$dump1b_pid" 2>/dev/null
 wait "$dump0_pid" "$dump1_pid" "$dump1b_pid" 2>/dev/null
-last=$(grep 'drives=' "$tmp/sim.log" | tail -1)
-echo "hil-sim's last status: $last"
-check "hil-sim's drives were all enabled before the link loss" \
-    "[ \"\$(printf '%s' \"\$before\" | grep -o 'op/operation enabled' | wc -l)\" -eq 4 ]"
-check "no hil-sim drive is left in operation enabled" \
-    "[ -n \"\$last\" ] && ! printf '%s' \"\$last\" | grep -q 'operation enabled'"
+check_drives_left "$tmp/sim.log"
 
 python3 - "$tmp/twolinks/summary.json" <<'PY'
 import json, sys

@@ -110,28 +110,31 @@ impl Routes {
         }
     }
 
-    /// The bus `frame` goes on, `None` for every bus. A standard frame with a node ID in its
-    /// low 7 bits (EMCY, PDOs, SDO, heartbeat of that node) goes to the node's bus; an NMT
-    /// command (COB-ID 0) to the bus of the node it addresses (byte 1; 0 addresses all);
-    /// SYNC (0x080, node bits 0), TIME, the frames of unassigned nodes (the gateway's own
-    /// heartbeat among them) and extended frames go everywhere. On one bus: always `Some(0)`.
+    /// The bus `frame` goes on, `None` for every bus: the bus of its [`addressed_node`];
+    /// SYNC, TIME, NMT to all, the frames of unassigned nodes (the gateway's own heartbeat
+    /// among them) and extended frames go everywhere. On one bus: always `Some(0)`.
     pub fn route(&self, frame: &Frame) -> Option<u8> {
         if self.buses == 1 {
             return Some(0);
         }
-        let CanId::Standard(id) = frame.id() else {
-            return None;
-        };
-        let node = if id == 0 {
-            *frame.data().get(1)?
-        } else {
-            (id & 0x7F) as u8
-        };
-        if node == 0 {
-            return None;
-        }
-        self.bus_of_node(node)
+        self.bus_of_node(addressed_node(frame)?)
     }
+}
+
+/// The node a frame is of or for, as the predefined connection set has it: a standard frame
+/// with a node ID in its low 7 bits (EMCY, PDOs, SDO, heartbeat of that node), or the node an
+/// NMT command (COB-ID 0) addresses (byte 1). `None` for node bits 0 (SYNC 0x080, TIME 0x100,
+/// NMT to all) and extended frames.
+pub fn addressed_node(frame: &Frame) -> Option<u8> {
+    let CanId::Standard(id) = frame.id() else {
+        return None;
+    };
+    let node = if id == 0 {
+        *frame.data().get(1)?
+    } else {
+        (id & 0x7F) as u8
+    };
+    (node != 0).then_some(node)
 }
 
 /// The buses under a [`BusSet`], by index.

@@ -30,7 +30,7 @@ pub mod record;
 pub mod replay;
 
 pub use bus::{Bus, BusError, BusStats, IfaceName, Received};
-pub use busset::{BusSet, Members, RouteError, Routes, SocketCanSet, SyncSkew};
+pub use busset::{BusSet, Members, RouteError, Routes, SocketCanSet, SyncSkew, addressed_node};
 pub use clock::{Clock, MonotonicClock, VirtualClock};
 pub use event::{BusEvent, BusEventKind, BusState, ErrorCounters, ErrorFrame};
 pub use fault::{FaultBus, FaultConfig, FaultSpec, FaultStats};
