@@ -94,10 +94,7 @@ done
 after=$(grep -cE ' (20[34]|60[34])#' "$tmp/bus1b.log")
 check "nothing to drives 3 and 4 on vcan1 after it came back: $after frames" "[ $after -eq 0 ]"
 
-if "$GW" replay "$tmp/twolinks/run.mcap" --json >"$tmp/replay.json" 2>"$tmp/replay.err"; then
-    pass "the run's MCAP is finished and replays identical"
-else
-    fail "the replay of the run: $(cat "$tmp/replay.err")"
-    head -c 2000 "$tmp/replay.json"
-fi
+# The run's MCAP is finished, and its log (the bus call with its bus among the inputs)
+# replays bit for bit.
+check_lockstep_replay "$tmp/twolinks/run.mcap" "the two-bus link-loss run"
 finish
