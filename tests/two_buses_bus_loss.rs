@@ -10,12 +10,12 @@ mod support;
 use std::cell::Cell;
 use std::rc::Rc;
 
-use canbus::{BusEvent, BusSet, BusState, ErrorFrame, Filter, MemoryBus, VirtualClock};
+use canbus::{BusEvent, BusState, ErrorFrame};
 use canopen::cia402::State;
 use canopen::{CanId, Duration, Frame, Instant};
 use hil_sim::sim::Simulator;
 use hilgate::gateway::{BusLoss, GatewayEvent, GatewayFault, Outcome, Phase};
-use hilgate::harness::lockstep::{self, Call, Direction, Observer, Wiring};
+use hilgate::harness::lockstep::{self, BusRig, Call, Direction, Observer};
 use hilgate_config::DEFAULT_TOML;
 
 /// What the gateway sent, and the bus calls it got.
@@ -66,12 +66,8 @@ fn a_bus_off_of_one_of_two_buses_quick_stops_the_drives_on_the_other_and_leaves_
     let mut gw = hilgate::run::gateway(&plan).expect("gateway");
     let mut sim = Simulator::new(&plan.config, Instant::ZERO).expect("simulator");
 
-    let clock = VirtualClock::new(Instant::ZERO);
-    let hub = MemoryBus::lockstep(clock.clone());
-    let side = || hub.endpoint_on_segments(0b11, vec![Filter::ALL], false);
-    let skew = Duration::from_secs(1);
-    let mut gw_bus = BusSet::new(side(), routes.clone(), skew).unwrap();
-    let mut sim_bus = BusSet::new(side(), routes, skew).unwrap();
+    let mut rig = BusRig::new(&routes).expect("two buses");
+    let hub = rig.hub.clone();
     let mut log = Log::default();
     let running = log.running.clone();
     // Bus 1 goes bus-off at the 100th SYNC of the motion.
@@ -80,11 +76,7 @@ fn a_bus_off_of_one_of_two_buses_quick_stops_the_drives_on_the_other_and_leaves_
     let end = lockstep::step(
         &mut gw,
         &mut sim,
-        Wiring {
-            gateway_bus: &mut gw_bus,
-            sim_bus: &mut sim_bus,
-            clock: &clock,
-        },
+        rig.wiring(),
         Instant::ZERO + Duration::from_secs(600),
         &mut log,
         None,

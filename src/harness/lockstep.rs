@@ -138,20 +138,55 @@ pub fn run_on_buses<L: CycleLaw, S: SimNetwork>(
     stop: Option<&std::sync::atomic::AtomicBool>,
     routes: &Routes,
 ) -> Result<Instant, LockstepError> {
-    let clock = VirtualClock::new(Instant::ZERO);
-    let hub = MemoryBus::lockstep(clock.clone());
-    let segments = u32::MAX >> (32 - routes.bus_count());
-    // In virtual time every SYNC of a cycle is sent at one instant: no skew to bound.
-    let no_limit = Duration::from_secs(1);
-    let side = || hub.endpoint_on_segments(segments, vec![Filter::ALL], false);
-    let mut gw_bus = BusSet::new(side(), routes.clone(), no_limit)?;
-    let mut sim_bus = BusSet::new(side(), routes.clone(), no_limit)?;
-    let wiring = Wiring {
-        gateway_bus: &mut gw_bus,
-        sim_bus: &mut sim_bus,
-        clock: &clock,
-    };
-    step(gateway, sim, wiring, limit, observer, stop, |_, _, _| {})
+    let mut rig = BusRig::new(routes)?;
+    step(
+        gateway,
+        sim,
+        rig.wiring(),
+        limit,
+        observer,
+        stop,
+        |_, _, _| {},
+    )
+}
+
+/// The in-memory buses of a lockstep run: one hub with a segment per bus of `routes`, the
+/// gateway's and the simulator's ends each a [`BusSet`] over all segments, the virtual clock
+/// at zero. [`run_on_buses`] runs on it; a test keeps `hub` to put an event on one segment
+/// ([`MemoryBus::inject_event_on`]). [`wiring`](Self::wiring) lends the ends to [`step`].
+#[derive(Debug)]
+pub struct BusRig {
+    pub clock: VirtualClock,
+    pub hub: MemoryBus,
+    pub gateway_bus: BusSet<MemoryEndpoint>,
+    pub sim_bus: BusSet<MemoryEndpoint>,
+}
+
+impl BusRig {
+    pub fn new(routes: &Routes) -> Result<Self, RouteError> {
+        let clock = VirtualClock::new(Instant::ZERO);
+        let hub = MemoryBus::lockstep(clock.clone());
+        let segments = u32::MAX >> (32 - routes.bus_count());
+        // In virtual time every SYNC of a cycle is sent at one instant: no skew to bound.
+        let no_limit = Duration::from_secs(1);
+        let side = || hub.endpoint_on_segments(segments, vec![Filter::ALL], false);
+        let gateway_bus = BusSet::new(side(), routes.clone(), no_limit)?;
+        let sim_bus = BusSet::new(side(), routes.clone(), no_limit)?;
+        Ok(Self {
+            clock,
+            hub,
+            gateway_bus,
+            sim_bus,
+        })
+    }
+
+    pub fn wiring(&mut self) -> Wiring<'_, BusSet<MemoryEndpoint>, BusSet<MemoryEndpoint>> {
+        Wiring {
+            gateway_bus: &mut self.gateway_bus,
+            sim_bus: &mut self.sim_bus,
+            clock: &self.clock,
+        }
+    }
 }
 
 /// The gateway's end of the bus in a lockstep run. A bus with timers of its own (a
