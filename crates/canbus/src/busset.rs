@@ -244,7 +244,7 @@ impl SocketCanSet {
                 s.error_frames + s.reopens
             })
             .sum();
-        queued + self.link_transitions()
+        queued + self.links_lost()
     }
 
     /// Reads ahead, without waiting, on every bus that has no frame read ahead. `Ok(true)`
@@ -277,7 +277,7 @@ impl SocketCanSet {
 
     /// Links lost on all buses (each queued a `LinkDown` event; a link back counts in
     /// `reopens`).
-    fn link_transitions(&self) -> u64 {
+    fn links_lost(&self) -> u64 {
         self.buses.iter().map(SocketCanBus::link_downs).sum()
     }
 
@@ -464,25 +464,22 @@ impl<M: Members> BusSet<M> {
     /// error.
     fn broadcast(&mut self, frame: &Frame) -> Result<(), BusError> {
         let first = self.members.now();
-        let mut error = None;
-        let mut taken = 0;
+        let (mut taken, mut lost, mut other) = (0, None, None);
         for bus in 0..self.routes.buses {
             match self.members.send_on(bus, frame) {
                 Ok(()) => taken += 1,
+                Err(e) if e.is_link_error() || matches!(e, BusError::BusOff) => {
+                    lost.get_or_insert(e);
+                }
                 Err(e) => {
-                    let lost = e.is_link_error() || matches!(e, BusError::BusOff);
-                    match &error {
-                        None => error = Some((lost, e)),
-                        Some((true, _)) if !lost => error = Some((lost, e)),
-                        Some(_) => {}
-                    }
+                    other.get_or_insert(e);
                 }
             }
         }
-        let result = match error {
-            Some((true, _)) if taken > 0 => Ok(()),
-            Some((_, e)) => Err(e),
-            None => Ok(()),
+        let result = match (other, lost) {
+            (Some(e), _) => Err(e),
+            (None, Some(e)) if taken == 0 => Err(e),
+            _ => Ok(()),
         };
         if frame.id() == CanId::Standard(0x080) && self.routes.buses > 1 {
             let width = self.members.now().saturating_duration_since(first);
