@@ -25,12 +25,18 @@ fn config(h: &str, extra: &str) -> String {
     format!("{base}{extra}")
 }
 
-/// 5 s of the circle at half speed; the summary.
-fn run(config: &str, name: &str) -> Value {
+/// A fresh scratch folder `name` with `config` written to `config.toml` in it.
+fn scratch_config(name: &str, config: &str) -> std::path::PathBuf {
     let dir = support::scratch("long-cycle", name);
     std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("config.toml"), config).unwrap();
+    dir
+}
+
+/// 5 s of the circle at half speed; the summary.
+fn run(config: &str, name: &str) -> Value {
+    let dir = scratch_config(name, config);
     let cfg = dir.join("config.toml");
-    std::fs::write(&cfg, config).unwrap();
     let (cfg, out) = (cfg.to_str().unwrap(), dir.to_str().unwrap());
     let o = support::hilgate(&[
         "run",
@@ -93,10 +99,8 @@ fn at_50_ms_a_tpdo_missing_one_cycle_in_five_costs_nothing() {
 #[test]
 fn run_warns_of_a_switching_gain_past_the_edge_for_the_cycle() {
     let warns = |h: &str| {
-        let dir = support::scratch("long-cycle", &format!("warn-{h}"));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = scratch_config(&format!("warn-{h}"), &config(h, ""));
         let cfg = dir.join("config.toml");
-        std::fs::write(&cfg, config(h, "")).unwrap();
         let o = support::hilgate(&["run", "--dry-run", "--config", cfg.to_str().unwrap()]);
         let _ = std::fs::remove_dir_all(&dir);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
